@@ -1,0 +1,60 @@
+# One entry point. `make` runs the main job, `make test` the tests; both set up .venv first.
+# Fragments: firmware/firmware.mk (K64F image, QEMU, bench).
+
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-stamp
+CONFIG ?= codegen/robot.toml
+GEN    := firmware/generated
+GEN_STAMP := $(GEN)/.stamp
+
+HOST_CC     ?= gcc
+CORE_WARN   := -Wall -Wextra -Werror -Wdouble-promotion -Wshadow -Wstrict-prototypes -Wmissing-prototypes
+CORE_FP     := -std=c99 -O2 -ffp-contract=off -fno-math-errno
+CORE_INC    := -Ifirmware/core/include -I$(GEN)
+CORE_SRCS   := $(wildcard firmware/core/src/*.c)
+
+.PHONY: all main venv generate core-check core test demo clean help
+
+all: main
+
+help:
+	@echo "make            main job: codegen, firmware image, closed-loop demo and report"
+	@echo "make test       all tests (pytest)"
+	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
+	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"
+	@echo "make flash-ready / flash / qemu-test / bench   firmware targets"
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $@
+
+venv: $(STAMP)
+
+# Regenerate the headers when the config or the generator changed.
+$(GEN_STAMP): $(STAMP) $(CONFIG) $(wildcard codegen/*.py) $(wildcard codegen/templates/*.j2)
+	$(PY) -m codegen --config $(CONFIG) --out $(GEN)
+	touch $@
+
+generate: $(GEN_STAMP)
+
+core-check: $(GEN_STAMP)
+	@mkdir -p build/core-check
+	@for f in $(CORE_SRCS); do \
+	  $(HOST_CC) $(CORE_FP) $(CORE_WARN) $(CORE_INC) -c $$f -o build/core-check/$$(basename $$f .c).o || exit 1; \
+	done
+	@echo "core-check: $(words $(CORE_SRCS)) files clean with $(HOST_CC) $(CORE_WARN)"
+
+core: $(GEN_STAMP)
+	$(PY) -m host.corebuild
+
+test: $(GEN_STAMP)
+	$(PY) -m pytest
+
+clean:
+	rm -rf build
+
+-include firmware/firmware.mk

@@ -1,0 +1,32 @@
+/* accel_integrator.h - accelerometer double integration KF (5.23, 5.24) per navigation axis,
+ * with the threshold discriminator and zero-velocity update of 6.1.2. */
+#ifndef ACCEL_INTEGRATOR_H
+#define ACCEL_INTEGRATOR_H
+
+#include <stdint.h>
+#include "kf.h"
+
+#define ACCEL_ZVU_MAX 32
+
+typedef struct {
+    float discriminator_m_s2;   /* |a| < d is taken as 0 */
+    uint16_t zvu_buffer;        /* N: velocity is zeroed when the last N samples were all 0 */
+} accel_conditioner_t;
+
+typedef struct {
+    kf_t kf;                    /* x = [p, v, a] */
+    accel_conditioner_t cond;
+    uint16_t zero_run;          /* consecutive discriminated-zero samples, saturates at N */
+} accel_axis_t;
+
+typedef struct {
+    accel_axis_t axis[2];       /* navigation X and Y */
+} accel_integrator_t;
+
+void accel_integrator_default_model(kf_model_t *model, accel_conditioner_t *cond);
+arm_status accel_integrator_init(accel_integrator_t *ai, const kf_model_t *model,
+                                 const accel_conditioner_t *cond);
+/* a_nav: gravity-free acceleration in the navigation frame (x, y). disp_m: [dx, dy]. */
+void accel_integrator_step(accel_integrator_t *ai, const float a_nav_m_s2[2], float disp_m[2]);
+
+#endif

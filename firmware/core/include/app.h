@@ -1,0 +1,119 @@
+/* app.h - the application core: 50 Hz fusion step and, every DECIMATION-th sample, the 10 Hz
+ * odometry + control step (6.2.3), feedback selection (Fig. 18), faults and the run state.
+ * Everything the board layer, the QEMU target and the host (cffi) run goes through here. */
+#ifndef APP_H
+#define APP_H
+
+#include <stdint.h>
+#include "imu_types.h"
+#include "imu_calib.h"
+#include "kf.h"
+#include "yaw_fusion.h"
+#include "tilt_fusion.h"
+#include "accel_integrator.h"
+#include "odometry.h"
+#include "control.h"
+#include "trajectory.h"
+
+typedef enum {
+    FEEDBACK_ODOMETRY = 0,      /* encoders only */
+    FEEDBACK_GM = 1,            /* encoders for distance, gyro+magnetometer fused yaw for heading */
+    FEEDBACK_AGM = 2,           /* GM plus the accelerometer displacement estimate */
+    FEEDBACK_TRUTH = 3          /* pose supplied by app_set_truth (simulation only) */
+} feedback_mode_t;
+
+typedef enum { APP_IDLE = 0, APP_RUNNING = 1, APP_DONE = 2, APP_FAULT = 3 } app_state_t;
+
+/* Fault bits: latched until app_reset_fault; any fault forces zero wheel commands. */
+#define APP_FAULT_NONFINITE  (1u << 0)  /* an estimate or a command became NaN/Inf */
+#define APP_FAULT_KF         (1u << 1)  /* innovation covariance singular */
+#define APP_FAULT_DEADLINE   (1u << 2)  /* board: the control step missed its deadline */
+#define APP_FAULT_IMU        (1u << 3)  /* board: IMU not answering or invalid frame */
+#define APP_FAULT_ENCODER    (1u << 4)  /* board: encoder read failed */
+#define APP_FAULT_MOTOR      (1u << 5)  /* board: motor driver not answering */
+#define APP_FAULT_LINK       (1u << 6)  /* board: host link lost while running */
+#define APP_FAULT_INPUT      (1u << 7)  /* a sample handed to the core was not finite */
+
+typedef struct {
+    controller_kind_t controller;
+    feedback_mode_t feedback;
+    kf_model_t yaw_model;       /* (5.19) */
+    kf_model_t tilt_model;      /* (5.21) */
+    kf_model_t accel_model;     /* (5.23), one axis; used for nav X and Y */
+    accel_conditioner_t accel_cond;
+    imu_calib_t calib;
+    odometry_params_t odo;
+    control_params_t ctrl;
+    float mag_heading_offset_rad;   /* subtracted from the magnetometer yaw */
+    float gravity_m_s2;
+    float imu_dt_s;
+    uint16_t decimation;            /* control every decimation-th IMU sample */
+} app_params_t;
+
+typedef struct {
+    uint32_t tick;              /* index of the 50 Hz sample just processed */
+    float t_s;                  /* trajectory time (0 until started) */
+    uint8_t control_ran;        /* 1 when this tick ran the control step */
+    uint8_t state;              /* app_state_t */
+    uint8_t feedback;           /* feedback_mode_t in use */
+    uint8_t controller;         /* controller_kind_t in use */
+    uint32_t faults;            /* APP_FAULT_* bits */
+    float roll_rad, pitch_rad;  /* tilt KF */
+    float yaw_rad;              /* fused yaw, [-pi, pi) */
+    float gyro_bias_rad_s;      /* yaw KF bias state */
+    float mag_yaw_rad;          /* magnetometer-only yaw (tilt-compensated, offset removed) */
+    float gyro_yaw_rad;         /* gyro-only integrated yaw */
+    float accel_nav_m_s2[2];    /* gravity-free acceleration in the navigation frame */
+    float accel_disp_m[2];      /* accelerometer displacement estimate [dx, dy] */
+    float pose_odo[3];          /* odometry alone */
+    float pose_gm[3];           /* odometry distance + fused yaw */
+    float pose_agm[3];          /* pose_gm + accel displacement */
+    float pose_fb[3];           /* the pose the controller used */
+    float pose_ref[3];
+    float v_ref_m_s, w_ref_rad_s;
+    control_output_t ctrl;      /* errors, feedforward, saturated command, wheel speeds */
+} app_output_t;
+
+typedef struct {
+    app_params_t prm;
+    trajectory_t traj;
+    yaw_fusion_t yaw;
+    tilt_fusion_t tilt;
+    accel_integrator_t accel;
+    odometry_t odo;             /* own heading */
+    odometry_t odo_gm;          /* fused heading */
+    float truth_pose[3];
+    uint32_t tick;              /* next sample index */
+    uint32_t start_tick;
+    uint32_t faults;
+    app_state_t state;
+    control_output_t cmd;       /* last command (held between control steps) */
+    float pose_ref[3];
+    float v_ref_m_s, w_ref_rad_s;
+    float pose_fb[3];
+} app_t;
+
+/* Parameters from the generated headers (the embedded defaults). */
+void app_default_params(app_params_t *prm);
+/* Resets everything; loads the trajectory (default: builtin id); state IDLE. pose0 NULL: the
+ * trajectory start. Returns 0 or a negative error (bad parameters). */
+int app_init(app_t *app, const app_params_t *prm, const float pose0[3]);
+int app_load_trajectory(app_t *app, const float start_pose[3], const traj_segment_t *seg,
+                        uint16_t n);
+int app_load_builtin_trajectory(app_t *app, uint16_t id);
+void app_start(app_t *app);             /* IDLE/DONE -> RUNNING, trajectory time restarts */
+void app_stop(app_t *app);              /* -> IDLE, motors zero */
+void app_reset_fault(app_t *app);       /* clears faults, FAULT -> IDLE */
+void app_report_fault(app_t *app, uint32_t fault_bits);  /* board layer: latch a fault */
+void app_set_feedback(app_t *app, feedback_mode_t mode);
+void app_set_controller(app_t *app, controller_kind_t kind);
+void app_set_truth(app_t *app, const float pose[3]);
+void app_set_calibration(app_t *app, const imu_calib_t *cal);
+
+/* One 50 Hz sample: fusion, and on every decimation-th tick odometry + control. */
+void app_step(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, app_output_t *out);
+/* n consecutive app_step calls; truth may be NULL (else n x 3 poses, applied before each step). */
+void app_run(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, const float *truth,
+             uint32_t n, app_output_t *out);
+
+#endif

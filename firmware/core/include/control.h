@@ -1,0 +1,37 @@
+/* control.h - trajectory-tracking control laws: error transform (2.12), LQR state feedback on
+ * the linearized error model (3.5) with feedforward (2.18), Klancar's nonlinear controller
+ * (2.17, 3.12-3.20), saturation and wheel speeds (3.10, 3.11). */
+#ifndef CONTROL_H
+#define CONTROL_H
+
+#include <stdint.h>
+
+typedef enum { CONTROLLER_LQR = 0, CONTROLLER_KLANCAR = 1 } controller_kind_t;
+
+typedef struct {
+    controller_kind_t kind;
+    float K[6];                 /* LQR gain, 2x3 row-major: u = u_r + K e */
+    float zeta, g;              /* Klancar tuning */
+    float v_max_m_s, w_max_rad_s;
+    float wheel_base_m, wheel_radius_m;
+} control_params_t;
+
+typedef struct {
+    float e[3];                 /* e_x, e_y (m), e_phi (rad, wrapped) in the robot frame */
+    float v_ff_m_s, w_ff_rad_s; /* feedforward part u_r */
+    float v_m_s, w_rad_s;       /* command after saturation */
+    float wheel_rad_s[2];       /* right, left wheel angular speed = rim speed / r */
+    uint8_t saturated;          /* bit0: v clipped, bit1: w clipped */
+} control_output_t;
+
+void control_default_params(control_params_t *prm);
+/* e = R(phi)^T (p_r - p) with e_phi wrapped to [-pi, pi] (2.12). */
+void control_error(const float pose_ref[3], const float pose[3], float e[3]);
+/* One control step for reference pose/velocities and feedback pose. */
+void control_step(const control_params_t *prm, const float pose_ref[3], float v_r_m_s,
+                  float w_r_rad_s, const float pose[3], control_output_t *out);
+/* Rim speeds v_R = v + w L/2, v_L = v - w L/2 (3.10, 3.11), divided by r. */
+void control_wheel_speeds(float v_m_s, float w_rad_s, float wheel_base_m, float wheel_radius_m,
+                          float wheel_rad_s[2]);
+
+#endif

@@ -1,0 +1,41 @@
+/* trajectory.h - reference trajectory from a compact segment list (lines, arcs, instantaneous
+ * heading changes) with its feedforward velocities (2.9, 2.10), evaluated in closed form. */
+#ifndef TRAJECTORY_H
+#define TRAJECTORY_H
+
+#include <stdint.h>
+
+#define TRAJ_MAX_SEGMENTS 32
+
+/* At the segment start the reference heading jumps by turn_rad; then for duration_s the
+ * reference moves at v_m_s, w_rad_s (w = 0: straight line, otherwise a circular arc). */
+typedef struct {
+    float turn_rad;
+    float duration_s;
+    float v_m_s;
+    float w_rad_s;
+} traj_segment_t;
+
+typedef struct {
+    uint16_t n_segments;
+    traj_segment_t seg[TRAJ_MAX_SEGMENTS];
+    float seg_start_pose[TRAJ_MAX_SEGMENTS][3];   /* pose at each segment start, after its turn */
+    float seg_start_t_s[TRAJ_MAX_SEGMENTS];
+    float total_s;
+} trajectory_t;
+
+typedef struct {
+    float pose[3];              /* x_r, y_r, phi_r (phi unwrapped) */
+    float v_m_s, w_rad_s;       /* feedforward */
+    uint8_t done;               /* t past the end: pose frozen at the end, v = w = 0 */
+} traj_point_t;
+
+/* Builds the segment table; returns 0, or -1 when n > TRAJ_MAX_SEGMENTS or a duration is
+ * negative or non-finite. */
+int trajectory_init(trajectory_t *tr, const float start_pose[3], const traj_segment_t *seg,
+                    uint16_t n);
+/* Loads one of the generated trajectories (trajectories.h ids); -1 on unknown id. */
+int trajectory_load_builtin(trajectory_t *tr, uint16_t id);
+void trajectory_eval(const trajectory_t *tr, float t_s, traj_point_t *pt);
+
+#endif

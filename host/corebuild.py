@@ -1,0 +1,79 @@
+"""Build the portable C core (firmware/core + firmware/generated) for the host with cffi.
+
+API mode, out of line: the very C sources the firmware links are compiled into one extension
+module, ``_fwcore``, under ``build/cffi/``. The cdef is the concatenation of the curated
+headers in ``host/cdef/*.h`` (one per core module), so Python never retypes a constant.
+
+Floating point: the core is compiled with ``-ffp-contract=off`` and uses its own polynomial
+``fw_sinf``/``fw_cosf``/``fw_atan2f`` (fw_math.c), so host and Cortex-M4F compute the same
+float32 results (see README, "Host and target numbers").
+"""
+from __future__ import annotations
+
+import hashlib
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CORE_SRC = ROOT / "firmware" / "core" / "src"
+CORE_INC = ROOT / "firmware" / "core" / "include"
+GEN_INC = ROOT / "firmware" / "generated"
+CDEF_DIR = Path(__file__).resolve().parent / "cdef"
+BUILD_DIR = ROOT / "build" / "cffi"
+MODULE = "_fwcore"
+
+# The same numeric flags as the firmware build (firmware/firmware.mk: CORE_FP_FLAGS).
+CORE_CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-math-errno", "-fno-fast-math"]
+
+
+def sources() -> list[Path]:
+    return sorted(CORE_SRC.glob("*.c"))
+
+
+def inputs() -> list[Path]:
+    """Every file whose change requires a rebuild."""
+    files = sources() + sorted(CORE_INC.glob("*.h")) + sorted(GEN_INC.glob("*.h"))
+    files += sorted(CDEF_DIR.glob("*.h")) + [Path(__file__).resolve()]
+    return files
+
+
+def source_hash() -> str:
+    h = hashlib.sha256()
+    for f in inputs():
+        h.update(f.relative_to(ROOT).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cdef_text() -> str:
+    return "\n".join(p.read_text() for p in sorted(CDEF_DIR.glob("*.h")))
+
+
+def make_ffi():
+    from cffi import FFI
+
+    digest = source_hash()
+    ffi = FFI()
+    ffi.cdef(cdef_text())
+    ffi.cdef("static const char FWCORE_SOURCE_HASH[];")
+    headers = "".join(f'#include "{p.name}"\n' for p in sorted(CORE_INC.glob("*.h")))
+    ffi.set_source(
+        MODULE,
+        headers + f'static const char FWCORE_SOURCE_HASH[] = "{digest}";\n',
+        sources=[str(p) for p in sources()],
+        include_dirs=[str(CORE_INC), str(GEN_INC)],
+        extra_compile_args=CORE_CFLAGS,
+        libraries=["m"],
+    )
+    return ffi
+
+
+def build(verbose: bool = False) -> Path:
+    BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    ffi = make_ffi()
+    return Path(ffi.compile(tmpdir=str(BUILD_DIR), verbose=verbose))
+
+
+if __name__ == "__main__":
+    out = build(verbose="-v" in sys.argv)
+    print(f"built {out.relative_to(ROOT)}")
