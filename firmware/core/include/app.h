@@ -35,8 +35,7 @@ typedef enum { APP_IDLE = 0, APP_RUNNING = 1, APP_DONE = 2, APP_FAULT = 3 } app_
 #define APP_FAULT_INPUT      (1u << 7)  /* a sample handed to the core was not finite */
 
 typedef struct {
-    controller_kind_t controller;
-    feedback_mode_t feedback;
+    feedback_mode_t feedback;       /* the controller kind is ctrl.kind */
     kf_model_t yaw_model;       /* (5.19) */
     kf_model_t tilt_model;      /* (5.21) */
     kf_model_t accel_model;     /* (5.23), one axis; used for nav X and Y */
@@ -63,6 +62,9 @@ typedef struct {
     float gyro_bias_rad_s;      /* yaw KF bias state */
     float mag_yaw_rad;          /* magnetometer-only yaw (tilt-compensated, offset removed) */
     float gyro_yaw_rad;         /* gyro-only integrated yaw */
+    float gyro_cal_rad_s[3];    /* calibrated sensor values (4.24, 4.25, 4.30) */
+    float accel_cal_m_s2[3];
+    float mag_cal[3];
     float accel_nav_m_s2[2];    /* gravity-free acceleration in the navigation frame */
     float accel_disp_m[2];      /* accelerometer displacement estimate [dx, dy] */
     float pose_odo[3];          /* odometry alone */

@@ -30,6 +30,7 @@ typedef struct {
     float x[KF_MAX_N];                  /* a posteriori state after kf_update, a priori after kf_predict */
     float P[KF_MAX_N * KF_MAX_N];       /* covariance (recursive mode) */
     float K[KF_MAX_N * KF_MAX_M];       /* gain used by the last update */
+    arm_status status;                  /* result of the last kf_update */
 } kf_t;
 
 /* Copies the model, sets x = x0 (NULL: zeros) and P = P0. ARM_MATH_ARGUMENT_ERROR on bad sizes. */

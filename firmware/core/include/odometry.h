@@ -21,9 +21,12 @@ typedef struct {
 
 void odometry_default_params(odometry_params_t *prm);
 void odometry_init(odometry_t *od, const odometry_params_t *prm, const float pose0[3]);
-/* One control step of dt_s: wheel rim distances from the count deltas, v = (d_r + d_l)/(2 dt),
- * w = (d_r - d_l)/(L dt), then p += dt J(phi) [v w]' with phi = heading_rad (2.5). Pass the
- * odometry's own pose[2] as heading for pure odometry, or the fused yaw. */
-void odometry_step(odometry_t *od, const encoder_sample_t *enc, float heading_rad, float dt_s);
+/* One control step of dt_s: wheel rim distances from the count deltas (2.6), v = (d_r + d_l)/(2 dt),
+ * w = (d_r - d_l)/(L dt), then p += dt J(phi_mid) [v w]' (2.5). heading_end_rad NULL: the
+ * odometry's own heading (phi += w dt); otherwise the heading at the end of the step (fused yaw).
+ * phi_mid, the heading halfway through the step, makes straight and arc motion second-order
+ * accurate where (2.5)'s start-of-step heading is first-order; the first call only primes. */
+void odometry_step(odometry_t *od, const encoder_sample_t *enc, float dt_s,
+                   const float *heading_end_rad);
 
 #endif

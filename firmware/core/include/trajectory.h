@@ -18,9 +18,11 @@ typedef struct {
 
 typedef struct {
     uint16_t n_segments;
+    float start_pose[3];
     traj_segment_t seg[TRAJ_MAX_SEGMENTS];
     float seg_start_pose[TRAJ_MAX_SEGMENTS][3];   /* pose at each segment start, after its turn */
     float seg_start_t_s[TRAJ_MAX_SEGMENTS];
+    float end_pose[3];
     float total_s;
 } trajectory_t;
 

@@ -1,0 +1,300 @@
+/* app.c - the application core (Fig. 18, 6.2.3): calibration, roll/pitch and yaw fusion, gravity
+ * removal and accelerometer displacement at every 50 Hz sample; every decimation-th sample the
+ * odometry, the feedback selection and the control step. Faults latch and zero the command. */
+#include <string.h>
+#include "app.h"
+#include "attitude.h"
+#include "fw_math.h"
+#include "robot_params.h"
+#include "calibration.h"
+#include "trajectories.h"
+
+void app_default_params(app_params_t *prm)
+{
+    memset(prm, 0, sizeof(*prm));
+    control_default_params(&prm->ctrl);
+    prm->feedback = (feedback_mode_t)FIRMWARE_DEFAULT_FEEDBACK;
+    yaw_fusion_default_model(&prm->yaw_model);
+    tilt_fusion_default_model(&prm->tilt_model);
+    accel_integrator_default_model(&prm->accel_model, &prm->accel_cond);
+    imu_calib_default(&prm->calib);
+    odometry_default_params(&prm->odo);
+    prm->mag_heading_offset_rad = CAL_MAG_HEADING_OFFSET_RAD;
+    prm->gravity_m_s2 = ROBOT_GRAVITY_M_S2;
+    prm->imu_dt_s = RATE_IMU_DT_S;
+    prm->decimation = RATE_CONTROL_DECIMATION;
+}
+
+static void zero_command(control_output_t *c)
+{
+    c->v_m_s = 0.0f;
+    c->w_rad_s = 0.0f;
+    c->wheel_rad_s[0] = 0.0f;
+    c->wheel_rad_s[1] = 0.0f;
+    c->saturated = 0u;
+}
+
+static int reset_estimators(app_t *app, const float pose0[3])
+{
+    const app_params_t *prm = &app->prm;
+    if (yaw_fusion_init(&app->yaw, &prm->yaw_model, pose0[2]) != ARM_MATH_SUCCESS ||
+        tilt_fusion_init(&app->tilt, &prm->tilt_model) != ARM_MATH_SUCCESS ||
+        accel_integrator_init(&app->accel, &prm->accel_model, &prm->accel_cond) != ARM_MATH_SUCCESS) {
+        return -1;
+    }
+    odometry_init(&app->odo, &prm->odo, pose0);
+    odometry_init(&app->odo_gm, &prm->odo, pose0);
+    memcpy(app->truth_pose, pose0, sizeof(app->truth_pose));
+    memcpy(app->pose_fb, pose0, sizeof(app->pose_fb));
+    return 0;
+}
+
+int app_init(app_t *app, const app_params_t *prm, const float pose0[3])
+{
+    float p0[3];
+    memset(app, 0, sizeof(*app));
+    app->prm = *prm;
+    if (prm->decimation == 0u || !(prm->imu_dt_s > 0.0f)) {
+        return -1;
+    }
+    if (trajectory_load_builtin(&app->traj, FIRMWARE_DEFAULT_TRAJECTORY) != 0) {
+        return -2;
+    }
+    if (pose0 != NULL) {
+        memcpy(p0, pose0, sizeof(p0));
+    } else {
+        memcpy(p0, app->traj.start_pose, sizeof(p0));
+    }
+    if (reset_estimators(app, p0) != 0) {
+        return -3;
+    }
+    app->state = APP_IDLE;
+    return 0;
+}
+
+int app_load_trajectory(app_t *app, const float start_pose[3], const traj_segment_t *seg,
+                        uint16_t n)
+{
+    trajectory_t tr;
+    if (app->state == APP_RUNNING || trajectory_init(&tr, start_pose, seg, n) != 0) {
+        return -1;
+    }
+    app->traj = tr;
+    return 0;
+}
+
+int app_load_builtin_trajectory(app_t *app, uint16_t id)
+{
+    trajectory_t tr;
+    if (app->state == APP_RUNNING || trajectory_load_builtin(&tr, id) != 0) {
+        return -1;
+    }
+    app->traj = tr;
+    return 0;
+}
+
+void app_start(app_t *app)
+{
+    if (app->state == APP_IDLE || app->state == APP_DONE) {
+        app->state = APP_RUNNING;
+        app->start_tick = app->tick;
+    }
+}
+
+void app_stop(app_t *app)
+{
+    if (app->state != APP_FAULT) {
+        app->state = APP_IDLE;
+    }
+    zero_command(&app->cmd);
+}
+
+void app_reset_fault(app_t *app)
+{
+    app->faults = 0u;
+    if (app->state == APP_FAULT) {
+        app->state = APP_IDLE;
+    }
+}
+
+void app_report_fault(app_t *app, uint32_t fault_bits)
+{
+    if (fault_bits != 0u) {
+        app->faults |= fault_bits;
+        app->state = APP_FAULT;
+        zero_command(&app->cmd);
+    }
+}
+
+void app_set_feedback(app_t *app, feedback_mode_t mode)
+{
+    if ((unsigned)mode <= (unsigned)FEEDBACK_TRUTH) {
+        app->prm.feedback = mode;
+    }
+}
+
+void app_set_controller(app_t *app, controller_kind_t kind)
+{
+    if (kind == CONTROLLER_LQR || kind == CONTROLLER_KLANCAR) {
+        app->prm.ctrl.kind = kind;
+    }
+}
+
+void app_set_truth(app_t *app, const float pose[3])
+{
+    memcpy(app->truth_pose, pose, sizeof(app->truth_pose));
+}
+
+void app_set_calibration(app_t *app, const imu_calib_t *cal)
+{
+    app->prm.calib = *cal;
+}
+
+static int all_finite(const float *v, int n)
+{
+    int i;
+    for (i = 0; i < n; i++) {
+        if (!fw_isfinite(v[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static void fusion_step(app_t *app, const imu_sample_t *raw, app_output_t *out)
+{
+    const app_params_t *prm = &app->prm;
+    imu_sample_t cal;
+    float level[3], s, c;
+
+    imu_calib_apply(&prm->calib, raw, &cal);
+    memcpy(out->gyro_cal_rad_s, cal.gyro_rad_s, sizeof(out->gyro_cal_rad_s));
+    memcpy(out->accel_cal_m_s2, cal.accel_m_s2, sizeof(out->accel_cal_m_s2));
+    memcpy(out->mag_cal, cal.mag_uT, sizeof(out->mag_cal));
+
+    tilt_fusion_step(&app->tilt, cal.gyro_rad_s, cal.accel_m_s2, &out->roll_rad, &out->pitch_rad);
+    out->mag_yaw_rad = fw_wrap_pi(attitude_mag_yaw(cal.mag_uT, out->roll_rad, out->pitch_rad) -
+                                  prm->mag_heading_offset_rad);
+    out->yaw_rad = yaw_fusion_step(&app->yaw, cal.gyro_rad_s[2], out->mag_yaw_rad);
+    out->gyro_bias_rad_s = app->yaw.kf.x[1];
+    out->gyro_yaw_rad = app->yaw.gyro_only_rad;
+
+    /* Gravity-free acceleration, level frame -> navigation frame with the fused yaw (Fig. 18). */
+    attitude_level_accel(cal.accel_m_s2, out->roll_rad, out->pitch_rad, prm->gravity_m_s2, level);
+    fw_sincosf(out->yaw_rad, &s, &c);
+    out->accel_nav_m_s2[0] = c * level[0] - s * level[1];
+    out->accel_nav_m_s2[1] = s * level[0] + c * level[1];
+    accel_integrator_step(&app->accel, out->accel_nav_m_s2, out->accel_disp_m);
+
+    if (app->yaw.kf.status != ARM_MATH_SUCCESS || app->tilt.kf.status != ARM_MATH_SUCCESS ||
+        app->accel.axis[0].kf.status != ARM_MATH_SUCCESS ||
+        app->accel.axis[1].kf.status != ARM_MATH_SUCCESS) {
+        app_report_fault(app, APP_FAULT_KF);
+    }
+}
+
+static void control_tick(app_t *app, const encoder_sample_t *enc, uint32_t tick)
+{
+    const app_params_t *prm = &app->prm;
+    const float dt_s = prm->imu_dt_s * (float)prm->decimation;
+    const float yaw = app->yaw.kf.x[0];
+    traj_point_t pt;
+    float t_s;
+
+    odometry_step(&app->odo, enc, dt_s, NULL);
+    odometry_step(&app->odo_gm, enc, dt_s, &yaw);
+
+    switch (prm->feedback) {
+    case FEEDBACK_ODOMETRY:
+        memcpy(app->pose_fb, app->odo.pose, sizeof(app->pose_fb));
+        break;
+    case FEEDBACK_GM:
+        memcpy(app->pose_fb, app->odo_gm.pose, sizeof(app->pose_fb));
+        break;
+    case FEEDBACK_AGM:
+        app->pose_fb[0] = app->odo_gm.pose[0] + app->accel.axis[0].kf.x[0];
+        app->pose_fb[1] = app->odo_gm.pose[1] + app->accel.axis[1].kf.x[0];
+        app->pose_fb[2] = app->odo_gm.pose[2];
+        break;
+    default:
+        memcpy(app->pose_fb, app->truth_pose, sizeof(app->pose_fb));
+        break;
+    }
+
+    t_s = (app->state == APP_RUNNING) ? prm->imu_dt_s * (float)(tick - app->start_tick) : 0.0f;
+    trajectory_eval(&app->traj, t_s, &pt);
+    memcpy(app->pose_ref, pt.pose, sizeof(app->pose_ref));
+    app->v_ref_m_s = pt.v_m_s;
+    app->w_ref_rad_s = pt.w_rad_s;
+
+    control_step(&prm->ctrl, pt.pose, pt.v_m_s, pt.w_rad_s, app->pose_fb, &app->cmd);
+    if (!all_finite(app->cmd.e, 3) || !fw_isfinite(app->cmd.v_m_s) ||
+        !fw_isfinite(app->cmd.w_rad_s) || !all_finite(app->pose_fb, 3)) {
+        app_report_fault(app, APP_FAULT_NONFINITE);
+    }
+    if (app->state == APP_RUNNING && pt.done) {
+        app->state = APP_DONE;      /* trajectory ended: stop the motors */
+    }
+    if (app->state != APP_RUNNING) {
+        zero_command(&app->cmd);
+    }
+}
+
+void app_step(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, app_output_t *out)
+{
+    const app_params_t *prm = &app->prm;
+    const uint32_t tick = app->tick;
+
+    memset(out, 0, sizeof(*out));
+    out->tick = tick;
+    out->control_ran = (uint8_t)((tick % prm->decimation) == 0u);
+
+    if (!all_finite(imu->gyro_rad_s, 3) || !all_finite(imu->accel_m_s2, 3) ||
+        !all_finite(imu->mag_uT, 3)) {
+        /* A bad sample is not fused: it would poison the filter states for good. */
+        app_report_fault(app, APP_FAULT_INPUT);
+    } else {
+        fusion_step(app, imu, out);
+        if (!fw_isfinite(out->yaw_rad) || !fw_isfinite(out->roll_rad) ||
+            !fw_isfinite(out->pitch_rad) || !all_finite(out->accel_disp_m, 2)) {
+            app_report_fault(app, APP_FAULT_NONFINITE);
+        }
+    }
+    if (out->control_ran) {
+        control_tick(app, enc, tick);
+    }
+    if (app->faults != 0u) {
+        app->state = APP_FAULT;
+        zero_command(&app->cmd);
+    }
+
+    out->t_s = (app->state == APP_RUNNING || app->state == APP_DONE)
+                   ? prm->imu_dt_s * (float)(tick - app->start_tick) : 0.0f;
+    out->state = (uint8_t)app->state;
+    out->feedback = (uint8_t)prm->feedback;
+    out->controller = (uint8_t)prm->ctrl.kind;
+    out->faults = app->faults;
+    memcpy(out->pose_odo, app->odo.pose, sizeof(out->pose_odo));
+    memcpy(out->pose_gm, app->odo_gm.pose, sizeof(out->pose_gm));
+    out->pose_agm[0] = app->odo_gm.pose[0] + app->accel.axis[0].kf.x[0];
+    out->pose_agm[1] = app->odo_gm.pose[1] + app->accel.axis[1].kf.x[0];
+    out->pose_agm[2] = app->odo_gm.pose[2];
+    memcpy(out->pose_fb, app->pose_fb, sizeof(out->pose_fb));
+    memcpy(out->pose_ref, app->pose_ref, sizeof(out->pose_ref));
+    out->v_ref_m_s = app->v_ref_m_s;
+    out->w_ref_rad_s = app->w_ref_rad_s;
+    out->ctrl = app->cmd;
+    app->tick = tick + 1u;
+}
+
+void app_run(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, const float *truth,
+             uint32_t n, app_output_t *out)
+{
+    uint32_t i;
+    for (i = 0; i < n; i++) {
+        if (truth != NULL) {
+            app_set_truth(app, &truth[3u * i]);
+        }
+        app_step(app, &imu[i], &enc[i], &out[i]);
+    }
+}

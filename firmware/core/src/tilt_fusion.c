@@ -1,0 +1,54 @@
+/* tilt_fusion.c - accelerometer + gyro roll/pitch with gyro-bias states (5.21, 5.22). */
+#include <string.h>
+#include "tilt_fusion.h"
+#include "attitude.h"
+#include "fw_math.h"
+#include "kalman_gains.h"
+
+void tilt_fusion_default_model(kf_model_t *model)
+{
+    static const float A[] = TILT_KF_A_INIT;
+    static const float B[] = TILT_KF_B_INIT;
+    static const float C[] = TILT_KF_C_INIT;
+    static const float Q[] = TILT_KF_Q_INIT;
+    static const float R[] = TILT_KF_R_INIT;
+    static const float P0[] = TILT_KF_P0_INIT;
+    static const float K[] = TILT_KF_K_INIT;
+    memset(model, 0, sizeof(*model));
+    model->n = TILT_KF_N;
+    model->m = TILT_KF_M;
+    model->p = TILT_KF_P;
+    memcpy(model->A, A, sizeof(A));
+    memcpy(model->B, B, sizeof(B));
+    memcpy(model->C, C, sizeof(C));
+    memcpy(model->Q, Q, sizeof(Q));
+    memcpy(model->R, R, sizeof(R));
+    memcpy(model->P0, P0, sizeof(P0));
+    memcpy(model->K_ss, K, sizeof(K));
+    model->steady = TILT_KF_STEADY;
+}
+
+arm_status tilt_fusion_init(tilt_fusion_t *tf, const kf_model_t *model)
+{
+    if (model->n != 4u || model->m != 2u || model->p != 2u) {
+        return ARM_MATH_ARGUMENT_ERROR;
+    }
+    memset(tf, 0, sizeof(*tf));
+    return kf_init(&tf->kf, model, NULL);
+}
+
+void tilt_fusion_step(tilt_fusion_t *tf, const float gyro_rad_s[3], const float accel_m_s2[3],
+                      float *roll_rad, float *pitch_rad)
+{
+    /* u = [w_theta, w_psi]: pitch rate about body y, roll rate about body x (5.21). */
+    const float u[2] = { gyro_rad_s[1], gyro_rad_s[0] };
+    float roll_acc, pitch_acc, innov[2];
+
+    attitude_from_accel(accel_m_s2, &roll_acc, &pitch_acc);
+    kf_predict(&tf->kf, u);
+    innov[0] = fw_wrap_pi(pitch_acc - tf->kf.x[0]);
+    innov[1] = fw_wrap_pi(roll_acc - tf->kf.x[2]);
+    (void)kf_update(&tf->kf, innov);       /* S = C P C' + R is diagonal-dominant for R > 0 */
+    *pitch_rad = tf->kf.x[0];
+    *roll_rad = tf->kf.x[2];
+}

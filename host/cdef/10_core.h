@@ -1,0 +1,146 @@
+/* cdef of the core modules (firmware/core/include): sample types, KF, fusion, odometry,
+ * control, trajectory and the app. Array lengths and struct layouts come from the compiler. */
+#define KF_MAX_N ...
+#define KF_MAX_M ...
+#define KF_MAX_P ...
+#define TRAJ_MAX_SEGMENTS ...
+#define ACCEL_ZVU_MAX ...
+
+typedef struct { float gyro_rad_s[3]; float accel_m_s2[3]; float mag_uT[3]; } imu_sample_t;
+typedef struct { int32_t right_counts; int32_t left_counts; } encoder_sample_t;
+int32_t encoder_extend16(int32_t prev32, uint16_t raw16);
+
+typedef struct {
+    float accel_offset_m_s2[3]; float gyro_offset_rad_s[3];
+    float mag_hard_iron[3]; float mag_soft_iron_inv[9];
+} imu_calib_t;
+void imu_calib_default(imu_calib_t *cal);
+void imu_calib_apply(const imu_calib_t *cal, const imu_sample_t *in, imu_sample_t *out);
+
+void attitude_from_accel(const float accel[3], float *roll_rad, float *pitch_rad);
+float attitude_mag_yaw(const float mag[3], float roll_rad, float pitch_rad);
+void attitude_level_accel(const float accel[3], float roll_rad, float pitch_rad, float g_m_s2,
+                          float level[3]);
+
+typedef struct {
+    uint16_t n, m, p;
+    float A[...]; float B[...]; float C[...]; float Q[...]; float R[...]; float P0[...];
+    float K_ss[...];
+    uint8_t steady;
+} kf_model_t;
+typedef struct {
+    kf_model_t model; float x[...]; float P[...]; float K[...]; arm_status status;
+} kf_t;
+arm_status kf_init(kf_t *kf, const kf_model_t *model, const float *x0);
+void kf_predict(kf_t *kf, const float *u);
+void kf_innovation(const kf_t *kf, const float *y, float *innovation);
+arm_status kf_update(kf_t *kf, const float *innovation);
+
+typedef struct { kf_t kf; float gyro_only_rad; float mag_yaw_rad; } yaw_fusion_t;
+void yaw_fusion_default_model(kf_model_t *model);
+arm_status yaw_fusion_init(yaw_fusion_t *yf, const kf_model_t *model, float yaw0_rad);
+float yaw_fusion_step(yaw_fusion_t *yf, float gyro_z_rad_s, float mag_yaw_rad);
+
+typedef struct { kf_t kf; } tilt_fusion_t;
+void tilt_fusion_default_model(kf_model_t *model);
+arm_status tilt_fusion_init(tilt_fusion_t *tf, const kf_model_t *model);
+void tilt_fusion_step(tilt_fusion_t *tf, const float gyro_rad_s[3], const float accel_m_s2[3],
+                      float *roll_rad, float *pitch_rad);
+
+typedef struct { float discriminator_m_s2; uint16_t zvu_buffer; } accel_conditioner_t;
+typedef struct { kf_t kf; accel_conditioner_t cond; uint16_t zero_run; } accel_axis_t;
+typedef struct { accel_axis_t axis[2]; } accel_integrator_t;
+void accel_integrator_default_model(kf_model_t *model, accel_conditioner_t *cond);
+arm_status accel_integrator_init(accel_integrator_t *ai, const kf_model_t *model,
+                                 const accel_conditioner_t *cond);
+void accel_integrator_step(accel_integrator_t *ai, const float a_nav_m_s2[2], float disp_m[2]);
+
+typedef struct { float wheel_base_m; float wheel_radius_m; float counts_per_rev; } odometry_params_t;
+typedef struct {
+    odometry_params_t prm; float pose[3]; float v_m_s; float w_rad_s;
+    encoder_sample_t last; uint8_t primed;
+} odometry_t;
+void odometry_default_params(odometry_params_t *prm);
+void odometry_init(odometry_t *od, const odometry_params_t *prm, const float pose0[3]);
+void odometry_step(odometry_t *od, const encoder_sample_t *enc, float dt_s,
+                   const float *heading_end_rad);
+
+typedef enum { CONTROLLER_LQR = 0, CONTROLLER_KLANCAR = 1 } controller_kind_t;
+typedef struct {
+    controller_kind_t kind; float K[6]; float zeta; float g;
+    float v_max_m_s; float w_max_rad_s; float wheel_base_m; float wheel_radius_m;
+} control_params_t;
+typedef struct {
+    float e[3]; float v_ff_m_s; float w_ff_rad_s; float v_m_s; float w_rad_s;
+    float wheel_rad_s[2]; uint8_t saturated;
+} control_output_t;
+void control_default_params(control_params_t *prm);
+void control_error(const float pose_ref[3], const float pose[3], float e[3]);
+void control_step(const control_params_t *prm, const float pose_ref[3], float v_r_m_s,
+                  float w_r_rad_s, const float pose[3], control_output_t *out);
+void control_wheel_speeds(float v_m_s, float w_rad_s, float wheel_base_m, float wheel_radius_m,
+                          float wheel_rad_s[2]);
+
+typedef struct { float turn_rad; float duration_s; float v_m_s; float w_rad_s; } traj_segment_t;
+typedef struct {
+    uint16_t n_segments; float start_pose[3]; traj_segment_t seg[...];
+    float seg_start_t_s[...]; float end_pose[3]; float total_s; ...;
+} trajectory_t;
+typedef struct { float pose[3]; float v_m_s; float w_rad_s; uint8_t done; } traj_point_t;
+int trajectory_init(trajectory_t *tr, const float start_pose[3], const traj_segment_t *seg,
+                    uint16_t n);
+int trajectory_load_builtin(trajectory_t *tr, uint16_t id);
+void trajectory_eval(const trajectory_t *tr, float t_s, traj_point_t *pt);
+
+typedef enum { FEEDBACK_ODOMETRY = 0, FEEDBACK_GM = 1, FEEDBACK_AGM = 2, FEEDBACK_TRUTH = 3 } feedback_mode_t;
+typedef enum { APP_IDLE = 0, APP_RUNNING = 1, APP_DONE = 2, APP_FAULT = 3 } app_state_t;
+#define APP_FAULT_NONFINITE ...
+#define APP_FAULT_KF ...
+#define APP_FAULT_DEADLINE ...
+#define APP_FAULT_IMU ...
+#define APP_FAULT_ENCODER ...
+#define APP_FAULT_MOTOR ...
+#define APP_FAULT_LINK ...
+#define APP_FAULT_INPUT ...
+
+typedef struct {
+    feedback_mode_t feedback;
+    kf_model_t yaw_model; kf_model_t tilt_model; kf_model_t accel_model;
+    accel_conditioner_t accel_cond; imu_calib_t calib; odometry_params_t odo;
+    control_params_t ctrl;
+    float mag_heading_offset_rad; float gravity_m_s2; float imu_dt_s; uint16_t decimation;
+} app_params_t;
+
+typedef struct {
+    uint32_t tick; float t_s; uint8_t control_ran; uint8_t state; uint8_t feedback;
+    uint8_t controller; uint32_t faults;
+    float roll_rad; float pitch_rad; float yaw_rad; float gyro_bias_rad_s; float mag_yaw_rad;
+    float gyro_yaw_rad; float gyro_cal_rad_s[3]; float accel_cal_m_s2[3]; float mag_cal[3];
+    float accel_nav_m_s2[2]; float accel_disp_m[2];
+    float pose_odo[3]; float pose_gm[3]; float pose_agm[3]; float pose_fb[3]; float pose_ref[3];
+    float v_ref_m_s; float w_ref_rad_s;
+    control_output_t ctrl;
+} app_output_t;
+
+typedef struct {
+    app_params_t prm; trajectory_t traj; yaw_fusion_t yaw; tilt_fusion_t tilt;
+    accel_integrator_t accel; odometry_t odo; odometry_t odo_gm; float truth_pose[3];
+    uint32_t tick; uint32_t start_tick; uint32_t faults; app_state_t state;
+    control_output_t cmd; ...;
+} app_t;
+
+void app_default_params(app_params_t *prm);
+int app_init(app_t *app, const app_params_t *prm, const float pose0[3]);
+int app_load_trajectory(app_t *app, const float start_pose[3], const traj_segment_t *seg, uint16_t n);
+int app_load_builtin_trajectory(app_t *app, uint16_t id);
+void app_start(app_t *app);
+void app_stop(app_t *app);
+void app_reset_fault(app_t *app);
+void app_report_fault(app_t *app, uint32_t fault_bits);
+void app_set_feedback(app_t *app, feedback_mode_t mode);
+void app_set_controller(app_t *app, controller_kind_t kind);
+void app_set_truth(app_t *app, const float pose[3]);
+void app_set_calibration(app_t *app, const imu_calib_t *cal);
+void app_step(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, app_output_t *out);
+void app_run(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, const float *truth,
+             uint32_t n, app_output_t *out);

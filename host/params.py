@@ -1,0 +1,152 @@
+"""Parameters of one run of the core, derived from the config by the codegen design functions.
+
+The same ParamSet feeds the cffi build of the C core (host.coreapp.CoreApp fills app_params_t
+from it) and the float64 reference (host.reference.RefApp), so a config other than the shipped
+one, or a log at another IMU rate, needs no regenerated headers.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+
+CONTROLLERS = ("lqr", "klancar")                    # controller_kind_t order
+FEEDBACKS = ("odometry", "gm", "agm", "truth")      # feedback_mode_t order
+APP_IDLE, APP_RUNNING, APP_DONE, APP_FAULT = range(4)
+FAULT_BITS = ("nonfinite", "kf", "deadline", "imu", "encoder", "motor", "link", "input")
+FAULT_NONFINITE, FAULT_KF, FAULT_DEADLINE, FAULT_IMU = 1, 2, 4, 8
+FAULT_ENCODER, FAULT_MOTOR, FAULT_LINK, FAULT_INPUT = 16, 32, 64, 128
+
+# app_output_t, with control_output_t flattened: (name, kind, shape). "f" = float, "u4"/"u1".
+OUTPUT_FIELDS = (
+    ("tick", "u4", ()), ("t_s", "f", ()), ("control_ran", "u1", ()), ("state", "u1", ()),
+    ("feedback", "u1", ()), ("controller", "u1", ()), ("faults", "u4", ()),
+    ("roll_rad", "f", ()), ("pitch_rad", "f", ()), ("yaw_rad", "f", ()),
+    ("gyro_bias_rad_s", "f", ()), ("mag_yaw_rad", "f", ()), ("gyro_yaw_rad", "f", ()),
+    ("gyro_cal_rad_s", "f", (3,)), ("accel_cal_m_s2", "f", (3,)), ("mag_cal", "f", (3,)),
+    ("accel_nav_m_s2", "f", (2,)), ("accel_disp_m", "f", (2,)),
+    ("pose_odo", "f", (3,)), ("pose_gm", "f", (3,)), ("pose_agm", "f", (3,)),
+    ("pose_fb", "f", (3,)), ("pose_ref", "f", (3,)), ("v_ref_m_s", "f", ()),
+    ("w_ref_rad_s", "f", ()),
+    # control_output_t
+    ("e", "f", (3,)), ("v_ff_m_s", "f", ()), ("w_ff_rad_s", "f", ()), ("v_m_s", "f", ()),
+    ("w_rad_s", "f", ()), ("wheel_rad_s", "f", (2,)), ("saturated", "u1", ()),
+)
+
+
+def output_dtype(float_type: str = "f8") -> np.dtype:
+    """Packed record dtype with the app_output_t field names (float64 for the reference)."""
+    return np.dtype([(n, float_type if k == "f" else k, s) for n, k, s in OUTPUT_FIELDS])
+
+
+@dataclass(frozen=True)
+class KFModel:
+    """Matrices of a linear KF (5.1, 5.2) plus its steady-state update gain."""
+    A: np.ndarray
+    B: np.ndarray           # n x p (p may be 0)
+    C: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    P0: np.ndarray
+    K_ss: np.ndarray        # n x m measurement-update gain (zeros for the accelerometer model)
+    steady: bool
+
+
+@dataclass(frozen=True)
+class ParamSet:
+    imu_dt_s: float
+    decimation: int
+    gravity_m_s2: float
+    wheel_base_m: float
+    wheel_radius_m: float
+    counts_per_rev: float
+    v_max_m_s: float
+    w_max_rad_s: float
+    controller: str
+    feedback: str
+    K: np.ndarray                   # 2x3 LQR gain, u = u_r + K e
+    klancar_zeta: float
+    klancar_g: float
+    yaw_model: KFModel
+    tilt_model: KFModel
+    accel_model: KFModel
+    discriminator_m_s2: float
+    zvu_buffer: int
+    accel_offset_m_s2: np.ndarray
+    gyro_offset_rad_s: np.ndarray
+    mag_hard_iron: np.ndarray
+    mag_soft_iron_inv: np.ndarray   # 3x3
+    mag_heading_offset_rad: float
+    trajectory: str
+    trajectory_start: np.ndarray
+    trajectory_segments: np.ndarray  # N x 4: turn_rad, duration_s, v_m_s, w_rad_s
+
+    def with_(self, **kw) -> "ParamSet":
+        return replace(self, **kw)
+
+
+def _choice(value, options, what):
+    if value not in options:
+        raise UserError(f"unknown {what} {value!r}: choose one of {', '.join(options)}")
+    return value
+
+
+def load(config_path: str | Path | None = None, *, controller: str | None = None,
+         feedback: str | None = None, trajectory: str | None = None,
+         yaw_mode: str | None = None, tilt_mode: str | None = None,
+         imu_dt_s: float | None = None) -> ParamSet:
+    """ParamSet from a config file (default: the shipped codegen/robot.toml).
+
+    Overrides: controller, feedback ('truth' allowed), trajectory name, yaw/tilt KF mode
+    ('steady' | 'recursive'), and the IMU sample time (filter matrices re-derived for it).
+    Config mistakes raise UserError with the dotted key."""
+    from codegen.config import load_config
+    from codegen.errors import CodegenError
+    from codegen import design as cg
+
+    try:
+        cfg = load_config(config_path)
+        des = cg.design(cfg)
+    except CodegenError as exc:
+        raise UserError(str(exc)) from None
+    except OSError as exc:
+        raise UserError(f"cannot read config {config_path}: {exc.strerror}") from None
+
+    dt = cfg.rates.imu_dt_s if imu_dt_s is None else float(imu_dt_s)
+    yaw_mode = _choice(yaw_mode or cfg.yaw_kf.mode, ("steady", "recursive"), "yaw KF mode")
+    tilt_mode = _choice(tilt_mode or cfg.tilt_kf.mode, ("steady", "recursive"), "tilt KF mode")
+    kfs = cg.kalman_models(cfg, dt_s=dt)
+    names = [t.name for t in cfg.trajectories]
+    traj = _choice(trajectory or cfg.firmware.default_trajectory, names, "trajectory")
+    tr = des.trajectories[traj]
+
+    def kf(model, steady):
+        return KFModel(A=np.asarray(model.A, float), B=np.asarray(model.B, float).reshape(len(model.A), -1),
+                       C=np.atleast_2d(np.asarray(model.C, float)), Q=np.asarray(model.Q, float),
+                       R=np.atleast_2d(np.asarray(model.R, float)), P0=np.asarray(model.P0, float),
+                       K_ss=np.asarray(model.K, float).reshape(len(model.A), -1), steady=steady)
+
+    cal = cfg.calibration
+    return ParamSet(
+        imu_dt_s=dt, decimation=cfg.rates.decimation, gravity_m_s2=cfg.robot.gravity_m_s2,
+        wheel_base_m=cfg.robot.wheel_base_m, wheel_radius_m=cfg.robot.wheel_radius_m,
+        counts_per_rev=float(cfg.robot.encoder_ppr * cfg.robot.encoder_quadrature),
+        v_max_m_s=cfg.limits.v_max_m_s, w_max_rad_s=cfg.limits.w_max_rad_s,
+        controller=_choice(controller or cfg.firmware.default_controller, CONTROLLERS, "controller"),
+        feedback=_choice(feedback or cfg.firmware.default_feedback, FEEDBACKS, "feedback"),
+        K=np.asarray(des.lqr.K, float), klancar_zeta=cfg.klancar.zeta, klancar_g=cfg.klancar.g,
+        yaw_model=kf(kfs["yaw"], yaw_mode == "steady"),
+        tilt_model=kf(kfs["tilt"], tilt_mode == "steady"),
+        accel_model=kf(kfs["accel"], False),
+        discriminator_m_s2=cfg.accel_kf.discriminator_m_s2, zvu_buffer=cfg.accel_kf.zvu_buffer,
+        accel_offset_m_s2=np.asarray(cal.accel_offset_m_s2, float),
+        gyro_offset_rad_s=np.asarray(cal.gyro_offset_rad_s, float),
+        mag_hard_iron=np.asarray(cal.mag_hard_iron, float),
+        mag_soft_iron_inv=np.asarray(cal.mag_soft_iron_inv, float),
+        mag_heading_offset_rad=cal.mag_heading_offset_rad,
+        trajectory=traj, trajectory_start=np.asarray(tr.start, float),
+        trajectory_segments=np.asarray(tr.segments, float).reshape(-1, 4),
+    )

@@ -1,0 +1,135 @@
+"""Float64 reference of the application core (firmware/core/src/app.c), same interface as
+host.coreapp.CoreApp: step(imu, enc, truth) -> record of OUTPUT_DTYPE."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..params import ParamSet, APP_IDLE, APP_RUNNING, APP_DONE, APP_FAULT, FAULT_NONFINITE, \
+    FAULT_INPUT, FEEDBACKS, CONTROLLERS, output_dtype
+from .fusion import (AccelAxis, TiltFusion, YawFusion, calibrate, level_accel, mag_yaw, wrap_pi)
+from .motion import Odometry, Trajectory, control
+
+
+class RefApp:
+    """The 50 Hz fusion step and the decimated control step, in float64 NumPy."""
+
+    def __init__(self, params: ParamSet, pose0=None):
+        self.params = params
+        self.dtype = output_dtype()
+        self.traj = Trajectory(params.trajectory_start, params.trajectory_segments)
+        p0 = self.traj.start if pose0 is None else np.asarray(pose0, float)
+        self.yaw = YawFusion(params.yaw_model, p0[2])
+        self.tilt = TiltFusion(params.tilt_model)
+        self.accel = [AccelAxis(params.accel_model, params.discriminator_m_s2, params.zvu_buffer)
+                      for _ in range(2)]
+        od = (params.wheel_base_m, params.wheel_radius_m, params.counts_per_rev)
+        self.odo = Odometry(*od, p0)
+        self.odo_gm = Odometry(*od, p0)
+        self.truth = p0.copy()
+        self.pose_fb = p0.copy()
+        self.tick = 0
+        self.start_tick = 0
+        self.state = APP_IDLE
+        self.faults = 0
+        self.feedback = FEEDBACKS.index(params.feedback)
+        self.controller = CONTROLLERS.index(params.controller)
+        self.cmd = self._zero_cmd(np.zeros(3), 0.0, 0.0)
+        self.pose_ref, self.v_ref, self.w_ref = p0.copy(), 0.0, 0.0
+
+    @staticmethod
+    def _zero_cmd(e, v_ff, w_ff):
+        return dict(e=e, v_ff=v_ff, w_ff=w_ff, v=0.0, w=0.0, wheel_rad_s=np.zeros(2), saturated=0)
+
+    def start(self):
+        if self.state in (APP_IDLE, APP_DONE):
+            self.state = APP_RUNNING
+            self.start_tick = self.tick
+
+    def stop(self):
+        if self.state != APP_FAULT:
+            self.state = APP_IDLE
+
+    def report_fault(self, bits):
+        if bits:
+            self.faults |= bits
+            self.state = APP_FAULT
+
+    def _control(self, enc):
+        prm = self.params
+        dt = prm.imu_dt_s * prm.decimation
+        self.odo.step(enc, dt)
+        self.odo_gm.step(enc, dt, heading_end=float(self.yaw.kf.x[0]))
+        fb = FEEDBACKS[self.feedback]
+        if fb == "odometry":
+            self.pose_fb = self.odo.pose.copy()
+        elif fb == "gm":
+            self.pose_fb = self.odo_gm.pose.copy()
+        elif fb == "agm":
+            self.pose_fb = self.odo_gm.pose + [self.accel[0].kf.x[0], self.accel[1].kf.x[0], 0.0]
+        else:
+            self.pose_fb = self.truth.copy()
+        t = prm.imu_dt_s * (self.tick - self.start_tick) if self.state == APP_RUNNING else 0.0
+        pose_ref, v_r, w_r, done = self.traj.eval(t)
+        self.pose_ref, self.v_ref, self.w_ref = pose_ref, v_r, w_r
+        self.cmd = control(prm, pose_ref, v_r, w_r, self.pose_fb)
+        if not (np.all(np.isfinite(self.cmd["e"])) and np.isfinite(self.cmd["v"])
+                and np.isfinite(self.cmd["w"]) and np.all(np.isfinite(self.pose_fb))):
+            self.report_fault(FAULT_NONFINITE)
+        if self.state == APP_RUNNING and done:
+            self.state = APP_DONE
+        if self.state != APP_RUNNING:
+            self.cmd = self._zero_cmd(self.cmd["e"], self.cmd["v_ff"], self.cmd["w_ff"])
+
+    def step(self, imu, enc, truth=None):
+        prm = self.params
+        out = np.zeros((), dtype=self.dtype)
+        imu = np.asarray(imu, float)
+        if truth is not None:
+            self.truth = np.asarray(truth, float).copy()
+        out["tick"] = self.tick
+        out["control_ran"] = int(self.tick % prm.decimation == 0)
+        if not np.all(np.isfinite(imu)):
+            self.report_fault(FAULT_INPUT)
+        else:
+            g, a, m = calibrate(prm, imu[0:3], imu[3:6], imu[6:9])
+            out["gyro_cal_rad_s"], out["accel_cal_m_s2"], out["mag_cal"] = g, a, m
+            roll, pitch = self.tilt.step(g, a)
+            my = float(wrap_pi(mag_yaw(m, roll, pitch) - prm.mag_heading_offset_rad))
+            yaw = self.yaw.step(g[2], my)
+            lv = level_accel(a, roll, pitch, prm.gravity_m_s2)
+            c, s = np.cos(yaw), np.sin(yaw)
+            a_nav = np.array([c * lv[0] - s * lv[1], s * lv[0] + c * lv[1]])
+            disp = [self.accel[i].step(a_nav[i]) for i in range(2)]
+            out["roll_rad"], out["pitch_rad"], out["yaw_rad"] = roll, pitch, yaw
+            out["mag_yaw_rad"], out["gyro_yaw_rad"] = my, self.yaw.gyro_only
+            out["gyro_bias_rad_s"] = self.yaw.kf.x[1]
+            out["accel_nav_m_s2"], out["accel_disp_m"] = a_nav, disp
+            if not np.all(np.isfinite([yaw, roll, pitch, *disp])):
+                self.report_fault(FAULT_NONFINITE)
+        if out["control_ran"]:
+            self._control(enc)
+        if self.faults:
+            self.state = APP_FAULT
+            self.cmd = self._zero_cmd(self.cmd["e"], self.cmd["v_ff"], self.cmd["w_ff"])
+        running = self.state in (APP_RUNNING, APP_DONE)
+        out["t_s"] = prm.imu_dt_s * (self.tick - self.start_tick) if running else 0.0
+        out["state"], out["faults"] = self.state, self.faults
+        out["feedback"], out["controller"] = self.feedback, self.controller
+        disp = np.array([self.accel[0].kf.x[0], self.accel[1].kf.x[0], 0.0])
+        out["pose_odo"], out["pose_gm"] = self.odo.pose, self.odo_gm.pose
+        out["pose_agm"] = self.odo_gm.pose + disp
+        out["pose_fb"], out["pose_ref"] = self.pose_fb, self.pose_ref
+        out["v_ref_m_s"], out["w_ref_rad_s"] = self.v_ref, self.w_ref
+        c = self.cmd
+        out["e"], out["v_ff_m_s"], out["w_ff_rad_s"] = c["e"], c["v_ff"], c["w_ff"]
+        out["v_m_s"], out["w_rad_s"] = c["v"], c["w"]
+        out["wheel_rad_s"], out["saturated"] = c["wheel_rad_s"], c["saturated"]
+        self.tick += 1
+        return out
+
+    def run(self, imu, enc, truth=None):
+        imu = np.asarray(imu, float)
+        out = np.zeros(len(imu), dtype=self.dtype)
+        for i in range(len(imu)):
+            out[i] = self.step(imu[i], enc[i], None if truth is None else truth[i])
+        return out
