@@ -68,7 +68,8 @@ class RefApp:
             self.pose_fb = self.odo_gm.pose + [self.accel[0].kf.x[0], self.accel[1].kf.x[0], 0.0]
         else:
             self.pose_fb = self.truth.copy()
-        t = prm.imu_dt_s * (self.tick - self.start_tick) if self.state == APP_RUNNING else 0.0
+        running = self.state in (APP_RUNNING, APP_DONE)
+        t = prm.imu_dt_s * (self.tick - self.start_tick) if running else 0.0
         pose_ref, v_r, w_r, done = self.traj.eval(t)
         self.pose_ref, self.v_ref, self.w_ref = pose_ref, v_r, w_r
         self.cmd = control(prm, pose_ref, v_r, w_r, self.pose_fb)

@@ -221,7 +221,8 @@ static void control_tick(app_t *app, const encoder_sample_t *enc, uint32_t tick)
         break;
     }
 
-    t_s = (app->state == APP_RUNNING) ? prm->imu_dt_s * (float)(tick - app->start_tick) : 0.0f;
+    t_s = (app->state == APP_RUNNING || app->state == APP_DONE)
+              ? prm->imu_dt_s * (float)(tick - app->start_tick) : 0.0f;
     trajectory_eval(&app->traj, t_s, &pt);
     memcpy(app->pose_ref, pt.pose, sizeof(app->pose_ref));
     app->v_ref_m_s = pt.v_m_s;
