@@ -105,29 +105,34 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
     Config mistakes raise UserError with the dotted key."""
     from codegen.config import load_config
     from codegen.errors import CodegenError
-    from codegen import design as cg
+    from codegen import kalman, lqr
+    from codegen.trajectories import normalise
 
+    dt = None if imu_dt_s is None else float(imu_dt_s)
     try:
         cfg = load_config(config_path)
-        des = cg.design(cfg)
+        dt = cfg.rates.imu_dt_s if dt is None else dt
+        lqr_design = lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s)
+        yaw_d = kalman.design_yaw(cfg.yaw_kf, dt)
+        tilt_d = kalman.design_tilt(cfg.tilt_kf, dt)
+        accel_d = kalman.design_accel(cfg.accel_kf, dt)
     except CodegenError as exc:
         raise UserError(str(exc)) from None
     except OSError as exc:
         raise UserError(f"cannot read config {config_path}: {exc.strerror}") from None
 
-    dt = cfg.rates.imu_dt_s if imu_dt_s is None else float(imu_dt_s)
     yaw_mode = _choice(yaw_mode or cfg.yaw_kf.mode, ("steady", "recursive"), "yaw KF mode")
     tilt_mode = _choice(tilt_mode or cfg.tilt_kf.mode, ("steady", "recursive"), "tilt KF mode")
-    kfs = cg.kalman_models(cfg, dt_s=dt)
-    names = [t.name for t in cfg.trajectories]
-    traj = _choice(trajectory or cfg.firmware.default_trajectory, names, "trajectory")
-    tr = des.trajectories[traj]
+    by_name = {t.name: t for t in cfg.trajectories}
+    traj = _choice(trajectory or cfg.firmware.default_trajectory, tuple(by_name), "trajectory")
+    tr = normalise(by_name[traj], [t.name for t in cfg.trajectories].index(traj))
 
-    def kf(model, steady):
-        return KFModel(A=np.asarray(model.A, float), B=np.asarray(model.B, float).reshape(len(model.A), -1),
-                       C=np.atleast_2d(np.asarray(model.C, float)), Q=np.asarray(model.Q, float),
-                       R=np.atleast_2d(np.asarray(model.R, float)), P0=np.asarray(model.P0, float),
-                       K_ss=np.asarray(model.K, float).reshape(len(model.A), -1), steady=steady)
+    def kf(d, steady):
+        m = d.model
+        if steady and d.solution is None:
+            raise UserError(f"{m.name} KF has no steady-state gain: use the recursive mode")
+        return KFModel(A=m.A, B=m.B.reshape(m.n, -1), C=m.C, Q=m.Q, R=np.atleast_2d(m.R),
+                       P0=d.P0, K_ss=d.K, steady=steady)
 
     cal = cfg.calibration
     return ParamSet(
@@ -137,10 +142,10 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
         v_max_m_s=cfg.limits.v_max_m_s, w_max_rad_s=cfg.limits.w_max_rad_s,
         controller=_choice(controller or cfg.firmware.default_controller, CONTROLLERS, "controller"),
         feedback=_choice(feedback or cfg.firmware.default_feedback, FEEDBACKS, "feedback"),
-        K=np.asarray(des.lqr.K, float), klancar_zeta=cfg.klancar.zeta, klancar_g=cfg.klancar.g,
-        yaw_model=kf(kfs["yaw"], yaw_mode == "steady"),
-        tilt_model=kf(kfs["tilt"], tilt_mode == "steady"),
-        accel_model=kf(kfs["accel"], False),
+        K=np.asarray(lqr_design.K, float), klancar_zeta=cfg.klancar.zeta, klancar_g=cfg.klancar.g,
+        yaw_model=kf(yaw_d, yaw_mode == "steady"),
+        tilt_model=kf(tilt_d, tilt_mode == "steady"),
+        accel_model=kf(accel_d, False),
         discriminator_m_s2=cfg.accel_kf.discriminator_m_s2, zvu_buffer=cfg.accel_kf.zvu_buffer,
         accel_offset_m_s2=np.asarray(cal.accel_offset_m_s2, float),
         gyro_offset_rad_s=np.asarray(cal.gyro_offset_rad_s, float),
