@@ -1,0 +1,2 @@
+"""Closed-loop simulation of the thesis experiments (chapter 6): plant, sensors, disturbances,
+the runner that drives the C core (or the float64 reference) and the metrics."""

@@ -1,0 +1,208 @@
+"""The [sim] section of codegen/robot.toml, validated, plus the robot facts the plant needs.
+
+Every error is one line naming the dotted key (``sim.gyro.noise_std_rad_s must be >= 0``), raised
+as host.errors.UserError so the CLIs print it and exit 2.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from codegen import config as cc
+from codegen.errors import ConfigError
+from host.errors import UserError
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIG = ROOT / "codegen" / "robot.toml"
+
+SCENARIOS = ("l-curves", "square", "s-curve")
+CONTROLLERS = ("lqr", "klancar")
+FEEDBACKS = ("odometry", "gm", "agm", "truth")
+KICK_PROFILES = ("sine", "bang-bang")
+TURN_PROFILES = ("sine", "box", "bang-bang")
+
+
+# --------------------------------------------------------------------------------- dataclasses
+@dataclass(frozen=True)
+class Pulse:
+    """A displacement (or rotation) pulse: total amount over duration_s with a shape."""
+    t_s: float
+    duration_s: float
+    profile: str
+    amount: np.ndarray          # (dx, dy) for kicks, (angle,) for the angular disturbance
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    path: Path
+    base: "cc.Config" = field(repr=False)
+    # robot and rates (from [robot], [rates])
+    wheel_base_m: float
+    wheel_radius_m: float
+    counts_per_rev: int
+    gravity_m_s2: float
+    imu_dt_s: float
+    decimation: int
+    # [sim]
+    seed: int
+    substeps: int
+    tail_s: float
+    start_pose_error: np.ndarray
+    wheel_tau_s: float
+    wheel_slip: np.ndarray                  # right, left
+    gyro_bias_rad_s: np.ndarray
+    gyro_bias_walk: float
+    gyro_noise_std_rad_s: float
+    accel_bias_m_s2: np.ndarray
+    accel_noise_std_m_s2: float
+    mag_field_uT: float
+    mag_inclination_rad: float
+    mag_yaw_noise_var_rad2: float
+    mag_hard_iron_uT: np.ndarray
+    mag_soft_iron: np.ndarray
+    mount_roll_rad: float
+    mount_pitch_rad: float
+    turn: Pulse | None
+    kicks: tuple[Pulse, ...]
+    kick_settle_s: float
+    divergence_m: float
+
+    def trajectory(self, name: str):
+        try:
+            return self.base.trajectory(name)
+        except KeyError:
+            raise UserError(f"config {self.path.name}: trajectories.{name}: missing table "
+                            f"(have {', '.join(t.name for t in self.base.trajectories)})") from None
+
+    @property
+    def mag_noise_std_uT(self) -> float:
+        """Per-axis magnetometer noise giving the configured yaw noise variance (small-angle)."""
+        return math.sqrt(self.mag_yaw_noise_var_rad2) * self.mag_field_uT * math.cos(
+            self.mag_inclination_rad)
+
+
+_SIM_KEYS = ("seed", "substeps", "tail_s", "start_pose_error", "wheels", "gyro", "accel",
+             "magnetometer", "mount", "angular_disturbance", "kicks", "metrics")
+
+
+def _pulse(t: Mapping, w: str, profiles: tuple[str, ...]) -> tuple[float, str]:
+    return (cc.require_number(t, "duration_s", w, exclusive_minimum=0.0, maximum=10.0),
+            cc.require_string(t, "profile", w, profiles))
+
+
+def _sub(sim: Mapping, key: str, allowed: tuple[str, ...]) -> Mapping:
+    t = cc.require_table(sim, key, "sim")
+    cc.reject_unknown(t, allowed, f"sim.{key}")
+    return t
+
+
+def _vec(t: Mapping, key: str, w: str, n: int, **bounds: float) -> np.ndarray:
+    return np.array(cc.require_number_list(t, key, w, length=n, **bounds), dtype=float)
+
+
+def parse(base: "cc.Config", path: Path) -> SimConfig:
+    data = base.tables
+    sim = cc.require_table(data, "sim")
+    cc.reject_unknown(sim, _SIM_KEYS, "sim")
+    wheels = _sub(sim, "wheels", ("tau_s", "slip"))
+    gyro = _sub(sim, "gyro", ("bias_rad_s", "bias_walk_rad_s_sqrt_s", "noise_std_rad_s"))
+    accel = _sub(sim, "accel", ("bias_m_s2", "noise_std_m_s2"))
+    mag = _sub(sim, "magnetometer", ("field_uT", "inclination_rad", "yaw_noise_var_rad2",
+                                     "hard_iron_uT", "soft_iron"))
+    mount = _sub(sim, "mount", ("roll_rad", "pitch_rad"))
+    ang = _sub(sim, "angular_disturbance", ("enabled", "t_s", "angle_rad", "duration_s",
+                                            "profile"))
+    kk = _sub(sim, "kicks", ("enabled", "duration_s", "profile", "events"))
+    met = _sub(sim, "metrics", ("kick_settle_s", "divergence_m"))
+
+    soft = np.array(cc.require_matrix(mag, "soft_iron", "sim.magnetometer", 3, 3))
+    if abs(np.linalg.det(soft)) < 1e-9:
+        raise ConfigError("sim.magnetometer.soft_iron", "must be invertible")
+
+    turn = None
+    w = "sim.angular_disturbance"
+    if cc.require_bool(ang, "enabled", w):
+        dur, prof = _pulse(ang, w, TURN_PROFILES)
+        turn = Pulse(cc.require_number(ang, "t_s", w, minimum=0.0), dur, prof,
+                     np.array([cc.require_number(ang, "angle_rad", w, minimum=-math.pi,
+                                                 maximum=math.pi)]))
+    kicks: list[Pulse] = []
+    w = "sim.kicks"
+    if cc.require_bool(kk, "enabled", w):
+        dur, prof = _pulse(kk, w, KICK_PROFILES)
+        for i, ev in enumerate(cc.require_list(kk, "events", w)):
+            d = f"{w}.events[{i}]"
+            if not isinstance(ev, Mapping):
+                raise ConfigError(d, "must be an inline table { t_s = .., dx_m = .., dy_m = .. }")
+            cc.reject_unknown(ev, ("t_s", "dx_m", "dy_m"), d)
+            kicks.append(Pulse(cc.require_number(ev, "t_s", d, minimum=0.0), dur, prof,
+                               np.array([cc.require_number(ev, "dx_m", d, minimum=-10.0,
+                                                           maximum=10.0),
+                                         cc.require_number(ev, "dy_m", d, minimum=-10.0,
+                                                           maximum=10.0)])))
+        kicks.sort(key=lambda k: k.t_s)
+        for a, b in zip(kicks, kicks[1:]):
+            if b.t_s < a.t_s + a.duration_s:
+                raise ConfigError(f"{w}.events", f"kicks overlap: one starts at {b.t_s:g} s "
+                                  f"before the one at {a.t_s:g} s ends")
+
+    return SimConfig(
+        path=path, base=base,
+        wheel_base_m=base.robot.wheel_base_m, wheel_radius_m=base.robot.wheel_radius_m,
+        counts_per_rev=base.robot.counts_per_rev, gravity_m_s2=base.robot.gravity_m_s2,
+        imu_dt_s=base.rates.imu_dt_s, decimation=base.rates.decimation,
+        seed=cc.require_int(sim, "seed", "sim", minimum=0, maximum=2**63 - 1),
+        substeps=cc.require_int(sim, "substeps", "sim", minimum=1, maximum=64),
+        tail_s=cc.require_number(sim, "tail_s", "sim", minimum=0.0, maximum=600.0),
+        start_pose_error=_vec(sim, "start_pose_error", "sim", 3, minimum=-10.0, maximum=10.0),
+        wheel_tau_s=cc.require_number(wheels, "tau_s", "sim.wheels", exclusive_minimum=0.0,
+                                      maximum=10.0),
+        wheel_slip=_vec(wheels, "slip", "sim.wheels", 2, minimum=0.0, maximum=0.95),
+        gyro_bias_rad_s=_vec(gyro, "bias_rad_s", "sim.gyro", 3, minimum=-1.0, maximum=1.0),
+        gyro_bias_walk=cc.require_number(gyro, "bias_walk_rad_s_sqrt_s", "sim.gyro",
+                                         minimum=0.0, maximum=1.0),
+        gyro_noise_std_rad_s=cc.require_number(gyro, "noise_std_rad_s", "sim.gyro",
+                                               minimum=0.0, maximum=1.0),
+        accel_bias_m_s2=_vec(accel, "bias_m_s2", "sim.accel", 3, minimum=-5.0, maximum=5.0),
+        accel_noise_std_m_s2=cc.require_number(accel, "noise_std_m_s2", "sim.accel",
+                                               minimum=0.0, maximum=5.0),
+        mag_field_uT=cc.require_number(mag, "field_uT", "sim.magnetometer",
+                                       exclusive_minimum=0.0),
+        mag_inclination_rad=cc.require_number(mag, "inclination_rad", "sim.magnetometer",
+                                              minimum=-1.5, maximum=1.5),
+        mag_yaw_noise_var_rad2=cc.require_number(mag, "yaw_noise_var_rad2", "sim.magnetometer",
+                                                 minimum=0.0, maximum=1.0),
+        mag_hard_iron_uT=_vec(mag, "hard_iron_uT", "sim.magnetometer", 3),
+        mag_soft_iron=soft,
+        mount_roll_rad=cc.require_number(mount, "roll_rad", "sim.mount", minimum=-0.5,
+                                         maximum=0.5),
+        mount_pitch_rad=cc.require_number(mount, "pitch_rad", "sim.mount", minimum=-0.5,
+                                          maximum=0.5),
+        turn=turn, kicks=tuple(kicks),
+        kick_settle_s=cc.require_number(met, "kick_settle_s", "sim.metrics", minimum=0.0,
+                                        maximum=60.0),
+        divergence_m=cc.require_number(met, "divergence_m", "sim.metrics",
+                                       exclusive_minimum=0.0),
+    )
+
+
+def load(path: str | Path | None = None) -> SimConfig:
+    """Loads the whole config (codegen validates its sections) and the [sim] section.
+    Raises UserError("config FILE: dotted.key: problem")."""
+    p = Path(path) if path is not None else DEFAULT_CONFIG
+    try:
+        base = cc.load_config(p)
+        return parse(base, p)
+    except ConfigError as exc:
+        raise UserError(f"config {p.name}: {exc}") from None
+
+
+def trajectory_duration_s(cfg: SimConfig, name: str) -> float:
+    """Length in time of a trajectory (lines at v_m_s, timed arcs, instantaneous turns)."""
+    tr = cfg.trajectory(name)
+    return sum(s.value / abs(tr.v_m_s) if s.kind == "line" else s.value if s.kind == "arc"
+               else 0.0 for s in tr.segments)

@@ -1,0 +1,117 @@
+"""Figures of merit of one closed-loop run (chapter 6): tracking error of the true pose against
+the reference, estimate errors, the kicks as the accelerometer saw them, saturation.
+
+Tracking and estimate errors are taken at the control ticks: the reference and the feedback pose
+are computed there from sample k, so truth[k] is exactly the pose they describe. A run that
+produced a NaN, latched a fault or ran further than sim.metrics.divergence_m from the reference
+or from the truth is "diverged": its numeric metrics are None (null in JSON), never a number
+that looks fine.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import disturbances as dist
+
+METRIC_KEYS = ("rms_tracking_error_m", "max_tracking_error_m", "final_error_m", "yaw_rmse_rad",
+               "position_estimate_rmse_m", "saturated_fraction")
+
+
+def wrap(a):
+    """Angle(s) to [-pi, pi)."""
+    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(math.sqrt(np.mean(np.square(x)))) if len(x) else float("nan")
+
+
+def _finite(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def compute(res) -> dict:
+    """Metrics of a host.sim.runner.SimResult as a JSON-ready dict."""
+    cfg = res.cfg
+    rec = res.rec
+    truth = res.truth
+    dt = cfg.imu_dt_s
+    ctl = np.flatnonzero(rec["control_ran"] != 0)
+    tr = truth[ctl]
+    ref = rec["pose_ref"][ctl]
+    fb = rec["pose_fb"][ctl]
+    track = np.hypot(tr[:, 0] - ref[:, 0], tr[:, 1] - ref[:, 1])
+    est = np.hypot(tr[:, 0] - fb[:, 0], tr[:, 1] - fb[:, 1])
+    yaw_err = wrap(fb[:, 2] - tr[:, 2])
+    running = rec["state"][ctl] == 1
+
+    out: dict = {
+        "scenario": res.scenario, "controller": res.controller, "feedback": res.feedback,
+        "engine": res.engine, "seed": res.seed, "duration_s": round(float(res.t[-1]), 6),
+        "n_samples": int(len(rec)),
+    }
+    faults = int(np.bitwise_or.reduce(rec["faults"].astype(np.int64)))
+    fields = ("pose_fb", "pose_ref", "yaw_rad", "accel_disp_m", "wheel_rad_s")
+    nonfinite = any(not np.all(np.isfinite(rec[f])) for f in fields)
+    far = (not nonfinite) and (np.max(track) > cfg.divergence_m or np.max(est) > cfg.divergence_m)
+    diverged = bool(nonfinite or far or faults)
+    reason = []
+    if nonfinite:
+        reason.append("non-finite estimate or command")
+    if far:
+        reason.append(f"error beyond sim.metrics.divergence_m = {cfg.divergence_m:g} m")
+    if faults:
+        reason.append(f"core fault bits 0x{faults:x}")
+    out["diverged"] = diverged
+    out["diverged_reason"] = "; ".join(reason) or None
+    out["faults"] = faults
+
+    # yaw of every source against the truth, at every sample
+    yaw_true = truth[:, 2]
+    sources = {"fused": rec["yaw_rad"], "gyro": rec["gyro_yaw_rad"], "mag": rec["mag_yaw_rad"]}
+    yaw_src = {k: _rms(wrap(v - yaw_true)) for k, v in sources.items()}
+    yaw_src["odometry"] = _rms(wrap(rec["pose_odo"][ctl, 2] - tr[:, 2]))
+
+    kicks = []
+    for p in cfg.kicks:
+        i0 = max(0, int(math.floor(p.t_s / dt)))
+        i1 = min(len(rec) - 1, int(math.ceil((p.t_s + p.duration_s + cfg.kick_settle_s) / dt)))
+        true_m = float(np.linalg.norm(p.amount))
+        if i0 >= len(rec) - 1:
+            continue
+        d = rec["accel_disp_m"][i1] - rec["accel_disp_m"][i0]
+        u = p.amount / true_m if true_m > 0 else np.zeros(2)
+        kicks.append({"t": p.t_s, "true_m": true_m,
+                      "detected_m": None if diverged else _finite(d @ u),
+                      "detected_xy_m": None if diverged else [_finite(d[0]), _finite(d[1])],
+                      "peak_accel_m_s2": round(dist.peak_accel(p), 6)})
+    out["kicks"] = kicks
+
+    ang = None
+    if cfg.turn is not None and cfg.turn.t_s + cfg.turn.duration_s + 7.0 < res.t[-1]:
+        a = cfg.turn.t_s + cfg.turn.duration_s + 2.0
+        sel = (res.t[ctl] >= a) & (res.t[ctl] < a + 5.0)
+        ang = {"t": cfg.turn.t_s, "true_rad": float(cfg.turn.amount[0]),
+               "heading_estimate_error_after_rad":
+                   None if diverged else _finite(np.mean(np.abs(yaw_err[sel])))}
+    out["angular_disturbance"] = ang
+
+    sat = rec["saturated"][ctl][running]
+    vals = {
+        "rms_tracking_error_m": _rms(track),
+        "max_tracking_error_m": float(np.max(track)),
+        "final_error_m": float(track[-1]),
+        "yaw_rmse_rad": _rms(yaw_err),
+        "position_estimate_rmse_m": _rms(est),
+        "saturated_fraction": float(np.mean(sat != 0)) if len(sat) else 0.0,
+    }
+    for k in METRIC_KEYS:
+        out[k] = None if diverged else _finite(vals[k])
+    out["yaw_rmse_by_source_rad"] = {k: (None if diverged else _finite(v))
+                                     for k, v in yaw_src.items()}
+    out["wall_s"] = round(res.wall_s, 4)
+    out["realtime_factor"] = round(float(res.t[-1]) / res.wall_s, 1) if res.wall_s > 0 else None
+    return out

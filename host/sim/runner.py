@@ -1,0 +1,131 @@
+"""Closed loop of chapter 6: plant + sensors -> core (C via cffi, or the float64 reference) ->
+wheel commands -> plant, at the firmware's rates (50 Hz fusion, 10 Hz control, 6.2.3).
+
+Timing: sample k is the sensor output at t = k dt. Tick k of the app fuses IMU sample k and, when
+k % decimation == 0, runs odometry on encoder sample k and the controller; its wheel command is
+held by the plant over [k, k + decimation). So per control period the plant advances first, the
+sensors are sampled for k+1 .. k+decimation, and one app.run() consumes them (the last one is
+the next control tick). All noise is drawn up front.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from host.errors import UserError
+
+from . import config as C
+from .disturbances import DisturbanceTable
+from .plant import Plant
+from .sensors import SensorSet
+
+ENGINES = ("core", "reference")
+
+
+@dataclass
+class SimResult:
+    cfg: C.SimConfig
+    scenario: str
+    controller: str
+    feedback: str
+    engine: str
+    seed: int
+    t: np.ndarray               # (n,) sample times, s
+    truth: np.ndarray           # (n, 3) true pose x, y, phi (phi unwrapped)
+    imu: np.ndarray             # (n, 9) raw IMU samples handed to the core
+    enc: np.ndarray             # (n, 2) cumulative counts right, left
+    rec: np.ndarray             # (n,) app output records
+    wheel_rad_s: np.ndarray     # (n, 2) true wheel speeds
+    vel_nav: np.ndarray         # (n, 2) true nav velocity
+    wall_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+
+def check_choice(value: str, options: tuple[str, ...], what: str) -> str:
+    if value not in options:
+        raise UserError(f"unknown {what} {value!r}: choose one of {', '.join(options)}")
+    return value
+
+
+def make_app(engine: str, config_path, scenario: str, controller: str, feedback: str,
+             pose0: np.ndarray | None = None, **overrides):
+    """A CoreApp or RefApp for the run (overrides: yaw_mode, tilt_mode)."""
+    from host import params as P
+
+    ps = P.load(config_path, controller=controller, feedback=feedback, trajectory=scenario,
+                **overrides)
+    if engine == "core":
+        from host.coreapp import CoreApp
+        return CoreApp(ps, pose0=pose0)
+    from host.reference import RefApp
+    return RefApp(ps, pose0=pose0)
+
+
+def n_samples_for(cfg: C.SimConfig, scenario: str) -> int:
+    total = C.trajectory_duration_s(cfg, scenario) + cfg.tail_s
+    return int(math.ceil(total / cfg.imu_dt_s - 1e-9)) + 1
+
+
+def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
+             engine: str = "core", seed: int | None = None, app=None,
+             app_overrides: dict | None = None,
+             progress: Callable[[float], None] | None = None) -> SimResult:
+    """One closed-loop run. `app` replaces the core (any object with start/step/run and
+    .params.decimation), for tests."""
+    check_choice(scenario, C.SCENARIOS, "scenario")
+    check_choice(controller, C.CONTROLLERS, "controller")
+    check_choice(feedback, C.FEEDBACKS, "feedback")
+    check_choice(engine, ENGINES, "engine")
+    seed = cfg.seed if seed is None else int(seed)
+    if seed < 0:
+        raise UserError(f"--seed must be >= 0, got {seed}")
+    n = n_samples_for(cfg, scenario)
+    dt = cfg.imu_dt_s
+    D = cfg.decimation
+    traj = cfg.trajectory(scenario)
+    ref0 = np.asarray(traj.start, float)
+    pose0 = ref0 + cfg.start_pose_error
+    dist = DisturbanceTable(cfg.turn, cfg.kicks, n, cfg.substeps, dt)
+    plant = Plant(cfg, n, pose0, dist)
+    sens = SensorSet(cfg, n, seed)
+    if app is None:
+        # the core starts from the trajectory start: it does not know the true start error
+        app = make_app(engine, cfg.path, scenario, controller, feedback, pose0=ref0,
+                       **(app_overrides or {}))
+    if int(app.params.decimation) != D:
+        raise UserError("the core's decimation differs from rates.control_dt_s / imu_dt_s")
+
+    imu = np.zeros((n, 9))
+    enc = np.zeros((n, 2), dtype=np.int64)
+    sens.imu(plant.pose[0:1, 2], np.zeros(1), np.zeros((1, 2)), 0, imu[0:1])
+    enc[0] = sens.encoders(plant.wheel_angle_rad[0:1])[0]
+    use_truth = feedback == "truth"
+    t0 = time.perf_counter()
+    app.start()
+    first = app.step(imu[0], enc[0], plant.pose[0] if use_truth else None)
+    rec = np.zeros(n, dtype=first.dtype)
+    rec[0] = first
+    cmd = rec["wheel_rad_s"][0].astype(float)
+    k = 0
+    next_report = 0.1
+    while k < n - 1:
+        m = plant.advance(cmd, D)
+        sl = slice(k + 1, k + 1 + m)
+        sens.imu_from_truth(plant.pose, plant.vel_nav, k + 1, k + 1 + m, imu[sl])
+        enc[sl] = sens.encoders(plant.wheel_angle_rad[sl])
+        out = app.run(imu[sl], enc[sl], plant.pose[sl] if use_truth else None)
+        rec[sl] = out
+        cmd = out["wheel_rad_s"][-1].astype(float)
+        k += m
+        if progress is not None and k / n >= next_report:
+            progress(k / n)
+            next_report += 0.1
+    wall = time.perf_counter() - t0
+    return SimResult(cfg=cfg, scenario=scenario, controller=controller, feedback=feedback,
+                     engine=engine, seed=seed, t=np.arange(n) * dt, truth=plant.pose.copy(),
+                     imu=imu, enc=enc, rec=rec, wheel_rad_s=plant.wheel_rad_s.copy(),
+                     vel_nav=plant.vel_nav.copy(), wall_s=wall)
