@@ -1,0 +1,243 @@
+/* fw_app.c - the firmware main loop body over hal.h: 50 Hz fusion and 10 Hz control through
+ * app_step (decimation 1/5, 6.2.3), wheel commands (3.10, 3.11) to the Roboteq, telemetry to the
+ * HC-06, host commands, and the board-side safety checks (deadline, sensors, driver, link).
+ *
+ * Safety: any latched fault, and any state but RUNNING, sends zero wheel speeds on every tick;
+ * the Roboteq's own watchdog (^RWD, set here at boot) stops the motors if the loop itself dies. */
+#include <string.h>
+#include "fw_app.h"
+#include "board_config.h"
+
+void fw_app_default_cfg(fw_app_cfg_t *cfg)
+{
+    memset(cfg, 0, sizeof *cfg);
+    cfg->telemetry_decimation = BOARD_TELEMETRY_DECIMATION;
+    cfg->deadline_us = BOARD_DEADLINE_US;
+    cfg->imu_max_stale = BOARD_IMU_MAX_STALE;
+    cfg->motor_reply_timeout_ms = MOTOR_REPLY_TIMEOUT_MS;
+    cfg->link_timeout_ms = BOARD_LINK_TIMEOUT_MS;
+    cfg->motor_watchdog_ms = MOTOR_WATCHDOG_MS;
+    cfg->motor_mode = MOTOR_MODE;
+    cfg->motor_echo_off = MOTOR_ECHO_OFF;
+    cfg->pil = 0u;
+    cfg->motor.right_channel = MOTOR_RIGHT_CHANNEL;
+    cfg->motor.left_channel = MOTOR_LEFT_CHANNEL;
+    cfg->motor.right_sign = MOTOR_RIGHT_SIGN;
+    cfg->motor.left_sign = MOTOR_LEFT_SIGN;
+    cfg->motor.units_per_wheel_rad_s = MOTOR_UNITS_PER_WHEEL_RAD_S;
+    cfg->motor.dual = MOTOR_COMMAND_DUAL;
+}
+
+static uint32_t now_us(const fw_app_t *fa)
+{
+    return fa->hal->time_us != NULL ? fa->hal->time_us(fa->hal->ctx) : 0u;
+}
+
+static void send_msg(fw_app_t *fa, const proto_msg_t *msg)
+{
+    size_t n = proto_frame(msg, fa->frame, sizeof fa->frame);
+    if (n == 0u || fa->hal->link_send == NULL ||
+        fa->hal->link_send(fa->hal->ctx, fa->frame, n) != n)
+        fa->stats.link_tx_dropped++;
+}
+
+static void send_motor_text(fw_app_t *fa, const char *text, size_t n)
+{
+    if (n == 0u || fa->hal->motor_send == NULL)
+        return;
+    if (fa->hal->motor_send(fa->hal->ctx, (const uint8_t *)text, n) != n)
+        fa->stats.motor_tx_dropped++;
+}
+
+static void send_wheels(fw_app_t *fa, const float wheel_rad_s[2])
+{
+    char line[48];
+    send_motor_text(fa, line, roboteq_format_motion(&fa->cfg.motor, wheel_rad_s, line, sizeof line));
+}
+
+static void send_stop(fw_app_t *fa)
+{
+    static const float zero[2] = {0.0f, 0.0f};
+    send_wheels(fa, zero);
+}
+
+void fw_app_fault(fw_app_t *fa, uint32_t fault_bits)
+{
+    app_report_fault(&fa->app, fault_bits);
+    send_stop(fa);
+}
+
+int fw_app_init(fw_app_t *fa, const hal_t *hal, const fw_app_cfg_t *cfg)
+{
+    app_params_t prm;
+    char setup[96];
+    int rc;
+    memset(fa, 0, sizeof *fa);
+    fa->hal = hal;
+    fa->cfg = *cfg;
+    if (fa->cfg.telemetry_decimation == 0u)
+        fa->cfg.telemetry_decimation = 1u;
+    app_default_params(&prm);
+    rc = app_init(&fa->app, &prm, NULL);
+    proto_decoder_init(&fa->dec);
+    roboteq_parser_init(&fa->motor_rx);
+    send_motor_text(fa, setup,
+                    roboteq_format_setup(&fa->cfg.motor, fa->cfg.motor_watchdog_ms,
+                                         fa->cfg.motor_mode, fa->cfg.motor_echo_off, setup,
+                                         sizeof setup));
+    send_stop(fa);
+    fa->motor_ack_us = now_us(fa);
+    fa->link_rx_us = fa->motor_ack_us;
+    proto_pack_hello(&fa->tx);
+    send_msg(fa, &fa->tx);
+    return rc;
+}
+
+static int running(const fw_app_t *fa)
+{
+    return fa->app.state == APP_RUNNING;
+}
+
+void fw_app_process(fw_app_t *fa, const imu_sample_t *imu, const encoder_sample_t *enc,
+                    int force_telemetry)
+{
+    static const float zero[2] = {0.0f, 0.0f};
+    uint32_t t;
+    app_step(&fa->app, imu, enc, &fa->out);
+    /* Only a healthy running loop moves the wheels; the command is re-sent every tick so the
+     * driver's watchdog sees a steady stream of ! commands. */
+    if (fa->out.state == APP_RUNNING && fa->out.faults == 0u)
+        send_wheels(fa, fa->out.ctrl.wheel_rad_s);
+    else
+        send_wheels(fa, zero);
+
+    t = now_us(fa);
+    if (fa->cfg.motor_reply_timeout_ms != 0u && running(fa) &&
+        (uint32_t)(t - fa->motor_ack_us) > fa->cfg.motor_reply_timeout_ms * 1000u)
+        fw_app_fault(fa, APP_FAULT_MOTOR);
+    if (fa->cfg.link_timeout_ms != 0u && running(fa) &&
+        (uint32_t)(t - fa->link_rx_us) > fa->cfg.link_timeout_ms * 1000u)
+        fw_app_fault(fa, APP_FAULT_LINK);
+    if (fa->app.faults != 0u) {
+        fa->out.faults = fa->app.faults;    /* a fault reported after the step shows now */
+        fa->out.state = (uint8_t)fa->app.state;
+    }
+
+    if (force_telemetry || ++fa->telemetry_phase >= fa->cfg.telemetry_decimation) {
+        fa->telemetry_phase = 0u;
+        proto_pack_telemetry(&fa->out, imu, enc, &fa->timing, &fa->dec.stats, fa->seq++, &fa->tx);
+        send_msg(fa, &fa->tx);
+    }
+    if (fa->hal->status_led != NULL)
+        fa->hal->status_led(fa->hal->ctx, (uint8_t)fa->app.state, fa->app.faults != 0u);
+}
+
+void fw_app_tick(fw_app_t *fa, uint32_t missed_ticks)
+{
+    imu_sample_t s;
+    uint32_t t0, dur;
+    int rc;
+    t0 = now_us(fa);
+    fa->stats.ticks++;
+    if (missed_ticks != 0u) {
+        fa->timing.deadline_misses += missed_ticks;
+        if (running(fa))
+            fw_app_fault(fa, APP_FAULT_DEADLINE);
+    }
+    rc = fa->hal->imu_read(fa->hal->ctx, &s);
+    if (rc == HAL_OK) {
+        fa->imu = s;
+        fa->have_imu = 1u;
+        fa->stale_run = 0u;
+    } else if (rc == HAL_IMU_STALE) {
+        /* The sensor's own 50 Hz clock drifts against the PIT: an occasional repeat is normal. */
+        fa->stats.imu_stale++;
+        if (++fa->stale_run >= fa->cfg.imu_max_stale)
+            fw_app_fault(fa, APP_FAULT_IMU);
+    } else {
+        fa->stats.imu_errors++;
+        fw_app_fault(fa, APP_FAULT_IMU);
+    }
+    /* app_step runs odometry + control on ticks where tick % decimation == 0: read the
+     * encoders just before those. */
+    if (fa->app.prm.decimation != 0u && (fa->app.tick % fa->app.prm.decimation) == 0u) {
+        encoder_sample_t e;
+        if (fa->hal->encoders_read(fa->hal->ctx, &e) == HAL_OK) {
+            fa->enc = e;
+        } else {
+            fa->stats.encoder_errors++;
+            fw_app_fault(fa, APP_FAULT_ENCODER);
+        }
+    }
+    fw_app_process(fa, &fa->imu, &fa->enc, 0);
+    dur = (uint32_t)(now_us(fa) - t0);
+    if (fa->out.control_ran)
+        fa->timing.control_us = dur;
+    else
+        fa->timing.fusion_us = dur;
+    if (dur > fa->timing.max_tick_us)
+        fa->timing.max_tick_us = dur;
+    if (dur > fa->cfg.deadline_us) {
+        fa->timing.deadline_misses++;
+        if (running(fa))
+            fw_app_fault(fa, APP_FAULT_DEADLINE);
+    }
+}
+
+static void handle_msg(fw_app_t *fa)
+{
+    if (fa->rx.type == PROTO_MSG_SENSOR) {
+        uint32_t tick;
+        float truth[3];
+        uint8_t has_truth = 0u;
+        imu_sample_t imu;
+        encoder_sample_t enc;
+        if (!fa->cfg.pil)
+            return;     /* a real robot takes its samples from its own sensors */
+        if (proto_unpack_sensor(&fa->rx, &tick, &imu, &enc, truth, &has_truth) != 0) {
+            fa->stats.sensor_rejected++;
+            return;
+        }
+        if (has_truth)
+            app_set_truth(&fa->app, truth);
+        fa->imu = imu;
+        fa->enc = enc;
+        fw_app_process(fa, &fa->imu, &fa->enc, 1);
+        return;
+    }
+    if (proto_handle_command(&fa->app, &fa->rx, &fa->tx) == 1) {
+        fa->stats.commands++;
+        send_msg(fa, &fa->tx);
+        fa->stats.acks_sent++;
+        if (!running(fa))
+            send_stop(fa);
+    }
+}
+
+void fw_app_poll(fw_app_t *fa)
+{
+    uint8_t b;
+    int r;
+    if (fa->hal->link_recv != NULL) {
+        while ((r = fa->hal->link_recv(fa->hal->ctx, &b)) != 0) {
+            if (r == HAL_RX_OVERRUN) {
+                /* Bytes were lost: whatever frame is in progress is broken, and so is the
+                 * stream up to the next delimiter. Let the decoder discard it. */
+                fa->stats.link_rx_overruns++;
+                fa->dec.overrun = 1u;
+                fa->dec.n = 0u;
+                continue;
+            }
+            if (proto_decoder_feed(&fa->dec, b, &fa->rx)) {
+                fa->link_rx_us = now_us(fa);
+                handle_msg(fa);
+            }
+        }
+    }
+    if (fa->hal->motor_recv != NULL) {
+        while (fa->hal->motor_recv(fa->hal->ctx, &b) == 1) {
+            if (roboteq_parser_feed(&fa->motor_rx, b) == ROBOTEQ_EV_ACK)
+                fa->motor_ack_us = now_us(fa);
+        }
+    }
+}
