@@ -1,0 +1,504 @@
+"""The serial protocol: the ONE definition of message ids and payload layouts.
+
+Both sides are derived from this module: ``firmware/generated/protocol_msgs.h`` (ids, lengths,
+byte offsets of every field, status codes, board ids, the [link] settings) is rendered from it, and
+``host/link`` builds its ``struct`` formats from it at import time. Nothing else spells a layout.
+
+Frame on the wire (see firmware/core/include/protocol.h)::
+
+    COBS( type u8 | payload | crc16 u16-le ) 0x00        crc16 = CRC-16/CCITT-FALSE(type | payload)
+
+Payloads are packed little-endian, fields in the order listed here. Floats are IEEE-754 float32
+throughout (the Cortex-M4F has no double-precision FPU, and the telemetry must fit
+``MAX_PAYLOAD``). Every host -> firmware command starts with ``seq`` (u16), which the firmware
+echoes in its ACK so the host can match answers to requests.
+
+``python -m codegen.protocol --out firmware/generated`` renders the header; the codegen CLI
+calls :func:`render`.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+PROTO_VERSION = 1
+MAX_PAYLOAD = 240           # PROTO_MAX_PAYLOAD in protocol.h
+TRAJ_MAX_SEGMENTS = 32      # TRAJ_MAX_SEGMENTS in trajectory.h (the core's table size)
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_CONFIG = Path(__file__).resolve().parent / "robot.toml"
+TEMPLATE = "protocol_msgs.h.j2"
+HEADER = "protocol_msgs.h"
+
+# type code -> (struct format char, size in bytes, C type)
+TYPES = {
+    "u8": ("B", 1, "uint8_t"),
+    "i8": ("b", 1, "int8_t"),
+    "u16": ("H", 2, "uint16_t"),
+    "u32": ("I", 4, "uint32_t"),
+    "i32": ("i", 4, "int32_t"),
+    "f32": ("f", 4, "float"),
+    "char": ("s", 1, "char"),       # fixed-size, NUL-padded string (count = bytes)
+}
+
+
+@dataclass(frozen=True)
+class Field:
+    """One payload field: ``count`` consecutive elements of ``type``."""
+
+    name: str
+    type: str
+    count: int = 1
+    unit: str = ""
+    doc: str = ""
+    columns: tuple[str, ...] = ()   # CSV column name of each element of an array field
+
+    @property
+    def size(self) -> int:
+        return TYPES[self.type][1] * self.count
+
+    @property
+    def fmt(self) -> str:
+        char = TYPES[self.type][0]
+        if self.type == "char":
+            return f"{self.count}s"
+        return char if self.count == 1 else f"{self.count}{char}"
+
+    def column_names(self) -> tuple[str, ...]:
+        if self.count == 1 or self.type == "char":
+            return (self.name,)
+        if self.columns:
+            return self.columns
+        return tuple(f"{self.name}_{i}" for i in range(self.count))
+
+
+@dataclass(frozen=True)
+class Message:
+    """One message type. ``tail`` is an optional trailing element repeated ``tail_count`` times
+    (its count travels in the fixed field named ``tail_count``)."""
+
+    name: str
+    id: int
+    direction: str                  # "fw->host" or "host->fw"
+    doc: str
+    fields: tuple[Field, ...]
+    command: bool = False           # answered by an ACK (HELLO_REQ: by a HELLO)
+    tail: tuple[Field, ...] = ()
+    tail_count: str = ""
+    tail_max: int = 0
+
+    @property
+    def base_len(self) -> int:
+        return sum(f.size for f in self.fields)
+
+    @property
+    def tail_len(self) -> int:
+        return sum(f.size for f in self.tail)
+
+    @property
+    def max_len(self) -> int:
+        return self.base_len + self.tail_len * self.tail_max
+
+    @property
+    def fmt(self) -> str:
+        return "<" + "".join(f.fmt for f in self.fields)
+
+    @property
+    def tail_fmt(self) -> str:
+        return "<" + "".join(f.fmt for f in self.tail)
+
+    def offsets(self) -> list[tuple[Field, int]]:
+        out, off = [], 0
+        for f in self.fields:
+            out.append((f, off))
+            off += f.size
+        return out
+
+    def tail_offsets(self) -> list[tuple[Field, int]]:
+        out, off = [], 0
+        for f in self.tail:
+            out.append((f, off))
+            off += f.size
+        return out
+
+    def valid_len(self, n: int) -> bool:
+        if not self.tail:
+            return n == self.base_len
+        extra = n - self.base_len
+        return 0 <= extra <= self.tail_len * self.tail_max and extra % self.tail_len == 0
+
+
+def _seq(doc: str = "host sequence number, echoed in the ACK") -> Field:
+    return Field("seq", "u16", doc=doc)
+
+
+def _f(name, unit="", doc="", count=1, columns=()):
+    return Field(name, "f32", count, unit, doc, tuple(columns))
+
+
+def _u32(name, unit="", doc=""):
+    return Field(name, "u32", 1, unit, doc)
+
+
+def _u8(name, doc=""):
+    return Field(name, "u8", 1, "", doc)
+
+
+IMU_COLUMNS = ("gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz")
+IMU_DOC = "gyro_rad_s[3], accel_m_s2[3], mag_uT[3] (imu_sample_t order)"
+
+# Commands answered by ACK. Every payload starts with seq.
+_SIMPLE = [
+    ("HELLO_REQ", 0x10, "ask for a HELLO (the reply is the HELLO itself, echoing seq)"),
+    ("START", 0x11, "IDLE/DONE -> RUNNING (app_start); rejected in FAULT"),
+    ("STOP", 0x12, "-> IDLE, motors zero (app_stop)"),
+    ("RESET_FAULT", 0x13, "clear latched faults (app_reset_fault)"),
+]
+
+MESSAGES: tuple[Message, ...] = (
+    Message("HELLO", 0x01, "fw->host", "identity: sent at boot and in answer to HELLO_REQ", (
+        Field("proto_version", "u8", doc="PROTO_VERSION of the firmware"),
+        Field("board_id", "u8", doc="PROTO_BOARD_*"),
+        _seq("seq of the HELLO_REQ answered (0 at boot)"),
+        Field("schema_hash", "u32", doc="PROTO_SCHEMA_HASH_U32: hash of every layout below"),
+        Field("design_hash", "u32", doc="DESIGN_INPUT_HASH_U32 of design_info.h (the config)"),
+        Field("generator_version", "char", 16, doc="DESIGN_GENERATOR_VERSION, NUL padded"),
+    )),
+    Message("TELEMETRY", 0x02, "fw->host", "one app_step output with its inputs and the "
+            "board's timing and link counters (also the PIL reply to each SENSOR)", (
+        _u32("seq", doc="telemetry frame counter (gaps = lost frames)"),
+        _u32("tick", doc="50 Hz sample index just processed"),
+        _f("t_s", "s", "trajectory time (0 until started)"),
+        _u32("faults", doc="APP_FAULT_* bits"),
+        _f("roll_rad", "rad", "tilt KF roll"),
+        _f("pitch_rad", "rad", "tilt KF pitch"),
+        _f("yaw_rad", "rad", "fused yaw"),
+        _f("gyro_bias_rad_s", "rad/s", "yaw KF bias state"),
+        _f("mag_yaw_rad", "rad", "magnetometer-only yaw"),
+        _f("gyro_yaw_rad", "rad", "gyro-only yaw"),
+        _f("accel_disp_m", "m", "accelerometer displacement [dx, dy]", 2,
+           ("accel_disp_x_m", "accel_disp_y_m")),
+        _f("pose_fb", "m,m,rad", "pose the controller used", 3,
+           ("pose_fb_x_m", "pose_fb_y_m", "pose_fb_phi_rad")),
+        _f("pose_ref", "m,m,rad", "reference pose", 3,
+           ("pose_ref_x_m", "pose_ref_y_m", "pose_ref_phi_rad")),
+        _f("pose_odo", "m,m,rad", "odometry-only pose", 3,
+           ("pose_odo_x_m", "pose_odo_y_m", "pose_odo_phi_rad")),
+        _f("e", "m,m,rad", "tracking error in the robot frame (2.12)", 3,
+           ("e_x_m", "e_y_m", "e_phi_rad")),
+        _f("v_ref_m_s", "m/s", "reference (feedforward) speed"),
+        _f("w_ref_rad_s", "rad/s", "reference (feedforward) turn rate"),
+        _f("v_m_s", "m/s", "commanded speed after saturation"),
+        _f("w_rad_s", "rad/s", "commanded turn rate after saturation"),
+        _f("wheel_rad_s", "rad/s", "wheel angular speed command [right, left]", 2,
+           ("wheel_r_rad_s", "wheel_l_rad_s")),
+        _f("imu_raw", "rad/s,m/s^2,uT", "raw sample, " + IMU_DOC, 9, IMU_COLUMNS),
+        _f("imu_cal", "rad/s,m/s^2,uT", "calibrated sample (4.24, 4.25, 4.30)", 9,
+           tuple(c + "_cal" for c in IMU_COLUMNS)),
+        Field("enc", "i32", 2, "counts", "cumulative encoder counts [right, left]",
+              ("enc_r_counts", "enc_l_counts")),
+        _u32("fusion_us", "us", "proto_timing_t: last fusion step"),
+        _u32("control_us", "us", "proto_timing_t: last control step"),
+        _u32("max_tick_us", "us", "proto_timing_t: worst tick since boot"),
+        _u32("deadline_misses", doc="proto_timing_t: deadline misses since boot"),
+        _u32("rx_frames_ok", doc="proto_stats_t of the firmware's decoder"),
+        _u32("rx_crc_errors"),
+        _u32("rx_malformed"),
+        _u32("rx_overruns"),
+        _u8("state", "app_state_t"),
+        _u8("feedback", "feedback_mode_t"),
+        _u8("controller", "controller_kind_t"),
+        _u8("control_ran", "1 when this tick ran the 10 Hz control step"),
+        _u8("saturated", "bit0: v clipped, bit1: w clipped"),
+    )),
+    Message("ACK", 0x03, "fw->host", "answer to a command", (
+        Field("cmd", "u8", doc="type of the command answered"),
+        Field("status", "i8", doc="PROTO_STATUS_*: 0 accepted, < 0 rejected"),
+        _seq("seq of the command answered"),
+    )),
+    *[Message(n, i, "host->fw", d, (_seq(),), command=True) for n, i, d in _SIMPLE],
+    Message("SET_FEEDBACK", 0x14, "host->fw", "select the feedback (app_set_feedback)",
+            (_seq(), _u8("feedback", "feedback_mode_t")), command=True),
+    Message("SET_CONTROLLER", 0x15, "host->fw", "select the controller (app_set_controller)",
+            (_seq(), _u8("controller", "controller_kind_t")), command=True),
+    Message("LOAD_TRAJECTORY", 0x16, "host->fw", "load a segment list (app_load_trajectory); "
+            "rejected while RUNNING", (
+        _seq(),
+        _f("start_pose", "m,m,rad", "pose at t = 0", 3),
+        Field("n", "u8", doc="number of segments that follow"),
+    ), command=True,
+        tail=(_f("turn_rad", "rad"), _f("duration_s", "s"), _f("v_m_s", "m/s"),
+              _f("w_rad_s", "rad/s")),
+        tail_count="n", tail_max=14),
+    Message("SET_CALIBRATION", 0x17, "host->fw", "replace imu_calib_t (app_set_calibration)", (
+        _seq(),
+        _f("accel_offset_m_s2", "m/s^2", "(4.24)", 3),
+        _f("gyro_offset_rad_s", "rad/s", "(4.25)", 3),
+        _f("mag_hard_iron", "uT", "V of (4.26)", 3),
+        _f("mag_soft_iron_inv", "", "W^-1 of (4.30), row-major 3x3", 9),
+    ), command=True),
+    Message("SPIN", 0x18, "host->fw", "turn in place from the current pose estimate: one "
+            "segment {0, duration, 0, w}, then start (used by calibrate mag)", (
+        _seq(),
+        _f("w_rad_s", "rad/s", "turn rate"),
+        _f("duration_s", "s", "how long"),
+    ), command=True),
+    Message("SENSOR", 0x20, "host->fw", "PIL: one 50 Hz sample; answered by one TELEMETRY", (
+        _u32("tick", doc="host sample index"),
+        _f("imu", "rad/s,m/s^2,uT", "RAW " + IMU_DOC, 9, IMU_COLUMNS),
+        Field("enc", "i32", 2, "counts", "cumulative encoder counts [right, left]"),
+        _f("truth", "m,m,rad", "true pose for FEEDBACK_TRUTH", 3),
+        _u8("has_truth", "1: truth is valid (app_set_truth)"),
+    )),
+)
+
+BY_NAME = {m.name: m for m in MESSAGES}
+BY_ID = {m.id: m for m in MESSAGES}
+
+# ACK status codes (int8).
+STATUS = {
+    "OK": 0,
+    "BAD_ARG": -1,      # value out of range or not finite
+    "BAD_LEN": -2,      # payload length does not match (e.g. n and the segments sent)
+    "BAD_STATE": -3,    # not allowed now (e.g. LOAD_TRAJECTORY while RUNNING, START in FAULT)
+    "FAILED": -4,       # the core refused it (app_* returned an error)
+}
+STATUS_TEXT = {
+    0: "accepted",
+    -1: "argument out of range or not finite",
+    -2: "payload length does not match",
+    -3: "not allowed in the current state",
+    -4: "refused by the core",
+}
+
+# HELLO board_id values: which build answered.
+BOARDS = {"HOST": 0, "K64F": 1, "MPS2": 2}
+
+# [link] settings of robot.toml (host side; the firmware's own link settings, hc06_baud,
+# telemetry_decimation and link_timeout_ms, live in [board]):
+# key -> (type, default, check, comment)
+LINK_KEYS = {
+    "baud": (int, 115200, "baud", "host serial port baud (a USB-UART must match board.hc06_baud; "
+             "Bluetooth SPP ignores it)"),
+    "ack_timeout_s": (float, 0.5, "positive", "wait for an ACK before resending"),
+    "retries": (int, 3, "nonneg", "resends of an unanswered command"),
+    "hello_timeout_s": (float, 2.0, "positive", "wait for HELLO after HELLO_REQ"),
+    "rx_timeout_s": (float, 3.0, "positive", "no valid frame for this long: device stopped answering"),
+    "pil_boot_timeout_s": (float, 10.0, "positive", "PIL: wait for the emulated firmware's HELLO"),
+    "pil_step_timeout_s": (float, 5.0, "positive", "PIL: wait for the TELEMETRY answering a SENSOR"),
+}
+STANDARD_BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)
+
+
+class LinkConfigError(ValueError):
+    """A bad [link] key: the message names the dotted key."""
+
+
+def link_settings(config_path: str | Path | None = None) -> dict:
+    """The [link] table of robot.toml with defaults filled in and every key validated.
+
+    Unknown keys and bad values raise :class:`LinkConfigError` naming ``link.<key>``.
+    A config without a [link] table gives the defaults.
+    """
+    import tomllib
+
+    path = Path(config_path) if config_path else DEFAULT_CONFIG
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise LinkConfigError(f"{path}: {exc}") from None
+    table = data.get("link", {})
+    if not isinstance(table, dict):
+        raise LinkConfigError("link: must be a table")
+    out = {}
+    for key in table:
+        if key not in LINK_KEYS:
+            raise LinkConfigError(f"link.{key}: unknown key (known: {', '.join(LINK_KEYS)})")
+    for key, (typ, default, check, _doc) in LINK_KEYS.items():
+        value = table.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise LinkConfigError(f"link.{key}: must be a number")
+        if typ is int and not isinstance(value, int):
+            raise LinkConfigError(f"link.{key}: must be an integer")
+        value = typ(value)
+        if not math.isfinite(value):
+            raise LinkConfigError(f"link.{key}: must be finite")
+        if check == "positive" and value <= 0:
+            raise LinkConfigError(f"link.{key}: must be > 0")
+        if check == "nonneg" and value < 0:
+            raise LinkConfigError(f"link.{key}: must be >= 0")
+        if check == "baud" and value not in STANDARD_BAUDS:
+            raise LinkConfigError(f"link.{key}: {value} is not a standard baud rate")
+        out[key] = value
+    return out
+
+
+def schema() -> dict:
+    """Canonical description of every layout (what the schema hash covers)."""
+    return {
+        "version": PROTO_VERSION,
+        "max_payload": MAX_PAYLOAD,
+        "messages": [
+            {"name": m.name, "id": m.id, "fields": [[f.name, f.type, f.count] for f in m.fields],
+             "tail": [[f.name, f.type, f.count] for f in m.tail], "tail_max": m.tail_max}
+            for m in MESSAGES
+        ],
+        "status": STATUS,
+        "boards": BOARDS,
+    }
+
+
+def schema_hash_u32() -> int:
+    """First 32 bits of sha256 over the canonical schema: HELLO carries it, so a host built from
+    a different layout refuses to talk even when PROTO_VERSION was not bumped."""
+    blob = json.dumps(schema(), sort_keys=True, separators=(",", ":")).encode()
+    return int(hashlib.sha256(blob).hexdigest()[:8], 16)
+
+
+def check() -> None:
+    """Refuse an inconsistent definition (ids unique, lengths within MAX_PAYLOAD, commands start
+    with seq, the tail fits)."""
+    ids = [m.id for m in MESSAGES]
+    if len(set(ids)) != len(ids) or not all(0 < i < 256 for i in ids):
+        raise ValueError("message ids must be unique and in 1..255")
+    for m in MESSAGES:
+        if m.max_len > MAX_PAYLOAD:
+            raise ValueError(f"{m.name}: {m.max_len} bytes exceed MAX_PAYLOAD {MAX_PAYLOAD}")
+        if m.command and (not m.fields or m.fields[0].name != "seq"):
+            raise ValueError(f"{m.name}: a command must start with seq")
+        names = [f.name for f in m.fields]
+        if len(set(names)) != len(names):
+            raise ValueError(f"{m.name}: duplicate field names")
+        if m.tail:
+            if m.tail_count not in names:
+                raise ValueError(f"{m.name}: tail count field {m.tail_count!r} missing")
+            if m.base_len + m.tail_len * (m.tail_max + 1) <= MAX_PAYLOAD:
+                raise ValueError(f"{m.name}: tail_max {m.tail_max} is not the most that fits")
+        for f in m.fields + m.tail:
+            if f.type not in TYPES:
+                raise ValueError(f"{m.name}.{f.name}: unknown type {f.type}")
+            if f.columns and len(f.columns) != f.count:
+                raise ValueError(f"{m.name}.{f.name}: {len(f.columns)} column names for "
+                                 f"{f.count} elements")
+
+
+def generator_version() -> str:
+    """The codegen version (codegen.__version__ when defined, else pyproject's version)."""
+    try:
+        import codegen
+
+        version = getattr(codegen, "__version__", None)
+        if version:
+            return str(version)
+    except ImportError:
+        pass
+    import tomllib
+
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+
+
+def _context() -> dict:
+    check()
+    input_blob = json.dumps(schema(), sort_keys=True, separators=(",", ":")).encode()
+    messages = []
+    for m in MESSAGES:
+        cname = m.name
+        fields = [{"macro": f"PROTO_{cname}_{f.name.upper()}", "off": off, "n": f.count,
+                   "ctype": TYPES[f.type][2], "size": f.size, "unit": f.unit, "doc": f.doc,
+                   "type": f.type}
+                  for f, off in m.offsets()]
+        tail = [{"macro": f"PROTO_{cname}_SEG_{f.name.upper()}", "off": off, "n": f.count,
+                 "ctype": TYPES[f.type][2], "unit": f.unit, "doc": f.doc}
+                for f, off in m.tail_offsets()]
+        messages.append({"name": cname, "id": m.id, "dir": m.direction, "doc": m.doc,
+                         "fields": fields, "len": m.base_len, "tail": tail,
+                         "tail_len": m.tail_len, "tail_max": m.tail_max, "max_len": m.max_len,
+                         "command": m.command})
+    return {
+        "generator": f"codegen {generator_version()}",
+        "template": TEMPLATE,
+        "input_hash": hashlib.sha256(input_blob).hexdigest()[:16],
+        "version": PROTO_VERSION,
+        "schema_hash": f"0x{schema_hash_u32():08X}u",
+        "max_payload": MAX_PAYLOAD,
+        "messages": messages,
+        "status": [{"name": k, "value": v, "text": STATUS_TEXT[v]} for k, v in STATUS.items()],
+        "boards": [{"name": k, "value": v} for k, v in BOARDS.items()],
+        "max_len": max(m.max_len for m in MESSAGES),
+    }
+
+
+def make_env(env=None):
+    """The jinja2 environment (codegen's own when given, else one with the project settings)."""
+    if env is not None:
+        return env
+    import jinja2
+
+    return jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(Path(__file__).resolve().parent / "templates")),
+        undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
+        keep_trailing_newline=True,
+    )
+
+
+def render(env=None) -> dict[str, str]:
+    """Render protocol_msgs.h. Returns {file name: text}; writes nothing.
+
+    ``env`` is a jinja2 Environment whose loader finds codegen/templates (codegen's own); None
+    builds one with the same settings. The header depends on this module only (not on the
+    config), so its banner hash is the hash of the schema. Raises ValueError when the message
+    definition is inconsistent (see :func:`check`).
+    """
+    env = make_env(env)
+    text = env.get_template(TEMPLATE).render(**_context())
+    return {HEADER: text}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m codegen.protocol",
+        description="Render firmware/generated/protocol_msgs.h (message ids, payload layouts, "
+        "status codes) from codegen/protocol.py; --json prints the schema.")
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG),
+                        help="robot.toml whose [link] table --json shows (default codegen/robot.toml)")
+    parser.add_argument("--out", default=str(ROOT / "firmware" / "generated"),
+                        help="output directory (default firmware/generated)")
+    parser.add_argument("--check", action="store_true",
+                        help="write nothing; exit 1 if the header on disk differs")
+    parser.add_argument("--json", action="store_true", help="print the schema as JSON")
+    args = parser.parse_args(argv)
+    files = render()
+    if args.json:
+        try:
+            link = link_settings(args.config)
+        except LinkConfigError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        print(json.dumps({"schema": schema(), "schema_hash": f"0x{schema_hash_u32():08X}",
+                          "link": link, "lengths": {m.name: m.max_len for m in MESSAGES}},
+                         indent=2))
+        return 0
+    out = Path(args.out)
+    status = 0
+    for name, text in files.items():
+        path = out / name
+        if args.check:
+            if not path.exists() or path.read_text() != text:
+                print(f"{path}: differs from the generator output", file=sys.stderr)
+                status = 1
+            continue
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(text)
+        tmp.replace(path)
+        print(f"wrote {path}")
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

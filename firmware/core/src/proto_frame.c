@@ -1,0 +1,170 @@
+/* proto_frame.c - serial framing: CRC-16/CCITT-FALSE, COBS encoding, and the byte-at-a-time
+ * frame decoder that survives any input stream (no thesis equation: the thesis streams over the
+ * HC-06 with "a simple serial protocol", 6.2.3; this is ours).
+ *
+ * Frame: COBS(type | payload | crc16-le) 0x00. COBS removes every zero from the frame, so 0x00
+ * is an unambiguous delimiter: after any corruption the decoder is back in step at the next
+ * zero, and each dropped frame is counted in exactly one proto_stats_t counter. */
+#include <string.h>
+#include "protocol.h"
+
+/* The largest message the generator defines must fit the fixed buffers. */
+typedef char proto_assert_max_msg_fits[(PROTO_MAX_MSG_LEN <= PROTO_MAX_PAYLOAD) ? 1 : -1];
+/* A payload length must fit proto_msg_t.len. */
+typedef char proto_assert_len_fits_u8[(PROTO_MAX_PAYLOAD <= 255) ? 1 : -1];
+
+/* Raw frame = type + payload + crc; longer COBS blocks than 254 bytes never occur. */
+#define PROTO_RAW_MAX (1 + PROTO_MAX_PAYLOAD + 2)
+typedef char proto_assert_one_cobs_block[(PROTO_RAW_MAX <= 254) ? 1 : -1];
+
+uint16_t proto_crc16(const uint8_t *data, size_t len, uint16_t crc)
+{
+    size_t i;
+    int b;
+    for (i = 0; i < len; i++) {
+        crc = (uint16_t)(crc ^ (uint16_t)((uint16_t)data[i] << 8));
+        for (b = 0; b < 8; b++) {
+            crc = (crc & 0x8000u) ? (uint16_t)((uint16_t)(crc << 1) ^ 0x1021u)
+                                  : (uint16_t)(crc << 1);
+        }
+    }
+    return crc;
+}
+
+/* 1 when (type, len) is a message the generated table defines. Unknown types and wrong lengths
+ * are dropped here, so a command handler never sees a payload shorter than its layout. */
+static int proto_valid_length(uint8_t type, uint8_t len)
+{
+    switch (type) {
+#define PROTO_CASE(name, id, fixed, tail, tail_max)                                          \
+    case id:                                                                                 \
+        if ((tail) == 0) {                                                                   \
+            return len == (fixed);                                                           \
+        }                                                                                    \
+        return len >= (fixed) && len <= (fixed) + (tail) * (tail_max) &&                    \
+               ((len - (fixed)) % ((tail) == 0 ? 1 : (tail))) == 0;
+        PROTO_MSG_LIST(PROTO_CASE)
+#undef PROTO_CASE
+    default:
+        return 0;
+    }
+}
+
+size_t proto_frame(const proto_msg_t *msg, uint8_t *out, size_t cap)
+{
+    uint8_t raw[PROTO_RAW_MAX];
+    size_t n_raw, i, code_at, o;
+    uint8_t code;
+    uint16_t crc;
+
+    if (msg == NULL || out == NULL || msg->len > PROTO_MAX_PAYLOAD) {
+        return 0;
+    }
+    raw[0] = msg->type;
+    memcpy(&raw[1], msg->payload, msg->len);
+    crc = proto_crc16(raw, (size_t)msg->len + 1u, 0xFFFFu);
+    raw[msg->len + 1u] = (uint8_t)(crc & 0xFFu);
+    raw[msg->len + 2u] = (uint8_t)(crc >> 8);
+    n_raw = (size_t)msg->len + 3u;
+
+    /* n_raw <= 254, so the encoding is one overhead byte per zero-free run plus the leading code
+     * byte: at most n_raw + 1 bytes, then the delimiter. */
+    if (cap < n_raw + 2u) {
+        return 0;
+    }
+    code_at = 0;
+    o = 1;
+    code = 1;
+    for (i = 0; i < n_raw; i++) {
+        if (raw[i] == 0u) {
+            out[code_at] = code;
+            code_at = o++;
+            code = 1;
+        } else {
+            out[o++] = raw[i];
+            code++;
+        }
+    }
+    out[code_at] = code;
+    out[o++] = 0u;
+    return o;
+}
+
+void proto_decoder_init(proto_decoder_t *d)
+{
+    memset(d, 0, sizeof(*d));
+}
+
+/* Decodes d->buf[0..n) in place (COBS output never overtakes its input). Returns the decoded
+ * length, or -1 when a code byte points past the end of the frame. */
+static int proto_cobs_decode(uint8_t *buf, uint16_t n)
+{
+    uint16_t i = 0, o = 0, k;
+    while (i < n) {
+        const uint8_t code = buf[i++];
+        if (code == 0u || (uint16_t)(i + code - 1u) > n) {
+            return -1;
+        }
+        for (k = 1; k < code; k++) {
+            buf[o++] = buf[i++];
+        }
+        /* A block shorter than 254 data bytes ends with an implied zero, except the last. */
+        if (code != 0xFFu && i < n) {
+            buf[o++] = 0u;
+        }
+    }
+    return (int)o;
+}
+
+int proto_decoder_feed(proto_decoder_t *d, uint8_t byte, proto_msg_t *msg)
+{
+    int n_raw;
+    uint16_t crc;
+
+    if (byte != 0u) {
+        if (d->overrun) {
+            return 0;
+        }
+        /* A frame longer than the largest valid encoding cannot be ours: drop it whole and
+         * wait for the next delimiter instead of overwriting the buffer. */
+        if (d->n >= PROTO_MAX_FRAME - 1u) {
+            d->overrun = 1u;
+            d->n = 0;
+            return 0;
+        }
+        d->buf[d->n++] = byte;
+        return 0;
+    }
+
+    /* Delimiter: a frame (or garbage) ended. */
+    if (d->overrun) {
+        d->overrun = 0u;
+        d->stats.overruns++;
+        return 0;
+    }
+    if (d->n == 0u) {
+        return 0;       /* idle line or back-to-back delimiters: nothing was lost */
+    }
+    n_raw = proto_cobs_decode(d->buf, d->n);
+    d->n = 0;
+    if (n_raw < 3) {    /* bad COBS, or shorter than type + crc */
+        d->stats.malformed++;
+        return 0;
+    }
+    crc = proto_crc16(d->buf, (size_t)n_raw - 2u, 0xFFFFu);
+    if ((uint8_t)(crc & 0xFFu) != d->buf[n_raw - 2] || (uint8_t)(crc >> 8) != d->buf[n_raw - 1]) {
+        d->stats.crc_errors++;
+        return 0;
+    }
+    if (!proto_valid_length(d->buf[0], (uint8_t)(n_raw - 3))) {
+        d->stats.malformed++;
+        return 0;
+    }
+    if (msg != NULL) {
+        msg->type = d->buf[0];
+        msg->len = (uint8_t)(n_raw - 3);
+        memcpy(msg->payload, &d->buf[1], msg->len);
+    }
+    d->stats.frames_ok++;
+    return 1;
+}

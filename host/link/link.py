@@ -1,0 +1,300 @@
+"""Link: the protocol over any pyserial URL (/dev/ttyUSB0, /dev/rfcomm0, socket://host:port,
+loop://, a pty path), with command/ACK matching, resends, the HELLO handshake and time-outs.
+
+Every failure a user can cause or meet (no such port, a device that stops answering, a firmware
+speaking another protocol) raises a LinkError, which is a UserError: the CLIs print one line and
+exit with status 2.
+"""
+from __future__ import annotations
+
+import time
+from collections import deque
+
+from codegen import protocol as spec
+
+from ..errors import UserError
+from .codec import Packet, ProtocolError, pack, unpack
+from .framing import Decoder, frame
+
+
+class LinkError(UserError):
+    """The link failed (port, time-out, protocol)."""
+
+
+class PortError(LinkError):
+    """The port cannot be opened, read or written."""
+
+
+class LinkTimeout(LinkError):
+    """The device did not answer in time."""
+
+
+class ProtocolMismatch(LinkError):
+    """The device speaks another protocol version or layout."""
+
+
+class CommandRejected(LinkError):
+    """The firmware answered a command with a negative status."""
+
+    def __init__(self, cmd: str, status: int):
+        self.cmd, self.status = cmd, status
+        text = spec.STATUS_TEXT.get(status, "unknown status")
+        super().__init__(f"firmware rejected {cmd}: status {status} ({text})")
+
+
+def load_settings(config=None) -> dict:
+    """[link] settings of the config (defaults without one); a bad key -> UserError."""
+    try:
+        return spec.link_settings(config)
+    except spec.LinkConfigError as exc:
+        raise UserError(str(exc)) from None
+
+
+def board_baud(config=None) -> int | None:
+    """[board].hc06_baud of the config, when present (the firmware's side of the radio link)."""
+    import tomllib
+    from pathlib import Path
+
+    try:
+        data = tomllib.loads(Path(config or spec.DEFAULT_CONFIG).read_text())
+        v = data.get("board", {}).get("hc06_baud")
+        return int(v) if isinstance(v, int) else None
+    except (OSError, ValueError):
+        return None
+
+
+def open_port(url: str, baud: int, timeout_s: float = 0.02):
+    """serial.serial_for_url with the errors turned into one-line PortErrors."""
+    import serial
+
+    try:
+        return serial.serial_for_url(url, baudrate=baud, timeout=timeout_s, write_timeout=2.0)
+    except (serial.SerialException, ValueError, OSError) as exc:
+        reason = str(exc).strip() or type(exc).__name__
+        raise PortError(f"cannot open port {url!r}: {reason}") from None
+
+
+class Link:
+    """One connection to the firmware.
+
+    ``recv`` returns decoded packets in arrival order; ``command`` sends a command and waits for
+    its ACK (matching type and seq), resending up to ``retries`` times; packets that arrive
+    meanwhile stay queued for ``recv``. Pass ``port`` to use an already open serial-like object
+    (tests); otherwise ``url`` is opened with serial.serial_for_url.
+    """
+
+    QUEUE_MAX = 20000
+
+    def __init__(self, url: str = "", baud: int | None = None, *, config=None, port=None,
+                 ack_timeout_s: float | None = None, retries: int | None = None,
+                 hello_timeout_s: float | None = None, rx_timeout_s: float | None = None):
+        s = load_settings(config)
+        self.url = url or getattr(port, "name", "port")
+        self.baud = int(baud or s["baud"])
+        self.ack_timeout_s = s["ack_timeout_s"] if ack_timeout_s is None else ack_timeout_s
+        self.retries = s["retries"] if retries is None else retries
+        self.hello_timeout_s = s["hello_timeout_s"] if hello_timeout_s is None else hello_timeout_s
+        self.rx_timeout_s = s["rx_timeout_s"] if rx_timeout_s is None else rx_timeout_s
+        self.port = port if port is not None else open_port(url, self.baud)
+        self.decoder = Decoder()
+        self.queue: deque[Packet] = deque()
+        self.queue_dropped = 0
+        self.tx_frames = 0
+        self.hello_info: Packet | None = None
+        self._seq = 0
+        self.last_rx_s = time.monotonic()
+
+    # -- context manager -------------------------------------------------------------------
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        try:
+            self.port.close()
+        except Exception:   # noqa: BLE001 - closing a dead port must not mask the real error
+            pass
+
+    # -- bytes -----------------------------------------------------------------------------
+    def _poll(self, wait_s: float) -> int:
+        """Reads what the port has (waiting up to about wait_s for the first byte); queues the
+        decoded packets; returns how many arrived."""
+        import serial
+
+        try:
+            n = getattr(self.port, "in_waiting", 0)
+            data = self.port.read(n if n else 1) if wait_s > 0 or n else b""
+            if data:
+                more = getattr(self.port, "in_waiting", 0)
+                if more:
+                    data += self.port.read(more)
+        except (serial.SerialException, OSError) as exc:
+            raise PortError(f"port {self.url}: read failed: {exc}") from None
+        count = 0
+        for t, payload in self.decoder.feed(data):
+            try:
+                pkt = unpack(t, payload)
+            except ProtocolError:       # the decoder checked the length; defensive only
+                self.decoder.malformed += 1
+                continue
+            if len(self.queue) >= self.QUEUE_MAX:
+                self.queue.popleft()
+                self.queue_dropped += 1
+            self.queue.append(pkt)
+            count += 1
+        if count:
+            self.last_rx_s = time.monotonic()
+        return count
+
+    def send_raw(self, data: bytes) -> None:
+        import serial
+
+        try:
+            self.port.write(data)
+            flush = getattr(self.port, "flush", None)
+            if flush:
+                flush()
+        except (serial.SerialException, OSError) as exc:
+            raise PortError(f"port {self.url}: write failed: {exc}") from None
+
+    def send(self, name: str, **fields) -> None:
+        t, payload = pack(name, **fields)
+        self.send_raw(frame(t, payload))
+        self.tx_frames += 1
+
+    # -- packets ---------------------------------------------------------------------------
+    def recv(self, timeout_s: float = 0.0) -> Packet | None:
+        """The next packet, waiting up to timeout_s; None when none arrived."""
+        deadline = time.monotonic() + timeout_s
+        while not self.queue:
+            left = deadline - time.monotonic()
+            self._poll(left)
+            if not self.queue and time.monotonic() >= deadline:
+                return None
+        return self.queue.popleft()
+
+    def wait_for(self, predicate, timeout_s: float) -> Packet | None:
+        """The first packet satisfying predicate within timeout_s, leaving the others queued."""
+        deadline = time.monotonic() + timeout_s
+        seen = 0
+        while True:
+            items = list(self.queue)
+            for i in range(seen, len(items)):
+                if predicate(items[i]):
+                    del self.queue[i]
+                    return items[i]
+            seen = len(items)
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            self._poll(left)
+
+    def next_seq(self) -> int:
+        self._seq = self._seq % 0xFFFF + 1       # 1..65535; 0 is the boot HELLO
+        return self._seq
+
+    def _diagnosis(self) -> str:
+        d = self.decoder
+        if d.last_foreign is not None:
+            t, payload = d.last_foreign
+            if t == spec.BY_NAME["HELLO"].id and payload:
+                return (f"; it sent a HELLO for protocol version {payload[0]} "
+                        f"(this host speaks {spec.PROTO_VERSION})")
+            return (f"; valid frames of unknown layout arrive (type 0x{t:02X}, {len(payload)} "
+                    "bytes): the firmware speaks another protocol version")
+        if d.bytes_in and not d.frames_ok:
+            return (f"; {d.bytes_in} bytes arrived but no valid frame ({d.crc_errors} checksum "
+                    f"errors, {d.malformed} malformed): wrong baud rate (--baud) or not this "
+                    "firmware")
+        if not d.bytes_in:
+            return "; nothing at all arrived: is the robot on, paired and the firmware running?"
+        return ""
+
+    def command(self, name: str, check: bool = True, **fields) -> Packet:
+        """Sends command ``name`` and returns its ACK. Resends (same seq) after ack_timeout_s,
+        up to retries times; LinkTimeout when no ACK came; CommandRejected (check=True) for a
+        negative status."""
+        m = spec.BY_NAME[name]
+        if not m.command or name == "HELLO_REQ":
+            raise ValueError(f"{name} is not a command answered by an ACK")
+        seq = self.next_seq()
+
+        def is_ack(p: Packet) -> bool:
+            return p.name == "ACK" and p["cmd"] == m.id and p["seq"] == seq
+
+        for _attempt in range(self.retries + 1):
+            self.send(name, seq=seq, **fields)
+            ack = self.wait_for(is_ack, self.ack_timeout_s)
+            if ack is not None:
+                if check and ack["status"] != 0:
+                    raise CommandRejected(name, ack["status"])
+                return ack
+        total = (self.retries + 1) * self.ack_timeout_s
+        raise LinkTimeout(f"no ACK for {name} from {self.url} after {self.retries + 1} tries "
+                          f"({total:.1f} s){self._diagnosis()}")
+
+    def hello(self, timeout_s: float | None = None) -> Packet:
+        """HELLO_REQ -> HELLO handshake; checks the protocol version and the layout hash.
+
+        Raises ProtocolMismatch for another protocol, LinkTimeout when nothing answers."""
+        timeout_s = self.hello_timeout_s if timeout_s is None else timeout_s
+        seq = self.next_seq()
+        deadline = time.monotonic() + timeout_s
+        # Resend a few times within the window: a radio link may eat the first request.
+        per_try = max(timeout_s / max(self.retries + 1, 1), 0.05)
+        while True:
+            self.send("HELLO_REQ", seq=seq)
+            h = self.wait_for(lambda p: p.name == "HELLO" and p["seq"] in (seq, 0),
+                              min(per_try, max(deadline - time.monotonic(), 0.0)))
+            if h is not None:
+                break
+            if self.decoder.last_foreign is not None or time.monotonic() >= deadline:
+                diag = self._diagnosis()
+                if self.decoder.last_foreign is not None:
+                    raise ProtocolMismatch(f"{self.url}: no compatible HELLO{diag}")
+                raise LinkTimeout(f"no HELLO from {self.url} within {timeout_s:.1f} s{diag}")
+        check_hello(h, self.url)
+        self.hello_info = h
+        return h
+
+    def telemetry(self, timeout_s: float | None = None) -> Packet:
+        """The next TELEMETRY (other packets are dropped); LinkTimeout after rx_timeout_s with
+        no valid frame at all."""
+        timeout_s = self.rx_timeout_s if timeout_s is None else timeout_s
+        deadline = time.monotonic() + timeout_s
+        while True:
+            p = self.recv(max(deadline - time.monotonic(), 0.0))
+            if p is not None and p.name == "TELEMETRY":
+                return p
+            if p is None:
+                raise LinkTimeout(f"no telemetry from {self.url} for {timeout_s:.1f} s: the "
+                                  f"device stopped answering{self._diagnosis()}")
+
+    @property
+    def stats(self) -> dict:
+        out = dict(self.decoder.stats)
+        out["tx_frames"] = self.tx_frames
+        out["bytes_in"] = self.decoder.bytes_in
+        return out
+
+
+def check_hello(h: Packet, where: str = "device") -> None:
+    """ProtocolMismatch unless the HELLO is for this host's protocol version and layouts."""
+    if h["proto_version"] != spec.PROTO_VERSION:
+        raise ProtocolMismatch(f"{where}: firmware speaks protocol version {h['proto_version']}, "
+                               f"this host speaks {spec.PROTO_VERSION}: flash a firmware built "
+                               "from this tree (make flash-ready)")
+    want = spec.schema_hash_u32()
+    if h["schema_hash"] != want:
+        raise ProtocolMismatch(f"{where}: firmware message layouts 0x{h['schema_hash']:08X} "
+                               f"differ from this host's 0x{want:08X} (same version "
+                               f"{spec.PROTO_VERSION}): rebuild the firmware from this tree")
+
+
+def board_name(board_id: int) -> str:
+    for k, v in spec.BOARDS.items():
+        if v == board_id:
+            return k
+    return f"board{board_id}"
