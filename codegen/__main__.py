@@ -1,0 +1,296 @@
+"""python -m codegen: design the controllers and filters from the config and render the C headers;
+fit sensor calibrations from recorded CSV files.
+
+Run ``python -m codegen --help`` for the commands.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .errors import CalibrationError, CodegenError
+
+EPILOG = """\
+examples:
+  python -m codegen                      render firmware/generated/*.h from codegen/robot.toml
+  python -m codegen --check              exit 1 if firmware/generated/ is out of date (CI)
+  python -m codegen --json | jq .lqr.K   print the whole design as JSON, write nothing
+  python -m codegen calibrate-mag spin.csv --method ellipsoid --plot mag.png --write-config
+  python -m codegen calibrate-gyro still.csv --write-config
+
+Exit status: 0 success, 1 --check found differences, 2 bad config, data or flags (one line on
+stderr naming the key or file and the problem; no header is overwritten).
+"""
+
+
+def _rel(p: Path) -> str:
+    try:
+        return os.path.relpath(p)
+    except ValueError:
+        return str(p)
+
+
+def _default_out() -> Path:
+    from .render import DEFAULT_OUT
+    return DEFAULT_OUT
+
+
+# --------------------------------------------------------------------------------------------
+# render / --json / --check
+# --------------------------------------------------------------------------------------------
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from .config import load_config
+    from .design import build_design, design_json
+    from .render import diff_headers, render_all, write_headers
+
+    cfg = load_config(args.config)
+    design = build_design(cfg)
+    if args.json:
+        json.dump(design_json(design), sys.stdout, indent=2, allow_nan=False)
+        sys.stdout.write("\n")
+        return 0
+    texts = render_all(design)          # everything is rendered before anything is written
+    out = Path(args.out) if args.out else _default_out()
+    if args.check:
+        bad = diff_headers(texts, out)
+        for name in bad:
+            print(f"{_rel(out / name)}: out of date with {cfg.source_name} "
+                  "(run python -m codegen)", file=sys.stderr)
+        if bad:
+            return 1
+        print(f"{_rel(out)}: {len(texts)} headers up to date with {cfg.source_name} "
+              f"({cfg.input_hash})")
+        return 0
+    try:
+        results = write_headers(texts, out)
+    except OSError as exc:
+        raise CodegenError(f"{_rel(out)}: cannot write headers: {exc.strerror or exc}") from None
+    for path, changed in results:
+        print(f"{'wrote    ' if changed else 'unchanged'} {_rel(path)}")
+    return 0
+
+
+# --------------------------------------------------------------------------------------------
+# calibration subcommands
+# --------------------------------------------------------------------------------------------
+
+def _config_path(args: argparse.Namespace) -> Path:
+    from .config import DEFAULT_CONFIG
+    if isinstance(args.write_config, str):
+        return Path(args.write_config)
+    p = getattr(args, "sub_config", None) or args.config
+    return Path(p) if p else DEFAULT_CONFIG
+
+
+def _fmt_vec(v: Any) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in np.asarray(v, dtype=float).ravel()) + "]"
+
+
+def _fmt_mat(m: Any) -> str:
+    return "[" + ", ".join(_fmt_vec(r) for r in np.asarray(m, dtype=float)) + "]"
+
+
+def _write_config(args: argparse.Namespace, **values: Any) -> None:
+    from .configedit import update_calibration
+    path = _config_path(args)
+    keys = update_calibration(path, **values)
+    print(f"updated {', '.join(keys)} in {_rel(path)}; run python -m codegen to regenerate "
+          "the headers", file=sys.stderr if args.json else sys.stdout)
+
+
+def cmd_calibrate_mag(args: argparse.Namespace) -> int:
+    from .calibration import fit_mag, read_csv_columns
+
+    pts = read_csv_columns(args.csv, ("mx", "my", "mz"))
+    fit = fit_mag(pts, args.method)
+    if args.plot:
+        _plot_mag(pts, fit, Path(args.plot))
+    result = {
+        "method": fit.method, "n_points": fit.n, "file": str(args.csv),
+        "hard_iron": fit.hard_iron.tolist(), "soft_iron": fit.soft_iron.tolist(),
+        "soft_iron_inv": fit.soft_iron_inv.tolist(), "field_strength": fit.field_strength,
+        "residual_rms": fit.residual_rms,
+        "convention": "B_c = soft_iron_inv (B_m - hard_iron), |B_c| ~ field_strength; "
+                      "units of the input",
+    }
+    if args.write_config is not None:
+        _write_config(args, mag_hard_iron=fit.hard_iron, mag_soft_iron_inv=fit.soft_iron_inv)
+    if args.json:
+        json.dump(result, sys.stdout, indent=2, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        rel = 100.0 * fit.residual_rms / fit.field_strength if fit.field_strength else 0.0
+        print(f"method          {fit.method} ({fit.n} points from {args.csv})")
+        print(f"hard_iron       {_fmt_vec(fit.hard_iron)}")
+        print(f"soft_iron       {_fmt_mat(fit.soft_iron)}")
+        print(f"soft_iron_inv   {_fmt_mat(fit.soft_iron_inv)}")
+        print(f"field_strength  {fit.field_strength:.6g}")
+        print(f"residual_rms    {fit.residual_rms:.4g} ({rel:.2f} % of the field strength)")
+        if args.plot:
+            print(f"plot            {args.plot}")
+    return 0
+
+
+def _cmd_offset(args: argparse.Namespace, kind: str) -> int:
+    from .calibration import fit_accel_offset, fit_gyro_offset, read_csv_columns
+    from .config import load_config
+
+    if kind == "accel":
+        pts = read_csv_columns(args.csv, ("ax", "ay", "az"))
+        g = load_config(_config_path(args)).robot.gravity_m_s2
+        fit = fit_accel_offset(pts, g)
+        key, unit = "accel_offset_m_s2", "m/s^2"
+    else:
+        pts = read_csv_columns(args.csv, ("gx", "gy", "gz"))
+        fit = fit_gyro_offset(pts)
+        key, unit = "gyro_offset_rad_s", "rad/s"
+    if args.write_config is not None:
+        _write_config(args, **{key: fit.offset})
+    if args.json:
+        out = {key: fit.offset.tolist(), "mean": fit.mean.tolist(), "std": fit.std.tolist(),
+               "n_samples": fit.n, "file": str(args.csv)}
+        if kind == "accel":
+            out["gravity_m_s2"] = g
+        json.dump(out, sys.stdout, indent=2, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        print(f"{key:18s} {_fmt_vec(fit.offset)} {unit} ({fit.n} samples from {args.csv})")
+        print(f"{'mean':18s} {_fmt_vec(fit.mean)} {unit}")
+        print(f"{'std':18s} {_fmt_vec(fit.std)} {unit} (how still the recording was)")
+    return 0
+
+
+def _plot_mag(pts: np.ndarray, fit: Any, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cal = fit.apply(pts)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.5))
+    t = np.linspace(0.0, 2.0 * np.pi, 200)
+    for ax, (i, j, lab) in zip(axes, ((0, 1, "xy"), (0, 2, "xz"), (1, 2, "yz"))):
+        ax.plot(pts[:, i], pts[:, j], ".", ms=3, alpha=0.6, label="raw")
+        ax.plot(cal[:, i], cal[:, j], ".", ms=3, alpha=0.6, label="calibrated")
+        ax.plot(fit.field_strength * np.cos(t), fit.field_strength * np.sin(t), "k--", lw=1,
+                label=f"|B| = {fit.field_strength:.3g}")
+        ax.set_xlabel(f"m{lab[0]}")
+        ax.set_ylabel(f"m{lab[1]}")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    fig.suptitle(f"magnetometer calibration ({fit.method}, {fit.n} points, residual RMS "
+                 f"{fit.residual_rms:.3g})")
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=110)
+    except OSError as exc:
+        raise CalibrationError(f"{path}: cannot write plot: {exc.strerror or exc}") from None
+    finally:
+        plt.close(fig)
+
+
+# --------------------------------------------------------------------------------------------
+# parser
+# --------------------------------------------------------------------------------------------
+
+def _add_calibrate_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
+    p.add_argument("--write-config", nargs="?", const=True, default=None, metavar="FILE",
+                   help="write the result into [calibration] of the config (FILE, default the "
+                        "--config file or codegen/robot.toml), keeping comments and other "
+                        "sections; then run python -m codegen. Put the CSV before this flag.")
+    p.add_argument("--config", dest="sub_config", metavar="FILE", default=None,
+                   help="config file (for g and the default --write-config target)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m codegen",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Design pipeline of the robot: reads the one config file (default "
+        "codegen/robot.toml), designs the LQR gain (3.5)-(3.9), the Klancar tuning (3.12)-(3.20) "
+        "and the Kalman filters (5.19)-(5.24), and renders the C headers of firmware/generated/ "
+        "(robot_params.h, lqr_gain.h, klancar_params.h, kalman_gains.h, calibration.h, "
+        "trajectories.h, design_info.h). The calibrate-* commands fit sensor calibrations "
+        "(4.24)-(4.40) from recorded CSV files.",
+        epilog=EPILOG)
+    parser.add_argument("--version", action="version", version=f"codegen {__version__}")
+    parser.add_argument("--config", metavar="FILE", default=None,
+                        help="config file (default codegen/robot.toml)")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="output directory for the headers (default firmware/generated/)")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--json", action="store_true",
+                      help="print the whole design (gains, Riccati solutions, eigenvalues, "
+                           "filters, trajectories, input hash) as JSON; write nothing")
+    mode.add_argument("--check", action="store_true",
+                      help="render into a temporary directory and exit 1 if the headers in "
+                           "--out differ (for CI); write nothing")
+    parser.set_defaults(func=cmd_generate)
+
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND",
+                                title="calibration commands (run COMMAND --help)")
+    p = sub.add_parser(
+        "calibrate-mag", help="hard/soft-iron fit of magnetometer samples (4.26)-(4.40)",
+        description="Fit the magnetometer hard iron V, soft iron W and field strength B to raw "
+        "samples so that B_c = W^-1 (B_m - V) lies on a sphere of radius B (4.26)-(4.30). "
+        "The CSV needs a header row with columns mx,my,mz (any unit, extra columns allowed). "
+        "Rotate the sensor through as many orientations as possible: a spin in place alone "
+        "gives a flat circle, which the sphere and ellipsoid fits refuse (use --method minmax "
+        "for that).")
+    p.add_argument("csv", metavar="FILE.csv", help="samples with columns mx,my,mz")
+    p.add_argument("--method", choices=("ellipsoid", "sphere", "minmax"), default="ellipsoid",
+                   help="ellipsoid: V, W, B (4.26-4.30, >= 20 points); sphere: V, B with W = I "
+                        "(4.31-4.37, >= 10 points); minmax: V from per-axis extremes "
+                        "(4.38-4.40). Default: ellipsoid")
+    p.add_argument("--plot", metavar="PNG", default=None,
+                   help="save raw and calibrated samples (three projections) to this PNG")
+    _add_calibrate_common(p)
+    p.set_defaults(func=cmd_calibrate_mag)
+
+    p = sub.add_parser(
+        "calibrate-accel", help="accelerometer offset from a still, level recording (4.24)",
+        description="Accelerometer offset a_o = [0, 0, g] - mean(a_m) (4.24) from a recording "
+        "with the sensor still and level (CSV columns ax,ay,az in m/s^2, >= 10 rows; g is "
+        "[robot] gravity_m_s2 of the config).")
+    p.add_argument("csv", metavar="FILE.csv", help="samples with columns ax,ay,az (m/s^2)")
+    _add_calibrate_common(p)
+    p.set_defaults(func=lambda a: _cmd_offset(a, "accel"))
+
+    p = sub.add_parser(
+        "calibrate-gyro", help="gyroscope offset from a still recording (4.25)",
+        description="Gyroscope offset w_o = -mean(w_m) (4.25) from a recording with the sensor "
+        "still (CSV columns gx,gy,gz in rad/s, >= 10 rows).")
+    p.add_argument("csv", metavar="FILE.csv", help="samples with columns gx,gy,gz (rad/s)")
+    _add_calibrate_common(p)
+    p.set_defaults(func=lambda a: _cmd_offset(a, "gyro"))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command and (args.check or args.out):
+        parser.error("--check and --out apply to rendering, not to calibrate-* commands")
+    try:
+        return int(args.func(args) or 0)
+    except CodegenError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:         # e.g. `python -m codegen --json | head`
+        return 0
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

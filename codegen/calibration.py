@@ -1,0 +1,335 @@
+"""Sensor calibration fits of section 4.3: accelerometer and gyroscope offsets (4.24, 4.25) from a
+still recording, and magnetometer hard/soft iron (4.26)-(4.40).
+
+Magnetometer model (4.26): B_m = W R b + V, with b the earth field (|b| = B), V the hard-iron
+offset and W the soft-iron matrix (symmetric). The calibrated field is B_c = W^-1 (B_m - V) (4.30)
+and lies on the sphere |B_c| = B (4.29). Three fits:
+
+* ``minmax`` (4.38)-(4.40): V = (max + min) / 2 per axis, W = I, B = mean |B_m - V|. Works on
+  any data, even a flat circle from a spin in place, but is biased by uneven coverage.
+* ``sphere`` (4.31)-(4.37): linear least squares on |B_m|^2 = [B_m, 1] . [2V, B^2 - |V|^2];
+  W = I. Needs >= 10 points spread over a sphere.
+* ``ellipsoid`` (4.26)-(4.30): least squares on the 9-parameter quadric
+  x^T M x + 2 b^T x = 1 (in centred, scaled coordinates), then V = -M^-1 b and
+  W^-1 = B (M / k)^(1/2) (symmetric square root), k = 1 + V^T M V, so that
+  |W^-1 (B_m - V)| = B. The quadric fixes W only up to scale; the scale is chosen with
+  det(W) = 1 (W redistributes the field, it does not amplify it), so B is the geometric-mean
+  radius of the ellipsoid. Needs >= 20 points.
+
+Each fit refuses data it cannot trust (too few points, NaN/inf, points on or near a plane or a
+line, a quadric that is not an ellipsoid) with a CalibrationError, never a silent wrong fit.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .errors import CalibrationError
+
+MIN_POINTS = {"minmax": 10, "sphere": 10, "ellipsoid": 20}
+MIN_STILL_SAMPLES = 10
+METHODS = ("ellipsoid", "sphere", "minmax")
+
+# Spread test: principal standard deviations (largest first) relative to the largest. A full
+# rotation gives ratios near 1; a spin in place (a circle) gives a smallest ratio ~ noise/radius.
+PLANE_RATIO = 0.05
+# Largest acceptable condition number of the (column-scaled) least-squares design matrix.
+MAX_COND = 1e8
+
+
+@dataclass(frozen=True)
+class OffsetFit:
+    """Offset of a still recording: calibrated = measured + offset.
+
+    Attributes
+    ----------
+    offset : ndarray (3,)
+    mean, std : ndarray (3,)
+        per-axis mean and standard deviation of the recording (std shows how still it was).
+    n : int
+        number of samples.
+    """
+    offset: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    n: int
+
+
+@dataclass(frozen=True)
+class MagFit:
+    """Magnetometer calibration: B_c = soft_iron_inv (B_m - hard_iron), |B_c| ~ field_strength.
+
+    Attributes
+    ----------
+    method : str
+        "ellipsoid", "sphere" or "minmax".
+    hard_iron : ndarray (3,)
+        V, in the units of the data.
+    soft_iron : ndarray (3, 3)
+        W, symmetric positive definite (identity for sphere and minmax).
+    soft_iron_inv : ndarray (3, 3)
+        W^-1, what the firmware applies (4.30).
+    field_strength : float
+        B, in the units of the data.
+    residual_rms : float
+        RMS of |B_c| - B over the points, in the units of the data.
+    n : int
+        number of points.
+    """
+    method: str
+    hard_iron: np.ndarray
+    soft_iron: np.ndarray
+    soft_iron_inv: np.ndarray
+    field_strength: float
+    residual_rms: float
+    n: int
+
+    def apply(self, points: np.ndarray) -> np.ndarray:
+        """Calibrated points (4.30): rows of soft_iron_inv (B_m - hard_iron)."""
+        return (np.asarray(points, dtype=float) - self.hard_iron) @ self.soft_iron_inv.T
+
+
+# --------------------------------------------------------------------------------------------
+# input
+# --------------------------------------------------------------------------------------------
+
+def read_csv_columns(path: str | Path, columns: Sequence[str]) -> np.ndarray:
+    """Read the named columns of a CSV file with a header row into an (n, len(columns)) array.
+
+    Extra columns are allowed; header names are matched case-insensitively after stripping
+    blanks; lines starting with '#' before the header and blank lines are skipped.
+
+    Raises
+    ------
+    CalibrationError
+        unreadable file, no header, a missing column, a cell that is not a number, a short row.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise CalibrationError(f"{p}: cannot read: {reason}") from None
+    lines = text.splitlines()
+    start = 0
+    while start < len(lines) and (not lines[start].strip() or lines[start].lstrip().startswith("#")):
+        start += 1
+    if start >= len(lines):
+        raise CalibrationError(f"{p}: empty file (expected a header row with "
+                               f"{','.join(columns)})")
+    reader = csv.reader(lines[start:])
+    header = [h.strip().lower() for h in next(reader)]
+    index = []
+    for col in columns:
+        if col.lower() not in header:
+            raise CalibrationError(f"{p}: missing column {col!r} (header has "
+                                   f"{', '.join(header) or 'nothing'})")
+        index.append(header.index(col.lower()))
+    rows = []
+    for lineno, row in enumerate(reader, start=start + 2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        vals = []
+        for col, i in zip(columns, index):
+            if i >= len(row):
+                raise CalibrationError(f"{p}:{lineno}: column {col!r} is missing in this row")
+            cell = row[i].strip()
+            try:
+                vals.append(float(cell))
+            except ValueError:
+                raise CalibrationError(f"{p}:{lineno}: column {col!r}: {cell!r} is not a "
+                                       "number") from None
+        rows.append(vals)
+    data = np.array(rows, dtype=float).reshape(-1, len(columns))
+    bad = ~np.isfinite(data)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise CalibrationError(f"{p}: column {columns[c]!r}: non-finite value "
+                               f"{data[r, c]!r} in data row {r + 1}")
+    return data
+
+
+def _points(points, minimum: int, what: str) -> np.ndarray:
+    x = np.asarray(points, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 3:
+        raise CalibrationError(f"{what}: expected n x 3 samples, got shape {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise CalibrationError(f"{what}: the data contain NaN or infinite values")
+    if x.shape[0] < minimum:
+        raise CalibrationError(f"{what}: too few points: {x.shape[0]} < {minimum}")
+    return x
+
+
+def check_spread(points: np.ndarray, what: str, ratio: float = PLANE_RATIO) -> np.ndarray:
+    """Principal standard deviations of the points, largest first; raise when they lie on or
+    near a line or a plane (relative spread below ``ratio``), where a 3-D fit is undetermined."""
+    x = points - points.mean(axis=0)
+    sv = np.linalg.svd(x, compute_uv=False) / math.sqrt(max(len(x) - 1, 1))
+    if sv[0] <= 0.0:
+        raise CalibrationError(f"{what}: all points are identical")
+    rel = sv / sv[0]
+    if rel[1] < ratio:
+        raise CalibrationError(f"{what}: the points lie (nearly) on a line (relative spread "
+                               f"{rel[1]:.2g} < {ratio:g}); rotate the sensor through many "
+                               "orientations")
+    if rel[2] < ratio:
+        raise CalibrationError(f"{what}: the points lie (nearly) on a plane (relative spread "
+                               f"{rel[2]:.2g} < {ratio:g}), e.g. a spin in place only; rotate "
+                               "the sensor through all orientations, or use --method minmax")
+    return sv
+
+
+def _lstsq(D: np.ndarray, y: np.ndarray, what: str) -> np.ndarray:
+    scale = np.linalg.norm(D, axis=0)
+    scale[scale == 0.0] = 1.0
+    Ds = D / scale
+    cond = np.linalg.cond(Ds)
+    if not np.isfinite(cond) or cond > MAX_COND:
+        raise CalibrationError(f"{what}: the least-squares problem is ill-conditioned "
+                               f"(condition number {cond:.3g}); the points do not constrain the "
+                               "fit (on a plane, a line or a small patch)")
+    beta, *_ = np.linalg.lstsq(Ds, y, rcond=None)
+    return beta / scale
+
+
+def _residual_rms(points: np.ndarray, v: np.ndarray, w_inv: np.ndarray, b: float) -> float:
+    r = np.linalg.norm((points - v) @ w_inv.T, axis=1) - b
+    return float(math.sqrt(np.mean(r * r)))
+
+
+# --------------------------------------------------------------------------------------------
+# accelerometer and gyroscope (4.24, 4.25)
+# --------------------------------------------------------------------------------------------
+
+def _offset(samples, expected: np.ndarray, what: str) -> OffsetFit:
+    x = _points(samples, MIN_STILL_SAMPLES, what)
+    mean = x.mean(axis=0)
+    return OffsetFit(offset=expected - mean, mean=mean, std=x.std(axis=0, ddof=1), n=len(x))
+
+
+def fit_accel_offset(samples, gravity_m_s2: float = 9.8) -> OffsetFit:
+    """Accelerometer offset a_o = [0, 0, g] - mean(a_m) (4.24), from a still, level recording.
+
+    Parameters
+    ----------
+    samples : array (n, 3)
+        accelerometer samples in m/s^2, n >= 10.
+    gravity_m_s2 : float
+        g ([robot] gravity_m_s2; the thesis uses 9.8).
+    """
+    return _offset(samples, np.array([0.0, 0.0, float(gravity_m_s2)]), "accelerometer")
+
+
+def fit_gyro_offset(samples) -> OffsetFit:
+    """Gyroscope offset w_o = -mean(w_m) (4.25), from a still recording (n >= 10, rad/s)."""
+    return _offset(samples, np.zeros(3), "gyroscope")
+
+
+# --------------------------------------------------------------------------------------------
+# magnetometer (4.26)-(4.40)
+# --------------------------------------------------------------------------------------------
+
+def fit_minmax(points) -> MagFit:
+    """Hard iron from the per-axis extremes (4.38)-(4.40); W = I; B = mean |B_m - V|."""
+    x = _points(points, MIN_POINTS["minmax"], "minmax fit")
+    if np.all(np.ptp(x, axis=0) == 0.0):
+        raise CalibrationError("minmax fit: all points are identical")
+    v = 0.5 * (x.max(axis=0) + x.min(axis=0))
+    b = float(np.mean(np.linalg.norm(x - v, axis=1)))
+    eye = np.eye(3)
+    return MagFit("minmax", v, eye, eye.copy(), b, _residual_rms(x, v, eye, b), len(x))
+
+
+def fit_sphere(points) -> MagFit:
+    """Least-squares sphere (4.31)-(4.37): V and B with W = I.
+
+    Solves |B_m|^2 = [B_mx, B_my, B_mz, 1] beta for beta = [2V, B^2 - |V|^2] (4.34)-(4.37), in
+    coordinates centred on the data mean and scaled by its spread (for conditioning).
+
+    Raises
+    ------
+    CalibrationError
+        fewer than 10 points, NaN/inf, points on a line or a plane, ill-conditioned problem.
+    """
+    x = _points(points, MIN_POINTS["sphere"], "sphere fit")
+    check_spread(x, "sphere fit")
+    mu = x.mean(axis=0)
+    s = float(np.sqrt(np.mean(np.sum((x - mu) ** 2, axis=1))))
+    u = (x - mu) / s
+    D = np.column_stack([u, np.ones(len(u))])
+    beta = _lstsq(D, np.sum(u * u, axis=1), "sphere fit")
+    vu = beta[:3] / 2.0
+    b2 = beta[3] + vu @ vu
+    if not b2 > 0.0:
+        raise CalibrationError("sphere fit: the fitted radius^2 is not positive; the data are "
+                               "not on a sphere")
+    v = mu + s * vu
+    b = s * math.sqrt(b2)
+    eye = np.eye(3)
+    return MagFit("sphere", v, eye, eye.copy(), b, _residual_rms(x, v, eye, b), len(x))
+
+
+def _sym_sqrt(a: np.ndarray) -> np.ndarray:
+    w, q = np.linalg.eigh(0.5 * (a + a.T))
+    return (q * np.sqrt(w)) @ q.T
+
+
+def fit_ellipsoid(points) -> MagFit:
+    """General ellipsoid fit (4.26)-(4.30): hard iron V, soft iron W (symmetric PD), B.
+
+    Least squares on the 9-parameter quadric x^T M x + 2 b^T x = 1 (x the data centred on its
+    mean and scaled to unit RMS radius, so the origin is inside the ellipsoid and the constant
+    term can be fixed), then V = -M^-1 b, A = M / (1 + V^T M V) and W^-1 = B A^(1/2) with
+    B = det(A)^(-1/6), i.e. det(W) = 1.
+
+    Raises
+    ------
+    CalibrationError
+        fewer than 20 points, NaN/inf, points on a line or a plane, ill-conditioned problem,
+        or a fitted quadric that is not an ellipsoid.
+    """
+    x = _points(points, MIN_POINTS["ellipsoid"], "ellipsoid fit")
+    check_spread(x, "ellipsoid fit")
+    mu = x.mean(axis=0)
+    s = float(np.sqrt(np.mean(np.sum((x - mu) ** 2, axis=1))))
+    u = (x - mu) / s
+    ux, uy, uz = u.T
+    D = np.column_stack([ux * ux, uy * uy, uz * uz, 2 * ux * uy, 2 * ux * uz, 2 * uy * uz,
+                         2 * ux, 2 * uy, 2 * uz])
+    p = _lstsq(D, np.ones(len(u)), "ellipsoid fit")
+    M = np.array([[p[0], p[3], p[4]], [p[3], p[1], p[5]], [p[4], p[5], p[2]]])
+    bvec = p[6:9]
+    eig = np.linalg.eigvalsh(M)
+    if eig[0] <= 0.0:
+        raise CalibrationError(f"ellipsoid fit: the fitted quadric is not an ellipsoid "
+                               f"(eigenvalues {np.array2string(eig, precision=3)}); the data "
+                               "do not cover enough orientations")
+    vu = -np.linalg.solve(M, bvec)
+    k = 1.0 + vu @ M @ vu
+    if not k > 0.0:
+        raise CalibrationError("ellipsoid fit: the fitted quadric is empty (not an ellipsoid)")
+    A = M / k                                   # (u - vu)^T A (u - vu) = 1
+    b_u = float(np.linalg.det(A)) ** (-1.0 / 6.0)
+    w_inv = b_u * _sym_sqrt(A)                  # |W^-1 (u - vu)| = b_u, det W^-1 = 1
+    # Back to data units: u = (x - mu) / s scales lengths by 1/s; W^-1 is scale-free.
+    v = mu + s * vu
+    b = s * b_u
+    w_inv = 0.5 * (w_inv + w_inv.T)
+    w = np.linalg.inv(w_inv)
+    w = 0.5 * (w + w.T)
+    if np.linalg.eigvalsh(w)[0] <= 0.0 or not np.all(np.isfinite(w)):
+        raise CalibrationError("ellipsoid fit: the soft-iron matrix is not positive definite")
+    return MagFit("ellipsoid", v, w, w_inv, b, _residual_rms(x, v, w_inv, b), len(x))
+
+
+def fit_mag(points, method: str = "ellipsoid") -> MagFit:
+    """Dispatch to :func:`fit_ellipsoid`, :func:`fit_sphere` or :func:`fit_minmax`."""
+    fits = {"ellipsoid": fit_ellipsoid, "sphere": fit_sphere, "minmax": fit_minmax}
+    if method not in fits:
+        raise CalibrationError(f"unknown method {method!r} (expected {', '.join(METHODS)})")
+    return fits[method](points)

@@ -1,0 +1,629 @@
+"""Load and validate codegen/robot.toml, the one config file, into frozen dataclasses.
+
+Every key the design uses is checked here, so a mistake surfaces as one
+``ConfigError("<dotted.key>: <problem>")`` before any design or rendering runs. Unknown
+top-level tables (``[sim]``, ``[motor]``, ``[board]``, ``[link]`` ...) belong to other parts of the
+toolchain and are kept, unvalidated, in ``Config.tables``; unknown keys inside the tables this
+module owns are rejected (they are almost always typos).
+
+The ``require_*`` helpers are public so other sections' validators (the host simulation, the
+board) report errors in the same style::
+
+    from codegen.config import load_toml, require_table, require_number
+    data, _ = load_toml(path)
+    sim = require_table(data, "sim")
+    dt = require_number(sim, "dt_s", "sim", exclusive_minimum=0.0)
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .errors import ConfigError
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent / "robot.toml"
+
+#: Mirrors TRAJ_MAX_SEGMENTS of firmware/core/include/trajectory.h.
+TRAJ_MAX_SEGMENTS = 32
+#: Mirrors ACCEL_ZVU_MAX of firmware/core/include/accel_integrator.h.
+ACCEL_ZVU_MAX = 32
+
+KF_MODES = ("steady", "recursive")
+CONTROLLERS = ("lqr", "klancar")            # index = FIRMWARE_DEFAULT_CONTROLLER value
+FEEDBACKS = ("odometry", "gm", "agm")       # index = FIRMWARE_DEFAULT_FEEDBACK value
+
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
+
+
+# --------------------------------------------------------------------------------------------
+# helpers (public)
+# --------------------------------------------------------------------------------------------
+
+def dotted(where: str, key: str | int) -> str:
+    """Join a table path and a key: ``dotted("lqr", "q_diag") == "lqr.q_diag"``; an int key is
+    a list index: ``dotted("lqr.q_diag", 1) == "lqr.q_diag[1]"``."""
+    if isinstance(key, int):
+        return f"{where}[{key}]"
+    return f"{where}.{key}" if where else key
+
+
+def _type_name(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, Mapping):
+        return "a table"
+    if isinstance(value, list):
+        return "a list"
+    return type(value).__name__
+
+
+def _get(table: Mapping, key: str, where: str) -> Any:
+    if not isinstance(table, Mapping):
+        raise ConfigError(where, f"must be a table, got {_type_name(table)}")
+    if key not in table:
+        raise ConfigError(dotted(where, key), "missing key")
+    return table[key]
+
+
+def check_number(value: Any, name: str, *, minimum: float | None = None,
+                 exclusive_minimum: float | None = None, maximum: float | None = None,
+                 exclusive_maximum: float | None = None) -> float:
+    """Check that ``value`` is a finite real number (TOML int or float, not a bool) within the
+    bounds; ``name`` is the dotted key used in the error. Returns it as a float."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(name, f"must be a number, got {_type_name(value)}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ConfigError(name, f"must be finite, got {value!r}")
+    if minimum is not None and x < minimum:
+        raise ConfigError(name, f"must be >= {minimum:g}, got {value!r}")
+    if exclusive_minimum is not None and x <= exclusive_minimum:
+        raise ConfigError(name, f"must be > {exclusive_minimum:g}, got {value!r}")
+    if maximum is not None and x > maximum:
+        raise ConfigError(name, f"must be <= {maximum:g}, got {value!r}")
+    if exclusive_maximum is not None and x >= exclusive_maximum:
+        raise ConfigError(name, f"must be < {exclusive_maximum:g}, got {value!r}")
+    return x
+
+
+def require_table(table: Mapping, key: str, where: str = "") -> Mapping:
+    """``table[key]`` as a table (TOML ``[section]`` or inline table)."""
+    value = _get(table, key, where)
+    if not isinstance(value, Mapping):
+        raise ConfigError(dotted(where, key), f"must be a table, got {_type_name(value)}")
+    return value
+
+
+def require_number(table: Mapping, key: str, where: str = "", **bounds: float) -> float:
+    """``table[key]`` as a finite float; bounds as in :func:`check_number`."""
+    return check_number(_get(table, key, where), dotted(where, key), **bounds)
+
+
+def require_int(table: Mapping, key: str, where: str = "", *, minimum: int | None = None,
+                maximum: int | None = None) -> int:
+    """``table[key]`` as an int (a TOML integer; ``1200.0`` is refused)."""
+    name = dotted(where, key)
+    value = _get(table, key, where)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(name, f"must be an integer, got {_type_name(value)} {value!r}")
+    if minimum is not None and value < minimum:
+        raise ConfigError(name, f"must be >= {minimum}, got {value}")
+    if maximum is not None and value > maximum:
+        raise ConfigError(name, f"must be <= {maximum}, got {value}")
+    return value
+
+
+def require_bool(table: Mapping, key: str, where: str = "") -> bool:
+    """``table[key]`` as a bool (TOML ``true``/``false``)."""
+    value = _get(table, key, where)
+    if not isinstance(value, bool):
+        raise ConfigError(dotted(where, key), f"must be true or false, got {value!r}")
+    return value
+
+
+def require_string(table: Mapping, key: str, where: str = "",
+                   choices: Sequence[str] | None = None) -> str:
+    """``table[key]`` as a string, optionally one of ``choices``."""
+    name = dotted(where, key)
+    value = _get(table, key, where)
+    if not isinstance(value, str):
+        raise ConfigError(name, f"must be a string, got {_type_name(value)}")
+    if choices is not None and value not in choices:
+        raise ConfigError(name, f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
+    return value
+
+
+def require_list(table: Mapping, key: str, where: str = "", *, length: int | None = None,
+                 min_length: int | None = None, max_length: int | None = None) -> list:
+    """``table[key]`` as a list with the given length constraints (items unchecked)."""
+    name = dotted(where, key)
+    value = _get(table, key, where)
+    if not isinstance(value, list):
+        raise ConfigError(name, f"must be a list, got {_type_name(value)}")
+    if length is not None and len(value) != length:
+        raise ConfigError(name, f"must have {length} entries, got {len(value)}")
+    if min_length is not None and len(value) < min_length:
+        raise ConfigError(name, f"must have at least {min_length} entries, got {len(value)}")
+    if max_length is not None and len(value) > max_length:
+        raise ConfigError(name, f"must have at most {max_length} entries, got {len(value)}")
+    return value
+
+
+def require_number_list(table: Mapping, key: str, where: str = "", *, length: int | None = None,
+                        **bounds: float) -> tuple[float, ...]:
+    """``table[key]`` as a tuple of floats; every entry checked with ``bounds``."""
+    items = require_list(table, key, where, length=length)
+    name = dotted(where, key)
+    return tuple(check_number(v, dotted(name, i), **bounds) for i, v in enumerate(items))
+
+
+def require_matrix(table: Mapping, key: str, where: str, rows: int, cols: int
+                   ) -> tuple[tuple[float, ...], ...]:
+    """``table[key]`` as a rows x cols nested list of floats (row-major)."""
+    items = require_list(table, key, where, length=rows)
+    name = dotted(where, key)
+    out = []
+    for i, row in enumerate(items):
+        if not isinstance(row, list):
+            raise ConfigError(dotted(name, i), f"must be a list of {cols} numbers, got "
+                              f"{_type_name(row)}")
+        if len(row) != cols:
+            raise ConfigError(dotted(name, i), f"must have {cols} entries, got {len(row)}")
+        out.append(tuple(check_number(v, f"{name}[{i}][{j}]") for j, v in enumerate(row)))
+    return tuple(out)
+
+
+def reject_unknown(table: Mapping, allowed: Sequence[str], where: str) -> None:
+    """Refuse keys not in ``allowed`` (typos would otherwise be silently ignored)."""
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(dotted(where, key), f"unknown key (expected one of "
+                              f"{', '.join(allowed)})")
+
+
+def load_toml(path: str | Path) -> tuple[dict, bytes]:
+    """Read and parse a TOML file; returns (data, raw bytes). An unreadable file or a TOML
+    syntax error becomes a ConfigError naming the file."""
+    p = Path(path)
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(str(p), f"cannot read config: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(str(p), "config is not UTF-8 text") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(str(p), f"invalid TOML: {exc}") from None
+    return data, raw
+
+
+# --------------------------------------------------------------------------------------------
+# dataclasses
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class RobotCfg:
+    wheel_base_m: float
+    wheel_radius_m: float
+    encoder_ppr: int
+    encoder_quadrature: int
+    gravity_m_s2: float
+
+    @property
+    def counts_per_rev(self) -> int:
+        return self.encoder_ppr * self.encoder_quadrature
+
+
+@dataclass(frozen=True)
+class RatesCfg:
+    imu_dt_s: float
+    control_dt_s: float
+    decimation: int             # control_dt_s / imu_dt_s, validated to be an integer
+
+
+@dataclass(frozen=True)
+class LimitsCfg:
+    v_max_m_s: float
+    w_max_rad_s: float
+
+
+@dataclass(frozen=True)
+class LqrCfg:
+    q_diag: tuple[float, float, float]
+    r_diag: tuple[float, float]
+    v_r_m_s: float
+    w_r_rad_s: float
+    discrete: bool
+
+
+@dataclass(frozen=True)
+class KlancarCfg:
+    zeta: float
+    g: float
+
+
+@dataclass(frozen=True)
+class YawKfCfg:
+    q: float
+    r: float
+    mode: str
+    p0_diag: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class TiltKfCfg:
+    q: float
+    r_diag: tuple[float, float]
+    mode: str
+    p0_diag: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class AccelKfCfg:
+    q: float
+    r: float
+    discriminator_m_s2: float
+    zvu_buffer: int
+    p0_diag: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class CalibrationCfg:
+    accel_offset_m_s2: tuple[float, float, float]
+    gyro_offset_rad_s: tuple[float, float, float]
+    mag_hard_iron: tuple[float, float, float]
+    mag_soft_iron_inv: tuple[tuple[float, float, float], ...]   # W^-1 of (4.30), 3x3
+    mag_heading_offset_rad: float
+
+
+@dataclass(frozen=True)
+class SegmentCfg:
+    """One raw config segment: kind is "line" (value = length m), "arc" (value = duration s,
+    w_rad_s) or "turn" (value = heading change rad)."""
+    kind: str
+    value: float
+    w_rad_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class TrajectoryCfg:
+    name: str                   # as in the config, e.g. "l-curves"
+    ident: str                  # C identifier part, e.g. "L_CURVES"
+    v_m_s: float
+    start: tuple[float, float, float]
+    segments: tuple[SegmentCfg, ...]
+
+
+@dataclass(frozen=True)
+class FirmwareCfg:
+    default_trajectory: str
+    default_controller: str
+    default_feedback: str
+
+
+@dataclass(frozen=True)
+class Config:
+    robot: RobotCfg
+    rates: RatesCfg
+    limits: LimitsCfg
+    lqr: LqrCfg
+    klancar: KlancarCfg
+    yaw_kf: YawKfCfg
+    tilt_kf: TiltKfCfg
+    accel_kf: AccelKfCfg
+    calibration: CalibrationCfg
+    trajectories: tuple[TrajectoryCfg, ...]
+    firmware: FirmwareCfg
+    source_name: str = "robot.toml"     # file name only: the banner must not depend on the path
+    sha256: str = ""                    # of the config bytes, full hex
+    tables: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def input_hash(self) -> str:
+        """First 16 hex digits of the sha256 of the config bytes (DESIGN_INPUT_HASH)."""
+        return self.sha256[:16]
+
+    def trajectory(self, name: str) -> TrajectoryCfg:
+        for t in self.trajectories:
+            if t.name == name:
+                return t
+        raise KeyError(name)
+
+
+# --------------------------------------------------------------------------------------------
+# section parsers
+# --------------------------------------------------------------------------------------------
+
+def _robot(data: Mapping) -> RobotCfg:
+    t = require_table(data, "robot")
+    reject_unknown(t, ("wheel_base_m", "wheel_radius_m", "encoder_ppr", "encoder_quadrature",
+                       "gravity_m_s2"), "robot")
+    quad = require_int(t, "encoder_quadrature", "robot")
+    if quad not in (1, 2, 4):
+        raise ConfigError("robot.encoder_quadrature", f"must be 1, 2 or 4, got {quad}")
+    return RobotCfg(
+        wheel_base_m=require_number(t, "wheel_base_m", "robot", exclusive_minimum=0.0),
+        wheel_radius_m=require_number(t, "wheel_radius_m", "robot", exclusive_minimum=0.0),
+        encoder_ppr=require_int(t, "encoder_ppr", "robot", minimum=1),
+        encoder_quadrature=quad,
+        gravity_m_s2=require_number(t, "gravity_m_s2", "robot", exclusive_minimum=0.0),
+    )
+
+
+def _rates(data: Mapping) -> RatesCfg:
+    t = require_table(data, "rates")
+    reject_unknown(t, ("imu_dt_s", "control_dt_s"), "rates")
+    imu = require_number(t, "imu_dt_s", "rates", exclusive_minimum=0.0)
+    ctl = require_number(t, "control_dt_s", "rates", exclusive_minimum=0.0)
+    ratio = ctl / imu
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise ConfigError("rates.control_dt_s", f"must be an integer multiple of rates.imu_dt_s "
+                          f"({imu:g} s), got {ctl:g} s (ratio {ratio:.6g})")
+    if n > 65535:
+        raise ConfigError("rates.control_dt_s", f"decimation {n} does not fit uint16")
+    return RatesCfg(imu_dt_s=imu, control_dt_s=ctl, decimation=int(n))
+
+
+def _limits(data: Mapping) -> LimitsCfg:
+    t = require_table(data, "limits")
+    reject_unknown(t, ("v_max_m_s", "w_max_rad_s"), "limits")
+    return LimitsCfg(
+        v_max_m_s=require_number(t, "v_max_m_s", "limits", exclusive_minimum=0.0),
+        w_max_rad_s=require_number(t, "w_max_rad_s", "limits", exclusive_minimum=0.0),
+    )
+
+
+def _lqr(data: Mapping) -> LqrCfg:
+    t = require_table(data, "lqr")
+    reject_unknown(t, ("q_diag", "r_diag", "v_r_m_s", "w_r_rad_s", "discrete"), "lqr")
+    q = require_number_list(t, "q_diag", "lqr", length=3)
+    for i, v in enumerate(q):
+        if v < 0.0:
+            raise ConfigError(f"lqr.q_diag[{i}]", f"Q must be positive semi-definite: diagonal "
+                              f"entry {v:g} < 0")
+    r = require_number_list(t, "r_diag", "lqr", length=2)
+    for i, v in enumerate(r):
+        if v <= 0.0:
+            raise ConfigError(f"lqr.r_diag[{i}]", f"R must be positive definite: diagonal "
+                              f"entry {v:g} <= 0")
+    return LqrCfg(q_diag=q, r_diag=r,  # type: ignore[arg-type]
+                  v_r_m_s=require_number(t, "v_r_m_s", "lqr"),
+                  w_r_rad_s=require_number(t, "w_r_rad_s", "lqr"),
+                  discrete=require_bool(t, "discrete", "lqr"))
+
+
+def _klancar(data: Mapping) -> KlancarCfg:
+    t = require_table(data, "klancar")
+    reject_unknown(t, ("zeta", "g"), "klancar")
+    return KlancarCfg(zeta=require_number(t, "zeta", "klancar", exclusive_minimum=0.0),
+                      g=require_number(t, "g", "klancar", exclusive_minimum=0.0))
+
+
+def _variance(t: Mapping, key: str, where: str, *, strict: bool) -> float:
+    name = dotted(where, key)
+    x = require_number(t, key, where)
+    if x < 0.0:
+        raise ConfigError(name, f"a variance cannot be negative, got {x:g}")
+    if strict and x == 0.0:
+        raise ConfigError(name, "a measurement variance must be > 0 (R must be positive "
+                          "definite)")
+    return x
+
+
+def _variance_list(t: Mapping, key: str, where: str, length: int, *, strict: bool
+                   ) -> tuple[float, ...]:
+    name = dotted(where, key)
+    vals = require_number_list(t, key, where, length=length)
+    for i, x in enumerate(vals):
+        if x < 0.0:
+            raise ConfigError(dotted(name, i), f"a variance cannot be negative, got {x:g}")
+        if strict and x == 0.0:
+            raise ConfigError(dotted(name, i), "a measurement variance must be > 0 (R must be "
+                              "positive definite)")
+    return vals
+
+
+def _yaw_kf(data: Mapping) -> YawKfCfg:
+    w = "yaw_kf"
+    t = require_table(data, w)
+    reject_unknown(t, ("q", "r", "mode", "p0_diag"), w)
+    return YawKfCfg(q=_variance(t, "q", w, strict=False), r=_variance(t, "r", w, strict=True),
+                    mode=require_string(t, "mode", w, KF_MODES),
+                    p0_diag=_variance_list(t, "p0_diag", w, 2, strict=False))  # type: ignore
+
+
+def _tilt_kf(data: Mapping) -> TiltKfCfg:
+    w = "tilt_kf"
+    t = require_table(data, w)
+    reject_unknown(t, ("q", "r_diag", "mode", "p0_diag"), w)
+    return TiltKfCfg(q=_variance(t, "q", w, strict=False),
+                     r_diag=_variance_list(t, "r_diag", w, 2, strict=True),  # type: ignore
+                     mode=require_string(t, "mode", w, KF_MODES),
+                     p0_diag=_variance_list(t, "p0_diag", w, 4, strict=False))  # type: ignore
+
+
+def _accel_kf(data: Mapping) -> AccelKfCfg:
+    w = "accel_kf"
+    t = require_table(data, w)
+    reject_unknown(t, ("q", "r", "discriminator_m_s2", "zvu_buffer", "p0_diag"), w)
+    return AccelKfCfg(
+        q=_variance(t, "q", w, strict=False), r=_variance(t, "r", w, strict=True),
+        discriminator_m_s2=require_number(t, "discriminator_m_s2", w, minimum=0.0),
+        zvu_buffer=require_int(t, "zvu_buffer", w, minimum=1, maximum=ACCEL_ZVU_MAX),
+        p0_diag=_variance_list(t, "p0_diag", w, 3, strict=False))  # type: ignore
+
+
+def check_soft_iron(matrix: Any, name: str, *, rtol: float = 1e-6) -> np.ndarray:
+    """Check a 3x3 soft-iron matrix (W or W^-1) is symmetric positive definite; returns it as
+    an array. Raises ConfigError(name, ...) otherwise."""
+    m = np.asarray(matrix, dtype=float)
+    if m.shape != (3, 3) or not np.all(np.isfinite(m)):
+        raise ConfigError(name, "must be a finite 3x3 matrix")
+    scale = max(float(np.max(np.abs(m))), 1e-300)
+    asym = float(np.max(np.abs(m - m.T)))
+    if asym > rtol * scale:
+        raise ConfigError(name, f"soft-iron matrix must be symmetric (max |M - M^T| = "
+                          f"{asym:.3g})")
+    eig = np.linalg.eigvalsh(0.5 * (m + m.T))
+    if eig[0] <= 1e-9 * scale:
+        raise ConfigError(name, f"soft-iron matrix must be positive definite (smallest "
+                          f"eigenvalue {eig[0]:.3g})")
+    return m
+
+
+def _calibration(data: Mapping) -> CalibrationCfg:
+    w = "calibration"
+    t = require_table(data, w)
+    reject_unknown(t, ("accel_offset_m_s2", "gyro_offset_rad_s", "mag_hard_iron",
+                       "mag_soft_iron_inv", "mag_heading_offset_rad"), w)
+    soft = require_matrix(t, "mag_soft_iron_inv", w, 3, 3)
+    check_soft_iron(soft, "calibration.mag_soft_iron_inv")
+    return CalibrationCfg(
+        accel_offset_m_s2=require_number_list(t, "accel_offset_m_s2", w, length=3),  # type: ignore
+        gyro_offset_rad_s=require_number_list(t, "gyro_offset_rad_s", w, length=3),  # type: ignore
+        mag_hard_iron=require_number_list(t, "mag_hard_iron", w, length=3),  # type: ignore
+        mag_soft_iron_inv=soft,
+        mag_heading_offset_rad=require_number(t, "mag_heading_offset_rad", w,
+                                              minimum=-2.0 * math.pi, maximum=2.0 * math.pi))
+
+
+def c_ident(name: str) -> str:
+    """Config trajectory name -> C identifier part: "l-curves" -> "L_CURVES"."""
+    return name.upper().replace("-", "_")
+
+
+def _segment(seg: Any, name: str, v_m_s: float, limits: LimitsCfg) -> SegmentCfg:
+    if not isinstance(seg, Mapping):
+        raise ConfigError(name, f"a segment must be an inline table like {{ line_m = 1.0 }}, got "
+                          f"{_type_name(seg)}")
+    keys = set(seg)
+    for k in keys:
+        if k not in ("line_m", "arc_s", "w_rad_s", "turn_rad"):
+            raise ConfigError(dotted(name, k), "unknown segment key (expected line_m, "
+                              "arc_s + w_rad_s, or turn_rad)")
+    if keys == {"line_m"}:
+        d = check_number(seg["line_m"], dotted(name, "line_m"), exclusive_minimum=0.0)
+        return SegmentCfg("line", d)
+    if keys == {"arc_s", "w_rad_s"}:
+        dur = check_number(seg["arc_s"], dotted(name, "arc_s"), exclusive_minimum=0.0)
+        w = check_number(seg["w_rad_s"], dotted(name, "w_rad_s"))
+        if abs(w) > limits.w_max_rad_s:
+            raise ConfigError(dotted(name, "w_rad_s"), f"|w| = {abs(w):g} rad/s exceeds "
+                              f"limits.w_max_rad_s = {limits.w_max_rad_s:g}")
+        return SegmentCfg("arc", dur, w)
+    if keys == {"turn_rad"}:
+        return SegmentCfg("turn", check_number(seg["turn_rad"], dotted(name, "turn_rad")))
+    if "arc_s" in keys and "w_rad_s" not in keys:
+        raise ConfigError(dotted(name, "w_rad_s"), "missing key (an arc needs arc_s and w_rad_s)")
+    if "w_rad_s" in keys and "arc_s" not in keys:
+        raise ConfigError(dotted(name, "arc_s"), "missing key (an arc needs arc_s and w_rad_s)")
+    raise ConfigError(name, f"a segment is exactly one of {{line_m}}, {{arc_s, w_rad_s}}, "
+                      f"{{turn_rad}}; got keys {', '.join(sorted(keys)) or 'none'}")
+
+
+def _trajectories(data: Mapping, limits: LimitsCfg) -> tuple[TrajectoryCfg, ...]:
+    t = require_table(data, "trajectories")
+    if not t:
+        raise ConfigError("trajectories", "at least one trajectory is required")
+    out: list[TrajectoryCfg] = []
+    seen: dict[str, str] = {}
+    for tname, body in t.items():
+        w = dotted("trajectories", tname)
+        if not _NAME_RE.match(tname):
+            raise ConfigError(w, "a trajectory name must start with a letter and contain only "
+                              "letters, digits, '-' and '_'")
+        ident = c_ident(tname)
+        if ident in seen:
+            raise ConfigError(w, f"name clashes with trajectories.{seen[ident]} in C ({ident})")
+        seen[ident] = tname
+        if not isinstance(body, Mapping):
+            raise ConfigError(w, f"must be a table, got {_type_name(body)}")
+        reject_unknown(body, ("v_m_s", "start", "segments"), w)
+        v = require_number(body, "v_m_s", w)
+        if v == 0.0:
+            raise ConfigError(dotted(w, "v_m_s"), "must be non-zero (lines are timed by "
+                              "length / speed)")
+        if abs(v) > limits.v_max_m_s:
+            raise ConfigError(dotted(w, "v_m_s"), f"|v| = {abs(v):g} m/s exceeds "
+                              f"limits.v_max_m_s = {limits.v_max_m_s:g}")
+        start = require_number_list(body, "start", w, length=3)
+        raw = require_list(body, "segments", w, min_length=1)
+        if len(raw) > TRAJ_MAX_SEGMENTS:
+            raise ConfigError(dotted(w, "segments"), f"at most {TRAJ_MAX_SEGMENTS} segments "
+                              f"(TRAJ_MAX_SEGMENTS), got {len(raw)}")
+        segs = tuple(_segment(s, dotted(dotted(w, "segments"), i), v, limits)
+                     for i, s in enumerate(raw))
+        if all(s.kind == "turn" for s in segs):
+            raise ConfigError(dotted(w, "segments"), "needs at least one line_m or arc_s segment")
+        out.append(TrajectoryCfg(name=tname, ident=ident, v_m_s=v, start=start,  # type: ignore
+                                 segments=segs))
+    return tuple(out)
+
+
+def _firmware(data: Mapping, trajectories: Sequence[TrajectoryCfg]) -> FirmwareCfg:
+    w = "firmware"
+    t = require_table(data, w)
+    reject_unknown(t, ("default_trajectory", "default_controller", "default_feedback"), w)
+    names = [tr.name for tr in trajectories]
+    traj = require_string(t, "default_trajectory", w)
+    if traj not in names:
+        raise ConfigError("firmware.default_trajectory", f"{traj!r} is not a trajectory in "
+                          f"[trajectories] ({', '.join(names)})")
+    fb = require_string(t, "default_feedback", w)
+    if fb not in FEEDBACKS:
+        extra = " ('truth' exists only in simulation)" if fb == "truth" else ""
+        raise ConfigError("firmware.default_feedback", f"must be one of "
+                          f"{', '.join(map(repr, FEEDBACKS))}, got {fb!r}{extra}")
+    return FirmwareCfg(default_trajectory=traj,
+                       default_controller=require_string(t, "default_controller", w, CONTROLLERS),
+                       default_feedback=fb)
+
+
+OWNED_TABLES = ("robot", "rates", "limits", "lqr", "klancar", "yaw_kf", "tilt_kf", "accel_kf",
+                "calibration", "trajectories", "firmware")
+
+
+def parse_config(data: Mapping, *, source_name: str = "robot.toml", raw: bytes = b"") -> Config:
+    """Validate a parsed TOML document; ``raw`` are the file bytes the input hash is taken of.
+
+    Raises
+    ------
+    ConfigError
+        naming the first offending dotted key.
+    """
+    limits = _limits(data)
+    trajectories = _trajectories(data, limits)
+    return Config(
+        robot=_robot(data), rates=_rates(data), limits=limits, lqr=_lqr(data),
+        klancar=_klancar(data), yaw_kf=_yaw_kf(data), tilt_kf=_tilt_kf(data),
+        accel_kf=_accel_kf(data), calibration=_calibration(data), trajectories=trajectories,
+        firmware=_firmware(data, trajectories), source_name=source_name,
+        sha256=hashlib.sha256(raw).hexdigest(), tables=dict(data))
+
+
+def load_config(path: str | Path | None = None) -> Config:
+    """Load and validate a config file (default: codegen/robot.toml).
+
+    Raises
+    ------
+    ConfigError
+        unreadable file, TOML syntax error, or a key the design cannot use.
+    """
+    p = Path(path) if path is not None else DEFAULT_CONFIG
+    data, raw = load_toml(p)
+    return parse_config(data, source_name=p.name, raw=raw)

@@ -1,0 +1,172 @@
+"""LQR gain for the linearized tracking-error model (3.5)-(3.9).
+
+Model. Linearizing (2.16) at e = 0 with u = u_r + u' (u_r the feedforward of (2.18)) gives
+
+    de/dt = A e - B u',    A = [[0, w_r, 0], [-w_r, 0, v_r], [0, 0, 0]],   B = [[1, 0], [0, 0], [0, 1]]
+
+The thesis writes this as de/dt = A e + B (-K e) (3.5): with the feedback u' = K e the closed
+loop is A - B K, which is exactly the loop the standard LQR on (A, B) stabilizes. So
+
+    u = u_r + K e,   e = R(phi)^T (p_r - p)   (2.12),     K = R^-1 B^T P   (P from (3.8))
+
+(the thesis's (3.9) prints K = -R^-1 B P, a misprint). The thesis defaults
+(Q = diag(1, 50, 0), R = I, v_r = 0.1 m/s, w_r = 0) give K = [[1, 0, 0], [0, 7.0711, 1.1892]].
+
+With ``discrete=True`` the model is discretized with a zero-order hold at the control period and
+the gain comes from the discrete Riccati equation (control.dlqr); the same u = u_r + K e holds,
+K then being the gain of the sampled loop.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from .config import LqrCfg
+from .errors import ConfigError
+from .numeric import clean_roundoff
+
+CONVENTION = "u = u_r + K e, e = R(phi)^T (p_r - p)"
+
+
+@dataclass(frozen=True)
+class LqrDesign:
+    """Result of :func:`design_lqr`.
+
+    Attributes
+    ----------
+    K : ndarray (2, 3)
+        state-feedback gain, u = u_r + K e.
+    S : ndarray (3, 3)
+        Riccati solution (P of (3.8), or of the discrete ARE).
+    E : ndarray (3,) complex
+        closed-loop eigenvalues of A - B K (continuous) or Ad - Bd K (discrete).
+    A, B : ndarray
+        the model the gain was designed on (continuous (3.5), or its ZOH discretization).
+    Q, R : ndarray
+        weights.
+    discrete : bool
+    dt_s : float or None
+        sampling period of the discrete design.
+    """
+    K: np.ndarray
+    S: np.ndarray
+    E: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    v_r_m_s: float
+    w_r_rad_s: float
+    discrete: bool
+    dt_s: float | None
+
+
+def error_model(v_r_m_s: float, w_r_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """A and B of the linearized error model (3.5) at the operating point (v_r, w_r).
+
+    Parameters
+    ----------
+    v_r_m_s, w_r_rad_s : float
+        feedforward linear and angular velocity of the reference.
+
+    Returns
+    -------
+    A : ndarray (3, 3)
+    B : ndarray (3, 2)
+        with the sign convention of the module docstring: closed loop A - B K for u' = K e.
+    """
+    A = np.array([[0.0, w_r_rad_s, 0.0],
+                  [-w_r_rad_s, 0.0, v_r_m_s],
+                  [0.0, 0.0, 0.0]])
+    B = np.array([[1.0, 0.0],
+                  [0.0, 0.0],
+                  [0.0, 1.0]])
+    return A, B
+
+
+def discretize(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold discretization (control.c2d) of (A, B) at ``dt_s``."""
+    sys_c = control.ss(A, B, np.eye(A.shape[0]), np.zeros((A.shape[0], B.shape[1])))
+    sys_d = control.c2d(sys_c, dt_s, method="zoh")
+    return np.asarray(sys_d.A), np.asarray(sys_d.B)
+
+
+def is_stable(E: np.ndarray, discrete: bool, margin: float = 1e-9) -> bool:
+    """Continuous: every Re(E) < -margin; discrete: every |E| < 1 - margin."""
+    E = np.asarray(E)
+    if discrete:
+        return bool(np.all(np.abs(E) < 1.0 - margin))
+    return bool(np.all(E.real < -margin))
+
+
+def design_lqr(v_r_m_s: float, w_r_rad_s: float, q_diag, r_diag, *, discrete: bool = False,
+               dt_s: float | None = None) -> LqrDesign:
+    """LQR gain of the tracking-error model (3.5) at (v_r, w_r).
+
+    Parameters
+    ----------
+    v_r_m_s, w_r_rad_s : float
+        operating point (feedforward velocities).
+    q_diag : sequence of 3 floats
+        Q = diag(alpha_x, alpha_y, alpha_phi), >= 0.
+    r_diag : sequence of 2 floats
+        R = diag(r_v, r_w), > 0.
+    discrete : bool
+        False: continuous design with control.lqr; True: control.dlqr on the ZOH model at dt_s.
+    dt_s : float
+        control period, required when ``discrete``.
+
+    Returns
+    -------
+    LqrDesign
+
+    Raises
+    ------
+    ConfigError
+        ``lqr.v_r_m_s`` when (A, B) is not controllable (v_r = w_r = 0); ``lqr.q_diag`` when no
+        stabilizing gain exists or the closed loop is not stable.
+    """
+    A, B = error_model(v_r_m_s, w_r_rad_s)
+    Q = np.diag(np.asarray(q_diag, dtype=float))
+    R = np.diag(np.asarray(r_diag, dtype=float))
+    rank = np.linalg.matrix_rank(control.ctrb(A, B))
+    if rank < A.shape[0]:
+        raise ConfigError("lqr.v_r_m_s", f"operating point (v_r, w_r) = ({v_r_m_s:g}, "
+                          f"{w_r_rad_s:g}) is not controllable (rank {rank} < 3): the lateral "
+                          "error cannot be corrected when the reference stands still; use "
+                          "v_r != 0 or w_r != 0")
+    if discrete:
+        if dt_s is None or not dt_s > 0.0:
+            raise ConfigError("rates.control_dt_s", "a discrete LQR design needs dt_s > 0")
+        A_use, B_use = discretize(A, B, dt_s)
+    else:
+        A_use, B_use = A, B
+    try:
+        if discrete:
+            K, S, E = control.dlqr(A_use, B_use, Q, R)
+        else:
+            K, S, E = control.lqr(A_use, B_use, Q, R)
+    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
+        raise ConfigError("lqr.q_diag", f"no stabilizing LQR gain for Q = diag{tuple(q_diag)}: "
+                          f"{exc}") from None
+    K = clean_roundoff(K)
+    S = clean_roundoff(S)
+    # Recompute the eigenvalues from the gain actually written, not the solver's copy.
+    E = np.linalg.eigvals(A_use - B_use @ K)
+    E = E[np.lexsort((E.imag, E.real))]
+    if not (np.all(np.isfinite(K)) and is_stable(E, discrete)):
+        where = "unit circle" if discrete else "left half plane"
+        raise ConfigError("lqr.q_diag", f"closed loop A - B K is not stable (eigenvalues "
+                          f"{np.array2string(E, precision=4)} not inside the {where}): Q must "
+                          "weight every error that the loop can see")
+    return LqrDesign(K=K, S=S, E=E, A=A_use, B=B_use, Q=Q, R=R, v_r_m_s=float(v_r_m_s),
+                     w_r_rad_s=float(w_r_rad_s), discrete=bool(discrete),
+                     dt_s=float(dt_s) if discrete else None)
+
+
+def design_from_config(cfg: LqrCfg, control_dt_s: float) -> LqrDesign:
+    """:func:`design_lqr` with the [lqr] section and the control period."""
+    return design_lqr(cfg.v_r_m_s, cfg.w_r_rad_s, cfg.q_diag, cfg.r_diag,
+                      discrete=cfg.discrete, dt_s=control_dt_s)
