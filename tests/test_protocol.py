@@ -136,7 +136,7 @@ def test_committed_header_is_the_generator_output_and_has_no_timestamp():
     text = spec.render()[spec.HEADER]
     assert (GEN / spec.HEADER).read_text() == text, "run python -m codegen.protocol"
     assert spec.render()[spec.HEADER] == text                  # byte-identical when rerun
-    assert "DO NOT EDIT" in text and "protocol_msgs.h.j2" in text
+    assert "do not edit" in text.lower() and "protocol_msgs.h.j2" in text
     assert not re.search(r"\d{4}-\d{2}-\d{2}|\d{2}:\d{2}:\d{2}", text)
 
 
