@@ -1,0 +1,75 @@
+"""The C core (cffi) against the float64 reference over whole closed-loop runs.
+
+Tolerance: the core runs in float32, the reference in float64; over a 65 s run the pose
+estimates agree to 1e-4 m and the commands to 1e-4 (measured ~5e-6: float32 rounding of
+~1 m quantities accumulated over 650 odometry steps)."""
+import numpy as np
+import pytest
+
+from host import params as P
+from host.coreapp import CoreApp
+from host.reference import RefApp
+from core_plant import closed_loop
+
+CASES = [("lqr", fb, "l-curves") for fb in ("odometry", "gm", "agm", "truth")] + [
+    ("klancar", "agm", "square"), ("lqr", "gm", "s-curve"), ("klancar", "truth", "s-curve")]
+
+
+@pytest.mark.parametrize("controller,feedback,trajectory", CASES)
+def test_core_matches_reference_step_by_step(controller, feedback, trajectory):
+    ps = P.load(controller=controller, feedback=feedback, trajectory=trajectory)
+    apps = [CoreApp(ps), RefApp(ps)]
+    for a in apps:
+        a.start()
+    n = int(ps.trajectory_segments[:, 1].sum() / ps.imu_dt_s) + 100
+    (c, r), truth = closed_loop(apps, n)
+    for f in ("tick", "control_ran", "state", "faults", "saturated"):
+        np.testing.assert_array_equal(c[f], r[f], err_msg=f)
+    for f, tol in (("yaw_rad", 2e-5), ("roll_rad", 1e-6), ("pitch_rad", 1e-6),
+                   ("gyro_bias_rad_s", 1e-5), ("accel_disp_m", 1e-5), ("pose_odo", 1e-4),
+                   ("pose_gm", 1e-4), ("pose_agm", 1e-4), ("pose_fb", 1e-4),
+                   ("pose_ref", 1e-5), ("e", 1e-4), ("v_m_s", 1e-4), ("w_rad_s", 1e-4),
+                   ("wheel_rad_s", 2e-3)):
+        d = c[f].astype(float) - r[f].astype(float)
+        if f.endswith("yaw_rad") or f == "e":
+            d = (d + np.pi) % (2 * np.pi) - np.pi
+        assert np.max(np.abs(d)) < tol, (f, np.max(np.abs(d)))
+    # the run actually tracked and finished: not a vacuous agreement
+    assert c["state"][-1] == P.APP_DONE
+    end_err = np.hypot(*(truth[-1, :2] - c["pose_ref"][-1, :2]))
+    if feedback in ("gm", "agm", "truth"):
+        assert end_err < 0.15
+    else:   # odometry does not see the 0.5 rad angular disturbance (6.1.1)
+        assert end_err > 0.5
+
+
+def test_fault_zeroes_command_and_latches():
+    ps = P.load()
+    app = CoreApp(ps)
+    app.start()
+    imu = np.r_[0, 0, 0, 0, 0, 9.8, 20, 0, -40]
+    rec = app.step(imu, (0, 0))
+    assert rec["state"] == P.APP_RUNNING
+    bad = imu.copy()
+    bad[2] = np.nan
+    rec = app.step(bad, (0, 0))
+    assert rec["faults"] & P.FAULT_INPUT and rec["state"] == P.APP_FAULT
+    for _ in range(10):                       # latched: good samples do not clear it
+        rec = app.step(imu, (100, 100))
+    assert rec["state"] == P.APP_FAULT and rec["v_m_s"] == 0 and rec["w_rad_s"] == 0
+    assert np.isfinite(rec["yaw_rad"])        # the NaN never reached the filters
+    app.reset_fault()
+    rec = app.step(imu, (100, 100))
+    assert rec["state"] == P.APP_IDLE and rec["faults"] == 0
+
+
+def test_board_fault_stops_motors():
+    ps = P.load(feedback="truth")
+    app = CoreApp(ps)
+    app.start()
+    imu = np.r_[0, 0, 0, 0, 0, 9.8, 20, 0, -40]
+    rec = app.step(imu, (0, 0), truth=[0.0, -0.2, 0.0])
+    assert rec["v_m_s"] != 0 or rec["w_rad_s"] != 0
+    app.report_fault(P.FAULT_DEADLINE)
+    rec = app.step(imu, (0, 0))
+    assert rec["faults"] == P.FAULT_DEADLINE and np.all(rec["wheel_rad_s"] == 0)
