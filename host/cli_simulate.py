@@ -1,0 +1,127 @@
+"""`simulate` (one closed-loop run of chapter 6) and `report` (every run, figures, report.md)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from host.errors import UserError
+
+SIM_EPILOG = """\
+The plant is the unicycle (2.4) with a first-order wheel lag; the sensors are the gyro,
+accelerometer and magnetometer models of 4.2 with the noise and bias of the config's [sim]
+section, the encoders x4 quadrature. The disturbances of 6.1 are applied: a 0.5 rad turn at
+10 s (seen by gyro and magnetometer, not by the wheels) and 0.5 m kicks along nav X at 20 s and
+nav Y at 30 s (seen by the accelerometer only). --json prints one object with
+rms_tracking_error_m, max_tracking_error_m, final_error_m, yaw_rmse_rad,
+position_estimate_rmse_m, kicks [{t, true_m, detected_m}], saturated_fraction and diverged
+(a diverged run has null metrics). Exit status 2 on bad input."""
+
+REPORT_EPILOG = """\
+Runs l-curves, square and s-curve with LQR and Klancar and all four feedbacks through the C core
+(24 runs), plus the recursive yaw KF for Fig. 40 and the yaw baselines (x-io Fusion, Madgwick,
+Mahony, gyro-only, magnetometer-only) on the same sensor streams, then writes DIR/report.md,
+DIR/metrics.json and the figures (Figs. 19-30 and 40) as PNG."""
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="config file (default: codegen/robot.toml)")
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="noise seed (default: sim.seed of the config)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "simulate", help="one closed-loop simulation through the C core",
+        description="Closed-loop simulation of the thesis experiments (chapter 6): plant, "
+        "sensor models and disturbances around the C core (or its float64 reference).",
+        epilog=SIM_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenario", default="l-curves", metavar="NAME",
+                   help="l-curves | square | s-curve (default l-curves)")
+    p.add_argument("--controller", default="lqr", metavar="NAME",
+                   help="lqr | klancar (default lqr)")
+    p.add_argument("--feedback", default="agm", metavar="NAME",
+                   help="odometry | gm | agm | truth: the pose the controller uses "
+                   "(default agm: odometry + gyro/magnetometer yaw + accelerometer)")
+    p.add_argument("--engine", default="core", metavar="NAME",
+                   help="core (C core via cffi, default) | reference (float64 NumPy)")
+    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    p.add_argument("--plot", metavar="DIR", default=None,
+                   help="write the run's figures (yaw, accelerometer, XY, velocities, errors) "
+                   "as PNG into DIR")
+    _common(p)
+    p.set_defaults(func=run_simulate)
+
+    r = sub.add_parser(
+        "report", help="all scenarios, controllers and feedbacks: figures and report.md",
+        description="The main job: every thesis simulation through the C core, the figures "
+        "of chapter 6, yaw baselines and a markdown report with the thesis's claims beside the "
+        "results.", epilog=REPORT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    r.add_argument("--out", metavar="DIR", default="build/report",
+                   help="output folder (default build/report)")
+    _common(r)
+    r.set_defaults(func=run_report)
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "null"
+    if isinstance(v, float):
+        return f"{v:.4f}"
+    return str(v)
+
+
+def run_simulate(args) -> int:
+    from host.sim import config as C
+    from host.sim import metrics as M
+    from host.sim import runner as R
+
+    R.check_choice(args.scenario, C.SCENARIOS, "scenario")
+    R.check_choice(args.controller, C.CONTROLLERS, "controller")
+    R.check_choice(args.feedback, C.FEEDBACKS, "feedback")
+    R.check_choice(args.engine, R.ENGINES, "engine")
+    if args.seed is not None and args.seed < 0:
+        raise UserError(f"--seed must be >= 0, got {args.seed}")
+    cfg = C.load(args.config)
+    plot_dir = None
+    if args.plot is not None:
+        from host.report import ensure_dir
+        plot_dir = ensure_dir(args.plot, "--plot")
+
+    def progress(frac: float) -> None:
+        if not args.json:
+            print(f"  {frac * 100:3.0f} %", file=sys.stderr, flush=True)
+
+    res = R.simulate(cfg, args.scenario, args.controller, args.feedback, engine=args.engine,
+                     seed=args.seed, progress=progress if args.engine == "reference" else None)
+    m = M.compute(res)
+    if plot_dir is not None:
+        from host import plots
+        m["plots"] = [str(p) for p in plots.run_figures(res, plot_dir)]
+    if args.json:
+        print(json.dumps(m))
+        return 0
+    print(f"{args.scenario}, {args.controller}, feedback {args.feedback}, engine {args.engine}, "
+          f"seed {res.seed}: {m['duration_s']:.1f} s simulated in {res.wall_s:.3f} s")
+    if m["diverged"]:
+        print(f"  DIVERGED: {m['diverged_reason']}")
+    for k in M.METRIC_KEYS:
+        print(f"  {k:28s} {_fmt(m[k])}")
+    for k in m["kicks"]:
+        print(f"  kick at {k['t']:5.1f} s: true {k['true_m']:.3f} m, detected "
+              f"{_fmt(k['detected_m'])} m")
+    a = m["angular_disturbance"]
+    if a:
+        print(f"  turn at {a['t']:5.1f} s ({a['true_rad']:.2f} rad): heading estimate error "
+              f"after it {_fmt(a['heading_estimate_error_after_rad'])} rad")
+    for p in m.get("plots", []):
+        print(f"  wrote {p}")
+    return 0
+
+
+def run_report(args) -> int:
+    from host import report
+
+    report.build(args.config, args.out, args.seed)
+    return 0

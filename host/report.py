@@ -1,0 +1,392 @@
+"""`python -m host report`: every scenario x controller x feedback through the C core, the
+thesis figures, the yaw baselines and report.md with the metrics and the thesis's claims beside
+what this simulation gives (chapter 6). Claims are checked, not tuned to.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from host import baselines as BL
+from host import plots
+from host.errors import UserError
+from host.sim import config as C
+from host.sim import metrics as M
+from host.sim import runner as R
+
+FIG_NUMBERS = {"l-curves": (22, 23, 24), "square": (25, 26, 27), "s-curve": (28, 29, 30)}
+THESIS_FIG = {
+    "l-curves": "LQR performs similarly to Klancar; the fused feedback with the accelerometer "
+                "finishes close to the one without; the angular disturbance is rejected by all "
+                "fused feedbacks; the kicks are rejected by the AGM feedback, but not entirely "
+                "(information lost in the discriminator/ZVU); magnetometer noise is visible on "
+                "the command but not too detrimental (Figs. 22-24).",
+    "square": "All angular disturbances rejected with the fused models; linear disturbances "
+              "rejected, though not entirely, with the accelerometer; Klancar slightly better "
+              "than LQR, probably because of its higher e_y gain during the disturbance "
+              "(Figs. 25-27).",
+    "s-curve": "v_r = 0.1 m/s, w_r = +-0.1 rad/s for each half; the LQR keeps the gain designed "
+               "for w_r = 0 (Figs. 28-30).",
+}
+
+
+def ensure_dir(path: str | Path, what: str) -> Path:
+    """Creates a writable output folder or raises UserError (one line)."""
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        probe = p / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise UserError(f"{what} {p}: not writable ({exc.strerror or exc})") from None
+    return p
+
+
+def ideal_level_disp(res) -> np.ndarray:
+    """The core's accelerometer KF + discriminator + ZVU (float64 reference) fed with the
+    specific force de-rotated by the *true* tilt (zero unless sim.mount is set) and the true
+    yaw: what the kicks would give if the tilt filter did not absorb them."""
+    from host import params as P
+    from host.reference.fusion import AccelAxis
+
+    ps = P.load(res.cfg.path, trajectory=res.scenario)
+    axes = [AccelAxis(ps.accel_model, ps.discriminator_m_s2, ps.zvu_buffer) for _ in range(2)]
+    cal = BL.calibrate(ps, res.imu)
+    from host.sim.sensors import mount_matrix
+    M_f = mount_matrix(res.cfg.mount_roll_rad, res.cfg.mount_pitch_rad)
+    lv = cal[:, 3:6] @ M_f                      # sensor -> level body (M_f^T v)
+    lv[:, 2] -= ps.gravity_m_s2
+    yaw = res.truth[:, 2]
+    c, s = np.cos(yaw), np.sin(yaw)
+    an = np.stack([c * lv[:, 0] - s * lv[:, 1], s * lv[:, 0] + c * lv[:, 1]], 1)
+    out = np.zeros_like(an)
+    for i in range(len(an)):
+        out[i, 0] = axes[0].step(an[i, 0])
+        out[i, 1] = axes[1].step(an[i, 1])
+    return out
+
+
+def kick_detection(res, disp: np.ndarray) -> list[float]:
+    dt = res.cfg.imu_dt_s
+    out = []
+    for p in res.cfg.kicks:
+        i0 = int(math.floor(p.t_s / dt))
+        i1 = min(len(disp) - 1, int(math.ceil((p.t_s + p.duration_s + res.cfg.kick_settle_s) / dt)))
+        u = p.amount / np.linalg.norm(p.amount)
+        out.append(float((disp[i1] - disp[i0]) @ u))
+    return out
+
+
+def _f(x, nd=3) -> str:
+    if x is None:
+        return "null"
+    if isinstance(x, float) and not math.isfinite(x):
+        return "nan"
+    return f"{x:.{nd}f}"
+
+
+class Progress:
+    def __init__(self, total: int, stream=sys.stderr):
+        self.total = total
+        self.i = 0
+        self.stream = stream
+        self.t0 = time.perf_counter()
+
+    def __call__(self, what: str, extra: str = "") -> None:
+        self.i += 1
+        el = time.perf_counter() - self.t0
+        print(f"[{self.i:2d}/{self.total}] {what:<34s} {extra}  ({el:5.1f} s)", file=self.stream,
+              flush=True)
+
+
+def build(config_path=None, out_dir: str | Path = "build/report", seed: int | None = None,
+          engine: str = "core", stream=sys.stderr) -> dict:
+    cfg = C.load(config_path)
+    out = ensure_dir(out_dir, "--out")
+    seed = cfg.seed if seed is None else seed
+    if seed < 0:
+        raise UserError(f"--seed must be >= 0, got {seed}")
+    combos = [(s, c, f) for s in C.SCENARIOS for c in C.CONTROLLERS for f in C.FEEDBACKS]
+    prog = Progress(len(combos) + 1 + len(C.SCENARIOS) + 1, stream)
+    runs: dict[tuple[str, str, str], R.SimResult] = {}
+    mets: dict[tuple[str, str, str], dict] = {}
+    for key in combos:
+        res = R.simulate(cfg, *key, engine=engine, seed=seed)
+        runs[key] = res
+        mets[key] = M.compute(res)
+        m = mets[key]
+        prog(" ".join(key), "diverged" if m["diverged"] else
+             f"rms {m['rms_tracking_error_m']:.3f} m, {m['realtime_factor']:.0f}x real time")
+    rec_key = ("l-curves", "lqr", "agm")
+    recursive = R.simulate(cfg, *rec_key, engine=engine, seed=seed,
+                           app_overrides={"yaw_mode": "recursive"})
+    rec_m = M.compute(recursive)
+    prog("l-curves lqr agm (recursive yaw KF)")
+
+    # baselines on each scenario's LQR/AGM stream
+    from host import params as P
+    base = {}
+    for sc in C.SCENARIOS:
+        res = runs[(sc, "lqr", "agm")]
+        ps = P.load(cfg.path, trajectory=sc)
+        cal = BL.calibrate(ps, res.imu)
+        base[sc] = BL.yaw_table(cal, cfg.imu_dt_s, res.truth[:, 2], res.rec["yaw_rad"],
+                                yaw0_rad=float(res.truth[0, 2]))
+        prog(f"baselines {sc}")
+
+    # figures
+    figs: dict[str, Path] = {}
+    main = runs[rec_key]
+    figs["fig19"] = plots.fig_yaw(main, out / "fig19_yaw_l-curves.png")
+    ideal = {sc: ideal_level_disp(runs[(sc, "lqr", "agm")]) for sc in C.SCENARIOS}
+    figs["fig20_21"] = plots.fig_accel(main, out / "fig20_21_accel_l-curves.png",
+                                       ideal["l-curves"])
+    for sc, (fxy, fv, fe) in FIG_NUMBERS.items():
+        by_fb = {fb: runs[(sc, "lqr", fb)] for fb in C.FEEDBACKS}
+        figs[f"fig{fxy}"] = plots.fig_xy(by_fb, out / f"fig{fxy}_xy_{sc}.png")
+        figs[f"fig{fxy}k"] = plots.fig_xy({fb: runs[(sc, "klancar", fb)] for fb in C.FEEDBACKS},
+                                          out / f"fig{fxy}_xy_{sc}_klancar.png")
+        figs[f"fig{fv}"] = plots.fig_velocities(runs[(sc, "lqr", "agm")],
+                                                out / f"fig{fv}_velocities_{sc}.png")
+        figs[f"fig{fe}"] = plots.fig_errors(runs[(sc, "lqr", "agm")],
+                                            out / f"fig{fe}_errors_{sc}.png")
+    figs["fig40"] = plots.fig_kf_modes(main, recursive, out / "fig40_kf_modes.png")
+    prog("figures")
+
+    kf_diff = M.wrap(recursive.rec["yaw_rad"].astype(float) - main.rec["yaw_rad"])
+    summary = {
+        "config": str(cfg.path), "config_sha256": cfg.base.sha256, "seed": seed,
+        "engine": engine,
+        "runs": [mets[k] for k in combos],
+        "recursive_yaw_kf": rec_m,
+        "baselines_yaw": base,
+        "ideal_level_kicks_m": {sc: kick_detection(runs[(sc, "lqr", "agm")], ideal[sc])
+                                for sc in C.SCENARIOS},
+        "kf_modes": {
+            "max_abs_yaw_diff_rad": float(np.max(np.abs(kf_diff))),
+            "max_abs_yaw_diff_after_2s_rad": float(np.max(np.abs(
+                kf_diff[int(round(2.0 / cfg.imu_dt_s)):]))),
+            "steady_yaw_rmse_rad": mets[rec_key]["yaw_rmse_by_source_rad"]["fused"],
+            "recursive_yaw_rmse_rad": rec_m["yaw_rmse_by_source_rad"]["fused"],
+        },
+        "wall_s": round(time.perf_counter() - prog.t0, 2),
+    }
+    (out / "metrics.json").write_text(json.dumps(summary, indent=1))
+    (out / "report.md").write_text(render_md(cfg, summary, mets, figs, out))
+    print(f"report: {out / 'report.md'} ({len(figs)} figures, {summary['wall_s']:.1f} s)",
+          file=stream)
+    return summary
+
+
+# ------------------------------------------------------------------------------------ markdown
+def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
+    """(claim, thesis, here, verdict) rows; verdicts from explicit, stated thresholds."""
+    rows = []
+    m = mets[("l-curves", "lqr", "agm")]
+    ys = m["yaw_rmse_by_source_rad"]
+    bl = summary["baselines_yaw"]["l-curves"]
+    gyro_final = bl["gyro only (5.17)"]["final_abs_rad"]
+    if None not in ys.values():
+        ok = ys["fused"] < 0.5 * ys["mag"] and ys["fused"] < gyro_final
+        rows.append(("Fused yaw stays close to the truth; gyro-only drifts; magnetometer-only "
+                     "is noisy (Fig. 19)", "KF very close to the real yaw; gyro drifting by the "
+                     "end; magnetometer noisy, drift-less",
+                     f"RMSE fused {ys['fused']:.3f} rad, magnetometer {ys['mag']:.3f} rad; gyro-only "
+                     f"final error {gyro_final:.3f} rad (RMSE {ys['gyro']:.3f})",
+                     "holds" if ok else "does not hold (fused RMSE not < half the magnetometer's "
+                     "or not < gyro drift)"))
+    errs = {}
+    for fb in ("odometry", "gm", "agm"):
+        a = mets[("l-curves", "lqr", fb)]["angular_disturbance"]
+        errs[fb] = None if a is None else a["heading_estimate_error_after_rad"]
+    if None not in errs.values():
+        ok = errs["odometry"] > 0.3 and errs["gm"] < 0.1 and errs["agm"] < 0.1
+        rows.append(("The 0.5 rad angular disturbance is rejected only by the fused feedbacks",
+                     "odometry cannot cope; all fused controllers reject it",
+                     "mean heading-estimate error 2-7 s after it: odometry "
+                     f"{errs['odometry']:.3f}, GM {errs['gm']:.3f}, AGM {errs['agm']:.3f} rad "
+                     "(l-curves, LQR)",
+                     "holds" if ok else "does not hold (threshold: odometry > 0.3, fused < 0.1)"))
+    det = [k["detected_m"] for k in m["kicks"]]
+    ideal = summary["ideal_level_kicks_m"]["l-curves"]
+    if det and None not in det:
+        ok = all(0.3 <= d <= 0.5 for d in det)
+        rows.append(("Each 0.5 m kick is detected as about 0.39 m (d = 0.5 m/s^2, N = 5)",
+                     "about 0.39 m for both kicks",
+                     "core: " + ", ".join(f"{d:.3f}" for d in det) + " m; same KF with an ideal "
+                     "level frame: " + ", ".join(f"{d:.3f}" for d in ideal) + " m",
+                     "holds" if ok else "differs: see 'Why the kicks differ' below"))
+    fg = mets[("l-curves", "lqr", "gm")]["final_error_m"]
+    fa = m["final_error_m"]
+    if fg is not None and fa is not None:
+        rows.append(("The kicks are partly rejected by the AGM feedback",
+                     "rejected, but not entirely",
+                     f"final error AGM {fa:.3f} m vs GM {fg:.3f} m (l-curves, LQR)",
+                     "holds" if fa < fg - 0.05 else "does not hold (AGM not at least 5 cm "
+                     "better than GM at the end)"))
+    cmp = []
+    ok_all = True
+    for sc in C.SCENARIOS:
+        lq = mets[(sc, "lqr", "agm")]["rms_tracking_error_m"]
+        kl = mets[(sc, "klancar", "agm")]["rms_tracking_error_m"]
+        if lq is None or kl is None:
+            ok_all = False
+            continue
+        cmp.append(f"{sc}: LQR {lq:.3f} / Klancar {kl:.3f} m")
+        ok_all &= abs(lq - kl) <= 0.25 * max(lq, kl)
+    rows.append(("LQR performs close to Klancar", "similar performance",
+                 "RMS tracking error, AGM feedback: " + "; ".join(cmp),
+                 "holds" if ok_all else "does not hold (threshold: within 25 %)"))
+    lq = mets[("square", "lqr", "agm")]["rms_tracking_error_m"]
+    kl = mets[("square", "klancar", "agm")]["rms_tracking_error_m"]
+    if lq is not None and kl is not None:
+        rows.append(("Klancar slightly better than LQR on the square", "slightly better",
+                     f"RMS LQR {lq:.3f} m, Klancar {kl:.3f} m",
+                     "holds" if kl < lq else "does not hold"))
+    km = summary["kf_modes"]
+    rows.append(("Steady-state and recursive yaw KFs give nearly the same estimate (Fig. 40)",
+                 "very similar estimations",
+                 f"max abs difference after the first 2 s {km['max_abs_yaw_diff_after_2s_rad']:.4f} "
+                 f"rad ({km['max_abs_yaw_diff_rad']:.3f} rad at the start, while the recursive "
+                 f"filter's P0 makes it trust the first noisy magnetometer samples); RMSE steady "
+                 f"{_f(km['steady_yaw_rmse_rad'], 4)}, recursive "
+                 f"{_f(km['recursive_yaw_rmse_rad'], 4)} rad",
+                 "holds" if km["max_abs_yaw_diff_after_2s_rad"] < 0.05 else
+                 "does not hold (> 0.05 rad after 2 s)"))
+    return rows
+
+
+def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
+    L: list[str] = []
+    add = L.append
+    add("# Closed-loop simulation of the thesis experiments (chapter 6)\n")
+    add(f"Config `{cfg.path.name}` (sha256 {summary['config_sha256'][:16]}), seed "
+        f"{summary['seed']}, engine `{summary['engine']}` (the C core through cffi), "
+        f"{len(summary['runs'])} runs + 1 recursive-KF run in {summary['wall_s']:.1f} s.\n")
+    def vec(v):
+        return "[" + ", ".join(f"{x:g}" for x in v) + "]"
+
+    add("Simulated sensors ([sim] of the config): gyro bias "
+        f"{vec(cfg.gyro_bias_rad_s)} rad/s + random walk {cfg.gyro_bias_walk:g} rad/s/sqrt(s), "
+        f"noise {cfg.gyro_noise_std_rad_s:g} rad/s; accelerometer bias {vec(cfg.accel_bias_m_s2)} "
+        f"m/s^2, noise {cfg.accel_noise_std_m_s2:g} m/s^2; magnetometer yaw noise variance "
+        f"{cfg.mag_yaw_noise_var_rad2:g} rad^2 (yaw_kf.r = {cfg.base.yaw_kf.r:g}); wheel lag "
+        f"tau = {cfg.wheel_tau_s:g} s; encoders {cfg.counts_per_rev} counts/rev. Disturbances: "
+        + (f"{cfg.turn.amount[0]:g} rad turn at {cfg.turn.t_s:g} s over {cfg.turn.duration_s:g} s; "
+           if cfg.turn else "no angular disturbance; ")
+        + ", ".join(f"kick ({k.amount[0]:g}, {k.amount[1]:g}) m at {k.t_s:g} s" for k in cfg.kicks)
+        + (f" ({cfg.kicks[0].profile} acceleration over {cfg.kicks[0].duration_s:g} s, peak "
+           f"{M.dist.peak_accel(cfg.kicks[0]):.2f} m/s^2)." if cfg.kicks else ".") + "\n")
+
+    add("## Metrics\n")
+    add("Tracking error = true position vs reference position at the control ticks; yaw RMSE = "
+        "the feedback pose's yaw vs the true yaw (wrapped); estimate RMSE = feedback position "
+        "vs true position; kicks = accelerometer displacement change along the push, from its "
+        f"start to {cfg.kick_settle_s:g} s after its end. `null` = the run diverged.\n")
+    add("| scenario | controller | feedback | RMS track (m) | max track (m) | final (m) | "
+        "yaw RMSE (rad) | pos. est. RMSE (m) | kicks detected (m) | saturated | diverged |")
+    add("|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in summary["runs"]:
+        kd = ", ".join(_f(k["detected_m"]) for k in r["kicks"]) or "-"
+        add(f"| {r['scenario']} | {r['controller']} | {r['feedback']} | "
+            f"{_f(r['rms_tracking_error_m'])} | {_f(r['max_tracking_error_m'])} | "
+            f"{_f(r['final_error_m'])} | {_f(r['yaw_rmse_rad'])} | "
+            f"{_f(r['position_estimate_rmse_m'])} | {kd} | {_f(r['saturated_fraction'], 2)} | "
+            f"{'yes' if r['diverged'] else 'no'} |")
+    add("")
+
+    add("## Thesis claims against this simulation\n")
+    add("| claim | thesis | here | verdict |")
+    add("|---|---|---|---|")
+    for row in _claims(cfg, summary, mets):
+        add("| " + " | ".join(row) + " |")
+    add("")
+
+    ideal = summary["ideal_level_kicks_m"]
+    add("### Why the kicks differ\n")
+    add("The core de-rotates the specific force by the roll/pitch of the tilt KF (5.21) before "
+        "removing gravity. During a push the accelerometer's own pitch/roll (4.11, 4.13) read "
+        "the push as a tilt of about a/g rad, and the tilt KF, which trusts the accelerometer "
+        f"(tilt_kf.r_diag = {vec(cfg.base.tilt_kf.r_diag)} rad^2), follows it within a few samples; the "
+        "de-rotation then cancels most of the push and the braking half is seen as a push the "
+        "other way. Running the same accelerometer KF + discriminator + ZVU on the specific "
+        "force de-rotated by the true (zero) tilt gives "
+        + "; ".join(f"{sc}: " + ", ".join(f"{d:.3f}" for d in v) + " m" for sc, v in ideal.items())
+        + ". The thesis's 0.39 m was presumably obtained without a tilt filter in the loop "
+          "(its Simulink kick profile is not given; the shape used here is stated above). "
+          "A flat-floor robot could freeze the tilt update while | |a| - g | exceeds the "
+          "discriminator.\n")
+
+    def fig(key, caption, thesis):
+        p = figs[key]
+        add(f"![{caption}]({p.name})\n")
+        add(f"*{caption}.* **Thesis:** {thesis}\n")
+
+    add("## Figures\n")
+    ys = mets[("l-curves", "lqr", "agm")]["yaw_rmse_by_source_rad"]
+    fig("fig19", "Fig. 19 - yaw estimates, l-curves, LQR, AGM feedback",
+        "odometry cannot cope with the angular disturbance, the sensors can; the pure gyro "
+        "begins to drift by the end; the magnetometer is noisy but drift-less; the KF is very "
+        f"close to the real yaw. **Here:** RMSE fused {_f(ys['fused'])}, gyro {_f(ys['gyro'])}, "
+        f"magnetometer {_f(ys['mag'])}, odometry {_f(ys['odometry'])} rad.")
+    det = mets[("l-curves", "lqr", "agm")]["kicks"]
+    fig("fig20_21", "Figs. 20-21 - accelerometer position estimate on X^n and Y^n",
+        "both 0.5 m kicks detected, as about 0.39 m (discriminator 0.5 m/s^2, ZVU buffer 5). "
+        "**Here:** " + ", ".join(_f(k['detected_m']) for k in det) + " m through the core; "
+        + ", ".join(f"{d:.3f}" for d in ideal["l-curves"]) + " m with an ideal level frame.")
+    for sc, (fxy, fv, fe) in FIG_NUMBERS.items():
+        mm = {fb: mets[(sc, "lqr", fb)] for fb in C.FEEDBACKS}
+        here = "; ".join(f"{fb}: RMS {_f(m['rms_tracking_error_m'])}, final "
+                         f"{_f(m['final_error_m'])} m" for fb, m in mm.items())
+        fig(f"fig{fxy}", f"Fig. {fxy} - XY plane, {sc}, LQR", THESIS_FIG[sc] +
+            f" **Here (LQR):** {here}.")
+        mk = {fb: mets[(sc, "klancar", fb)] for fb in C.FEEDBACKS}
+        here = "; ".join(f"{fb}: RMS {_f(m['rms_tracking_error_m'])}, final "
+                         f"{_f(m['final_error_m'])} m" for fb, m in mk.items())
+        fig(f"fig{fxy}k", f"Fig. {fxy} (Klancar) - XY plane, {sc}, Klancar controller",
+            f"Klancar for comparison. **Here (Klancar):** {here}.")
+        sat = mets[(sc, "lqr", "agm")]["saturated_fraction"]
+        fig(f"fig{fv}", f"Fig. {fv} - velocities, {sc}, LQR, AGM",
+            "the magnetometer noise shows on the command, not too detrimental. **Here:** "
+            f"saturated on {_f(sat, 3)} of the control steps.")
+        fig(f"fig{fe}", f"Fig. {fe} - errors, {sc}, LQR, AGM",
+            "the controller minimises the coordinate errors. **Here:** the controller's errors "
+            "(from the estimate) against the true errors (from the true pose).")
+    km = summary["kf_modes"]
+    fig("fig40", "Fig. 40 - steady-state vs recursive yaw KF, l-curves",
+        "both alternatives provide very similar estimations. **Here:** max abs difference "
+        f"{km['max_abs_yaw_diff_after_2s_rad']:.4f} rad after the first 2 s, "
+        f"{km['max_abs_yaw_diff_rad']:.3f} rad in the start-up.")
+
+    add("## Yaw baselines on the same sensor streams\n")
+    add("RMS / final |error| of the yaw against the truth on the LQR, AGM-feedback stream of "
+        "each scenario (calibrated as in the core; first 2 s skipped for the start-up of "
+        "Fusion). Library defaults: Fusion gain 0.5, Madgwick gain 0.041 (ahrs default for "
+        "MARG), Mahony k_P = 1, k_I = 0.3.\n")
+    names = list(next(iter(summary["baselines_yaw"].values())).keys())
+    add("| estimator | " + " | ".join(C.SCENARIOS) + " |")
+    add("|---|" + "---|" * len(C.SCENARIOS))
+    for n in names:
+        cells = [f"{summary['baselines_yaw'][sc][n]['rmse_rad']:.4f} / "
+                 f"{summary['baselines_yaw'][sc][n]['final_abs_rad']:.4f}" for sc in C.SCENARIOS]
+        add(f"| {n} | " + " | ".join(cells) + " |")
+    add("")
+    add("## LQR vs Klancar\n")
+    add("| scenario | feedback | LQR RMS (m) | Klancar RMS (m) | LQR final (m) | Klancar final (m) "
+        "| LQR saturated | Klancar saturated |")
+    add("|---|---|---|---|---|---|---|---|")
+    for sc in C.SCENARIOS:
+        for fb in C.FEEDBACKS:
+            a, b = mets[(sc, "lqr", fb)], mets[(sc, "klancar", fb)]
+            add(f"| {sc} | {fb} | {_f(a['rms_tracking_error_m'])} | "
+                f"{_f(b['rms_tracking_error_m'])} | {_f(a['final_error_m'])} | "
+                f"{_f(b['final_error_m'])} | {_f(a['saturated_fraction'], 2)} | "
+                f"{_f(b['saturated_fraction'], 2)} |")
+    add("")
+    return "\n".join(L)
