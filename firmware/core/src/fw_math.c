@@ -119,6 +119,9 @@ static float fw_sin_kernel(float r)
 {
     float z = r * r;
     float p = (FW_SIN_C2 * z + FW_SIN_C1) * z + FW_SIN_C0;
+    if (z == 0.0f) {
+        return r;   /* sin r = r in float32; and r + (+0) would turn -0 into +0 */
+    }
     /* r is exact, the correction is < 11 % of it: the sum rounds once at the end. */
     return r + (r * z) * p;
 }
@@ -196,17 +199,31 @@ void fw_sincosf(float x_rad, float *s, float *c)
     }
 }
 
-static float fw_atan_kernel(float t)
+/* Dekker's exact product without FMA: a*b == *hi + *lo exactly (no overflow: the callers
+ * pass values of magnitude < 4). Splitting by 4097 = 2^12 + 1 cuts each factor into two
+ * 12-bit halves whose products are exact in float32; needs -ffp-contract=off. */
+static void fw_two_prod(float a, float b, float *hi, float *lo)
 {
-    float z = t * t;
-    float p = (((FW_ATAN_C4 * z + FW_ATAN_C3) * z + FW_ATAN_C2) * z + FW_ATAN_C1) * z + FW_ATAN_C0;
-    return t + (t * z) * p;
+    float ca = 4097.0f * a, cb = 4097.0f * b;
+    float ah = ca - (ca - a), bh = cb - (cb - b);
+    float al = a - ah, bl = b - bh;
+    *hi = a * b;
+    *lo = (((ah * bh - *hi) + ah * bl) + al * bh) + al * bl;
+}
+
+/* Exact sum for |a| >= |b|: a + b == *hi + *lo (Fast2Sum). */
+static void fw_fast_two_sum(float a, float b, float *hi, float *lo)
+{
+    *hi = a + b;
+    *lo = b - (*hi - a);
 }
 
 float fw_atan2f(float y, float x)
 {
-    float ax, ay, num, den, t, p, theta;
-    int swap, neg_x, base, j, negate_p;
+    float ax, ay, num, den, n_hi, n_lo, d_hi, d_lo, inv, t, p_hi, p_lo, r, t_lo, z, c, small;
+    float theta;
+    int swap, neg_x, base, j, negate;
+    fw_bits_t scale;
 
     if (fw_isnan(x) || fw_isnan(y)) {
         return fw_nan();
@@ -223,39 +240,66 @@ float fw_atan2f(float y, float x)
     if (den == 0.0f) {              /* both zero: the angle of +-0 along the x axis */
         num = 0.0f;
         den = 1.0f;
-    } else if (!fw_isfinite(num)) { /* both infinite: the diagonal */
-        num = 1.0f;
+    } else if (!fw_isfinite(den)) { /* inf/inf is the diagonal, finite/inf the axis */
+        num = fw_isfinite(num) ? 0.0f : 1.0f;
         den = 1.0f;
     }
-    if (den > 8.50705917e+37f) {    /* 2^126: keep num + den below overflow */
-        num *= 0.25f;
-        den *= 0.25f;
+    /* Only the ratio matters: scale den into [1, 2) by powers of two (exact; num may lose
+     * bits only when it is so much smaller that atan(a) = a to float32 anyway). This keeps
+     * the exact-product steps below away from overflow and underflow. */
+    if (den < 1.17549435e-38f) {    /* subnormal: lift into the normal range first */
+        num *= 1.84467441e+19f;     /* 2^64 */
+        den *= 1.84467441e+19f;
+    } else if (den >= 8.50705917e+37f) {  /* 2^126: keep 2^(127 - e) below representable */
+        num *= 5.42101086e-20f;     /* 2^-64 */
+        den *= 5.42101086e-20f;
     }
+    scale.u = (254u - ((fw_bits(den) >> 23) & 0xffu)) << 23;   /* 2^(127 - e) */
+    num *= scale.f;
+    den *= scale.f;
 
-    /* atan(a) = base pi/4 + atan(t), |t| <= tan(pi/8), where the polynomial is short. The
-     * second form uses (num - den)/(num + den) = (a - 1)/(a + 1) without rounding a first. */
+    /* atan(a) = base pi/4 + atan(t), |t| <= tan(pi/8), where the polynomial is short, with
+     * t = n/d held as unevaluated sums n_hi + n_lo, d_hi + d_lo: for base 1 these are
+     * (num - den)/(num + den) = (a - 1)/(a + 1), formed exactly (Fast2Sum, den >= num). */
     if (num <= FW_TAN_PI_8 * den) {
-        t = num / den;
+        n_hi = num;
+        n_lo = 0.0f;
+        d_hi = den;
+        d_lo = 0.0f;
         base = 0;
     } else {
-        t = (num - den) / (num + den);
+        fw_fast_two_sum(-den, num, &n_hi, &n_lo);
+        fw_fast_two_sum(den, num, &d_hi, &d_lo);
         base = 1;
     }
+    /* t = t + t_lo to about 2^-40: one division, then the exact remainder n - t d. */
+    inv = 1.0f / d_hi;
+    t = n_hi * inv;
+    fw_two_prod(t, d_hi, &p_hi, &p_lo);
+    r = ((n_hi - p_hi) - p_lo) + (n_lo - t * d_lo);
+    t_lo = r * inv;
+
+    /* atan(t + t_lo) = t + c + t_lo/(1 + t^2) with c = t^3 P(t^2) the polynomial's tail. */
+    z = t * t;
+    c = (t * z) * ((((FW_ATAN_C4 * z + FW_ATAN_C3) * z + FW_ATAN_C2) * z + FW_ATAN_C1) * z +
+                   FW_ATAN_C0);
+    small = c + t_lo * (1.0f - z);
 
     /* Octant: theta = j pi/4 +- atan(t) in the upper half plane. */
     if (!neg_x) {
         j = swap ? 2 - base : base;
-        negate_p = swap;
+        negate = swap;
     } else {
         j = swap ? 2 + base : 4 - base;
-        negate_p = !swap;
+        negate = !swap;
     }
-    p = fw_atan_kernel(t);
-    if (negate_p) {
-        p = -p;
+    if (negate) {
+        t = -t;
+        small = -small;
     }
-    /* Add the small pieces first: one rounding of size ulp(theta)/2 dominates. */
-    theta = fw_qpi_hi[j] + (fw_qpi_lo[j] + p);
+    /* Smallest pieces first, so only two roundings matter: t + (...) (<= 1.5e-8) and the
+     * final one, half an ulp of theta (<= 1.2e-7 near pi). */
+    theta = fw_qpi_hi[j] + (t + (fw_qpi_lo[j] + small));
     return (fw_bits(y) >> 31) ? -theta : theta;
 }
 
