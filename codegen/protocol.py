@@ -248,6 +248,12 @@ MESSAGES: tuple[Message, ...] = (
         _f("w_rad_s", "rad/s", "turn rate"),
         _f("duration_s", "s", "how long"),
     ), command=True),
+    Message("REINIT", 0x19, "host->fw", "re-initialise the core at pose0 with its current "
+            "parameters (app_init: estimators, odometry, tick and faults reset, the builtin "
+            "default trajectory reloaded); rejected while RUNNING", (
+        _seq(),
+        _f("pose0", "m,m,rad", "initial pose estimate", 3),
+    ), command=True),
     Message("SENSOR", 0x20, "host->fw", "PIL: one 50 Hz sample; answered by one TELEMETRY", (
         _u32("tick", doc="host sample index"),
         _f("imu", "rad/s,m/s^2,uT", "RAW " + IMU_DOC, 9, IMU_COLUMNS),

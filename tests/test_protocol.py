@@ -555,3 +555,26 @@ def test_non_commands_and_short_commands():
     a = unpack(ack.type, c_payload(ack))
     assert (a["status"], a["seq"]) == (spec.STATUS["BAD_LEN"], 0)
     assert app.state == lib.APP_IDLE
+
+
+def test_reinit_resets_the_core_at_a_pose_and_keeps_parameters():
+    app = new_app()
+    assert status(app, "SET_CONTROLLER", controller=1) == 0
+    assert status(app, "SET_CALIBRATION", **calib_fields()) == 0
+    imu = ffi.new("imu_sample_t *", {"accel_m_s2": [0, 0, 9.8], "mag_uT": [20, 0, -40]})
+    enc, out = ffi.new("encoder_sample_t *"), ffi.new("app_output_t *")
+    for _ in range(7):
+        lib.app_step(app, imu, enc, out)
+    lib.app_report_fault(app, lib.APP_FAULT_IMU)
+    assert app.tick == 7
+    assert status(app, "REINIT", pose0=(1.0, 2.0, 0.25)) == 0
+    assert app.tick == 0 and app.faults == 0 and app.state == lib.APP_IDLE
+    assert app.prm.ctrl.kind == 1 and tuple(app.prm.calib.mag_hard_iron) == (10.0, -20.0, 5.0)
+    assert tuple(app.odo.pose) == (1.0, 2.0, 0.25)
+    # the same as a fresh app_init at that pose with the same parameters
+    ref = ffi.new("app_t *")
+    assert lib.app_init(ref, ffi.addressof(app, "prm"), ffi.new("float[3]", [1.0, 2.0, 0.25])) == 0
+    assert bytes(ffi.buffer(ref)) == bytes(ffi.buffer(app))
+    assert status(app, "REINIT", pose0=(math.inf, 0, 0)) == spec.STATUS["BAD_ARG"]
+    assert status(app, "START") == 0
+    assert status(app, "REINIT", pose0=(0, 0, 0)) == spec.STATUS["BAD_STATE"]

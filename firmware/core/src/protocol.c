@@ -1,7 +1,7 @@
 /* protocol.c - message payloads of the serial link: HELLO and TELEMETRY packing, host command
  * handling (start/stop/fault reset, feedback and controller selection, trajectory upload,
  * calibration (4.24, 4.25, 4.30), spin-in-place for the magnetometer calibration of 4.3.3 and
- * 6.2.3) and the PIL sensor sample.
+ * 6.2.3, re-initialisation at a pose) and the PIL sensor sample.
  *
  * Layouts come from the generated protocol_msgs.h (*_OFF byte offsets). Every field is written
  * and read on its own, little-endian, floats through memcpy into a uint32_t: no struct is ever
@@ -212,6 +212,8 @@ static int command_length_ok(const proto_msg_t *cmd)
         return cmd->len == PROTO_SET_CALIBRATION_LEN;
     case PROTO_MSG_SPIN:
         return cmd->len == PROTO_SPIN_LEN;
+    case PROTO_MSG_REINIT:
+        return cmd->len == PROTO_REINIT_LEN;
     default:
         return 0;
     }
@@ -219,7 +221,7 @@ static int command_length_ok(const proto_msg_t *cmd)
 
 static int8_t load_trajectory(app_t *app, const proto_msg_t *cmd)
 {
-    traj_segment_t seg[TRAJ_MAX_SEGMENTS];
+    traj_segment_t seg[PROTO_LOAD_TRAJECTORY_MAX_SEGMENTS];  /* what one frame can carry */
     float pose[3];
     float v[4];
     unsigned i, n;
@@ -304,6 +306,22 @@ static int8_t spin(app_t *app, const proto_msg_t *cmd)
     return (app->state == APP_RUNNING) ? PROTO_STATUS_OK : PROTO_STATUS_FAILED;
 }
 
+/* Back to the state after boot, at a given pose: PIL runs and a robot placed at the start of a
+ * new run begin from the same estimator state as the host build of the core. */
+static int8_t reinit(app_t *app, const proto_msg_t *cmd)
+{
+    app_params_t prm;       /* app_init clears *app first, so the parameters are copied out */
+    float pose[3];
+    if (app->state == APP_RUNNING) {
+        return PROTO_STATUS_BAD_STATE;
+    }
+    if (!get_f32s(cmd, PROTO_REINIT_POSE0_OFF, pose, 3u)) {
+        return PROTO_STATUS_BAD_ARG;
+    }
+    prm = app->prm;
+    return (app_init(app, &prm, pose) == 0) ? PROTO_STATUS_OK : PROTO_STATUS_FAILED;
+}
+
 int proto_handle_command(app_t *app, const proto_msg_t *cmd, proto_msg_t *ack)
 {
     int8_t status = PROTO_STATUS_OK;
@@ -313,6 +331,7 @@ int proto_handle_command(app_t *app, const proto_msg_t *cmd, proto_msg_t *ack)
     case PROTO_MSG_HELLO_REQ: case PROTO_MSG_START: case PROTO_MSG_STOP:
     case PROTO_MSG_RESET_FAULT: case PROTO_MSG_SET_FEEDBACK: case PROTO_MSG_SET_CONTROLLER:
     case PROTO_MSG_LOAD_TRAJECTORY: case PROTO_MSG_SET_CALIBRATION: case PROTO_MSG_SPIN:
+    case PROTO_MSG_REINIT:
         break;
     default:
         return 0;       /* not a command: SENSOR and the firmware's own messages */
@@ -365,8 +384,11 @@ int proto_handle_command(app_t *app, const proto_msg_t *cmd, proto_msg_t *ack)
         case PROTO_MSG_SET_CALIBRATION:
             status = set_calibration(app, cmd);
             break;
-        default:    /* PROTO_MSG_SPIN */
+        case PROTO_MSG_SPIN:
             status = spin(app, cmd);
+            break;
+        default:    /* PROTO_MSG_REINIT */
+            status = reinit(app, cmd);
             break;
         }
     }
