@@ -140,18 +140,16 @@ def read_csv_columns(path: str | Path, columns: Sequence[str]) -> np.ndarray:
                 raise CalibrationError(f"{p}:{lineno}: column {col!r} is missing in this row")
             cell = row[i].strip()
             try:
-                vals.append(float(cell))
+                x = float(cell)
             except ValueError:
                 raise CalibrationError(f"{p}:{lineno}: column {col!r}: {cell!r} is not a "
                                        "number") from None
+            if not math.isfinite(x):
+                raise CalibrationError(f"{p}:{lineno}: column {col!r}: {cell!r} is not a "
+                                       "finite number")
+            vals.append(x)
         rows.append(vals)
-    data = np.array(rows, dtype=float).reshape(-1, len(columns))
-    bad = ~np.isfinite(data)
-    if bad.any():
-        r, c = np.argwhere(bad)[0]
-        raise CalibrationError(f"{p}: column {columns[c]!r}: non-finite value "
-                               f"{data[r, c]!r} in data row {r + 1}")
-    return data
+    return np.array(rows, dtype=float).reshape(-1, len(columns))
 
 
 def _points(points, minimum: int, what: str) -> np.ndarray:

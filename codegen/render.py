@@ -11,8 +11,9 @@ Rules the headers follow (see STYLE.md):
 * written atomically: everything is rendered into a temporary directory first and moved into
   place only when every header rendered, so a failure overwrites nothing.
 
-The header list is :data:`RENDERERS`: adding a header is one line (output name, template,
-context builder taking the :class:`~codegen.design.Design`).
+The header list is :data:`RENDERERS`: adding a header is one line, either
+``from_template(output name, template, context builder taking the Design)`` or any callable
+``(design, env) -> {file name: text}`` (e.g. the protocol header of codegen/protocol.py).
 """
 from __future__ import annotations
 
@@ -77,9 +78,10 @@ def fmt_f32(value: Any) -> str:
     for p in range(1, 10):
         cand = "%.*g" % (p, float(v))
         if _reads_back(cand, v):
-            # Same digits, but positional where Python would print it so (4800.0, not 4.8e+03).
+            # Same value, positional where that is not longer (4800.0, not 4.8e+03).
             pos = repr(float(cand))
-            text = pos if _reads_back(pos, v) else cand
+            ok = "e" not in pos and len(pos) <= len(cand) + 2 and _reads_back(pos, v)
+            text = pos if ok else cand
             break
     if "." not in text and "e" not in text:
         text += ".0"
@@ -161,16 +163,38 @@ def design_info_context(d: Design) -> dict[str, Any]:
 
 
 ContextBuilder = Callable[[Design], dict]
+#: A renderer takes the design and the jinja2 environment and returns {file name: text}.
+Renderer = Callable[[Design, jinja2.Environment], dict]
 
-#: (output file, template, context builder). Adding a header is one line here.
-RENDERERS: tuple[tuple[str, str, ContextBuilder], ...] = (
-    ("robot_params.h", "robot_params.h.j2", robot_context),
-    ("lqr_gain.h", "lqr_gain.h.j2", lqr_context),
-    ("klancar_params.h", "klancar_params.h.j2", klancar_context),
-    ("kalman_gains.h", "kalman_gains.h.j2", kalman_context),
-    ("calibration.h", "calibration.h.j2", calibration_context),
-    ("trajectories.h", "trajectories.h.j2", trajectories_context),
-    ("design_info.h", "design_info.h.j2", design_info_context),
+
+def from_template(filename: str, template: str, builder: ContextBuilder) -> Renderer:
+    """A renderer for one header from one template; the banner variables are added here."""
+    def render(d: Design, env: jinja2.Environment) -> dict[str, str]:
+        ctx = dict(builder(d))
+        ctx.update(banner_version=d.generator_version, banner_config=d.config.source_name,
+                   banner_hash=d.input_hash, banner_template=template, filename=filename,
+                   guard="GENERATED_" + filename.upper().replace(".", "_").replace("-", "_"))
+        return {filename: env.get_template(template).render(**ctx)}
+    render.__qualname__ = f"render<{filename}>"
+    return render
+
+
+def _protocol(d: Design, env: jinja2.Environment) -> dict[str, str]:
+    # Message ids and payload layouts: one Python definition, independent of the config.
+    from . import protocol
+    return protocol.render(env)
+
+
+#: Every header ``python -m codegen`` writes. Adding a header is one line here.
+RENDERERS: tuple[Renderer, ...] = (
+    from_template("robot_params.h", "robot_params.h.j2", robot_context),
+    from_template("lqr_gain.h", "lqr_gain.h.j2", lqr_context),
+    from_template("klancar_params.h", "klancar_params.h.j2", klancar_context),
+    from_template("kalman_gains.h", "kalman_gains.h.j2", kalman_context),
+    from_template("calibration.h", "calibration.h.j2", calibration_context),
+    from_template("trajectories.h", "trajectories.h.j2", trajectories_context),
+    from_template("design_info.h", "design_info.h.j2", design_info_context),
+    _protocol,
 )
 
 
@@ -190,17 +214,15 @@ def make_env(template_dir: Path = TEMPLATE_DIR) -> jinja2.Environment:
 
 
 def render_all(d: Design, env: jinja2.Environment | None = None,
-               renderers: Iterable[tuple[str, str, ContextBuilder]] = RENDERERS
-               ) -> dict[str, str]:
+               renderers: Iterable[Renderer] = RENDERERS) -> dict[str, str]:
     """Render every header; returns {file name: text}. Nothing is written."""
     env = env or make_env()
     out: dict[str, str] = {}
-    for filename, template, builder in renderers:
-        ctx = dict(builder(d))
-        ctx.update(banner_version=d.generator_version, banner_config=d.config.source_name,
-                   banner_hash=d.input_hash, banner_template=template, filename=filename,
-                   guard="GENERATED_" + filename.upper().replace(".", "_").replace("-", "_"))
-        out[filename] = env.get_template(template).render(**ctx)
+    for renderer in renderers:
+        for name, text in renderer(d, env).items():
+            if name in out:
+                raise ValueError(f"two renderers produce {name}")
+            out[name] = text
     return out
 
 
