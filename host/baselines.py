@@ -22,6 +22,15 @@ def wrap(a):
     return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def quat_euler(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Roll, pitch, yaw (rad, Z-Y-X) of [w, x, y, z] quaternion(s) rotating body to nav."""
+    q = np.atleast_2d(q)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    return roll, pitch, quat_yaw(q)
+
+
 def quat_yaw(q: np.ndarray) -> np.ndarray:
     """Yaw (rad) of [w, x, y, z] quaternion(s) rotating body to nav, Z-Y-X Euler."""
     q = np.atleast_2d(q)
@@ -68,7 +77,8 @@ def _initial_quaternion(imu: np.ndarray, yaw0_rad: float) -> np.ndarray:
                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
-def yaw_imufusion(imu: np.ndarray, dt_s: float, gain: float = 0.5) -> np.ndarray:
+def yaw_imufusion(imu: np.ndarray, dt_s: float, gain: float = 0.5,
+                  quaternions: bool = False) -> np.ndarray:
     """x-io Fusion AHRS, NWU, default gain 0.5, no rejection, gyro range off."""
     import imufusion
 
@@ -85,34 +95,37 @@ def yaw_imufusion(imu: np.ndarray, dt_s: float, gain: float = 0.5) -> np.ndarray
     for i in range(len(imu)):
         ahrs.update(gyro_dps[i], acc_g[i], mag[i])
         q[i] = ahrs.get_quaternion()
-    return quat_yaw(q)
+    return q if quaternions else quat_yaw(q)
 
 
 def _ahrs_loop(filt, imu: np.ndarray, dt_s: float, yaw0_rad: float,
-               north_yaw_rad: float = 0.0) -> np.ndarray:
+               north_yaw_rad: float = 0.0, euler: bool = False):
     """north_yaw_rad: the yaw the filter's own nav frame gives a body facing magnetic north."""
     q = _initial_quaternion(imu, yaw0_rad + north_yaw_rad)
-    out = np.zeros(len(imu))
+    qs = np.zeros((len(imu), 4))
     gyr, acc, mag = imu[:, 0:3], imu[:, 3:6], imu[:, 6:9]
     for i in range(len(imu)):
         q = np.asarray(filt.updateMARG(q, gyr=gyr[i], acc=acc[i], mag=mag[i], dt=dt_s), float)
-        out[i] = quat_yaw(q)[0]
-    return wrap(out - north_yaw_rad)
+        qs[i] = q
+    roll, pitch, yaw = quat_euler(qs)
+    yaw = wrap(yaw - north_yaw_rad)
+    return (roll, pitch, yaw) if euler else yaw
 
 
-def yaw_madgwick(imu: np.ndarray, dt_s: float, yaw0_rad: float = 0.0) -> np.ndarray:
+def yaw_madgwick(imu: np.ndarray, dt_s: float, yaw0_rad: float = 0.0, euler: bool = False):
     """Madgwick MARG filter (ahrs.filters.Madgwick, its default gain 0.041 for MARG)."""
     from ahrs.filters import Madgwick
 
-    return _ahrs_loop(Madgwick(frequency=1.0 / dt_s), imu, dt_s, yaw0_rad)
+    return _ahrs_loop(Madgwick(frequency=1.0 / dt_s), imu, dt_s, yaw0_rad, euler=euler)
 
 
-def yaw_mahony(imu: np.ndarray, dt_s: float, yaw0_rad: float = 0.0) -> np.ndarray:
+def yaw_mahony(imu: np.ndarray, dt_s: float, yaw0_rad: float = 0.0, euler: bool = False):
     """Mahony filter (ahrs.filters.Mahony, defaults k_P = 1, k_I = 0.3). Its MARG update puts
     the horizontal field on the nav +Y axis (north = Y, ENU), so facing north is yaw +pi/2 there."""
     from ahrs.filters import Mahony
 
-    return _ahrs_loop(Mahony(frequency=1.0 / dt_s), imu, dt_s, yaw0_rad, math.pi / 2)
+    return _ahrs_loop(Mahony(frequency=1.0 / dt_s), imu, dt_s, yaw0_rad, math.pi / 2,
+                      euler=euler)
 
 
 def run_baseline(name: str, imu: np.ndarray, dt_s: float, yaw0_rad: float = 0.0) -> np.ndarray:
@@ -122,6 +135,20 @@ def run_baseline(name: str, imu: np.ndarray, dt_s: float, yaw0_rad: float = 0.0)
         return yaw_madgwick(imu, dt_s, yaw0_rad)
     if name == "mahony":
         return yaw_mahony(imu, dt_s, yaw0_rad)
+    raise ValueError(f"unknown baseline {name!r}")
+
+
+def attitude(name: str, imu: np.ndarray, dt_s: float, yaw0_rad: float | None = None):
+    """Roll, pitch, yaw (rad) of a baseline over a calibrated stream. yaw0 None: the first
+    sample's tilt-compensated magnetometer yaw (Fusion initialises itself)."""
+    if yaw0_rad is None:
+        yaw0_rad = float(yaw_mag_only(imu[:1])[0])
+    if name == "imufusion":
+        return quat_euler(yaw_imufusion(imu, dt_s, quaternions=True))
+    if name == "madgwick":
+        return yaw_madgwick(imu, dt_s, yaw0_rad, euler=True)
+    if name == "mahony":
+        return yaw_mahony(imu, dt_s, yaw0_rad, euler=True)
     raise ValueError(f"unknown baseline {name!r}")
 
 
