@@ -1,0 +1,107 @@
+/* mps2_pil.c - QEMU mps2-an386 processor-in-the-loop firmware: the same fw_app as the robot,
+ * with the host link on CMSDK UART0 (0x40004000, QEMU -serial) and no sensors of its own: each
+ * SENSOR frame from the host runs one app_step and is answered by one TELEMETRY frame; commands
+ * (START, feedback, controller, ...) are acknowledged as on the robot. Motor output is dropped. */
+#include <stdint.h>
+#include "fw_app.h"
+#include "semihost.h"
+
+#define UART0_DATA  0x40004000u
+#define UART0_STATE 0x40004004u
+#define UART0_CTRL  0x40004008u
+#define UART0_BAUD  0x40004010u
+#define STATE_TX_FULL    0x1u
+#define STATE_RX_FULL    0x2u
+#define STATE_RX_OVERRUN 0x8u
+#define SYST_CSR 0xE000E010u
+#define SYST_RVR 0xE000E014u
+#define SYST_CVR 0xE000E018u
+#define REG32(a) (*(volatile uint32_t *)(uintptr_t)(a))
+
+static fw_app_t g_app;
+static uint32_t g_us_hi, g_last_cvr;
+
+static int hal_imu(void *ctx, imu_sample_t *imu)
+{
+    (void)ctx;
+    (void)imu;
+    return HAL_IMU_ERROR;       /* never called: samples come in SENSOR frames */
+}
+
+static int hal_enc(void *ctx, encoder_sample_t *enc)
+{
+    (void)ctx;
+    (void)enc;
+    return HAL_ENCODER_ERROR;
+}
+
+static size_t hal_motor_send(void *ctx, const uint8_t *data, size_t n)
+{
+    (void)ctx;
+    (void)data;
+    return n;
+}
+
+static size_t hal_link_send(void *ctx, const uint8_t *data, size_t n)
+{
+    size_t i;
+    (void)ctx;
+    for (i = 0u; i < n; ++i) {
+        while (REG32(UART0_STATE) & STATE_TX_FULL) {
+        }
+        REG32(UART0_DATA) = data[i];
+    }
+    return n;
+}
+
+static int hal_link_recv(void *ctx, uint8_t *b)
+{
+    uint32_t st = REG32(UART0_STATE);
+    (void)ctx;
+    if (st & STATE_RX_OVERRUN) {
+        REG32(UART0_STATE) = STATE_RX_OVERRUN;     /* write 1 to clear */
+        return HAL_RX_OVERRUN;
+    }
+    if (st & STATE_RX_FULL) {
+        *b = (uint8_t)REG32(UART0_DATA);
+        return 1;
+    }
+    return 0;
+}
+
+static uint32_t hal_time_us(void *ctx)
+{
+    /* SysTick at 25 MHz, 24 bits: extend in software (called often enough in the poll loop). */
+    uint32_t cvr = REG32(SYST_CVR);
+    (void)ctx;
+    if (cvr > g_last_cvr)
+        g_us_hi += 0x01000000u;
+    g_last_cvr = cvr;
+    return (g_us_hi + (0x00FFFFFFu - cvr)) / 25u;
+}
+
+static const hal_t g_hal = {
+    0, hal_imu, hal_enc, hal_motor_send, 0, hal_link_send, hal_link_recv, hal_time_us, 0,
+};
+
+int main(void)
+{
+    fw_app_cfg_t cfg;
+    REG32(SYST_RVR) = 0x00FFFFFFu;
+    REG32(SYST_CVR) = 0u;
+    REG32(SYST_CSR) = 0x5u;
+    g_last_cvr = REG32(SYST_CVR);
+    REG32(UART0_BAUD) = 16u;
+    REG32(UART0_CTRL) = 0x3u;                       /* TX and RX enabled, no interrupts */
+    fw_app_default_cfg(&cfg);
+    cfg.pil = 1u;
+    cfg.telemetry_decimation = 1u;
+    cfg.motor_reply_timeout_ms = 0u;                /* no motor driver here */
+    cfg.link_timeout_ms = 0u;
+    if (fw_app_init(&g_app, &g_hal, &cfg) != 0) {
+        sh_puts("pil: app_init failed\n");
+        return 5;
+    }
+    for (;;)
+        fw_app_poll(&g_app);
+}
