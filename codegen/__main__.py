@@ -232,8 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
                       help="print the whole design (gains, Riccati solutions, eigenvalues, "
                            "filters, trajectories, input hash) as JSON; write nothing")
     mode.add_argument("--check", action="store_true",
-                      help="render into a temporary directory and exit 1 if the headers in "
-                           "--out differ (for CI); write nothing")
+                      help="render in memory and exit 1 if the headers in --out are missing "
+                           "or differ byte for byte (for CI); write nothing")
     parser.set_defaults(func=cmd_generate)
 
     sub = parser.add_subparsers(dest="command", metavar="COMMAND",

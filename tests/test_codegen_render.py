@@ -274,10 +274,9 @@ def _shape_checks(text_all: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-@pytest.mark.skipif(GCC is None, reason="needs gcc")
-def test_headers_compile_and_carry_the_design(tmp_path, design):
-    out = tmp_path / "gen"
-    assert main(["--out", str(out)]) == 0
+def _compile_all(out: Path, tmp_path: Path) -> dict[str, str]:
+    """Compile a C file that includes every header (twice) and uses every macro, with the
+    shape checks; run it and return its dump {name: hex bits}."""
     text_all = "".join((out / n).read_text() for n in OWN)
     macros = [m for n in OWN for m in _macros((out / n).read_text())]
     names = [m[0] for m in macros]
@@ -300,7 +299,7 @@ def test_headers_compile_and_carry_the_design(tmp_path, design):
             "    dump(\"LQR_K_INIT\", v_LQR_K_INIT, 6);\n"
             "    dump(\"YAW_KF_K_INIT\", v_YAW_KF_K_INIT, 2);\n"
             "    dump(\"TILT_KF_K_INIT\", v_TILT_KF_K_INIT, 8);\n"
-            "    dump(\"L_CURVES\", &v_TRAJ_L_CURVES_SEGMENTS_INIT[0].turn_rad,"
+            "    dump(\"TRAJ0\", &v_TRAJ_L_CURVES_SEGMENTS_INIT[0].turn_rad,"
             " 4 * TRAJ_L_CURVES_N_SEGMENTS);\n"
             "    printf(\"HASH %08lx\\n\", (unsigned long)v_DESIGN_INPUT_HASH_U32);\n"
             "    printf(\"IDS %d %d %d\\n\", traj_ids[0], traj_ids[1], traj_ids[2]);\n"
@@ -312,18 +311,54 @@ def test_headers_compile_and_carry_the_design(tmp_path, design):
                         "-pedantic", f"-I{out}", f"-I{CORE_INC}", str(c), "-o", str(exe)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr + c.read_text()
-    lines = dict(line.split(" ", 1) for line in
-                 subprocess.run([str(exe)], capture_output=True, text=True,
-                                check=True).stdout.splitlines())
+    return dict(line.split(" ", 1) for line in
+                subprocess.run([str(exe)], capture_output=True, text=True,
+                               check=True).stdout.splitlines())
 
-    def bits(a):
-        return " ".join("%08x" % _bits(x) for x in np.asarray(a, dtype=float).ravel())
-    assert lines["LQR_K_INIT"] == bits(design.lqr.K)
-    assert lines["YAW_KF_K_INIT"] == bits(design.yaw_kf.K)
-    assert lines["TILT_KF_K_INIT"] == bits(design.tilt_kf.K)
-    assert lines["L_CURVES"] == bits(design.trajectories[0].segments)
+
+def _hex(a) -> str:
+    return " ".join("%08x" % _bits(x) for x in np.asarray(a, dtype=float).ravel())
+
+
+@pytest.mark.skipif(GCC is None, reason="needs gcc")
+def test_headers_compile_and_carry_the_design(tmp_path, design):
+    out = tmp_path / "gen"
+    assert main(["--out", str(out)]) == 0
+    lines = _compile_all(out, tmp_path)
+    assert lines["LQR_K_INIT"] == _hex(design.lqr.K)
+    assert lines["YAW_KF_K_INIT"] == _hex(design.yaw_kf.K)
+    assert lines["TILT_KF_K_INIT"] == _hex(design.tilt_kf.K)
+    assert lines["TRAJ0"] == _hex(design.trajectories[0].segments)
     assert lines["HASH"] == design.input_hash[:8]
     assert lines["IDS"] == "0 1 2"
+
+
+@pytest.mark.skipif(GCC is None, reason="needs gcc")
+def test_variant_config_discrete_recursive_trailing_turn(tmp_path):
+    text = (ROOT / "codegen" / "robot.toml").read_text()
+    text = text.replace("discrete = false", "discrete = true", 1)
+    text = text.replace('mode = "steady"', 'mode = "recursive"', 1)        # yaw_kf
+    text = text.replace("    { line_m = 2.8 },\n]", "    { line_m = 2.8 },\n"
+                        "    { turn_rad = 0.5 },\n    { turn_rad = 0.25 },\n]", 1)
+    text = text.replace('default_controller = "lqr"', 'default_controller = "klancar"')
+    cfg_path = tmp_path / "variant.toml"
+    cfg_path.write_text(text)
+    d = build_design(load_config(cfg_path))
+    assert d.lqr.discrete and not d.yaw_kf.steady and d.tilt_kf.steady
+    out = tmp_path / "gen"
+    assert main(["--config", str(cfg_path), "--out", str(out)]) == 0
+    h = {n: (out / n).read_text() for n in OWN}
+    assert "#define LQR_DISCRETE 1" in h["lqr_gain.h"]
+    assert "from variant.toml" in h["lqr_gain.h"]
+    assert "#define YAW_KF_STEADY 0" in h["kalman_gains.h"]
+    assert "#define TILT_KF_STEADY 1" in h["kalman_gains.h"]
+    assert "#define FIRMWARE_DEFAULT_CONTROLLER 1" in h["trajectories.h"]
+    assert "#define TRAJ_L_CURVES_N_SEGMENTS 4" in h["trajectories.h"]
+    assert "{0.75f, 0.0f, 0.0f, 0.0f}" in h["trajectories.h"]
+    lines = _compile_all(out, tmp_path)
+    assert lines["LQR_K_INIT"] == _hex(d.lqr.K)
+    assert lines["TRAJ0"] == _hex(d.trajectories[0].segments)
+    assert abs(d.lqr.E).max() < 1.0
 
 
 @pytest.mark.skipif(GCC is None, reason="needs gcc")
