@@ -161,7 +161,9 @@ class Link:
 
     def send(self, name: str, **fields) -> None:
         t, payload = pack(name, **fields)
-        self.send_raw(frame(t, payload))
+        # A leading delimiter ends whatever noise the receiver buffered (power-up glitches, a
+        # half-sent frame of an earlier session), so this frame is never merged with it.
+        self.send_raw(b"\x00" + frame(t, payload))
         self.tx_frames += 1
 
     # -- packets ---------------------------------------------------------------------------
