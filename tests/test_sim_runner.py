@@ -1,0 +1,221 @@
+"""Closed-loop runner and metrics: the C core against the float64 reference (RefApp) on a
+whole scenario, metrics on constructed records, divergence reporting, CLI failure paths.
+
+Core vs reference tolerance: the same sensor noise (same seed), float32 vs float64 core, and
+the closed loop feeds the tiny command differences back through the plant. Measured over the
+67 s l-curves run with every disturbance: true poses agree to ~1e-5 m, fused yaw to ~1e-5
+rad; asserted at 2e-3 m / 2e-3 rad, and every metric to 2e-3 (absolute)."""
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from host.errors import UserError
+from host.params import output_dtype
+from host.sim import config as C
+from host.sim import metrics as M
+from host.sim import runner as R
+from sim_helpers import ROOT, load_with, write_config
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return C.load()
+
+
+@pytest.fixture(scope="module")
+def pair(cfg):
+    core = R.simulate(cfg, "l-curves", "lqr", "agm", engine="core", seed=5)
+    ref = R.simulate(cfg, "l-curves", "lqr", "agm", engine="reference", seed=5)
+    return core, ref
+
+
+def test_core_and_reference_agree_on_a_whole_scenario(pair):
+    core, ref = pair
+    np.testing.assert_allclose(core.truth[:, :2], ref.truth[:, :2], atol=2e-3)
+    np.testing.assert_allclose(core.truth[:, 2], ref.truth[:, 2], atol=2e-3)
+    np.testing.assert_allclose(M.wrap(core.rec["yaw_rad"] - ref.rec["yaw_rad"]), 0.0, atol=2e-3)
+    np.testing.assert_allclose(core.rec["pose_fb"][:, :2], ref.rec["pose_fb"][:, :2], atol=2e-3)
+    mc, mr = M.compute(core), M.compute(ref)
+    for k in M.METRIC_KEYS:
+        assert mc[k] == pytest.approx(mr[k], abs=2e-3), k
+    for a, b in zip(mc["kicks"], mr["kicks"]):
+        assert a["detected_m"] == pytest.approx(b["detected_m"], abs=2e-3)
+
+
+def test_run_shape_timing_and_disturbances(pair, cfg):
+    core, _ = pair
+    n = R.n_samples_for(cfg, "l-curves")
+    assert len(core.rec) == n == round((65.0 + cfg.tail_s) / cfg.imu_dt_s) + 1
+    np.testing.assert_array_equal(core.rec["tick"], np.arange(n))
+    np.testing.assert_array_equal(core.rec["control_ran"], (np.arange(n) % 5 == 0))
+    np.testing.assert_allclose(core.rec["t_s"], core.t, atol=1e-4)
+    # the robot follows the 2.8 m line: at 20 s (before the kick) it is near x = 2.0
+    i = int(19.9 / cfg.imu_dt_s)
+    assert abs(core.truth[i, 0] - 1.99) < 0.1
+    # the turn disturbance is in the truth and not in the encoders' odometry
+    # (the controller already turns back during it, which the wheels do see)
+    a, b = 495, 540                                     # control ticks around 9.9 s .. 10.8 s
+    d_true = core.truth[b, 2] - core.truth[a, 2]
+    d_wheels = core.rec["pose_odo"][b, 2] - core.rec["pose_odo"][a, 2]
+    assert d_true - d_wheels == pytest.approx(0.5, abs=0.01)
+
+
+def test_seed_changes_the_noise_not_the_outcome_class(cfg):
+    a = M.compute(R.simulate(cfg, "s-curve", "klancar", "gm", seed=1))
+    b = M.compute(R.simulate(cfg, "s-curve", "klancar", "gm", seed=2))
+    c = M.compute(R.simulate(cfg, "s-curve", "klancar", "gm", seed=1))
+    assert a["rms_tracking_error_m"] == c["rms_tracking_error_m"]
+    assert a["rms_tracking_error_m"] != b["rms_tracking_error_m"]
+    assert not a["diverged"] and not b["diverged"]
+
+
+def test_truth_feedback_tracks_far_better_than_odometry(cfg):
+    t = M.compute(R.simulate(cfg, "l-curves", "lqr", "truth"))
+    o = M.compute(R.simulate(cfg, "l-curves", "lqr", "odometry"))
+    assert t["position_estimate_rmse_m"] < 1e-6 and t["yaw_rmse_rad"] < 1e-6
+    assert t["rms_tracking_error_m"] < 0.2 < o["rms_tracking_error_m"]
+    # odometry misses the 0.5 rad disturbance entirely
+    assert o["angular_disturbance"]["heading_estimate_error_after_rad"] == pytest.approx(0.5, abs=0.05)
+
+
+# ----------------------------------------------------------------------------- metrics alone
+class FakeResult:
+    def __init__(self, cfg, n=501, offset=(0.1, 0.0), yaw_err=0.0):
+        self.cfg, self.scenario, self.controller, self.feedback = cfg, "l-curves", "lqr", "gm"
+        self.engine, self.seed, self.wall_s = "core", 0, 0.5
+        self.t = np.arange(n) * cfg.imu_dt_s
+        self.truth = np.zeros((n, 3))
+        self.truth[:, 0] = 0.1 * self.t
+        self.truth[:, 2] = math.pi - 0.01          # near the wrap point on purpose
+        rec = np.zeros(n, output_dtype())
+        rec["control_ran"] = np.arange(n) % 5 == 0
+        rec["state"] = 1
+        rec["pose_ref"][:, :2] = self.truth[:, :2] + offset
+        rec["pose_fb"] = self.truth
+        rec["pose_fb"][:, 2] = M.wrap(self.truth[:, 2] + yaw_err)
+        rec["yaw_rad"] = rec["pose_fb"][:, 2]
+        rec["gyro_yaw_rad"] = rec["mag_yaw_rad"] = rec["yaw_rad"]
+        rec["pose_odo"] = rec["pose_fb"]
+        self.rec = rec
+
+
+def test_metrics_on_constructed_records(tmp_path):
+    cfg = load_with(tmp_path, {"sim.kicks.events": [{"t_s": 3.0, "dx_m": 0.3, "dy_m": 0.4}]})
+    res = FakeResult(cfg, offset=(0.3, 0.4), yaw_err=0.02)
+    # the accelerometer "sees" 80 % of the kick, along its direction
+    i = np.searchsorted(res.t, 3.5)
+    res.rec["accel_disp_m"][i:] = [0.24, 0.32]
+    m = M.compute(res)
+    assert m["rms_tracking_error_m"] == pytest.approx(0.5, abs=1e-6)
+    assert m["max_tracking_error_m"] == pytest.approx(0.5, abs=1e-6)
+    assert m["final_error_m"] == pytest.approx(0.5, abs=1e-6)
+    assert m["yaw_rmse_rad"] == pytest.approx(0.02, abs=1e-6)      # wrapped across +-pi
+    assert m["position_estimate_rmse_m"] == pytest.approx(0.0, abs=1e-6)
+    assert m["saturated_fraction"] == 0.0
+    (k,) = m["kicks"]
+    assert k["t"] == 3.0 and k["true_m"] == pytest.approx(0.5)
+    assert k["detected_m"] == pytest.approx(0.4, abs=1e-6)
+    assert k["detected_xy_m"] == pytest.approx([0.24, 0.32], abs=1e-6)
+    assert k["peak_accel_m_s2"] == pytest.approx(2 * math.pi * 0.5, abs=1e-5)
+    res.rec["saturated"][::10] = 1
+    assert M.compute(res)["saturated_fraction"] == pytest.approx(0.5, abs=0.01)
+    json.dumps(m)                                                   # JSON-ready
+
+
+@pytest.mark.parametrize("how", ["nan", "far", "fault"])
+def test_a_diverged_run_has_null_metrics(cfg, how):
+    res = FakeResult(cfg)
+    if how == "nan":
+        res.rec["pose_fb"][200:, 0] = np.nan
+    elif how == "far":
+        res.rec["pose_fb"][200:, 0] += 10.0
+    else:
+        res.rec["faults"][300:] = 1
+    m = M.compute(res)
+    assert m["diverged"] is True and m["diverged_reason"]
+    for k in M.METRIC_KEYS:
+        assert m[k] is None
+    assert all(k["detected_m"] is None for k in m["kicks"])
+    assert "NaN" not in json.dumps(m)
+
+
+def test_runner_rejects_bad_choices(cfg):
+    for kw in ({"scenario": "circle"}, {"controller": "pid"}, {"feedback": "gps"}):
+        args = {"scenario": "l-curves", "controller": "lqr", "feedback": "agm", **kw}
+        with pytest.raises(UserError, match="unknown"):
+            R.simulate(cfg, args["scenario"], args["controller"], args["feedback"])
+    with pytest.raises(UserError, match="engine"):
+        R.simulate(cfg, "l-curves", "lqr", "agm", engine="matlab")
+
+
+# ------------------------------------------------------------------------------- config errors
+@pytest.mark.parametrize("changes,delete,key", [
+    ({"sim.gyro.noise_std_rad_s": -1.0}, (), "sim.gyro.noise_std_rad_s"),
+    ({"sim.gyro.typo": 1.0}, (), "sim.gyro.typo"),
+    ({"sim.kicks.profile": "box"}, (), "sim.kicks.profile"),
+    ({"sim.wheels.slip": [0.1]}, (), "sim.wheels.slip"),
+    ({"sim.magnetometer.soft_iron": [[1, 0, 0], [0, 1, 0], [0, 0, 0]]}, (),
+     "sim.magnetometer.soft_iron"),
+    ({"sim.kicks.events": [{"t_s": 20.0, "dx_m": 0.5, "dy_m": 0.0},
+                           {"t_s": 20.5, "dx_m": 0.0, "dy_m": 0.5}]}, (), "sim.kicks.events"),
+    ({"sim.kicks.events": [{"t_s": 20.0, "dx_m": "far", "dy_m": 0.0}]}, (),
+     "sim.kicks.events[0].dx_m"),
+    ({}, ("sim.metrics",), "sim.metrics"),
+    ({"sim.wheels.tau_s": 0.0}, (), "sim.wheels.tau_s"),
+])
+def test_config_errors_name_the_dotted_key(tmp_path, changes, delete, key):
+    with pytest.raises(UserError) as e:
+        load_with(tmp_path, changes, delete=delete)
+    msg = str(e.value)
+    assert key in msg and "\n" not in msg
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "host", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--scenario", "circle"], "scenario"),
+    (["--controller", "pid"], "controller"),
+    (["--feedback", "gps"], "feedback"),
+    (["--engine", "spice"], "engine"),
+    (["--seed", "-3"], "--seed"),
+    (["--plot", "/proc/forbidden/dir"], "--plot"),
+])
+def test_simulate_cli_bad_input_is_one_line_exit_2(args, needle):
+    r = run_cli("simulate", *args)
+    assert r.returncode == 2
+    assert needle in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in r.stderr
+
+
+def test_simulate_cli_malformed_config(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[sim\nseed = 1\n")
+    r = run_cli("simulate", "--config", str(bad))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    cfgp = write_config(tmp_path, {"sim.accel.noise_std_m_s2": "loud"}, name="t.toml")
+    r = run_cli("simulate", "--config", str(cfgp))
+    assert r.returncode == 2 and "sim.accel.noise_std_m_s2" in r.stderr
+
+
+def test_simulate_cli_json_and_plots(tmp_path):
+    r = run_cli("simulate", "--scenario", "square", "--controller", "klancar", "--feedback",
+                "gm", "--seed", "4", "--json", "--plot", str(tmp_path / "p"))
+    assert r.returncode == 0, r.stderr
+    m = json.loads(r.stdout)
+    for k in ("rms_tracking_error_m", "max_tracking_error_m", "final_error_m", "yaw_rmse_rad",
+              "position_estimate_rmse_m", "kicks", "saturated_fraction", "diverged"):
+        assert k in m
+    assert m["seed"] == 4 and m["scenario"] == "square" and not m["diverged"]
+    assert [k["t"] for k in m["kicks"]] == [20.0, 30.0]
+    assert all({"t", "true_m", "detected_m"} <= set(k) for k in m["kicks"])
+    pngs = sorted(p.name for p in (tmp_path / "p").glob("*.png"))
+    assert len(pngs) == 5 and all(p.startswith("square_klancar_gm_") for p in pngs)
+    assert all((tmp_path / "p" / p).read_bytes()[:4] == b"\x89PNG" for p in pngs)
