@@ -31,10 +31,12 @@ stderr naming the key or file and the problem; no header is overwritten).
 
 
 def _rel(p: Path) -> str:
+    """A path relative to the working directory when it is inside it, else as given."""
     try:
-        return os.path.relpath(p)
+        rel = os.path.relpath(p)
     except ValueError:
         return str(p)
+    return str(p) if rel.startswith("..") else rel
 
 
 def _default_out() -> Path:
@@ -98,12 +100,18 @@ def _fmt_mat(m: Any) -> str:
     return "[" + ", ".join(_fmt_vec(r) for r in np.asarray(m, dtype=float)) + "]"
 
 
-def _write_config(args: argparse.Namespace, **values: Any) -> None:
+def _write_config(args: argparse.Namespace, **values: Any) -> str:
+    """Write the result into the config; returns the line to print after the result."""
     from .configedit import update_calibration
     path = _config_path(args)
     keys = update_calibration(path, **values)
-    print(f"updated {', '.join(keys)} in {_rel(path)}; run python -m codegen to regenerate "
-          "the headers", file=sys.stderr if args.json else sys.stdout)
+    return (f"updated {', '.join(keys)} in {_rel(path)}; run python -m codegen to regenerate "
+            "the headers")
+
+
+def _report_written(args: argparse.Namespace, note: str | None) -> None:
+    if note:        # with --json, stdout stays pure JSON
+        print(note, file=sys.stderr if args.json else sys.stdout)
 
 
 def cmd_calibrate_mag(args: argparse.Namespace) -> int:
@@ -121,8 +129,10 @@ def cmd_calibrate_mag(args: argparse.Namespace) -> int:
         "convention": "B_c = soft_iron_inv (B_m - hard_iron), |B_c| ~ field_strength; "
                       "units of the input",
     }
+    note = None
     if args.write_config is not None:
-        _write_config(args, mag_hard_iron=fit.hard_iron, mag_soft_iron_inv=fit.soft_iron_inv)
+        note = _write_config(args, mag_hard_iron=fit.hard_iron,
+                             mag_soft_iron_inv=fit.soft_iron_inv)
     if args.json:
         json.dump(result, sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
@@ -136,6 +146,7 @@ def cmd_calibrate_mag(args: argparse.Namespace) -> int:
         print(f"residual_rms    {fit.residual_rms:.4g} ({rel:.2f} % of the field strength)")
         if args.plot:
             print(f"plot            {args.plot}")
+    _report_written(args, note)
     return 0
 
 
@@ -152,8 +163,7 @@ def _cmd_offset(args: argparse.Namespace, kind: str) -> int:
         pts = read_csv_columns(args.csv, ("gx", "gy", "gz"))
         fit = fit_gyro_offset(pts)
         key, unit = "gyro_offset_rad_s", "rad/s"
-    if args.write_config is not None:
-        _write_config(args, **{key: fit.offset})
+    note = _write_config(args, **{key: fit.offset}) if args.write_config is not None else None
     if args.json:
         out = {key: fit.offset.tolist(), "mean": fit.mean.tolist(), "std": fit.std.tolist(),
                "n_samples": fit.n, "file": str(args.csv)}
@@ -165,6 +175,7 @@ def _cmd_offset(args: argparse.Namespace, kind: str) -> int:
         print(f"{key:18s} {_fmt_vec(fit.offset)} {unit} ({fit.n} samples from {args.csv})")
         print(f"{'mean':18s} {_fmt_vec(fit.mean)} {unit}")
         print(f"{'std':18s} {_fmt_vec(fit.std)} {unit} (how still the recording was)")
+    _report_written(args, note)
     return 0
 
 

@@ -41,11 +41,13 @@ def _matrix(rows: Any) -> Any:
 
 def _set(table: Any, key: str, item: Any) -> None:
     """Replace ``table[key]`` keeping the old item's trailing comment."""
-    old = table.get(key)
-    comment = getattr(getattr(old, "trivia", None), "comment", "") if old is not None else ""
+    old_trivia = getattr(table.get(key), "trivia", None)
+    if not hasattr(item, "trivia"):
+        item = tomlkit.item(item)
+    if old_trivia is not None and old_trivia.comment:
+        item.trivia.comment_ws = old_trivia.comment_ws      # keep "  # ..." as it was
+        item.trivia.comment = old_trivia.comment
     table[key] = item
-    if comment:
-        table[key].comment(comment.lstrip("# ").rstrip())
 
 
 def update_calibration(path: str | Path, *, accel_offset_m_s2: Sequence[float] | None = None,

@@ -269,7 +269,8 @@ def test_cli_write_config_preserves_comments_and_sections(config_copy, capsys):
         if s.startswith("#") or s.startswith("["):
             assert line in after, line
     assert "# magnetic north relative to the navigation X axis" in after
-    assert "# W^-1, symmetric positive definite" in after
+    soft_line = next(l for l in after.splitlines() if l.startswith("mag_soft_iron_inv"))
+    assert soft_line.endswith("]  # W^-1, symmetric positive definite")      # spacing kept
     cfg = load_config(config_copy)
     fit = cal.fit_ellipsoid(cal.read_csv_columns(DATA / "mag_tumble.csv", ("mx", "my", "mz")))
     np.testing.assert_allclose(cfg.calibration.mag_hard_iron, fit.hard_iron, rtol=1e-8)
