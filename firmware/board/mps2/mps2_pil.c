@@ -9,7 +9,11 @@
 #define UART0_DATA  0x40004000u
 #define UART0_STATE 0x40004004u
 #define UART0_CTRL  0x40004008u
+#define UART0_INTCLR 0x4000400Cu
 #define UART0_BAUD  0x40004010u
+#define NVIC_ISER0  0xE000E100u
+#define NVIC_ICPR0  0xE000E280u
+#define IRQ_UART0_RX 0              /* mps2-an386: UART0 RX is IRQ 0 */
 #define STATE_TX_FULL    0x1u
 #define STATE_RX_FULL    0x2u
 #define STATE_RX_OVERRUN 0x8u
@@ -92,7 +96,12 @@ int main(void)
     REG32(SYST_CSR) = 0x5u;
     g_last_cvr = REG32(SYST_CVR);
     REG32(UART0_BAUD) = 16u;
-    REG32(UART0_CTRL) = 0x3u;                       /* TX and RX enabled, no interrupts */
+    /* TX and RX enabled, RX interrupt enabled only to wake WFI: PRIMASK stays set, so no
+     * handler runs, but a pending interrupt still ends WFI. Sleeping instead of spinning lets
+     * QEMU deliver the next byte at once (a polling guest slowed PIL to ~50 ms per sample). */
+    __asm volatile ("cpsid i" ::: "memory");
+    REG32(UART0_CTRL) = 0x3u | 0x8u;
+    REG32(NVIC_ISER0) = 1u << IRQ_UART0_RX;
     fw_app_default_cfg(&cfg);
     cfg.pil = 1u;
     cfg.telemetry_decimation = 1u;
@@ -102,6 +111,11 @@ int main(void)
         sh_puts("pil: app_init failed\n");
         return 5;
     }
-    for (;;)
+    for (;;) {
         fw_app_poll(&g_app);
+        REG32(UART0_INTCLR) = 0x2u;                 /* RX interrupt status */
+        REG32(NVIC_ICPR0) = 1u << IRQ_UART0_RX;
+        if ((REG32(UART0_STATE) & STATE_RX_FULL) == 0u)
+            __asm volatile ("wfi");
+    }
 }
