@@ -1,0 +1,77 @@
+"""Baselines: every AHRS tracks a noise-free rotating stream (a frame or sign slip fails), the
+gyro-only and magnetometer-only formulas are exact there, and calibration is applied."""
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from host import baselines as B
+from host import params as P
+from host.sim.sensors import SensorSet
+from sim_helpers import load_with
+
+
+@pytest.fixture(scope="module")
+def stream():
+    cfg = load_with(Path(tempfile.mkdtemp()), quiet=True)
+    n, dt = 1500, 0.02
+    t = np.arange(n) * dt
+    phi = 0.8 * np.sin(0.3 * t) + 0.2 * t
+    wz = np.r_[0.0, np.diff(phi) / dt]
+    imu = np.zeros((n, 9))
+    SensorSet(cfg, n, 0).imu(phi, wz, np.zeros((n, 2)), 0, imu)
+    return imu, phi, dt
+
+
+@pytest.mark.parametrize("name", B.BASELINES)
+def test_baselines_track_a_clean_rotation(stream, name):
+    imu, phi, dt = stream
+    roll, pitch, yaw = B.attitude(name, imu, dt, yaw0_rad=0.0)
+    e = B.wrap(yaw - phi)[100:]
+    assert np.sqrt(np.mean(e ** 2)) < 0.02          # lag of a complementary-type filter
+    assert np.abs(roll).max() < 5e-3 and np.abs(pitch).max() < 5e-3  # level: only coupling
+    np.testing.assert_allclose(B.run_baseline(name, imu, dt), yaw, atol=1e-12)
+
+
+def test_gyro_and_magnetometer_only_are_exact_without_noise(stream):
+    imu, phi, dt = stream
+    np.testing.assert_allclose(B.wrap(B.yaw_mag_only(imu) - phi), 0.0, atol=1e-12)
+    np.testing.assert_allclose(B.wrap(B.yaw_gyro_only(imu, dt) - phi), 0.0, atol=1e-9)
+
+
+def test_tilted_magnetometer_yaw_is_compensated(tmp_path):
+    cfg = load_with(tmp_path, {"sim.mount.roll_rad": 0.2, "sim.mount.pitch_rad": -0.15},
+                    quiet=True)
+    imu = np.zeros((3, 9))
+    SensorSet(cfg, 3, 0).imu(np.array([0.4, -2.0, 3.0]), np.zeros(3), np.zeros((3, 2)), 0, imu)
+    np.testing.assert_allclose(B.yaw_mag_only(imu), [0.4, -2.0, 3.0], atol=1e-12)
+
+
+def test_quaternion_euler_round_trip():
+    q = B._initial_quaternion(np.array([[0.0, 0.0, 0.0, -0.5, 0.3, 9.7, 0, 0, 0]]), 1.2)
+    r, p, y = B.quat_euler(q)
+    ax, ay, az = -0.5, 0.3, 9.7
+    assert r[0] == pytest.approx(math.atan2(ay, az))
+    assert p[0] == pytest.approx(math.atan2(-ax, math.hypot(ay, az)))
+    assert y[0] == pytest.approx(1.2)
+
+
+def test_calibration_is_applied_like_the_core():
+    ps = P.load()
+    ps = ps.with_(gyro_offset_rad_s=np.array([0.1, 0.2, 0.3]),
+                  accel_offset_m_s2=np.array([1.0, 2.0, 3.0]),
+                  mag_hard_iron=np.array([5.0, 0.0, -5.0]),
+                  mag_soft_iron_inv=np.diag([2.0, 1.0, 0.5]))
+    raw = np.array([[0, 0, 0, 0, 0, 9.8, 10.0, 1.0, -40.0]])
+    cal = B.calibrate(ps, raw)
+    np.testing.assert_allclose(cal[0], [0.1, 0.2, 0.3, 1, 2, 12.8, 10.0, 1.0, -17.5])
+
+
+def test_unknown_baseline_is_refused(stream):
+    imu, _, dt = stream
+    with pytest.raises(ValueError):
+        B.run_baseline("kalman", imu, dt)
+    with pytest.raises(ValueError):
+        B.attitude("kalman", imu, dt)
