@@ -37,6 +37,7 @@ class Plant:
         self.r = cfg.wheel_radius_m
         self.L = cfg.wheel_base_m
         self.grip = 1.0 - np.asarray(cfg.wheel_slip, dtype=float)       # right, left
+        self.rgrip = self.r * self.grip
         self.dist = dist
         self.pose = np.zeros((n_samples, 3))
         self.wheel_angle_rad = np.zeros((n_samples, 2))
@@ -80,8 +81,7 @@ class Plant:
         w0 = self.wheel_rad_s[i0]
         dw = w0 - c
         # exact mean wheel speed per sub-step (M, 2), ground rim speeds after slip
-        ws = c + np.outer(mean_fac, dw)
-        rim = ws * (self.r * self.grip)
+        rim = (c + mean_fac[:, None] * dw) * self.rgrip
         v = 0.5 * (rim[:, 0] + rim[:, 1])
         dphi = (rim[:, 0] - rim[:, 1]) * (self.h / self.L)
         j0 = i0 * S
@@ -90,7 +90,9 @@ class Plant:
         x0, y0, phi0 = self.pose[i0]
         phi_end = phi0 + np.cumsum(dphi)
         phi_mid = phi_end - 0.5 * dphi
-        chord = v * self.h * np.sinc(dphi / (2.0 * math.pi))
+        # chord of the arc, v h sin(dphi/2)/(dphi/2), by its series: |dphi| < 0.05 rad per
+        # sub-step here, so the dropped dphi^4/1920 term is below 4e-9 relative
+        chord = v * self.h * (1.0 - dphi * dphi * (1.0 / 24.0))
         dx = chord * np.cos(phi_mid)
         dy = chord * np.sin(phi_mid)
         if self.dist.any_kick:
@@ -104,9 +106,9 @@ class Plant:
         self.pose[sl, 0] = xs
         self.pose[sl, 1] = ys
         self.pose[sl, 2] = phis
-        self.wheel_angle_rad[sl] = (self.wheel_angle_rad[i0] + np.outer(t_smp, c)
-                                    + np.outer(ang_fac, dw))
-        wsm = c + np.outer(e_smp, dw)
+        self.wheel_angle_rad[sl] = (self.wheel_angle_rad[i0] + t_smp[:, None] * c
+                                    + ang_fac[:, None] * dw)
+        wsm = c + e_smp[:, None] * dw
         self.wheel_rad_s[sl] = wsm
         gv = 0.5 * self.r * (wsm @ self.grip)
         self.ground_v[sl] = gv
