@@ -209,38 +209,43 @@ class FakeFirmware:
             self._send(conn, self.tx)
 
     def _serve(self) -> None:
+        """Accepts one connection after the other (a radio link that drops and reconnects does
+        not reboot the robot: the app state carries over, the boot HELLO is sent once)."""
         try:
             self._server.settimeout(0.05)
-            conn = None
-            while not self._stop.is_set() and conn is None:
+            first = True
+            while not self._stop.is_set():
                 try:
                     conn, _ = self._server.accept()
                 except socket.timeout:
                     continue
-            if conn is None:
-                return
-            with conn:
-                conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                conn.settimeout(0.0005 if self.mode == "stream" else 0.05)
-                if self.hello_at_boot:
-                    self._hello(conn, 0)
-                next_tick = time.monotonic()
-                while not self._stop.is_set():
-                    try:
-                        data = conn.recv(4096)
-                        if not data:
-                            return          # the host closed the port
-                        for b in data:
-                            if self.lib.proto_decoder_feed(self.dec, b, self.rx):
-                                self._handle(conn)
-                    except (socket.timeout, BlockingIOError):
-                        pass
-                    if self.mode == "stream" and time.monotonic() >= next_tick:
-                        next_tick += self.tick_s
-                        imu, enc = self.plant.sample()
-                        self._step(conn, imu, enc)
-                        self.plant.advance(tuple(self.out.ctrl.wheel_rad_s))
-        except (BrokenPipeError, ConnectionResetError, OSError):
-            return
+                with conn:
+                    self._connection(conn, boot=first)
+                first = False
         except BaseException as exc:    # noqa: BLE001 - surfaced to the test through .error
             self.error = exc
+
+    def _connection(self, conn, boot: bool) -> None:
+        try:
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            conn.settimeout(0.0005 if self.mode == "stream" else 0.05)
+            if boot and self.hello_at_boot:
+                self._hello(conn, 0)
+            next_tick = time.monotonic()
+            while not self._stop.is_set():
+                try:
+                    data = conn.recv(4096)
+                    if not data:
+                        return          # the host closed the port
+                    for b in data:
+                        if self.lib.proto_decoder_feed(self.dec, b, self.rx):
+                            self._handle(conn)
+                except (socket.timeout, BlockingIOError):
+                    pass
+                if self.mode == "stream" and time.monotonic() >= next_tick:
+                    next_tick = max(next_tick + self.tick_s, time.monotonic() - 0.1)
+                    imu, enc = self.plant.sample()
+                    self._step(conn, imu, enc)
+                    self.plant.advance(tuple(self.out.ctrl.wheel_rad_s))
+        except (BrokenPipeError, ConnectionResetError):
+            return

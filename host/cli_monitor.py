@@ -1,0 +1,378 @@
+"""`python -m host monitor` (live view and CSV log of the robot's telemetry) and
+`python -m host plot` (figures from such a log).
+
+The figures here are drawn from a telemetry log alone: the robot has no ground truth, so the
+simulation figures of host/plots.py (which need the true pose and the simulation config) do not
+apply; these are the log's own XY / errors / velocities / yaw / faults plots.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from codegen import protocol as spec
+
+from .errors import UserError
+from .link import Link, LinkTimeout
+from .link import names
+from .link.link import board_baud, board_name, load_settings
+from .link.logfile import TelemetryLog, read_csv
+
+ROOT = Path(__file__).resolve().parent.parent
+REFRESH_S = 0.2           # tty view refresh period
+LINE_S = 1.0              # one plain line per second when stdout is not a tty
+
+
+def design_hash_local() -> int | None:
+    """DESIGN_INPUT_HASH_U32 of this tree's firmware/generated/design_info.h."""
+    try:
+        text = (ROOT / "firmware" / "generated" / "design_info.h").read_text()
+    except OSError:
+        return None
+    m = re.search(r"DESIGN_INPUT_HASH_U32\s+(0x[0-9a-fA-F]+)", text)
+    return int(m.group(1), 16) if m else None
+
+
+def positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
+def baud_rate(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v not in spec.STANDARD_BAUDS:
+        raise argparse.ArgumentTypeError(f"{v} is not a standard baud rate "
+                                         f"({', '.join(map(str, spec.STANDARD_BAUDS))})")
+    return v
+
+
+def add_link_args(p: argparse.ArgumentParser, port_required: bool = True) -> None:
+    p.add_argument("--port", required=port_required, metavar="P",
+                   help="serial port or pyserial URL: /dev/ttyUSB0, /dev/rfcomm0 (HC-06 over "
+                        "Bluetooth), COM5, socket://host:port, loop://")
+    p.add_argument("--baud", type=baud_rate, metavar="N",
+                   help="baud rate (default: [link].baud of the config, else board.hc06_baud)")
+    p.add_argument("--config", metavar="FILE", default=str(ROOT / "codegen" / "robot.toml"),
+                   help="robot.toml for the [link] settings (default codegen/robot.toml)")
+
+
+def open_link(args) -> Link:
+    settings = load_settings(args.config)
+    baud = args.baud or settings.get("baud") or board_baud(args.config) or 115200
+    return Link(args.port, baud, config=args.config)
+
+
+def connect(args, quiet: bool = False) -> tuple[Link, object]:
+    """Opens the port and does the HELLO handshake; prints who answered."""
+    link = open_link(args)
+    try:
+        hello = link.hello()
+    except BaseException:
+        link.close()
+        raise
+    if not quiet:
+        local = design_hash_local()
+        note = ""
+        if local is not None and local != hello["design_hash"]:
+            note = (f" (this tree's design is 0x{local:08X}: the firmware was built from another "
+                    "config; run make flash-ready)")
+        print(f"connected to {args.port}: {board_name(hello['board_id'])} firmware, protocol "
+              f"{hello['proto_version']}, design 0x{hello['design_hash']:08X}, generator "
+              f"{hello['generator_version'] or '?'}{note}", file=sys.stderr)
+    return link, hello
+
+
+# ---- monitor ----------------------------------------------------------------------------------
+
+class View:
+    """Formats the live state; counts lost frames from the telemetry seq."""
+
+    def __init__(self, link: Link, hello):
+        self.link, self.hello = link, hello
+        self.frames = 0
+        self.lost = 0
+        self.last_seq = None
+        self.last = None
+
+    def update(self, p) -> None:
+        if self.last_seq is not None:
+            gap = (p["seq"] - self.last_seq - 1) & 0xFFFFFFFF
+            if gap < 0x80000000:
+                self.lost += gap
+        self.last_seq = p["seq"]
+        self.frames += 1
+        self.last = p
+
+    def _faults(self, p) -> str:
+        return ",".join(names.fault_names(p["faults"])) or "none"
+
+    def lines(self) -> list[str]:
+        p = self.last
+        if p is None:
+            return ["waiting for telemetry..."]
+        d = self.link.decoder
+        fb, ref, e, odo = p["pose_fb"], p["pose_ref"], p["e"], p["pose_odo"]
+        imu = p["imu_raw"]
+        sat = {0: "-", 1: "v", 2: "w", 3: "v,w"}.get(p["saturated"], str(p["saturated"]))
+        return [
+            f"NWMR monitor  {self.link.url}  {board_name(self.hello['board_id'])}  "
+            f"design 0x{self.hello['design_hash']:08X}   t = {p['t_s']:8.2f} s   tick {p['tick']}",
+            f"state {names.state_name(p['state']):8s} feedback {names.feedback_name(p['feedback']):9s}"
+            f" controller {names.controller_name(p['controller']):8s} faults: {self._faults(p)}",
+            f"pose     x {fb[0]:+8.3f} m  y {fb[1]:+8.3f} m  phi {fb[2]:+7.3f} rad   "
+            f"ref x {ref[0]:+8.3f}  y {ref[1]:+8.3f}  phi {ref[2]:+7.3f}",
+            f"odometry x {odo[0]:+8.3f} m  y {odo[1]:+8.3f} m  phi {odo[2]:+7.3f} rad   "
+            f"accel disp {p['accel_disp_m'][0]:+7.3f} {p['accel_disp_m'][1]:+7.3f} m",
+            f"error    e_x {e[0]:+7.3f} m  e_y {e[1]:+7.3f} m  e_phi {e[2]:+7.3f} rad",
+            f"command  v {p['v_m_s']:+6.3f} m/s  w {p['w_rad_s']:+6.3f} rad/s  wheels R "
+            f"{p['wheel_rad_s'][0]:+6.2f} L {p['wheel_rad_s'][1]:+6.2f} rad/s  saturated {sat}",
+            f"yaw      fused {p['yaw_rad']:+7.3f}  mag {p['mag_yaw_rad']:+7.3f}  gyro "
+            f"{p['gyro_yaw_rad']:+7.3f} rad  bias {p['gyro_bias_rad_s']:+.4f} rad/s  roll "
+            f"{p['roll_rad']:+6.3f} pitch {p['pitch_rad']:+6.3f}",
+            f"imu raw  gyro {imu[0]:+.3f} {imu[1]:+.3f} {imu[2]:+.3f}  accel {imu[3]:+.2f} "
+            f"{imu[4]:+.2f} {imu[5]:+.2f}  mag {imu[6]:+.1f} {imu[7]:+.1f} {imu[8]:+.1f}  "
+            f"enc {p['enc'][0]} {p['enc'][1]}",
+            f"timing   fusion {p['fusion_us']} us  control {p['control_us']} us  max tick "
+            f"{p['max_tick_us']} us  deadline misses {p['deadline_misses']}",
+            f"link     frames {self.frames}  lost {self.lost}  host decoder crc {d.crc_errors} "
+            f"malformed {d.malformed} overrun {d.overruns} | firmware rx ok {p['rx_frames_ok']} "
+            f"crc {p['rx_crc_errors']} malformed {p['rx_malformed']} overrun {p['rx_overruns']}",
+        ]
+
+    def line(self) -> str:
+        p = self.last
+        if p is None:
+            return "waiting for telemetry"
+        fb, e = p["pose_fb"], p["e"]
+        d = self.link.decoder
+        return (f"t={p['t_s']:.2f}s state={names.state_name(p['state'])} "
+                f"fb={names.feedback_name(p['feedback'])} ctl={names.controller_name(p['controller'])} "
+                f"pose=({fb[0]:.3f},{fb[1]:.3f},{fb[2]:.3f}) e=({e[0]:.3f},{e[1]:.3f},{e[2]:.3f}) "
+                f"v={p['v_m_s']:.3f} w={p['w_rad_s']:.3f} faults={self._faults(p)} "
+                f"frames={self.frames} lost={self.lost} errors={d.errors}")
+
+
+def run_monitor(args) -> int:
+    if args.duration is not None and args.duration <= 0:
+        raise UserError("--duration must be > 0")
+    link, hello = connect(args)
+    log = None
+    tty = sys.stdout.isatty()
+    view = View(link, hello)
+    t0 = time.monotonic()
+    next_draw = t0
+    status = 0
+    try:
+        if args.log:
+            log = TelemetryLog(args.log, hello, source=args.port)
+        while True:
+            now = time.monotonic()
+            if args.duration is not None and now - t0 >= args.duration:
+                break
+            try:
+                p = link.telemetry()
+            except LinkTimeout:
+                if tty:
+                    sys.stdout.write("\n")
+                raise
+            view.update(p)
+            if log is not None:
+                log.write(time.monotonic() - t0, p)
+            now = time.monotonic()
+            if now >= next_draw:
+                if tty:
+                    sys.stdout.write("\x1b[H\x1b[J" + "\n".join(view.lines()) + "\n")
+                else:
+                    sys.stdout.write(view.line() + "\n")
+                sys.stdout.flush()
+                next_draw = now + (REFRESH_S if tty else LINE_S)
+    except KeyboardInterrupt:
+        status = 0
+    finally:
+        if log is not None:
+            log.close()
+        link.close()
+    d = link.decoder
+    print(f"monitor: {view.frames} telemetry frames in {time.monotonic() - t0:.1f} s, {view.lost} "
+          f"lost (seq gaps), host decoder errors: {d.crc_errors} crc, {d.malformed} malformed, "
+          f"{d.overruns} overrun" + (f"; logged {log.rows} rows to {args.log}" if log else ""),
+          file=sys.stderr)
+    return status
+
+
+# ---- plot -------------------------------------------------------------------------------------
+
+PLOT_COLUMNS = ("tick", "t_s", "state", "faults", "pose_fb_x_m", "pose_fb_y_m", "pose_fb_phi_rad",
+                "pose_ref_x_m", "pose_ref_y_m", "pose_ref_phi_rad", "pose_odo_x_m",
+                "pose_odo_y_m", "pose_odo_phi_rad", "e_x_m", "e_y_m", "e_phi_rad", "v_m_s",
+                "w_rad_s", "v_ref_m_s", "w_ref_rad_s", "wheel_r_rad_s", "wheel_l_rad_s",
+                "yaw_rad", "mag_yaw_rad", "gyro_yaw_rad", "control_ran")
+
+
+def imu_dt_s(config) -> float:
+    import tomllib
+
+    try:
+        return float(tomllib.loads(Path(config).read_text())["rates"]["imu_dt_s"])
+    except (OSError, KeyError, ValueError, tomllib.TOMLDecodeError):
+        return 0.02
+
+
+def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
+    """Figures of one telemetry log: xy, errors, velocities, yaw, faults. Returns the PNGs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = read_csv(csv_path, PLOT_COLUMNS)
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
+    stem = Path(csv_path).stem
+    t = (d["tick"] - d["tick"][0]) * dt_s
+    ctl = d["control_ran"] != 0
+    if not ctl.any():
+        ctl = np.ones(len(t), bool)
+    paths = []
+
+    def save(fig, name):
+        p = out / f"{stem}_{name}.png"
+        fig.tight_layout()
+        try:
+            fig.savefig(p, dpi=110)
+        except OSError as exc:
+            raise UserError(f"cannot write {p}: {exc.strerror or exc}") from None
+        finally:
+            plt.close(fig)
+        paths.append(p)
+
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ax.plot(d["pose_ref_x_m"][ctl], d["pose_ref_y_m"][ctl], "k--", lw=1.2, label="reference")
+    ax.plot(d["pose_fb_x_m"][ctl], d["pose_fb_y_m"][ctl], color="tab:blue", lw=1.4,
+            label="estimate used by the controller")
+    ax.plot(d["pose_odo_x_m"][ctl], d["pose_odo_y_m"][ctl], color="tab:purple", lw=1.0,
+            ls=":", label="odometry alone")
+    ax.set_xlabel("X (m)")
+    ax.set_ylabel("Y (m)")
+    ax.axis("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{stem}: reference and estimated path")
+    save(fig, "xy")
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    for ax, col, lab in zip(axes, ("e_x_m", "e_y_m", "e_phi_rad"),
+                            ("$e_x$ (m)", "$e_y$ (m)", "$e_\\phi$ (rad)")):
+        ax.plot(t[ctl], d[col][ctl], color="tab:blue", lw=1.0)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title(f"{stem}: tracking errors in the robot frame (2.12)")
+    save(fig, "errors")
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    axes[0].step(t[ctl], d["v_m_s"][ctl], where="post", color="tab:blue", label="command v")
+    axes[0].step(t[ctl], d["v_ref_m_s"][ctl], where="post", color="k", ls="--", lw=1,
+                 label="reference $v_r$")
+    axes[0].set_ylabel("v (m/s)")
+    axes[1].step(t[ctl], d["w_rad_s"][ctl], where="post", color="tab:blue", label="command $\\omega$")
+    axes[1].step(t[ctl], d["w_ref_rad_s"][ctl], where="post", color="k", ls="--", lw=1,
+                 label="reference $\\omega_r$")
+    axes[1].set_ylabel("$\\omega$ (rad/s)")
+    axes[2].step(t[ctl], d["wheel_r_rad_s"][ctl], where="post", label="right")
+    axes[2].step(t[ctl], d["wheel_l_rad_s"][ctl], where="post", label="left")
+    axes[2].set_ylabel("wheel (rad/s)")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    axes[0].set_title(f"{stem}: velocity commands (after saturation)")
+    save(fig, "velocities")
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    ax.plot(t, np.unwrap(d["mag_yaw_rad"]), color="tab:orange", lw=0.6, alpha=0.7,
+            label="magnetometer only (4.23)")
+    ax.plot(t, np.unwrap(d["gyro_yaw_rad"]), color="tab:green", lw=1.2, label="gyro only")
+    ax.plot(t, np.unwrap(d["pose_odo_phi_rad"]), color="tab:purple", ls="--", lw=1.0,
+            label="odometry")
+    ax.plot(t, np.unwrap(d["yaw_rad"]), color="tab:blue", lw=1.4, label="fused KF (5.19)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("yaw (rad)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{stem}: yaw estimates")
+    save(fig, "yaw")
+
+    bits = names.fault_bits()
+    faults = d["faults"].astype(np.int64)
+    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 5), sharex=True,
+                               gridspec_kw={"height_ratios": [2, 1]})
+    for i, (bit, name) in enumerate(sorted(bits.items())):
+        on = (faults & bit) != 0
+        a.fill_between(t, i - 0.4, i + 0.4, where=on, step="post", color="tab:red", alpha=0.8)
+    a.set_yticks(range(len(bits)))
+    a.set_yticklabels([n for _, n in sorted(bits.items())], fontsize=8)
+    a.set_ylim(-0.6, len(bits) - 0.4)
+    a.set_title(f"{stem}: latched faults (red = set)")
+    a.grid(alpha=0.3, axis="x")
+    b.step(t, d["state"], where="post", color="k")
+    b.set_yticks(range(4))
+    b.set_yticklabels([names.state_name(i) for i in range(4)], fontsize=8)
+    b.set_xlabel("time (s)")
+    b.grid(alpha=0.3)
+    save(fig, "faults")
+    return paths
+
+
+def run_plot(args) -> int:
+    out = args.out or str(Path(args.csv).with_suffix("")) + "_plots"
+    paths = plot_log(args.csv, out, imu_dt_s(args.config))
+    for p in paths:
+        print(f"wrote {p}")
+    return 0
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "monitor", help="live view and CSV log of the robot's telemetry",
+        description="Connect to the firmware (HELLO handshake: protocol version and layout "
+        "check), decode its TELEMETRY stream and show pose, errors, commands, faults by name and "
+        "the link counters, refreshed in place on a terminal (one plain line per second when "
+        "stdout is not a terminal). --log writes every telemetry field to CSV (header row, units "
+        "in the names; gx..mz raw IMU columns usable by `host replay` and `calibrate --csv`). "
+        "Stops after --duration seconds or on Ctrl-C. Exit status 2 when the port cannot be "
+        "opened, the firmware speaks another protocol, or the device stops answering.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_link_args(p)
+    p.add_argument("--log", metavar="FILE.csv", help="write every telemetry frame to this CSV")
+    p.add_argument("--duration", type=positive, metavar="S",
+                   help="stop after S seconds (default: until Ctrl-C)")
+    p.set_defaults(func=run_monitor)
+
+    q = subparsers.add_parser(
+        "plot", help="draw figures (PNG) from a telemetry CSV log",
+        description="Draw the figures of one run from a `monitor --log` CSV: XY reference and "
+        "estimate, tracking errors, velocity commands, yaw estimates, faults and state over time.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    q.add_argument("csv", metavar="FILE.csv", help="telemetry log written by monitor --log")
+    q.add_argument("--out", metavar="DIR", help="output folder (default: FILE_plots next to the log)")
+    q.add_argument("--config", metavar="FILE", default=str(ROOT / "codegen" / "robot.toml"),
+                   help="robot.toml for the sample period rates.imu_dt_s")
+    q.set_defaults(func=run_plot)
+    return p

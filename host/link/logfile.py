@@ -1,0 +1,116 @@
+"""Telemetry CSV logs: one row per TELEMETRY frame, every field, a header row, units.
+
+Layout::
+
+    # nwmr telemetry log: protocol 1 (layouts 0x6CF90245), board K64F, design 0x1A2B3C4D, ...
+    # units: gx,gy,gz rad/s; ax,ay,az m/s^2; mx,my,mz uT (also *_cal); host_t_s s; others in the name
+    host_t_s,seq,tick,t_s,faults,roll_rad,...,gx,gy,gz,ax,ay,az,mx,my,mz,gx_cal,...
+
+The raw IMU columns are named as ``host replay`` and ``codegen calibrate-*`` expect them
+(gx..mz), so a monitor log feeds those tools directly; every other column carries its unit in its
+name (pose_fb_x_m, e_phi_rad, wheel_r_rad_s). Lines starting with '#' are comments.
+"""
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path
+
+import numpy as np
+
+from codegen import protocol as spec
+
+from ..errors import UserError
+from .codec import Packet, telemetry_columns, telemetry_row
+
+UNITS_LINE = ("# units: gx,gy,gz rad/s; ax,ay,az m/s^2; mx,my,mz uT (the *_cal columns likewise, "
+              "after calibration); host_t_s s since the log started; every other unit is in the "
+              "column name")
+COLUMNS = ["host_t_s"] + telemetry_columns()
+INT_FIELDS = {f.name for f in spec.BY_NAME["TELEMETRY"].fields if f.type != "f32"}
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return repr(v) if not math.isfinite(v) else f"{v:.9g}"
+    return str(v)
+
+
+class TelemetryLog:
+    """Writes TELEMETRY packets as CSV rows; flushes every row so a crash loses nothing."""
+
+    def __init__(self, path, hello: Packet | None = None, source: str = ""):
+        self.path = Path(path)
+        try:
+            self.f = open(self.path, "w", newline="")
+        except OSError as exc:
+            raise UserError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
+        self.rows = 0
+        self.f.write(header_comment(hello, source) + "\n")
+        self.f.write(UNITS_LINE + "\n")
+        self.w = csv.writer(self.f, lineterminator="\n")
+        self.w.writerow(COLUMNS)
+
+    def write(self, host_t_s: float, p: Packet) -> None:
+        self.w.writerow([_fmt(round(host_t_s, 6))] + [_fmt(v) for v in telemetry_row(p)])
+        self.f.flush()
+        self.rows += 1
+
+    def close(self) -> None:
+        self.f.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def header_comment(hello: Packet | None, source: str = "") -> str:
+    s = f"# nwmr telemetry log: protocol {spec.PROTO_VERSION} (layouts 0x{spec.schema_hash_u32():08X})"
+    if hello is not None:
+        from .link import board_name
+
+        s += (f", board {board_name(hello['board_id'])}, firmware design 0x{hello['design_hash']:08X}"
+              f", generator {hello['generator_version'] or '?'}")
+    if source:
+        s += f", from {source}"
+    return s
+
+
+def read_csv(path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+    """Columns of a CSV (comment lines '#' skipped) as float arrays.
+
+    UserError for a missing or unreadable file, no header, missing ``required`` columns, a text
+    or empty cell, or no data rows; the message names the file, the row and the column."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a text CSV file") from None
+    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines())
+             if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise UserError(f"{path}: no header row")
+    header = [h.strip() for h in next(csv.reader([lines[0][1]]))]
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise UserError(f"{path}: missing column(s) {', '.join(missing)} "
+                        f"(has {', '.join(header[:12])}{'...' if len(header) > 12 else ''})")
+    rows = lines[1:]
+    if not rows:
+        raise UserError(f"{path}: no data rows")
+    want = list(required) if required else header
+    idx = {c: header.index(c) for c in want}
+    data = {c: np.empty(len(rows)) for c in want}
+    for r, (lineno, ln) in enumerate(rows):
+        cells = next(csv.reader([ln]))
+        for c, j in idx.items():
+            try:
+                data[c][r] = float(cells[j])
+            except (IndexError, ValueError):
+                cell = cells[j] if j < len(cells) else ""
+                raise UserError(f"{path}:{lineno}: column {c}: {cell!r} is not a number") from None
+    return data
