@@ -126,6 +126,8 @@ def cmd_calibrate_mag(args: argparse.Namespace) -> int:
         "hard_iron": fit.hard_iron.tolist(), "soft_iron": fit.soft_iron.tolist(),
         "soft_iron_inv": fit.soft_iron_inv.tolist(), "field_strength": fit.field_strength,
         "residual_rms": fit.residual_rms,
+        "hard_iron_std": None if fit.hard_iron_std is None else fit.hard_iron_std.tolist(),
+        "field_strength_std": fit.field_strength_std,
         "convention": "B_c = soft_iron_inv (B_m - hard_iron), |B_c| ~ field_strength; "
                       "units of the input",
     }
@@ -139,10 +141,12 @@ def cmd_calibrate_mag(args: argparse.Namespace) -> int:
     else:
         rel = 100.0 * fit.residual_rms / fit.field_strength if fit.field_strength else 0.0
         print(f"method          {fit.method} ({fit.n} points from {args.csv})")
-        print(f"hard_iron       {_fmt_vec(fit.hard_iron)}")
+        unc = "" if fit.hard_iron_std is None else f" +- {_fmt_vec(fit.hard_iron_std)} (1 sigma)"
+        print(f"hard_iron       {_fmt_vec(fit.hard_iron)}{unc}")
         print(f"soft_iron       {_fmt_mat(fit.soft_iron)}")
         print(f"soft_iron_inv   {_fmt_mat(fit.soft_iron_inv)}")
-        print(f"field_strength  {fit.field_strength:.6g}")
+        unc = "" if fit.field_strength_std is None else f" +- {fit.field_strength_std:.3g}"
+        print(f"field_strength  {fit.field_strength:.6g}{unc}")
         print(f"residual_rms    {fit.residual_rms:.4g} ({rel:.2f} % of the field strength)")
         if args.plot:
             print(f"plot            {args.plot}")

@@ -17,7 +17,10 @@ and lies on the sphere |B_c| = B (4.29). Three fits:
   radius of the ellipsoid. Needs >= 20 points.
 
 Each fit refuses data it cannot trust (too few points, NaN/inf, points on or near a plane or a
-line, a quadric that is not an ellipsoid) with a CalibrationError, never a silent wrong fit.
+line, a quadric that is not an ellipsoid, a centre or radius whose least-squares uncertainty
+exceeds 2 % of the field strength, calibrated directions covering only a cap of the sphere)
+with a CalibrationError, never a silent wrong fit. The sphere and ellipsoid fits report that uncertainty (hard_iron_std,
+field_strength_std).
 """
 from __future__ import annotations
 
@@ -40,6 +43,14 @@ METHODS = ("ellipsoid", "sphere", "minmax")
 PLANE_RATIO = 0.05
 # Largest acceptable condition number of the (column-scaled) least-squares design matrix.
 MAX_COND = 1e8
+# Largest acceptable 1-sigma uncertainty of V and B, relative to B. Points covering only a cap
+# of the sphere fit their noise well but leave the centre badly determined (a 40 degree cap
+# with 0.6 % noise puts V off by ~20 % of B): such fits are refused, not returned.
+MAX_REL_STD = 0.02
+# Coverage: length of the mean of the calibrated unit directions (0 = all around the sphere,
+# 0.5 = a hemisphere, 0.88 = a 40 degree cap, 1 = one direction). Above this the algebraic fits
+# are biased by the noise even when their formal uncertainty looks small.
+MAX_MEAN_DIRECTION = 0.7
 
 
 @dataclass(frozen=True)
@@ -80,6 +91,10 @@ class MagFit:
         RMS of |B_c| - B over the points, in the units of the data.
     n : int
         number of points.
+    hard_iron_std : ndarray (3,) or None
+        1-sigma uncertainty of V from the least-squares covariance (None for minmax).
+    field_strength_std : float or None
+        1-sigma uncertainty of B (None for minmax).
     """
     method: str
     hard_iron: np.ndarray
@@ -88,6 +103,8 @@ class MagFit:
     field_strength: float
     residual_rms: float
     n: int
+    hard_iron_std: np.ndarray | None = None
+    field_strength_std: float | None = None
 
     def apply(self, points: np.ndarray) -> np.ndarray:
         """Calibrated points (4.30): rows of soft_iron_inv (B_m - hard_iron)."""
@@ -195,6 +212,49 @@ def _lstsq(D: np.ndarray, y: np.ndarray, what: str) -> np.ndarray:
     return beta / scale
 
 
+def _uncertainty(D: np.ndarray, y: np.ndarray, p: np.ndarray, func, what: str) -> np.ndarray:
+    """1-sigma uncertainty of func(p) = [v_x, v_y, v_z, b] (normalised units) for the linear
+    least-squares estimate p of D p = y: cov(p) = s^2 (D^T D)^-1 with s^2 the residual variance,
+    propagated through a central-difference Jacobian of func."""
+    n, k = D.shape
+    r = D @ p - y
+    s2 = float(r @ r) / max(n - k, 1)
+    cov = s2 * np.linalg.pinv(D.T @ D)
+    f0 = func(p)
+    J = np.empty((f0.size, k))
+    for i in range(k):
+        h = 1e-6 * (1.0 + abs(p[i]))
+        dp = np.zeros(k)
+        dp[i] = h
+        J[:, i] = (func(p + dp) - func(p - dp)) / (2.0 * h)
+    std = np.sqrt(np.maximum(np.diag(J @ cov @ J.T), 0.0))
+    if not np.all(np.isfinite(std)):
+        raise CalibrationError(f"{what}: the fit parameters are undetermined by the data")
+    return std
+
+
+def _check_uncertainty(std: np.ndarray, b_u: float, what: str) -> None:
+    rel = float(np.max(std)) / b_u
+    if rel > MAX_REL_STD:
+        raise CalibrationError(
+            f"{what}: the points do not pin down the fit: hard-iron/field uncertainty "
+            f"{100.0 * rel:.2g} % of the field strength (> {100.0 * MAX_REL_STD:g} %); they cover "
+            "only part of the sphere or are too noisy; rotate the sensor through more "
+            "orientations or record more points")
+
+
+def _check_coverage(cal_points: np.ndarray, what: str) -> float:
+    """Mean resultant length of the calibrated directions; refuse a cap-only coverage."""
+    d = cal_points / np.linalg.norm(cal_points, axis=1, keepdims=True)
+    m = float(np.linalg.norm(d.mean(axis=0)))
+    if m > MAX_MEAN_DIRECTION:
+        raise CalibrationError(
+            f"{what}: the points cover only a cap of the sphere (mean calibrated direction "
+            f"length {m:.2f} > {MAX_MEAN_DIRECTION:g}; 0 = all around, 0.5 = a hemisphere); the "
+            "centre would be biased: rotate the sensor through more orientations")
+    return m
+
+
 def _residual_rms(points: np.ndarray, v: np.ndarray, w_inv: np.ndarray, b: float) -> float:
     r = np.linalg.norm((points - v) @ w_inv.T, axis=1) - b
     return float(math.sqrt(np.mean(r * r)))
@@ -252,7 +312,8 @@ def fit_sphere(points) -> MagFit:
     Raises
     ------
     CalibrationError
-        fewer than 10 points, NaN/inf, points on a line or a plane, ill-conditioned problem.
+        fewer than 10 points, NaN/inf, points on a line or a plane, ill-conditioned problem,
+        or V/B uncertain by more than MAX_REL_STD of B (points on a small part of the sphere).
     """
     x = _points(points, MIN_POINTS["sphere"], "sphere fit")
     check_spread(x, "sphere fit")
@@ -260,21 +321,42 @@ def fit_sphere(points) -> MagFit:
     s = float(np.sqrt(np.mean(np.sum((x - mu) ** 2, axis=1))))
     u = (x - mu) / s
     D = np.column_stack([u, np.ones(len(u))])
-    beta = _lstsq(D, np.sum(u * u, axis=1), "sphere fit")
+    y = np.sum(u * u, axis=1)
+    beta = _lstsq(D, y, "sphere fit")
     vu = beta[:3] / 2.0
     b2 = beta[3] + vu @ vu
     if not b2 > 0.0:
         raise CalibrationError("sphere fit: the fitted radius^2 is not positive; the data are "
                                "not on a sphere")
+
+    def params(q: np.ndarray) -> np.ndarray:
+        c = q[:3] / 2.0
+        return np.append(c, math.sqrt(max(q[3] + c @ c, 0.0)))
+    std = _uncertainty(D, y, beta, params, "sphere fit")
+    _check_uncertainty(std, math.sqrt(b2), "sphere fit")
+    _check_coverage(u - vu, "sphere fit")
     v = mu + s * vu
     b = s * math.sqrt(b2)
     eye = np.eye(3)
-    return MagFit("sphere", v, eye, eye.copy(), b, _residual_rms(x, v, eye, b), len(x))
+    return MagFit("sphere", v, eye, eye.copy(), b, _residual_rms(x, v, eye, b), len(x),
+                  hard_iron_std=s * std[:3], field_strength_std=s * float(std[3]))
 
 
 def _sym_sqrt(a: np.ndarray) -> np.ndarray:
     w, q = np.linalg.eigh(0.5 * (a + a.T))
     return (q * np.sqrt(w)) @ q.T
+
+
+def _quadric(p: np.ndarray) -> np.ndarray:
+    return np.array([[p[0], p[3], p[4]], [p[3], p[1], p[5]], [p[4], p[5], p[2]]])
+
+
+def _ellipsoid_params(p: np.ndarray) -> np.ndarray:
+    """[centre, radius] of the quadric p (normalised units), radius = det(A)^(-1/6)."""
+    M = _quadric(p)
+    c = -np.linalg.solve(M, p[6:9])
+    det = float(np.linalg.det(M / (1.0 + c @ M @ c)))
+    return np.append(c, det ** (-1.0 / 6.0) if det > 0.0 else np.nan)
 
 
 def fit_ellipsoid(points) -> MagFit:
@@ -289,7 +371,7 @@ def fit_ellipsoid(points) -> MagFit:
     ------
     CalibrationError
         fewer than 20 points, NaN/inf, points on a line or a plane, ill-conditioned problem,
-        or a fitted quadric that is not an ellipsoid.
+        a fitted quadric that is not an ellipsoid, or V/B uncertain by more than MAX_REL_STD of B.
     """
     x = _points(points, MIN_POINTS["ellipsoid"], "ellipsoid fit")
     check_spread(x, "ellipsoid fit")
@@ -299,8 +381,9 @@ def fit_ellipsoid(points) -> MagFit:
     ux, uy, uz = u.T
     D = np.column_stack([ux * ux, uy * uy, uz * uz, 2 * ux * uy, 2 * ux * uz, 2 * uy * uz,
                          2 * ux, 2 * uy, 2 * uz])
-    p = _lstsq(D, np.ones(len(u)), "ellipsoid fit")
-    M = np.array([[p[0], p[3], p[4]], [p[3], p[1], p[5]], [p[4], p[5], p[2]]])
+    y = np.ones(len(u))
+    p = _lstsq(D, y, "ellipsoid fit")
+    M = _quadric(p)
     bvec = p[6:9]
     eig = np.linalg.eigvalsh(M)
     if eig[0] <= 0.0:
@@ -313,7 +396,10 @@ def fit_ellipsoid(points) -> MagFit:
         raise CalibrationError("ellipsoid fit: the fitted quadric is empty (not an ellipsoid)")
     A = M / k                                   # (u - vu)^T A (u - vu) = 1
     b_u = float(np.linalg.det(A)) ** (-1.0 / 6.0)
+    std = _uncertainty(D, y, p, _ellipsoid_params, "ellipsoid fit")
+    _check_uncertainty(std, b_u, "ellipsoid fit")
     w_inv = b_u * _sym_sqrt(A)                  # |W^-1 (u - vu)| = b_u, det W^-1 = 1
+    _check_coverage((u - vu) @ w_inv.T, "ellipsoid fit")
     # Back to data units: u = (x - mu) / s scales lengths by 1/s; W^-1 is scale-free.
     v = mu + s * vu
     b = s * b_u
@@ -322,7 +408,8 @@ def fit_ellipsoid(points) -> MagFit:
     w = 0.5 * (w + w.T)
     if np.linalg.eigvalsh(w)[0] <= 0.0 or not np.all(np.isfinite(w)):
         raise CalibrationError("ellipsoid fit: the soft-iron matrix is not positive definite")
-    return MagFit("ellipsoid", v, w, w_inv, b, _residual_rms(x, v, w_inv, b), len(x))
+    return MagFit("ellipsoid", v, w, w_inv, b, _residual_rms(x, v, w_inv, b), len(x),
+                  hard_iron_std=s * std[:3], field_strength_std=s * float(std[3]))
 
 
 def fit_mag(points, method: str = "ellipsoid") -> MagFit:

@@ -174,6 +174,53 @@ def test_identical_points(method):
         cal.fit_mag(np.ones((30, 3)), method)
 
 
+def _cap(n, half_angle_deg, V, B, noise, seed=0):
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(np.cos(np.radians(half_angle_deg)), 1.0, n)
+    ph = rng.uniform(0.0, 2.0 * np.pi, n)
+    r = np.sqrt(1.0 - z * z)
+    return (np.column_stack([r * np.cos(ph), r * np.sin(ph), z]) * B + V
+            + rng.normal(scale=noise, size=(n, 3)))
+
+
+@pytest.mark.parametrize("method", ["sphere", "ellipsoid"])
+@pytest.mark.parametrize("half_angle", [15, 25, 40, 60])
+def test_points_on_a_cap_are_refused(method, half_angle):
+    # Noisy points on a cap fit their noise well but give a biased centre (the 40 degree
+    # ellipsoid fit is off by ~20 % of B): refused, by coverage or by uncertainty.
+    pts = _cap(400, half_angle, np.array([20.0, -30.0, 10.0]), 50.0, 0.3)
+    with pytest.raises(CalibrationError, match="cap of the sphere|do not pin down"):
+        cal.fit_mag(pts, method)
+
+
+@pytest.mark.parametrize("method", ["sphere", "ellipsoid"])
+def test_a_hemisphere_is_enough(method):
+    V = np.array([20.0, -30.0, 10.0])
+    fit = cal.fit_mag(_cap(400, 90, V, 50.0, 0.3), method)
+    assert np.max(np.abs(fit.hard_iron - V)) < 0.5
+    assert np.max(np.abs(fit.hard_iron - V)) < 5.0 * np.max(fit.hard_iron_std)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_reported_uncertainty_is_honest(seed):
+    rng = np.random.default_rng(seed + 50)
+    V, B, noise = rng.uniform(-40, 40, 3), 45.0, 0.5
+    for method in ("sphere", "ellipsoid"):
+        fit = cal.fit_mag(synth(rng, 300, V, np.eye(3), B, noise), method)
+        assert np.all(fit.hard_iron_std > 0.0) and fit.field_strength_std > 0.0
+        assert np.all(np.abs(fit.hard_iron - V) < 5.0 * fit.hard_iron_std + 1e-9)
+        assert abs(fit.field_strength - B) < 5.0 * fit.field_strength_std
+        # ~ noise / sqrt(n / 3) for a full sphere: small.
+        assert np.max(fit.hard_iron_std) < 3.0 * noise / np.sqrt(300 / 3)
+    assert cal.fit_minmax(synth(rng, 50, V, np.eye(3), B, noise)).hard_iron_std is None
+
+
+def test_too_noisy_for_its_size_is_refused():
+    pts = synth(np.random.default_rng(9), 25, np.zeros(3), np.eye(3), 40.0, 6.0)
+    with pytest.raises(CalibrationError, match="do not pin down"):
+        cal.fit_ellipsoid(pts)
+
+
 def test_quadric_that_is_not_an_ellipsoid():
     # Points on a one-sheet hyperboloid x^2 + y^2 - z^2 = 1: well spread in 3-D, well
     # conditioned, but the fitted quadric has a negative eigenvalue.
@@ -244,6 +291,7 @@ def test_cli_calibrate_mag_json(capsys):
     assert np.shape(out["soft_iron"]) == (3, 3)
     assert isinstance(out["field_strength"], float)
     assert out["method"] == "ellipsoid" and out["n_points"] == 400
+    assert np.shape(out["hard_iron_std"]) == (3,) and max(out["hard_iron_std"]) < 0.1
     np.testing.assert_allclose(out["hard_iron"], TRUTH["mag_tumble.csv"]["hard_iron"], atol=0.1)
 
 
