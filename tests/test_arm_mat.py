@@ -430,8 +430,10 @@ def test_inverse_hypothesis(a):
     if status == SUCCESS:
         assert np.isfinite(x).all()
         assert residual(a, x) <= 10 * n * cond * EPS
-    elif np.isfinite(cond):
-        assert cond > 1e4, cond       # no false alarm on a comfortably invertible matrix
+    elif np.isfinite(cond) and np.linalg.svd(a64, compute_uv=False).min() > 1e-30:
+        # no false alarm on a comfortably invertible matrix (a subnormal-scale one is
+        # refused on purpose: its pivots underflow and its inverse would overflow)
+        assert cond > 1e4, cond
 
 
 def test_inverse_non_finite_input_is_naninf():

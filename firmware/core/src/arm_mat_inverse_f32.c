@@ -18,7 +18,28 @@
 #include <float.h>
 #include <stdint.h>
 #include "arm_math.h"
-#include "fw_math.h"
+
+/* Bit tests instead of fw_math's (a call per element across files): |x| and isfinite that
+ * hold with any floating-point optimisation flags. */
+typedef union {
+    float32_t f;
+    uint32_t u;
+} arm_mat_inverse_bits_t;
+
+static float32_t arm_mat_inverse_fabs(float32_t x)
+{
+    arm_mat_inverse_bits_t v;
+    v.f = x;
+    v.u &= 0x7fffffffu;
+    return v.f;
+}
+
+static int arm_mat_inverse_isfinite(float32_t x)
+{
+    arm_mat_inverse_bits_t v;
+    v.f = x;
+    return (v.u & 0x7f800000u) != 0x7f800000u;
+}
 
 arm_status arm_mat_inverse_f32(const arm_matrix_instance_f32 *pSrc, arm_matrix_instance_f32 *pDst)
 {
@@ -47,7 +68,7 @@ arm_status arm_mat_inverse_f32(const arm_matrix_instance_f32 *pSrc, arm_matrix_i
         return ARM_MATH_ARGUMENT_ERROR;
     }
     for (i = 0u; i < count; i++) {
-        if (!fw_isfinite(a[i])) {
+        if (!arm_mat_inverse_isfinite(a[i])) {
             return ARM_MATH_NANINF;
         }
     }
@@ -62,9 +83,9 @@ arm_status arm_mat_inverse_f32(const arm_matrix_instance_f32 *pSrc, arm_matrix_i
         float32_t pabs, cmax, inv;
         /* Partial pivoting: the largest candidate at or below the diagonal. */
         p = k;
-        pabs = fw_fabsf(a[k * n + k]);
+        pabs = arm_mat_inverse_fabs(a[k * n + k]);
         for (i = k + 1u; i < n; i++) {
-            float32_t v = fw_fabsf(a[i * n + k]);
+            float32_t v = arm_mat_inverse_fabs(a[i * n + k]);
             if (v > pabs) {
                 pabs = v;
                 p = i;
@@ -72,7 +93,7 @@ arm_status arm_mat_inverse_f32(const arm_matrix_instance_f32 *pSrc, arm_matrix_i
         }
         cmax = pabs;
         for (i = 0u; i < k; i++) {
-            float32_t v = fw_fabsf(a[i * n + k]);
+            float32_t v = arm_mat_inverse_fabs(a[i * n + k]);
             if (v > cmax) {
                 cmax = v;
             }
@@ -122,7 +143,7 @@ arm_status arm_mat_inverse_f32(const arm_matrix_instance_f32 *pSrc, arm_matrix_i
     }
     /* Pivots above FLT_MIN can still yield an inverse beyond float32's range. */
     for (i = 0u; i < count; i++) {
-        if (!fw_isfinite(b[i])) {
+        if (!arm_mat_inverse_isfinite(b[i])) {
             return ARM_MATH_SINGULAR;
         }
     }
