@@ -160,6 +160,8 @@ class FakeHAL:
         self.link_out = bytearray()
         self.motor_out = bytearray()
         self.link_room = 1 << 30
+        self.auto_ack = True        # the Roboteq answers '+' to every command line
+        self.us_per_call = 0        # time_us advances this much per call (slow tick)
         self.handle = ffi.new_handle(self)
         self.hal = ffi.new("hal_t *", {
             "ctx": self.handle, "imu_read": lib.py_imu_read,
@@ -191,7 +193,11 @@ def py_encoders_read(ctx, enc):
 
 @ffi.def_extern()
 def py_motor_send(ctx, data, n):
-    _obj(ctx).motor_out += bytes(ffi.buffer(data, n))
+    h = _obj(ctx)
+    text = bytes(ffi.buffer(data, n))
+    h.motor_out += text
+    if h.auto_ack:
+        h.motor_in.extend(b"+\r" * text.count(b"\r"))
     return n
 
 
@@ -227,4 +233,6 @@ def py_link_recv(ctx, b):
 
 @ffi.def_extern()
 def py_time_us(ctx):
-    return _obj(ctx).t_us & 0xFFFFFFFF
+    h = _obj(ctx)
+    h.t_us += h.us_per_call
+    return h.t_us & 0xFFFFFFFF
