@@ -270,6 +270,7 @@ class TiltKfCfg:
     r_diag: tuple[float, float]
     mode: str
     p0_diag: tuple[float, float, float, float]
+    accel_reject_m_s2: float    # skip the accelerometer update above this gravity residual (0: never)
 
 
 @dataclass(frozen=True)
@@ -450,11 +451,12 @@ def _yaw_kf(data: Mapping) -> YawKfCfg:
 def _tilt_kf(data: Mapping) -> TiltKfCfg:
     w = "tilt_kf"
     t = require_table(data, w)
-    reject_unknown(t, ("q", "r_diag", "mode", "p0_diag"), w)
+    reject_unknown(t, ("q", "r_diag", "mode", "p0_diag", "accel_reject_m_s2"), w)
     return TiltKfCfg(q=_variance(t, "q", w, strict=False),
                      r_diag=_variance_list(t, "r_diag", w, 2, strict=True),  # type: ignore
                      mode=require_string(t, "mode", w, KF_MODES),
-                     p0_diag=_variance_list(t, "p0_diag", w, 4, strict=False))  # type: ignore
+                     p0_diag=_variance_list(t, "p0_diag", w, 4, strict=False),  # type: ignore
+                     accel_reject_m_s2=require_number(t, "accel_reject_m_s2", w, minimum=0.0))
 
 
 def _accel_kf(data: Mapping) -> AccelKfCfg:

@@ -141,7 +141,7 @@ def kalman_context(d: Design) -> dict[str, Any]:
     return {"filters": [_kf("YAW", d.yaw_kf, cfg.yaw_kf.mode),
                         _kf("TILT", d.tilt_kf, cfg.tilt_kf.mode),
                         _kf("ACCEL", d.accel_kf, "recursive")],
-            "accel": cfg.accel_kf}
+            "accel": cfg.accel_kf, "tilt": cfg.tilt_kf}
 
 
 def calibration_context(d: Design) -> dict[str, Any]:

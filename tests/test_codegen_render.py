@@ -205,6 +205,7 @@ def test_header_values(texts, design):
     assert "#define YAW_KF_K_PREDICTOR_INIT {0.06042608f, -0.08677831f}" in k
     assert "#define ACCEL_KF_K_INIT {0.0f, 0.0f, 0.0f}" in k
     assert "ACCEL_KF_B_INIT" not in k and "#define ACCEL_KF_STEADY 0" in k
+    assert "#define TILT_KF_ACCEL_REJECT_M_S2 0.5f" in k
     r = texts["robot_params.h"]
     assert "#define ROBOT_ENCODER_COUNTS_PER_REV 4800.0f" in r
     assert "#define RATE_CONTROL_DECIMATION 5" in r
