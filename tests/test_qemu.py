@@ -1,0 +1,107 @@
+"""The application on the emulated Cortex-M4F (QEMU mps2-an386) against the host cffi build of
+the core: a whole thesis scenario replayed from a closed-loop input stream must give every
+app_output_t of every step bit for bit; the PIL firmware must answer SENSOR frames with the same
+numbers. Skipped without qemu-system-arm / arm-none-eabi-gcc."""
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from tests.firmware_helpers import qemu_compare as qc  # noqa: E402
+
+pytestmark = [pytest.mark.qemu, pytest.mark.skipif(
+    shutil.which("qemu-system-arm") is None or shutil.which("arm-none-eabi-gcc") is None,
+    reason="needs qemu-system-arm and arm-none-eabi-gcc")]
+
+REPLAY = ROOT / "build" / "mps2" / "firmware-replay.elf"
+PIL = ROOT / "build" / "mps2" / "firmware-pil.elf"
+
+
+@pytest.fixture(scope="module")
+def elfs():
+    p = subprocess.run(["make", "-s", "mps2"], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0, p.stdout + p.stderr
+    return REPLAY, PIL
+
+
+@pytest.mark.parametrize("scenario,controller,feedback", [
+    ("l-curves", "lqr", "agm"),
+    ("square", "klancar", "gm"),
+    ("s-curve", "lqr", "odometry"),
+])
+def test_whole_scenario_is_bit_identical(elfs, scenario, controller, feedback):
+    rep = qc.run_scenario(elfs[0], scenario, controller, feedback, seed=3, log=lambda *_: None)
+    print(rep)
+    assert rep["bit_exact"], rep
+    assert rep["final_state"] == 2 and rep["final_faults"] == 0      # DONE, no fault
+    assert rep["control_steps"] == (rep["steps"] + 4) // 5
+
+
+def test_comparison_detects_a_difference(elfs, tmp_path):
+    recs, _ = qc.simple_closed_loop("l-curves", "lqr", "gm", seed=1, tail_s=0.0)
+    recs = recs[:400]
+    tid = qc.trajectory_ids()["l-curves"]
+    fin, fout = tmp_path / "in.bin", tmp_path / "out.bin"
+    qc.write_input(fin, recs, qc.FEEDBACK["gm"], qc.CONTROLLER["lqr"], tid)
+    qc.run_replay(elfs[0], fin, fout)
+    fw = qc.read_output(fout, len(recs))
+    assert qc.compare(fw, qc.host_outputs(recs, 1, 0, tid), len(recs))["bit_exact"]
+    other = recs.copy()
+    other["imu"][200, 2] += np.float32(1e-3)           # one gyro sample differs on the host
+    rep = qc.compare(fw, qc.host_outputs(other, 1, 0, tid), len(recs))
+    assert not rep["bit_exact"] and rep["first_difference"]["step"] == 200
+    assert "yaw_rad" in rep["first_difference"]["fields"]
+
+
+def test_replay_rejects_bad_input_files(elfs, tmp_path):
+    fin, fout = tmp_path / "in.bin", tmp_path / "out.bin"
+    fin.write_bytes(b"not a replay file at all, not at all....")
+    with pytest.raises(qc.ReplayError, match="exited with 3"):
+        qc.run_replay(elfs[0], fin, fout)
+    recs, _ = qc.simple_closed_loop("square", "lqr", "gm", seed=1, tail_s=0.0)
+    qc.write_input(fin, recs[:50], 1, 0, 1)
+    data = fin.read_bytes()
+    fin.write_bytes(data[:-10])                         # truncated
+    with pytest.raises(qc.ReplayError, match="exited with 3"):
+        qc.run_replay(elfs[0], fin, fout)
+    with pytest.raises(qc.ReplayError, match="exited with 4"):
+        qc.write_input(fin, recs[:50], 1, 0, 1)
+        qc.run_replay(elfs[0], fin, tmp_path / "no" / "such" / "dir.bin")
+
+
+def test_pil_answers_sensor_frames_with_the_host_core_numbers(elfs):
+    from host.core import ffi, lib
+    from tests.firmware_helpers.pil_client import PilClient
+
+    recs, _ = qc.simple_closed_loop("l-curves", "lqr", "gm", seed=2, tail_s=0.0)
+    recs = recs[:150]
+    cli = PilClient(elfs[1])
+    try:
+        hello = cli.recv()
+        assert hello.name == "HELLO" and hello["board_id"] == 2
+        cli.send("SET_FEEDBACK", seq=1, feedback=1)
+        cli.send("START", seq=2)
+        assert [(p["cmd"], p["status"]) for p in (cli.recv(), cli.recv())] == [(0x14, 0), (0x11, 0)]
+        tel = []
+        for k, r in enumerate(recs):
+            cli.send("SENSOR", tick=k, imu=tuple(float(x) for x in r["imu"]),
+                     enc=tuple(int(x) for x in r["enc"]),
+                     truth=tuple(float(x) for x in r["truth"]), has_truth=1)
+            tel.append(cli.recv())
+    finally:
+        cli.close()
+    assert [p.name for p in tel] == ["TELEMETRY"] * len(recs)
+    host = np.frombuffer(qc.host_outputs(recs, 1, qc.DEFAULT, qc.DEFAULT),
+                         __import__("host.coreapp", fromlist=["OUTPUT_DTYPE"]).OUTPUT_DTYPE)
+    for k, p in enumerate(tel):
+        assert p["tick"] == host["tick"][k]
+        for f in ("yaw_rad", "roll_rad", "pitch_rad", "t_s", "v_m_s", "w_rad_s"):
+            assert np.float32(p[f]) == host[f][k], (k, f)
+        for f in ("pose_fb", "pose_ref", "wheel_rad_s", "accel_disp_m"):
+            assert np.array_equal(np.float32(p[f]), host[f][k]), (k, f)
+    del ffi, lib
