@@ -66,7 +66,8 @@ def add_link_args(p: argparse.ArgumentParser, port_required: bool = True) -> Non
     p.add_argument("--baud", type=baud_rate, metavar="N",
                    help="baud rate (default: [link].baud of the config, else board.hc06_baud)")
     p.add_argument("--config", metavar="FILE", default=str(ROOT / "codegen" / "robot.toml"),
-                   help="robot.toml for the [link] settings (default codegen/robot.toml)")
+                   help="robot.toml: [link] settings, trajectories, calibration (default "
+                        "codegen/robot.toml)")
 
 
 def open_link(args) -> Link:
@@ -165,10 +166,53 @@ class View:
                 f"frames={self.frames} lost={self.lost} errors={d.errors}")
 
 
+def trajectory_segments(config, name: str):
+    """(start pose, N x 4 segments) of a trajectory of the config, as the firmware loads it."""
+    from . import params as P
+
+    ps = P.load(config, trajectory=name)
+    return [float(v) for v in ps.trajectory_start], [tuple(map(float, s))
+                                                      for s in ps.trajectory_segments]
+
+
+def prepare_run(link, args) -> bool:
+    """Applies the run options before monitoring; returns True when a run was started."""
+    if args.reset_fault:
+        link.command("RESET_FAULT")
+    try:
+        if args.feedback:
+            link.command("SET_FEEDBACK", feedback=names.feedback_value(args.feedback))
+        if args.controller:
+            link.command("SET_CONTROLLER", controller=names.controller_value(args.controller))
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    start_pose = None
+    if args.trajectory:
+        start_pose, segs = trajectory_segments(args.config, args.trajectory)
+        from codegen import protocol as spec_
+
+        if len(segs) > spec_.BY_NAME["LOAD_TRAJECTORY"].tail_max:
+            raise UserError(f"trajectory {args.trajectory!r} has {len(segs)} segments; one "
+                            f"frame carries at most {spec_.BY_NAME['LOAD_TRAJECTORY'].tail_max}")
+    if args.reinit:
+        link.command("REINIT", pose0=start_pose or [0.0, 0.0, 0.0])
+    if args.trajectory:
+        link.command("LOAD_TRAJECTORY", start_pose=start_pose, segments=segs)
+    if args.start:
+        link.command("START")
+        return True
+    return False
+
+
 def run_monitor(args) -> int:
     if args.duration is not None and args.duration <= 0:
         raise UserError("--duration must be > 0")
     link, hello = connect(args)
+    try:
+        started = prepare_run(link, args)
+    except BaseException:
+        link.close()
+        raise
     log = None
     tty = sys.stdout.isatty()
     view = View(link, hello)
@@ -204,6 +248,11 @@ def run_monitor(args) -> int:
     finally:
         if log is not None:
             log.close()
+        if started and not args.keep_running:
+            try:                        # the run we started ends with us: motors to zero
+                link.command("STOP", check=False)
+            except UserError:
+                pass
         link.close()
     d = link.decoder
     print(f"monitor: {view.frames} telemetry frames in {time.monotonic() - t0:.1f} s, {view.lost} "
@@ -357,19 +406,31 @@ def register(subparsers):
         "stdout is not a terminal). --log writes every telemetry field to CSV (header row, units "
         "in the names; gx..mz raw IMU columns usable by `host replay` and `calibrate --csv`). "
         "Stops after --duration seconds or on Ctrl-C. Exit status 2 when the port cannot be "
-        "opened, the firmware speaks another protocol, or the device stops answering.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        "opened, the firmware speaks another protocol, or the device stops answering.")
     add_link_args(p)
     p.add_argument("--log", metavar="FILE.csv", help="write every telemetry frame to this CSV")
     p.add_argument("--duration", type=positive, metavar="S",
                    help="stop after S seconds (default: until Ctrl-C)")
+    run = p.add_argument_group("run control (applied in this order before monitoring)")
+    run.add_argument("--reset-fault", action="store_true", help="clear latched faults")
+    run.add_argument("--feedback", choices=("odometry", "gm", "agm", "truth"),
+                     help="select the feedback")
+    run.add_argument("--controller", choices=("lqr", "klancar"), help="select the controller")
+    run.add_argument("--reinit", action="store_true",
+                     help="re-initialise the estimate at the trajectory's start pose (or the "
+                          "origin): place the robot there first")
+    run.add_argument("--trajectory", metavar="NAME",
+                     help="load a trajectory of the config (l-curves, square, s-curve, ...)")
+    run.add_argument("--start", action="store_true",
+                     help="start the run; it is stopped when the monitor ends")
+    run.add_argument("--keep-running", action="store_true",
+                     help="with --start: do not send STOP when the monitor ends")
     p.set_defaults(func=run_monitor)
 
     q = subparsers.add_parser(
         "plot", help="draw figures (PNG) from a telemetry CSV log",
         description="Draw the figures of one run from a `monitor --log` CSV: XY reference and "
-        "estimate, tracking errors, velocity commands, yaw estimates, faults and state over time.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        "estimate, tracking errors, velocity commands, yaw estimates, faults and state over time.")
     q.add_argument("csv", metavar="FILE.csv", help="telemetry log written by monitor --log")
     q.add_argument("--out", metavar="DIR", help="output folder (default: FILE_plots next to the log)")
     q.add_argument("--config", metavar="FILE", default=str(ROOT / "codegen" / "robot.toml"),

@@ -1,0 +1,410 @@
+"""`python -m host calibrate mag|gyro|accel`: record calibration data from the robot's telemetry
+(or read it from a CSV), fit it with codegen.calibration (4.3) and write the result into the
+config so the next `python -m codegen` / `make flash-ready` carries it.
+
+  mag    the robot turns in place (SPIN: one {0, duration, v = 0, w} segment from the current
+         estimate, as the thesis calibrates, 6.2.3) while raw magnetometer samples are recorded;
+         hard iron (and soft iron when the data span 3-D) by codegen.calibration.fit_mag.
+  gyro   still recording, w_o = -mean (4.25).
+  accel  still and level recording, a_o = [0, 0, g] - mean (4.24).
+
+A spin in place leaves the samples on a circle: the ellipsoid and sphere fits are undetermined
+there, so the default method ("auto") uses the ellipsoid fit when the points span 3-D and
+otherwise min/max (4.38, 4.39) for x and y, keeping the config's z hard iron and an identity
+soft iron (a flat spin does not observe them; the thesis neglects soft iron too).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .cli_monitor import add_link_args, connect, positive
+from .errors import UserError
+from .link import names
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_CONFIG = ROOT / "codegen" / "robot.toml"
+MAG_METHODS = ("auto", "ellipsoid", "sphere", "minmax")
+STILL_GYRO_STD_RAD_S = 0.02     # above this the robot was not still (noise is ~0.002 rad/s)
+STILL_ACCEL_STD_M_S2 = 0.3
+
+
+def _codegen_error(exc) -> UserError:
+    return UserError(str(exc))
+
+
+class Progress:
+    """A progress bar on stderr (in place on a terminal, every 10 % otherwise)."""
+
+    def __init__(self, total_s: float, what: str):
+        self.total, self.what = total_s, what
+        self.tty = sys.stderr.isatty()
+        self.next_pct = 0
+
+    def update(self, done_s: float, extra: str = "") -> None:
+        frac = min(max(done_s / self.total, 0.0), 1.0) if self.total > 0 else 1.0
+        if self.tty:
+            n = int(30 * frac)
+            sys.stderr.write(f"\r{self.what} [{'#' * n}{'.' * (30 - n)}] {done_s:5.1f}/"
+                             f"{self.total:.1f} s {extra}   ")
+            sys.stderr.flush()
+        elif frac * 100 >= self.next_pct:
+            sys.stderr.write(f"{self.what}: {100 * frac:3.0f} % {extra}\n")
+            self.next_pct += 10
+
+    def done(self) -> None:
+        if self.tty:
+            sys.stderr.write("\n")
+
+
+def load_config_calibration(config):
+    from codegen.config import load_config
+    from codegen.errors import CodegenError
+
+    try:
+        return load_config(config)
+    except CodegenError as exc:
+        raise _codegen_error(exc) from None
+    except OSError as exc:
+        raise UserError(f"cannot read config {config}: {exc.strerror or exc}") from None
+
+
+# ---- recording over the link --------------------------------------------------------------------
+
+def _first_telemetry(link):
+    p = link.telemetry()
+    if p["state"] == 3:
+        raise UserError("the firmware has latched faults " +
+                        (",".join(names.fault_names(p["faults"])) or "?") +
+                        ": fix the cause, then `python -m host monitor --port P --reset-fault`")
+    return p
+
+
+def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, dict]:
+    """Turns the robot in place and returns the raw magnetometer samples taken while it turned."""
+    first = _first_telemetry(link)
+    feedback0 = first["feedback"]
+    link.command("STOP")
+    # Odometry feedback for the spin: the heading must not depend on the uncalibrated magnetometer.
+    link.command("SET_FEEDBACK", feedback=names.feedback_value("odometry"))
+    pts, started, yaw0, yaw_last, turned = [], False, None, None, 0.0
+    prog = Progress(duration_s, "spinning")
+    try:
+        link.command("SPIN", w_rad_s=w_rad_s, duration_s=duration_s)
+        deadline = time.monotonic() + duration_s + 5.0 + link.rx_timeout_s
+        while time.monotonic() < deadline:
+            p = link.telemetry()
+            if p["state"] == 1:
+                started = True
+                pts.append(p["imu_raw"][6:9])
+                yaw = p["pose_odo"][2]
+                if yaw_last is not None:
+                    turned += abs(math.remainder(yaw - yaw_last, 2 * math.pi))
+                yaw0 = yaw if yaw0 is None else yaw0
+                yaw_last = yaw
+                prog.update(p["t_s"], f"{len(pts)} samples, {turned / (2 * math.pi):.2f} rev")
+            elif started:
+                break               # DONE (or stopped): the spin is over
+            elif p["state"] == 3:
+                raise UserError("the firmware latched faults during the spin: " +
+                                ",".join(names.fault_names(p["faults"])))
+        prog.done()
+    finally:
+        link.command("STOP", check=False)
+        link.command("SET_FEEDBACK", check=False, feedback=feedback0)
+    if not started:
+        raise UserError("the robot never started spinning (state stayed "
+                        f"{names.state_name(first['state'])})")
+    return np.asarray(pts, float), {"turned_rev": turned / (2 * math.pi), "samples": len(pts)}
+
+
+def record_still(link, duration_s: float, what: str) -> np.ndarray:
+    """(n, 9) raw IMU samples of a still robot for duration_s."""
+    _first_telemetry(link)
+    link.command("STOP")
+    rows = []
+    prog = Progress(duration_s, f"recording {what} (keep the robot still)")
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < duration_s:
+        p = link.telemetry()
+        rows.append(p["imu_raw"])
+        prog.update(time.monotonic() - t0, f"{len(rows)} samples")
+    prog.done()
+    return np.asarray(rows, float)
+
+
+# ---- fitting ------------------------------------------------------------------------------------
+
+def fit_mag_points(pts: np.ndarray, method: str, config_z: float) -> tuple[object, str]:
+    """(MagFit, note) for the chosen method; "auto" as in the module docstring."""
+    from codegen import calibration as cal
+    from codegen.errors import CalibrationError
+
+    try:
+        if method != "auto":
+            return cal.fit_mag(pts, method), ""
+        try:
+            cal.check_spread(cal._points(pts, cal.MIN_POINTS["ellipsoid"], "magnetometer"),
+                             "magnetometer")
+            return cal.fit_mag(pts, "ellipsoid"), "the points span 3-D: ellipsoid fit (4.26-4.30)"
+        except CalibrationError as exc:
+            if "plane" not in str(exc):
+                raise
+        fit = cal.fit_minmax(pts)
+        v = np.array([fit.hard_iron[0], fit.hard_iron[1], config_z])
+        b = float(np.mean(np.linalg.norm(pts[:, :2] - v[:2], axis=1)))
+        eye = np.eye(3)
+        resid = float(np.sqrt(np.mean((np.linalg.norm(pts[:, :2] - v[:2], axis=1) - b) ** 2)))
+        fit = cal.MagFit("minmax-xy", v, eye, eye.copy(), b, resid, len(pts))
+        note = (f"the points lie in a plane (a spin in place): hard iron x, y by min/max "
+                f"(4.38, 4.39); z is not observable from a flat spin and keeps its config value "
+                f"{config_z:g}; soft iron identity; field_strength is the horizontal field")
+        return fit, note
+    except CalibrationError as exc:
+        raise _codegen_error(exc) from None
+
+
+def plot_mag(pts: np.ndarray, fit, path: Path) -> None:
+    """Before/after: the raw samples and the calibrated ones with the fitted sphere."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cal = fit.apply(pts)
+    fig = plt.figure(figsize=(13, 5.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=3, color="tab:red", label="raw")
+    ax.scatter(cal[:, 0], cal[:, 1], cal[:, 2], s=3, color="tab:blue", label="calibrated")
+    u, v = np.mgrid[0:2 * np.pi:30j, 0:np.pi:15j]
+    b = fit.field_strength
+    ax.plot_wireframe(b * np.cos(u) * np.sin(v), b * np.sin(u) * np.sin(v), b * np.cos(v),
+                      color="0.7", lw=0.4)
+    ax.set_xlabel("mx")
+    ax.set_ylabel("my")
+    ax.set_zlabel("mz")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title("XYZ (Fig. 14 / 16)")
+    a2 = fig.add_subplot(1, 2, 2)
+    t = np.linspace(0, 2 * np.pi, 200)
+    a2.plot(pts[:, 0], pts[:, 1], ".", ms=3, color="tab:red", label="raw")
+    a2.plot(cal[:, 0], cal[:, 1], ".", ms=3, color="tab:blue", label="calibrated")
+    r_xy = float(np.median(np.hypot(cal[:, 0], cal[:, 1])))
+    a2.plot(r_xy * np.cos(t), r_xy * np.sin(t), "k--", lw=1, label="circle about the origin")
+    a2.plot(*fit.hard_iron[:2], "rx", ms=10, label="hard iron")
+    a2.set_xlabel("mx")
+    a2.set_ylabel("my")
+    a2.set_aspect("equal", adjustable="datalim")
+    a2.grid(alpha=0.3)
+    a2.legend(loc="best", fontsize=8)
+    a2.set_title("XY plane (Fig. 13 / 15)")
+    fig.suptitle(f"magnetometer calibration: {fit.method}, {fit.n} points, hard iron "
+                 f"[{fit.hard_iron[0]:.3g}, {fit.hard_iron[1]:.3g}, {fit.hard_iron[2]:.3g}], "
+                 f"residual RMS {fit.residual_rms:.3g}")
+    fig.tight_layout()
+    try:
+        fig.savefig(path, dpi=110)
+    except OSError as exc:
+        raise UserError(f"cannot write plot {path}: {exc.strerror or exc}") from None
+    finally:
+        plt.close(fig)
+
+
+def write_config(config, **values) -> str:
+    from codegen.configedit import update_calibration
+    from codegen.errors import CodegenError
+
+    try:
+        keys = update_calibration(config, **values)
+    except CodegenError as exc:
+        raise _codegen_error(exc) from None
+    return (f"updated {', '.join(keys)} in {config}; run `python -m codegen` (or "
+            "`make flash-ready`) so the firmware carries it")
+
+
+def apply_live(link, cfg, **new) -> None:
+    """SET_CALIBRATION on the running firmware: the new values plus the config's others."""
+    c = cfg.calibration
+    fields = {
+        "accel_offset_m_s2": list(map(float, new.get("accel_offset_m_s2", c.accel_offset_m_s2))),
+        "gyro_offset_rad_s": list(map(float, new.get("gyro_offset_rad_s", c.gyro_offset_rad_s))),
+        "mag_hard_iron": list(map(float, new.get("mag_hard_iron", c.mag_hard_iron))),
+        "mag_soft_iron_inv": [float(x) for x in
+                              np.asarray(new.get("mag_soft_iron_inv", c.mag_soft_iron_inv)).ravel()],
+    }
+    link.command("SET_CALIBRATION", **fields)
+
+
+def _csv_points(path, cols) -> np.ndarray:
+    from codegen.calibration import read_csv_columns
+    from codegen.errors import CodegenError
+
+    try:
+        return read_csv_columns(path, cols)
+    except CodegenError as exc:
+        raise _codegen_error(exc) from None
+
+
+# ---- commands -----------------------------------------------------------------------------------
+
+def _source(args):
+    if bool(args.port) == bool(args.csv):
+        raise UserError("give exactly one of --port (record from the robot) and --csv (a log)")
+
+
+def run_mag(args) -> int:
+    _source(args)
+    if args.w == 0 or not math.isfinite(args.w):
+        raise UserError("--w must be a non-zero turn rate in rad/s")
+    cfg = load_config_calibration(args.config)
+    if abs(args.w) > cfg.limits.w_max_rad_s:
+        raise UserError(f"--w {args.w} exceeds limits.w_max_rad_s = {cfg.limits.w_max_rad_s}")
+    link = None
+    info = {}
+    try:
+        if args.port:
+            link, _hello = connect(args)
+            pts, info = record_spin(link, args.w, args.duration)
+            if info["turned_rev"] < 1.0:
+                print(f"warning: the robot turned only {info['turned_rev']:.2f} rev; a full turn "
+                      "or more gives a better fit (raise --duration or --w)", file=sys.stderr)
+        else:
+            pts = _csv_points(args.csv, ("mx", "my", "mz"))
+        fit, note = fit_mag_points(pts, args.method, float(cfg.calibration.mag_hard_iron[2]))
+        if args.plot:
+            plot_mag(pts, fit, Path(args.plot))
+        written = None
+        if args.write_config:
+            written = write_config(args.config, mag_hard_iron=fit.hard_iron,
+                                   mag_soft_iron_inv=fit.soft_iron_inv)
+        if args.apply:
+            if link is None:
+                raise UserError("--apply needs --port")
+            apply_live(link, cfg, mag_hard_iron=fit.hard_iron, mag_soft_iron_inv=fit.soft_iron_inv)
+    finally:
+        if link is not None:
+            link.close()
+    result = {"method": fit.method, "n_points": fit.n, "hard_iron": fit.hard_iron.tolist(),
+              "soft_iron": fit.soft_iron.tolist(), "soft_iron_inv": fit.soft_iron_inv.tolist(),
+              "field_strength": fit.field_strength, "residual_rms": fit.residual_rms,
+              "source": args.port or str(args.csv), **info}
+    if args.json:
+        json.dump(result, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        if note:
+            print(f"note: {note}")
+        print(f"method          {fit.method} ({fit.n} points from {result['source']})")
+        print("hard_iron       [" + ", ".join(f"{x:.6g}" for x in fit.hard_iron) + "]")
+        print("soft_iron_inv   " + json.dumps(np.round(fit.soft_iron_inv, 6).tolist()))
+        print(f"field_strength  {fit.field_strength:.6g}")
+        print(f"residual_rms    {fit.residual_rms:.4g}")
+        if args.plot:
+            print(f"plot            {args.plot}")
+    for line in filter(None, [written, "applied to the running firmware (SET_CALIBRATION)"
+                              if args.apply else None]):
+        print(line, file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+def run_offset(args, kind: str) -> int:
+    from codegen import calibration as cal
+    from codegen.errors import CodegenError
+
+    _source(args)
+    cfg = load_config_calibration(args.config)
+    cols = ("ax", "ay", "az") if kind == "accel" else ("gx", "gy", "gz")
+    link = None
+    try:
+        if args.port:
+            link, _hello = connect(args)
+            raw = record_still(link, args.duration, kind)
+            samples = raw[:, 3:6] if kind == "accel" else raw[:, 0:3]
+        else:
+            samples = _csv_points(args.csv, cols)
+        try:
+            fit = (cal.fit_accel_offset(samples, cfg.robot.gravity_m_s2) if kind == "accel"
+                   else cal.fit_gyro_offset(samples))
+        except CodegenError as exc:
+            raise _codegen_error(exc) from None
+        key = "accel_offset_m_s2" if kind == "accel" else "gyro_offset_rad_s"
+        limit = STILL_ACCEL_STD_M_S2 if kind == "accel" else STILL_GYRO_STD_RAD_S
+        moved = float(np.max(fit.std)) > limit
+        written = write_config(args.config, **{key: fit.offset}) if args.write_config else None
+        if args.apply:
+            if link is None:
+                raise UserError("--apply needs --port")
+            apply_live(link, cfg, **{key: fit.offset})
+    finally:
+        if link is not None:
+            link.close()
+    unit = "m/s^2" if kind == "accel" else "rad/s"
+    if args.json:
+        out = {key: fit.offset.tolist(), "mean": fit.mean.tolist(), "std": fit.std.tolist(),
+               "n_samples": fit.n, "moved": moved, "source": args.port or str(args.csv)}
+        json.dump(out, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(f"{key:18s} [" + ", ".join(f"{x:.6g}" for x in fit.offset) + f"] {unit} "
+              f"({fit.n} samples)")
+        print(f"{'mean':18s} [" + ", ".join(f"{x:.6g}" for x in fit.mean) + f"] {unit}")
+        print(f"{'std':18s} [" + ", ".join(f"{x:.3g}" for x in fit.std) + f"] {unit}")
+    if moved:
+        print(f"warning: the sensor was not still (std up to {np.max(fit.std):.3g} {unit} > "
+              f"{limit:g}); record again without touching the robot", file=sys.stderr)
+    for line in filter(None, [written, "applied to the running firmware (SET_CALIBRATION)"
+                              if args.apply else None]):
+        print(line, file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+def register(subparsers):
+    p = subparsers.add_parser(
+        "calibrate", help="calibrate the magnetometer, gyroscope or accelerometer (4.3)",
+        description="Record calibration data from the robot (--port) or read a CSV (--csv: a "
+        "`monitor --log` file or any CSV with mx,my,mz / gx,gy,gz / ax,ay,az columns), fit it "
+        "with codegen.calibration and, with --write-config, write the result into [calibration] "
+        "of the config for the next `python -m codegen` / `make flash-ready`.")
+    sub = p.add_subparsers(dest="sensor", metavar="SENSOR")
+    sub.required = True
+
+    def common(q, duration):
+        add_link_args(q, port_required=False)
+        q.add_argument("--csv", metavar="LOG.csv", help="fit this recording instead of --port")
+        q.add_argument("--duration", type=positive, default=duration, metavar="S",
+                       help=f"recording length in seconds (default {duration:g})")
+        q.add_argument("--write-config", action="store_true",
+                       help="write the result into [calibration] of --config")
+        q.add_argument("--apply", action="store_true",
+                       help="also send it to the running firmware (SET_CALIBRATION; lost at reset)")
+        q.add_argument("--json", action="store_true", help="print the result as JSON")
+
+    m = sub.add_parser("mag", help="hard/soft iron from a spin in place (4.26-4.40)",
+                       description="Turn the robot in place (SPIN) at --w rad/s for --duration "
+                       "s while recording the raw magnetometer, then fit hard iron (and soft "
+                       "iron when the data span 3-D). Method auto: ellipsoid for 3-D data, "
+                       "otherwise min/max in x, y keeping the config's z (a flat spin does not "
+                       "observe z).")
+    common(m, 30.0)
+    m.add_argument("--w", type=float, default=0.4, metavar="RAD_S",
+                   help="turn rate of the spin (default 0.4 rad/s; 30 s is about 2 turns)")
+    m.add_argument("--method", choices=MAG_METHODS, default="auto", help="fit (default auto)")
+    m.add_argument("--plot", metavar="PNG", help="draw raw and calibrated points with the sphere")
+    m.set_defaults(func=run_mag)
+    g = sub.add_parser("gyro", help="gyroscope offset from a still recording (4.25)",
+                       description="Record the raw gyroscope of the still robot and compute "
+                       "w_o = -mean (4.25).")
+    common(g, 10.0)
+    g.set_defaults(func=lambda a: run_offset(a, "gyro"))
+    a = sub.add_parser("accel", help="accelerometer offset from a still, level recording (4.24)",
+                       description="Record the raw accelerometer of the still robot on a level "
+                       "floor and compute a_o = [0, 0, g] - mean (4.24), g from robot.gravity_m_s2.")
+    common(a, 10.0)
+    a.set_defaults(func=lambda a: run_offset(a, "accel"))
+    return p
