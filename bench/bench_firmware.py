@@ -1,0 +1,340 @@
+"""Firmware budget figures: instructions per 50 Hz fusion step and per 10 Hz control step on the
+emulated Cortex-M4F, flash and RAM of the K64F image, worst-case stack depth. Prints a summary
+and writes build/bench.json.
+
+    python bench/bench_firmware.py [--elf build/mps2/firmware-replay.elf]
+        [--image build/k64f/firmware.elf] [--objdir build/k64f/obj] [--out build/bench.json]
+
+Instruction counts, two ways (both with QEMU `-icount shift=0`, where one instruction is one
+nanosecond of virtual time):
+  exact:   QEMU `-singlestep -d exec,nochain` logs every executed instruction's PC. The
+           instructions from app_step's entry until control is back in the replay loop are one
+           step, attributed to the function each PC belongs to (self counts; from nm). Over the
+           first --trace-steps steps of the scenario.
+  SysTick: the replay firmware reads SysTick (25 MHz: 40 instructions per tick under icount)
+           around every app_step of the whole scenario: mean and max over all steps, +-40.
+A control step's own cost is (control tick) - (mean fusion tick): app_step runs fusion on every
+tick and odometry + control on every 5th.
+Stack: -fstack-usage frame sizes on the call graph of -fcallgraph-info (K64F objects), worst
+path from main, plus nested interrupts (PORTB > UART3/UART4 > PIT0 by priority) with the
+Cortex-M4F exception frame of 26 words (FP context reserved) each.
+"""
+from __future__ import annotations
+
+import argparse
+import bisect
+import json
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "firmware" / "board"))
+
+from tests.firmware_helpers import qemu_compare as qc  # noqa: E402
+import fw_size  # noqa: E402
+
+TARGETS = {"fusion_step_instructions": 3000, "control_step_instructions": 2000,
+           "flash_bytes": 48 * 1024, "ram_bytes": 16 * 1024}
+EXC_FRAME_FP = 26 * 4          # R0-R3, R12, LR, PC, xPSR + S0-S15, FPSCR, reserved
+LIBC_FRAME_GUESS = 16          # memcpy/memset (newlib nano): no .su; assumed
+
+
+def log(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def symbols(elf: Path) -> tuple[list[int], list[tuple[int, int, str]]]:
+    out = subprocess.run(["arm-none-eabi-nm", "-S", "-n", "--defined-only", str(elf)],
+                         capture_output=True, text=True, check=True).stdout
+    funcs = []
+    for line in out.splitlines():
+        p = line.split()
+        if len(p) == 4 and p[2] in "tTwW":
+            addr, size = int(p[0], 16) & ~1, int(p[1], 16)
+            funcs.append((addr, size, p[3]))
+    funcs.sort()
+    return [f[0] for f in funcs], funcs
+
+
+def func_at(starts, funcs, pc):
+    i = bisect.bisect_right(starts, pc) - 1
+    if i >= 0 and pc < funcs[i][0] + max(funcs[i][1], 2):
+        return funcs[i][2]
+    return "?"
+
+
+def run_inputs(elf: Path, steps: int | None, tmp: Path, qemu: str):
+    recs, source = qc.closed_loop_inputs("l-curves", "lqr", "agm", seed=1)
+    if steps is not None:
+        recs = recs[:steps]
+    tid = qc.trajectory_ids()["l-curves"]
+    fin = tmp / f"in{len(recs)}.bin"
+    qc.write_input(fin, recs, qc.FEEDBACK["agm"], qc.CONTROLLER["lqr"], tid)
+    return recs, source, fin
+
+
+def systick_run(elf, tmp, qemu):
+    recs, source, fin = run_inputs(elf, None, tmp, qemu)
+    fout, ftim = tmp / "out.bin", tmp / "tim.bin"
+    qc.run_replay(elf, fin, fout, ftim, qemu=qemu, icount=True)
+    from host.coreapp import OUTPUT_DTYPE
+    out = np.frombuffer(qc.read_output(fout, len(recs)), OUTPUT_DTYPE)
+    ticks = np.frombuffer(ftim.read_bytes(), "<u4").astype(np.int64)
+    ctrl = out["control_ran"].astype(bool)
+    instr = ticks * 40
+    return {"steps": int(len(recs)), "source": source,
+            "fusion_mean": float(instr[~ctrl].mean()), "fusion_max": int(instr[~ctrl].max()),
+            "control_tick_mean": float(instr[ctrl].mean()),
+            "control_tick_max": int(instr[ctrl].max()), "resolution": 40}
+
+
+def trace_run(elf, tmp, qemu, steps):
+    recs, source, fin = run_inputs(elf, steps, tmp, qemu)
+    fout, logf = tmp / "tout.bin", tmp / "exec.log"
+    cmd = qc.qemu_command(qemu, elf, [str(fin), str(fout)], icount=True)
+    cmd[1:1] = ["-singlestep", "-d", "exec,nochain", "-D", str(logf)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    if p.returncode != 0:
+        raise SystemExit(f"error: traced QEMU run failed ({p.returncode}): {p.stderr.strip()}")
+    from host.coreapp import OUTPUT_DTYPE
+    out = np.frombuffer(qc.read_output(fout, len(recs)), OUTPUT_DTYPE)
+    starts, funcs = symbols(elf)
+    step_addr = next(a for a, _, n in funcs if n == "app_step")
+    main_name = "main"
+    pc_re = re.compile(r"\[[0-9a-f]+/([0-9a-f]+)/")
+    counts, per_func, per_call = [], [], []
+    cur, inside = None, False
+    calls, module = None, None
+    entry = {a for a, _, _ in funcs}
+    cache: dict[int, str] = {}
+    with open(logf) as fh:
+        for line in fh:
+            m = pc_re.search(line)
+            if not m:
+                continue
+            pc = int(m.group(1), 16)
+            name = cache.get(pc)
+            if name is None:
+                name = cache[pc] = func_at(starts, funcs, pc)
+            if not inside:
+                if pc == step_addr:
+                    inside, cur, calls, module = True, Counter(), Counter(), "app_step (self)"
+                    cur[name] += 1
+                    calls[module] += 1
+                continue
+            if name == main_name:
+                inside = False
+                counts.append(sum(cur.values()))
+                per_func.append(cur)
+                per_call.append(calls)
+                continue
+            cur[name] += 1
+            # inclusive cost of each call made directly by app_step
+            if name == "app_step":
+                module = "app_step (self)"
+            elif module == "app_step (self)" and pc in entry:
+                module = name
+            calls[module] += 1
+    if len(counts) != len(recs):
+        raise SystemExit(f"error: traced {len(counts)} app_step calls for {len(recs)} records")
+    counts = np.array(counts)
+    ctrl = out["control_ran"].astype(bool)
+
+    def breakdown(mask, table=None):
+        tot = Counter()
+        for c, keep in zip(per_func if table is None else table, mask):
+            if keep:
+                tot.update(c)
+        n = int(mask.sum())
+        return [{"function": f, "instructions_per_step": round(v / n, 1)}
+                for f, v in tot.most_common()]
+
+    fusion_mean = float(counts[~ctrl].mean())
+    ctrl_self = Counter()
+    for c, keep in zip(per_func, ctrl):
+        if keep:
+            ctrl_self.update(c)
+    fus = Counter()
+    for c, keep in zip(per_func, ~ctrl):
+        if keep:
+            fus.update(c)
+    nc, nf = int(ctrl.sum()), int((~ctrl).sum())
+    extra = {f: ctrl_self[f] / nc - fus.get(f, 0) / nf for f in ctrl_self}
+    control_part = [{"function": f, "instructions_per_step": round(v, 1)}
+                    for f, v in sorted(extra.items(), key=lambda kv: -kv[1]) if v > 0.5]
+    return {"steps": int(len(recs)), "fusion_mean": fusion_mean,
+            "fusion_min": int(counts[~ctrl].min()), "fusion_max": int(counts[~ctrl].max()),
+            "control_tick_mean": float(counts[ctrl].mean()),
+            "control_tick_min": int(counts[ctrl].min()), "control_tick_max": int(counts[ctrl].max()),
+            "breakdown_fusion_tick": breakdown(~ctrl)[:25],
+            "calls_fusion_tick": breakdown(~ctrl, per_call),
+            "calls_control_tick": breakdown(ctrl, per_call),
+            "breakdown_control_part": control_part[:25]}
+
+
+# ------------------------------------------------------------------------------- stack
+NODE = re.compile(r'node: \{ title: "([^"]+)" label: "([^"]*)"')
+EDGE = re.compile(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"')
+
+
+def stack_depth(objdir: Path) -> dict:
+    frames: dict[str, int] = {}
+    dynamic: set[str] = set()
+    edges: dict[str, set[str]] = defaultdict(set)
+    home: dict[str, str] = {}
+    for ci in objdir.rglob("*.ci"):
+        text = ci.read_text()
+        src = re.search(r'graph: \{ title: "([^"]+)"', text).group(1)
+        for title, label in NODE.findall(text):
+            m = re.search(r"\\n(\d+) bytes \((static|dynamic[^)]*)\)", label)
+            if m:
+                frames[title] = int(m.group(1))
+                home[title] = src
+                if m.group(2) != "static":
+                    dynamic.add(title)
+        for a, b in EDGE.findall(text):
+            edges[a].add(b)
+    # function pointers: the HAL and the injected buses (board_k64f.c, i2c_k64f.c)
+    # Which function pointers each caller's file can reach (the only indirect calls there are).
+    pointer_sets = {"firmware/app/fw_app.c": r":hal_",
+                    "firmware/drivers/fxos8700.c": r":(i2c_write|i2c_read_reg)$",
+                    "firmware/drivers/fxas21002.c": r":(i2c_write|i2c_read_reg)$",
+                    "firmware/drivers/hc06.c": r":hc_"}
+    indirect = {t for t in frames if re.search(r":(hal_|hc_|i2c_write$|i2c_read_reg$)", t)}
+    unknown: set[str] = set()
+
+    def resolve(t, caller=""):
+        if t in frames:
+            return [t]
+        if t == "__indirect_call":
+            pat = pointer_sets.get(home.get(caller, ""))
+            return sorted(x for x in indirect if pat is None or re.search(pat, x))
+        # a static function referenced from its own file is titled "file:name"
+        cands = [k for k in frames if k.endswith(":" + t)]
+        return cands or [t]
+
+    memo: dict[str, tuple[int, list[str]]] = {}
+
+    def worst(f, onpath=()):
+        if f in memo:
+            return memo[f]
+        if f in onpath:
+            raise SystemExit(f"error: recursion in the call graph at {f}")
+        own = frames.get(f)
+        if own is None:
+            unknown.add(f)
+            own = LIBC_FRAME_GUESS
+        best, path = 0, []
+        for t in edges.get(f, ()):
+            for r in resolve(t, f):
+                d, p = worst(r, onpath + (f,))
+                if d > best:
+                    best, path = d, p
+        memo[f] = (own + best, [f] + path)
+        return memo[f]
+
+    main_d, main_p = worst("main")
+    isrs = {}
+    for name in ("PORTB_IRQHandler", "UART3_RX_TX_IRQHandler", "UART4_RX_TX_IRQHandler",
+                 "PIT0_IRQHandler"):
+        isrs[name] = worst(name)[0]
+    uart = max(isrs["UART3_RX_TX_IRQHandler"], isrs["UART4_RX_TX_IRQHandler"])
+    nested = (isrs["PORTB_IRQHandler"] + uart + isrs["PIT0_IRQHandler"]) + 3 * EXC_FRAME_FP
+    loop_d, loop_p = max((worst(t) for t in ("fw_app_tick", "fw_app_poll")), key=lambda x: x[0])
+    return {"main_worst_bytes": main_d, "main_worst_path": [p.split(":")[-1] for p in main_p],
+            "loop_worst_bytes": loop_d, "loop_worst_path": [p.split(":")[-1] for p in loop_p],
+            "isr_bytes": isrs, "nested_isr_bytes": nested,
+            "total_worst_bytes": main_d + nested, "dynamic_frames": sorted(dynamic),
+            "assumed_frames": {u: LIBC_FRAME_GUESS for u in sorted(unknown)},
+            "indirect_targets": sorted(p.split(":")[-1] for p in indirect)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--elf", default="build/mps2/firmware-replay.elf")
+    ap.add_argument("--image", default="build/k64f/firmware.elf")
+    ap.add_argument("--objdir", default="build/k64f/obj")
+    ap.add_argument("--qemu", default="qemu-system-arm")
+    ap.add_argument("--trace-steps", type=int, default=250)
+    ap.add_argument("--out", default="build/bench.json")
+    args = ap.parse_args(argv)
+    for f in (args.elf, args.image):
+        if not Path(f).is_file():
+            print(f"error: {f} not found: run 'make flash-ready mps2'", file=sys.stderr)
+            return 2
+    if shutil.which(args.qemu) is None:
+        print(f"error: {args.qemu} not found", file=sys.stderr)
+        return 2
+    res: dict = {"method": __doc__.split("\n\n")[2].strip()}
+    with tempfile.TemporaryDirectory(prefix="bench-fw-") as td:
+        tmp = Path(td)
+        log("bench: SysTick timing of every app_step of the l-curves scenario (-icount shift=0)")
+        st = systick_run(Path(args.elf), tmp, args.qemu)
+        log(f"bench: instruction trace of the first {args.trace_steps} steps (-singlestep -d exec)")
+        tr = trace_run(Path(args.elf), tmp, args.qemu, args.trace_steps)
+    fusion = tr["fusion_mean"]
+    control = tr["control_tick_mean"] - fusion
+    res["fusion_step"] = {"instructions": round(fusion, 1), "min": tr["fusion_min"],
+                          "max": tr["fusion_max"], "traced_steps": tr["steps"],
+                          "systick_mean": round(st["fusion_mean"], 1),
+                          "systick_max": st["fusion_max"], "systick_steps": st["steps"]}
+    res["control_step"] = {"instructions": round(control, 1),
+                           "control_tick_total": round(tr["control_tick_mean"], 1),
+                           "control_tick_max": tr["control_tick_max"],
+                           "systick_control_tick_mean": round(st["control_tick_mean"], 1),
+                           "systick_control_tick_max": st["control_tick_max"],
+                           "systick_control_part": round(st["control_tick_mean"] - st["fusion_mean"], 1)}
+    res["breakdown_fusion_tick"] = tr["breakdown_fusion_tick"]
+    res["breakdown_control_part"] = tr["breakdown_control_part"]
+    res["calls_fusion_tick"] = tr["calls_fusion_tick"]
+    res["calls_control_tick"] = tr["calls_control_tick"]
+    img = fw_size.usage(args.image)
+    res["image"] = {"elf": args.image, "flash_bytes": img["flash_bytes"],
+                    "ram_bytes": img["ram_bytes"],
+                    "sections": {k: v["size"] for k, v in img["sections"].items()}}
+    res["stack"] = stack_depth(Path(args.objdir))
+    res["stack"]["reserved_bytes"] = img["sections"].get(".stack", {}).get("size")
+    res["targets"] = TARGETS
+    res["pass"] = {"fusion_step": fusion < TARGETS["fusion_step_instructions"],
+                   "control_step": control < TARGETS["control_step_instructions"],
+                   "flash": img["flash_bytes"] < TARGETS["flash_bytes"],
+                   "ram": img["ram_bytes"] < TARGETS["ram_bytes"],
+                   "stack": res["stack"]["total_worst_bytes"] <= (res["stack"]["reserved_bytes"] or 0)}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(res, indent=2) + "\n")
+
+    def ok(k):
+        return "ok" if res["pass"][k] else "OVER"
+    log(f"fusion step (50 Hz):  {fusion:8.1f} instructions (exact, mean of {tr['steps']} traced "
+        f"steps; max {tr['fusion_max']}; SysTick over {st['steps']} steps {st['fusion_mean']:.0f}"
+        f" +-40)  target < 3000: {ok('fusion_step')}")
+    log(f"control step (10 Hz): {control:8.1f} instructions on top of fusion (control tick "
+        f"{tr['control_tick_mean']:.0f}, max {tr['control_tick_max']})  target < 2000: "
+        f"{ok('control_step')}")
+    log("  fusion tick, top functions: " + ", ".join(
+        f"{d['function']} {d['instructions_per_step']:.0f}" for d in tr["breakdown_fusion_tick"][:8]))
+    log("  fusion tick by call from app_step (inclusive): " + ", ".join(
+        f"{d['function']} {d['instructions_per_step']:.0f}" for d in tr["calls_fusion_tick"][:8]))
+    log("  control part, top functions: " + ", ".join(
+        f"{d['function']} {d['instructions_per_step']:.0f}" for d in tr["breakdown_control_part"][:8]))
+    log(f"image: flash {img['flash_bytes']} B (< 49152: {ok('flash')}), RAM {img['ram_bytes']} B "
+        f"incl. {res['stack']['reserved_bytes']} B stack (< 16384: {ok('ram')})")
+    s = res["stack"]
+    log(f"stack: main {s['main_worst_bytes']} B ({' > '.join(s['main_worst_path'][:6])}...), "
+        f"loop {s['loop_worst_bytes']} B, nested ISRs {s['nested_isr_bytes']} B, "
+        f"worst {s['total_worst_bytes']} B of {s['reserved_bytes']} reserved: {ok('stack')}")
+    log(f"bench: wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
