@@ -92,37 +92,22 @@ def read_log(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def core_attitude(params, imu: np.ndarray) -> np.ndarray:
-    """(n, 3) roll, pitch, yaw from the C core's filters with the ParamSet's models."""
-    from host.coreapp import fill_app_params
-    from host.core import ffi, lib
+    """(n, 3) roll, pitch, yaw from the C core's own fusion pipeline (app_step: calibration,
+    tilt KF, tilt-compensated magnetometer yaw, yaw KF) with the ParamSet's models.
 
-    prm = ffi.new("app_params_t *")
-    fill_app_params(prm, params)
-    tilt = ffi.new("tilt_fusion_t *")
-    yaw = ffi.new("yaw_fusion_t *")
-    if lib.tilt_fusion_init(tilt, ffi.addressof(prm, "tilt_model")) != 0:
-        raise UserError("the tilt filter designed for this sample time was rejected by the core")
-    raw = ffi.new("imu_sample_t *")
-    cal = ffi.new("imu_sample_t *")
-    roll = ffi.new("float *")
-    pitch = ffi.new("float *")
-    out = np.zeros((len(imu), 3))
-    imu32 = imu.astype(np.float32)
-    off = float(params.mag_heading_offset_rad)
-    for i in range(len(imu32)):
-        row = imu32[i].tolist()
-        raw.gyro_rad_s[0:3] = row[0:3]
-        raw.accel_m_s2[0:3] = row[3:6]
-        raw.mag_uT[0:3] = row[6:9]
-        lib.imu_calib_apply(ffi.addressof(prm, "calib"), raw, cal)
-        lib.tilt_fusion_step(tilt, cal.gyro_rad_s, cal.accel_m_s2, roll, pitch)
-        my = lib.fw_wrap_pi(lib.attitude_mag_yaw(cal.mag_uT, roll[0], pitch[0]) - off)
-        if i == 0:
-            # start the yaw filter on the first magnetometer heading (the log has no pose0)
-            if lib.yaw_fusion_init(yaw, ffi.addressof(prm, "yaw_model"), my) != 0:
-                raise UserError("the yaw filter designed for this sample time was rejected")
-        out[i] = roll[0], pitch[0], lib.yaw_fusion_step(yaw, cal.gyro_rad_s[2], my)
-    return out
+    The log has no start pose: the yaw filter starts on the first sample's tilt-compensated
+    magnetometer heading."""
+    from host.coreapp import CoreApp
+    from host.reference.fusion import accel_roll_pitch, calibrate, mag_yaw, wrap_pi
+
+    g, a, m = calibrate(params, imu[0, 0:3], imu[0, 3:6], imu[0, 6:9])
+    roll0, pitch0 = accel_roll_pitch(a)
+    yaw0 = float(wrap_pi(mag_yaw(m, roll0, pitch0) - params.mag_heading_offset_rad))
+    app = CoreApp(params, pose0=[0.0, 0.0, yaw0])
+    out = app.run(imu, np.zeros((len(imu), 2), np.int32))
+    if np.any(out["faults"]):
+        raise UserError("the C core faulted on this log (non-finite sample or estimate)")
+    return np.column_stack([out["roll_rad"], out["pitch_rad"], out["yaw_rad"]]).astype(float)
 
 
 def run(args) -> int:

@@ -1,4 +1,6 @@
-"""Load the host build of the C core, rebuilding it when any C source, header or cdef changed.
+"""Load the host build of the C core, rebuilding it first when any C source, header or cdef
+changed (the hash of all inputs is kept beside the extension, so a stale module is never
+imported: an extension cannot be reloaded within one process).
 
     from host.core import ffi, lib
 """
@@ -9,25 +11,22 @@ import sys
 
 from . import corebuild
 
+_STAMP = corebuild.BUILD_DIR / (corebuild.MODULE + ".hash")
+
 
 def _load():
     want = corebuild.source_hash()
+    if corebuild.MODULE not in sys.modules:
+        have = _STAMP.read_text().strip() if _STAMP.exists() else ""
+        if have != want:
+            corebuild.build()
+            _STAMP.write_text(want + "\n")
     path = str(corebuild.BUILD_DIR)
     if path not in sys.path:
         sys.path.insert(0, path)
-    try:
-        mod = importlib.import_module(corebuild.MODULE)
-        if mod.ffi.string(mod.lib.FWCORE_SOURCE_HASH).decode() == want:
-            return mod
-    except ImportError:
-        pass
-    corebuild.build()
-    sys.modules.pop(corebuild.MODULE, None)
-    importlib.invalidate_caches()
     mod = importlib.import_module(corebuild.MODULE)
-    have = mod.ffi.string(mod.lib.FWCORE_SOURCE_HASH).decode()
-    if have != want:  # an older extension already loaded in this process
-        raise RuntimeError("C core changed while loaded: restart the Python process")
+    if mod.ffi.string(mod.lib.FWCORE_SOURCE_HASH).decode() != want:
+        raise RuntimeError("the C core changed while an older build was loaded: restart Python")
     return mod
 
 

@@ -83,6 +83,7 @@ def fill_app_params(prm_c, ps: P.ParamSet) -> None:
     c.wheel_base_m, c.wheel_radius_m = ps.wheel_base_m, ps.wheel_radius_m
     prm_c.mag_heading_offset_rad = ps.mag_heading_offset_rad
     prm_c.gravity_m_s2 = ps.gravity_m_s2
+    prm_c.tilt_reject_m_s2 = ps.tilt_reject_m_s2
     prm_c.imu_dt_s = ps.imu_dt_s
     prm_c.decimation = ps.decimation
 

@@ -294,3 +294,28 @@ def test_trajectory_rejects_bad_segments():
     seg[0].duration_s = float("nan")
     assert lib.trajectory_init(tr, fl([0, 0, 0]), seg, 1) == -1
     assert lib.trajectory_init(tr, fl([0, 0, 0]), seg, lib.TRAJ_MAX_SEGMENTS + 1) == -1
+
+
+@pytest.mark.parametrize("reject", [0.5, 0.0])
+def test_tilt_filter_does_not_mistake_a_push_for_tilt(reject):
+    """A 3 m/s^2 push along body x reads as 0.3 rad of pitch by (4.13); with the rejection the
+    gyro (which saw no rotation) carries the attitude and gravity removal keeps the push."""
+    ps = P.load()
+    prm = ffi.new("app_params_t *")
+    fill_app_params(prm, ps)
+    tf = ffi.new("tilt_fusion_t *")
+    assert lib.tilt_fusion_init(tf, ffi.addressof(prm.tilt_model), 9.8, reject) == 0
+    roll, pitch = ffi.new("float *"), ffi.new("float *")
+    for _ in range(100):
+        lib.tilt_fusion_step(tf, fl([0, 0, 0]), fl([0, 0, 9.8]), roll, pitch)
+    for _ in range(25):
+        lib.tilt_fusion_step(tf, fl([0, 0, 0]), fl([3.0, 0, 9.8]), roll, pitch)
+    lv = ffi.new("float[3]")
+    lib.attitude_level_accel(fl([3.0, 0, 9.8]), roll[0], pitch[0], 9.8, lv)
+    if reject:
+        assert abs(pitch[0]) < 1e-6 and tf.rejected == 25
+        assert abs(lv[0] - 3.0) < 1e-5          # the push survives gravity removal
+    else:
+        assert pitch[0] < -0.25 and tf.rejected == 0
+        assert abs(lv[0]) < 0.5                 # ... and is cancelled without the rejection
+    assert lib.tilt_fusion_init(tf, ffi.addressof(prm.tilt_model), 9.8, -1.0) == lib.ARM_MATH_ARGUMENT_ERROR

@@ -41,9 +41,10 @@ void yaw_fusion_default_model(kf_model_t *model);
 arm_status yaw_fusion_init(yaw_fusion_t *yf, const kf_model_t *model, float yaw0_rad);
 float yaw_fusion_step(yaw_fusion_t *yf, float gyro_z_rad_s, float mag_yaw_rad);
 
-typedef struct { kf_t kf; } tilt_fusion_t;
+typedef struct { kf_t kf; float gravity_m_s2; float reject_m_s2; uint32_t rejected; } tilt_fusion_t;
 void tilt_fusion_default_model(kf_model_t *model);
-arm_status tilt_fusion_init(tilt_fusion_t *tf, const kf_model_t *model);
+arm_status tilt_fusion_init(tilt_fusion_t *tf, const kf_model_t *model, float gravity_m_s2,
+                            float reject_m_s2);
 void tilt_fusion_step(tilt_fusion_t *tf, const float gyro_rad_s[3], const float accel_m_s2[3],
                       float *roll_rad, float *pitch_rad);
 
@@ -108,7 +109,8 @@ typedef struct {
     kf_model_t yaw_model; kf_model_t tilt_model; kf_model_t accel_model;
     accel_conditioner_t accel_cond; imu_calib_t calib; odometry_params_t odo;
     control_params_t ctrl;
-    float mag_heading_offset_rad; float gravity_m_s2; float imu_dt_s; uint16_t decimation;
+    float mag_heading_offset_rad; float gravity_m_s2; float tilt_reject_m_s2; float imu_dt_s;
+    uint16_t decimation;
 } app_params_t;
 
 typedef struct {

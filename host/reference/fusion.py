@@ -94,14 +94,22 @@ class YawFusion:
 
 
 class TiltFusion:
-    """(5.21): states [theta, b_theta, psi, b_psi], inputs [gyro_y, gyro_x]."""
+    """(5.21): states [theta, b_theta, psi, b_psi], inputs [gyro_y, gyro_x]. The accelerometer
+    update is skipped while |a - g_body(predicted attitude)| > reject (the body accelerates)."""
 
-    def __init__(self, model):
+    def __init__(self, model, gravity=9.8, reject=0.0):
         self.kf = KalmanFilter(model)
+        self.g, self.reject = gravity, reject
+        self.rejected = 0
 
     def step(self, gyro, accel):
-        roll_a, pitch_a = accel_roll_pitch(accel)
         self.kf.predict([gyro[1], gyro[0]])
+        th, psi = self.kf.x[0], self.kf.x[2]
+        g_body = self.g * np.array([-np.sin(th), np.sin(psi) * np.cos(th), np.cos(psi) * np.cos(th)])
+        if self.reject > 0 and np.linalg.norm(np.asarray(accel) - g_body) > self.reject:
+            self.rejected += 1
+            return float(self.kf.x[2]), float(self.kf.x[0])
+        roll_a, pitch_a = accel_roll_pitch(accel)
         self.kf.update([wrap_pi(pitch_a - self.kf.x[0]), wrap_pi(roll_a - self.kf.x[2])])
         return float(self.kf.x[2]), float(self.kf.x[0])
 

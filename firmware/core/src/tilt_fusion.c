@@ -28,13 +28,28 @@ void tilt_fusion_default_model(kf_model_t *model)
     model->steady = TILT_KF_STEADY;
 }
 
-arm_status tilt_fusion_init(tilt_fusion_t *tf, const kf_model_t *model)
+arm_status tilt_fusion_init(tilt_fusion_t *tf, const kf_model_t *model, float gravity_m_s2,
+                            float reject_m_s2)
 {
-    if (model->n != 4u || model->m != 2u || model->p != 2u) {
+    if (model->n != 4u || model->m != 2u || model->p != 2u || !(reject_m_s2 >= 0.0f)) {
         return ARM_MATH_ARGUMENT_ERROR;
     }
     memset(tf, 0, sizeof(*tf));
+    tf->gravity_m_s2 = gravity_m_s2;
+    tf->reject_m_s2 = reject_m_s2;
     return kf_init(&tf->kf, model, NULL);
+}
+
+/* |a - g_body|^2 with g_body = g [-sin(theta), sin(psi) cos(theta), cos(psi) cos(theta)] (4.10). */
+static float gravity_residual_sq(const tilt_fusion_t *tf, const float a[3])
+{
+    float sp, cp, sr, cr, d0, d1, d2;
+    fw_sincosf(tf->kf.x[0], &sp, &cp);
+    fw_sincosf(tf->kf.x[2], &sr, &cr);
+    d0 = a[0] + tf->gravity_m_s2 * sp;
+    d1 = a[1] - tf->gravity_m_s2 * sr * cp;
+    d2 = a[2] - tf->gravity_m_s2 * cr * cp;
+    return d0 * d0 + d1 * d1 + d2 * d2;
 }
 
 void tilt_fusion_step(tilt_fusion_t *tf, const float gyro_rad_s[3], const float accel_m_s2[3],
@@ -44,8 +59,15 @@ void tilt_fusion_step(tilt_fusion_t *tf, const float gyro_rad_s[3], const float 
     const float u[2] = { gyro_rad_s[1], gyro_rad_s[0] };
     float roll_acc, pitch_acc, innov[2];
 
-    attitude_from_accel(accel_m_s2, &roll_acc, &pitch_acc);
     kf_predict(&tf->kf, u);
+    if (tf->reject_m_s2 > 0.0f &&
+        gravity_residual_sq(tf, accel_m_s2) > tf->reject_m_s2 * tf->reject_m_s2) {
+        tf->rejected++;
+        *pitch_rad = tf->kf.x[0];
+        *roll_rad = tf->kf.x[2];
+        return;
+    }
+    attitude_from_accel(accel_m_s2, &roll_acc, &pitch_acc);
     innov[0] = fw_wrap_pi(pitch_acc - tf->kf.x[0]);
     innov[1] = fw_wrap_pi(roll_acc - tf->kf.x[2]);
     (void)kf_update(&tf->kf, innov);       /* S = C P C' + R is diagonal-dominant for R > 0 */
