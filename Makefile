@@ -15,12 +15,21 @@ CORE_FP     := -std=c99 -O2 -ffp-contract=off -fno-math-errno
 CORE_INC    := -Ifirmware/core/include -I$(GEN)
 CORE_SRCS   := $(wildcard firmware/core/src/*.c)
 
-.PHONY: all main venv generate core-check core test demo clean help
+.PHONY: all main venv generate core-check core test report clean help
 
 all: main
 
+# The main job: design + headers, the K64F image, and the closed-loop demo (all scenarios,
+# both controllers, every feedback, through the C core) with its report.
+main: generate core-check flash-ready report
+	@echo "main job done: firmware in build/k64f/, report in build/report/report.md"
+
+report: $(GEN_STAMP)
+	$(PY) -m host report --out build/report
+
 help:
 	@echo "make            main job: codegen, firmware image, closed-loop demo and report"
+	@echo "make report     only the closed-loop simulation report (build/report/)"
 	@echo "make test       all tests (pytest)"
 	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
 	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"
