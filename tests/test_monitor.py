@@ -122,3 +122,30 @@ def test_cli_errors_are_one_line_without_traceback():
     r = subprocess.run([sys.executable, "-m", "host", "monitor", "--help"], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and "--log" in r.stdout and "HELLO handshake" in r.stdout
+
+
+def test_monitor_unwritable_log_exits_2(tmp_path, capsys):
+    with FakeFirmware("stream") as fw:
+        rc = main(["monitor", "--port", fw.url, "--duration", "1",
+                   "--log", str(tmp_path / "no" / "such" / "dir.csv")])
+    assert rc == 2
+    assert "cannot write log" in capsys.readouterr().err
+
+
+def test_monitor_starts_a_loaded_run_and_stops_it_at_the_end(tmp_path, capsys):
+    log = tmp_path / "run.csv"
+    with FakeFirmware("stream", tick_s=0.001) as fw:
+        from host.core import lib
+
+        rc = main(["monitor", "--port", fw.url, "--duration", "1.5", "--log", str(log),
+                   "--feedback", "gm", "--controller", "klancar", "--reinit",
+                   "--trajectory", "square", "--start"])
+        assert rc == 0
+        assert fw.commands[-1] == "STOP" and fw.app.state == lib.APP_IDLE
+        assert fw.app.traj.n_segments == 4 and fw.app.prm.ctrl.kind == 1
+    d = read_csv(log)
+    # frames that arrived while the commands were being acknowledged are logged as they were
+    assert np.any(d["state"] == 1) and np.all(d["feedback"][-50:] == 1)
+    assert np.all(d["controller"][-50:] == 1)
+    assert np.nanmax(d["v_ref_m_s"]) == pytest.approx(0.1)
+    assert main(["monitor", "--port", "loop://", "--trajectory", "nope", "--duration", "1"]) == 2

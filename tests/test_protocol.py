@@ -7,6 +7,7 @@ every command's effect on a real app_t and every rejection path."""
 from __future__ import annotations
 
 import binascii
+import json
 import math
 import re
 import struct
@@ -578,3 +579,20 @@ def test_reinit_resets_the_core_at_a_pose_and_keeps_parameters():
     assert status(app, "REINIT", pose0=(math.inf, 0, 0)) == spec.STATUS["BAD_ARG"]
     assert status(app, "START") == 0
     assert status(app, "REINIT", pose0=(0, 0, 0)) == spec.STATUS["BAD_STATE"]
+
+
+def test_codegen_protocol_cli(tmp_path, capsys):
+    assert spec.main(["--out", str(tmp_path)]) == 0
+    assert (tmp_path / spec.HEADER).read_text() == (GEN / spec.HEADER).read_text()
+    assert spec.main(["--check", "--out", str(GEN)]) == 0
+    (tmp_path / spec.HEADER).write_text("stale")
+    assert spec.main(["--check", "--out", str(tmp_path)]) == 1
+    capsys.readouterr()
+    assert spec.main(["--json"]) == 0
+    j = json.loads(capsys.readouterr().out)
+    assert j["schema_hash"] == f"0x{spec.schema_hash_u32():08X}"
+    assert j["lengths"]["TELEMETRY"] == lib.PROTO_TELEMETRY_LEN
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[link]\nbaud = 7\n")
+    assert spec.main(["--json", "--config", str(bad)]) == 2
+    assert "link.baud" in capsys.readouterr().err
