@@ -221,7 +221,7 @@ def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
                      "about 0.39 m for both kicks",
                      "core: " + ", ".join(f"{d:.3f}" for d in det) + " m; same KF with an ideal "
                      "level frame: " + ", ".join(f"{d:.3f}" for d in ideal) + " m",
-                     "holds" if ok else "differs: see 'Why the kicks differ' below"))
+                     "holds" if ok else "differs: see 'Kick detection and the tilt filter' below"))
     fg = mets[("l-curves", "lqr", "gm")]["final_error_m"]
     fa = m["final_error_m"]
     if fg is not None and fa is not None:
@@ -248,7 +248,9 @@ def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
     if lq is not None and kl is not None:
         rows.append(("Klancar slightly better than LQR on the square", "slightly better",
                      f"RMS LQR {lq:.3f} m, Klancar {kl:.3f} m",
-                     "holds" if kl < lq else "does not hold"))
+                     ("holds" if kl < lq - 0.005 else
+                      "within 5 mm: no measurable difference" if abs(kl - lq) <= 0.005 else
+                      "does not hold")))
     km = summary["kf_modes"]
     rows.append(("Steady-state and recursive yaw KFs give nearly the same estimate (Fig. 40)",
                  "very similar estimations",
@@ -309,19 +311,18 @@ def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
     add("")
 
     ideal = summary["ideal_level_kicks_m"]
-    add("### Why the kicks differ\n")
+    add("### Kick detection and the tilt filter\n")
     add("The core de-rotates the specific force by the roll/pitch of the tilt KF (5.21) before "
-        "removing gravity. During a push the accelerometer's own pitch/roll (4.11, 4.13) read "
-        "the push as a tilt of about a/g rad, and the tilt KF, which trusts the accelerometer "
-        f"(tilt_kf.r_diag = {vec(cfg.base.tilt_kf.r_diag)} rad^2), follows it within a few samples; the "
-        "de-rotation then cancels most of the push and the braking half is seen as a push the "
-        "other way. Running the same accelerometer KF + discriminator + ZVU on the specific "
-        "force de-rotated by the true (zero) tilt gives "
+        "removing gravity (4.9). During a push the accelerometer's own pitch/roll (4.11, 4.13) "
+        "read the push as a tilt of about a/g rad; a tilt KF that trusted them would follow "
+        "within a few samples and the de-rotation would cancel the push. The core therefore "
+        "skips the tilt update while |a - g_body| exceeds tilt_kf.accel_reject_m_s2 = "
+        f"{cfg.base.tilt_kf.accel_reject_m_s2:g} m/s^2 (not in the thesis; 0 disables it). "
+        "For comparison, the same accelerometer KF + discriminator + ZVU on the specific force "
+        "de-rotated by the true tilt gives "
         + "; ".join(f"{sc}: " + ", ".join(f"{d:.3f}" for d in v) + " m" for sc, v in ideal.items())
-        + ". The thesis's 0.39 m was presumably obtained without a tilt filter in the loop "
-          "(its Simulink kick profile is not given; the shape used here is stated above). "
-          "A flat-floor robot could freeze the tilt update while | |a| - g | exceeds the "
-          "discriminator.\n")
+        + ". The rest of the 0.5 m is lost in the discriminator and the ZVU, as the thesis "
+          "says; its Simulink kick profile is not given, the shape used here is stated above.\n")
 
     def fig(key, caption, thesis):
         p = figs[key]
