@@ -53,17 +53,19 @@ build/k64f/obj/%.o: %.c $(GEN_STAMP) $(FW_BOARDCFG)
 
 build/k64f/obj/startup_k64f.o: firmware/startup/startup_k64f.S
 	@mkdir -p $(dir $@)
-	$(ARM_CC) $(ARM_ARCH) -c $< -o $@
+	@echo "  AS [k64f] $<"
+	$(Q)$(ARM_CC) $(ARM_ARCH) -c $< -o $@
 
 $(K64F_ELF): $(K64F_OBJS) firmware/linker/k64f.ld
-	$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/k64f.ld -Wl,-Map=build/k64f/firmware.map \
+	@echo "  LD $@"
+	$(Q)$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/k64f.ld -Wl,-Map=build/k64f/firmware.map \
 	  $(K64F_OBJS) $(FW_LIBS) -o $@
 
 build/k64f/firmware.bin: $(K64F_ELF)
-	$(ARM_OBJCOPY) -O binary $< $@
+	$(Q)$(ARM_OBJCOPY) -O binary $< $@
 
 build/k64f/firmware.hex: $(K64F_ELF)
-	$(ARM_OBJCOPY) -O ihex $< $@
+	$(Q)$(ARM_OBJCOPY) -O ihex $< $@
 
 flash-ready: $(K64F_ELF) build/k64f/firmware.bin build/k64f/firmware.hex
 	@$(PY) firmware/board/fw_size.py $(K64F_ELF) --size $(ARM_SIZE)
@@ -79,14 +81,17 @@ build/mps2/obj/%.o: %.c $(GEN_STAMP) $(FW_BOARDCFG)
 
 build/mps2/obj/startup_mps2.o: firmware/startup/startup_mps2.S
 	@mkdir -p $(dir $@)
-	$(ARM_CC) $(ARM_ARCH) -c $< -o $@
+	@echo "  AS [mps2] $<"
+	$(Q)$(ARM_CC) $(ARM_ARCH) -c $< -o $@
 
 build/mps2/firmware-pil.elf: $(MPS2_PIL_OBJS) firmware/linker/mps2.ld
-	$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/mps2.ld -Wl,-Map=build/mps2/firmware-pil.map \
+	@echo "  LD $@"
+	$(Q)$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/mps2.ld -Wl,-Map=build/mps2/firmware-pil.map \
 	  $(MPS2_PIL_OBJS) $(FW_LIBS) -o $@
 
 build/mps2/firmware-replay.elf: $(MPS2_REPLAY_OBJS) firmware/linker/mps2.ld
-	$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/mps2.ld -Wl,-Map=build/mps2/firmware-replay.map \
+	@echo "  LD $@"
+	$(Q)$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/mps2.ld -Wl,-Map=build/mps2/firmware-replay.map \
 	  $(MPS2_REPLAY_OBJS) $(FW_LIBS) -o $@
 
 mps2: build/mps2/firmware-replay.elf build/mps2/firmware-pil.elf
