@@ -70,10 +70,10 @@ class Field:
         return char if self.count == 1 else f"{self.count}{char}"
 
     def column_names(self) -> tuple[str, ...]:
-        if self.count == 1 or self.type == "char":
-            return (self.name,)
         if self.columns:
             return self.columns
+        if self.count == 1 or self.type == "char":
+            return (self.name,)
         return tuple(f"{self.name}_{i}" for i in range(self.count))
 
 
@@ -173,7 +173,7 @@ MESSAGES: tuple[Message, ...] = (
             "board's timing and link counters (also the PIL reply to each SENSOR)", (
         _u32("seq", doc="telemetry frame counter (gaps = lost frames)"),
         _u32("tick", doc="50 Hz sample index just processed"),
-        _f("t_s", "s", "trajectory time (0 until started)"),
+        _f("t_s", "s", "trajectory time (0 until started)", columns=("traj_t_s",)),
         _u32("faults", doc="APP_FAULT_* bits"),
         _f("roll_rad", "rad", "tilt KF roll"),
         _f("pitch_rad", "rad", "tilt KF pitch"),

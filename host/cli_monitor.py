@@ -221,7 +221,7 @@ def run_monitor(args) -> int:
     status = 0
     try:
         if args.log:
-            log = TelemetryLog(args.log, hello, source=args.port)
+            log = TelemetryLog(args.log, hello, source=args.port, dt_s=imu_dt_s(args.config))
         while True:
             now = time.monotonic()
             if args.duration is not None and now - t0 >= args.duration:
@@ -264,7 +264,7 @@ def run_monitor(args) -> int:
 
 # ---- plot -------------------------------------------------------------------------------------
 
-PLOT_COLUMNS = ("tick", "t_s", "state", "faults", "pose_fb_x_m", "pose_fb_y_m", "pose_fb_phi_rad",
+PLOT_COLUMNS = ("tick", "state", "faults", "pose_fb_x_m", "pose_fb_y_m", "pose_fb_phi_rad",
                 "pose_ref_x_m", "pose_ref_y_m", "pose_ref_phi_rad", "pose_odo_x_m",
                 "pose_odo_y_m", "pose_odo_phi_rad", "e_x_m", "e_y_m", "e_phi_rad", "v_m_s",
                 "w_rad_s", "v_ref_m_s", "w_ref_rad_s", "wheel_r_rad_s", "wheel_l_rad_s",

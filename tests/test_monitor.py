@@ -31,12 +31,14 @@ def test_monitor_logs_every_field_and_prints_plain_lines(tmp_path, capsys):
     assert lines[0].startswith("# nwmr telemetry log: protocol 1") and "board HOST" in lines[0]
     assert lines[1].startswith("# units:")
     header = lines[2].split(",")
-    assert header == ["host_t_s"] + telemetry_columns()
+    assert header == ["host_t_s", "t_s"] + telemetry_columns()
+    assert "traj_t_s" in header and header.count("t_s") == 1
     d = read_csv(log)
     n = len(d["tick"])
     assert n > 20
     assert np.all(np.diff(d["seq"]) == 1)                   # nothing lost on a socket
     assert np.all(np.diff(d["tick"]) == 5)                  # one frame every 5 ticks
+    assert np.allclose(np.diff(d["t_s"]), 0.1)              # sample time, as replay wants it
     assert np.allclose(d["az"], 9.8 + 0.15, atol=0.2)       # the fake's raw accel, with bias
     assert np.all(d["state"] == 0)
     assert np.all(np.isfinite(d["yaw_rad"]))
@@ -105,7 +107,7 @@ def test_plot_bad_inputs_exit_2(tmp_path, capsys):
     bad.write_text("a,b\n1,2\n")
     assert main(["plot", str(bad)]) == 2
     assert "missing column(s) tick" in capsys.readouterr().err
-    good_cols = ",".join(["tick", "t_s", "state"])
+    good_cols = ",".join(["tick", "traj_t_s", "state"])
     bad.write_text(good_cols + "\n")
     assert main(["plot", str(bad)]) == 2
 

@@ -3,12 +3,14 @@
 Layout::
 
     # nwmr telemetry log: protocol 1 (layouts 0x6CF90245), board K64F, design 0x1A2B3C4D, ...
-    # units: gx,gy,gz rad/s; ax,ay,az m/s^2; mx,my,mz uT (also *_cal); host_t_s s; others in the name
-    host_t_s,seq,tick,t_s,faults,roll_rad,...,gx,gy,gz,ax,ay,az,mx,my,mz,gx_cal,...
+    # units: gx,gy,gz rad/s; ax,ay,az m/s^2; mx,my,mz uT (also *_cal); t_s = tick x imu_dt_s ...
+    host_t_s,t_s,seq,tick,traj_t_s,faults,roll_rad,...,gx,gy,gz,ax,ay,az,mx,my,mz,gx_cal,...
 
-The raw IMU columns are named as ``host replay`` and ``codegen calibrate-*`` expect them
-(gx..mz), so a monitor log feeds those tools directly; every other column carries its unit in its
-name (pose_fb_x_m, e_phi_rad, wheel_r_rad_s). Lines starting with '#' are comments.
+``t_s`` is the sample time (tick x rates.imu_dt_s, increasing) and the raw IMU columns are named
+as ``host replay`` and ``codegen calibrate-*`` expect them (t_s, gx..mz), so a monitor log feeds
+those tools directly; the telemetry's own t_s (trajectory time, 0 until started) is
+``traj_t_s``. Every other column carries its unit in its name (pose_fb_x_m, e_phi_rad,
+wheel_r_rad_s). Lines starting with '#' are comments.
 """
 from __future__ import annotations
 
@@ -24,9 +26,10 @@ from ..errors import UserError
 from .codec import Packet, telemetry_columns, telemetry_row
 
 UNITS_LINE = ("# units: gx,gy,gz rad/s; ax,ay,az m/s^2; mx,my,mz uT (the *_cal columns likewise, "
-              "after calibration); host_t_s s since the log started; every other unit is in the "
-              "column name")
-COLUMNS = ["host_t_s"] + telemetry_columns()
+              "after calibration); host_t_s s since the log started (host clock); t_s s = tick x "
+              "rates.imu_dt_s (sample time); traj_t_s s trajectory time; every other unit is in "
+              "the column name")
+COLUMNS = ["host_t_s", "t_s"] + telemetry_columns()
 INT_FIELDS = {f.name for f in spec.BY_NAME["TELEMETRY"].fields if f.type != "f32"}
 
 
@@ -39,8 +42,9 @@ def _fmt(v) -> str:
 class TelemetryLog:
     """Writes TELEMETRY packets as CSV rows; flushes every row so a crash loses nothing."""
 
-    def __init__(self, path, hello: Packet | None = None, source: str = ""):
+    def __init__(self, path, hello: Packet | None = None, source: str = "", dt_s: float = 0.02):
         self.path = Path(path)
+        self.dt_s = dt_s
         try:
             self.f = open(self.path, "w", newline="")
         except OSError as exc:
@@ -52,7 +56,8 @@ class TelemetryLog:
         self.w.writerow(COLUMNS)
 
     def write(self, host_t_s: float, p: Packet) -> None:
-        self.w.writerow([_fmt(round(host_t_s, 6))] + [_fmt(v) for v in telemetry_row(p)])
+        self.w.writerow([_fmt(round(host_t_s, 6)), _fmt(round(p["tick"] * self.dt_s, 6))] +
+                        [_fmt(v) for v in telemetry_row(p)])
         self.f.flush()
         self.rows += 1
 
