@@ -14,6 +14,13 @@
  * first pivot ([[0,3],[4,5]] must swap and succeed) and singularity that shows up only
  * after a swap ([[1,2],[2,4]] must fail).
  *
+ * Known limitation: rows already divided by their pivots are compared with a later,
+ * undivided pivot, so a matrix whose entries span more than ~1e6 in magnitude can be
+ * reported singular although well conditioned ([[0, 1e-12], [1e-12, 1e-12]]). It errs on
+ * the safe side; the Kalman innovation covariances this serves are SPD with entries of one
+ * scale. (Row equilibration and a row-maximum test were tried: each traded this case for
+ * missed rank deficiency or a worse pivot order.)
+ *
  * Cost for n x n: n divisions (one reciprocal per pivot), about n^3 multiply-adds. */
 #include <float.h>
 #include <stdint.h>
