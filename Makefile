@@ -60,7 +60,11 @@ core-check: $(GEN_STAMP)
 core: $(GEN_STAMP)
 	$(PY) -m host.corebuild
 
-test: $(GEN_STAMP)
+# The emulated-target tests (QEMU replay, PIL) run against build/mps2/*.elf: build them first
+# whenever the ARM toolchain is there, so a C change never meets a stale image.
+HAVE_ARM_GCC := $(shell command -v arm-none-eabi-gcc 2>/dev/null)
+
+test: $(GEN_STAMP) $(if $(HAVE_ARM_GCC),flash-ready mps2)
 	$(PY) -m pytest
 
 clean:

@@ -319,3 +319,25 @@ def test_tilt_filter_does_not_mistake_a_push_for_tilt(reject):
         assert pitch[0] < -0.25 and tf.rejected == 0
         assert abs(lv[0]) < 0.5                 # ... and is cancelled without the rejection
     assert lib.tilt_fusion_init(tf, ffi.addressof(prm.tilt_model), 9.8, -1.0) == lib.ARM_MATH_ARGUMENT_ERROR
+
+
+def test_closed_form_accel_kf_equals_the_general_filter():
+    """The (5.23)-shaped fast path against kf_predict/kf_update on the same model."""
+    ps = P.load()
+    fast, slow = _accel_integrator(ps), _accel_integrator(ps)
+    assert fast.axis[0].structured == 1
+    slow.axis[0].structured = slow.axis[1].structured = 0
+    rng = np.random.default_rng(11)
+    d1, d2 = ffi.new("float[2]"), ffi.new("float[2]")
+    for a in rng.normal(0, 1.5, (1500, 2)).astype(np.float32):
+        lib.accel_integrator_step(fast, fl(a), d1)
+        lib.accel_integrator_step(slow, fl(a), d2)
+        np.testing.assert_allclose(arr(d1, 2), arr(d2, 2), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(arr(fast.axis[0].kf.P, 9), arr(slow.axis[0].kf.P, 9), rtol=1e-4, atol=1e-9)
+    # a model without the (5.23) shape takes the general path
+    prm = ffi.new("app_params_t *")
+    fill_app_params(prm, ps)
+    prm.accel_model.A[3] = 0.01
+    ai = ffi.new("accel_integrator_t *")
+    lib.accel_integrator_init(ai, ffi.addressof(prm.accel_model), ffi.addressof(prm.accel_cond))
+    assert ai.axis[0].structured == 0

@@ -49,7 +49,7 @@ void tilt_fusion_step(tilt_fusion_t *tf, const float gyro_rad_s[3], const float 
                       float *roll_rad, float *pitch_rad);
 
 typedef struct { float discriminator_m_s2; uint16_t zvu_buffer; } accel_conditioner_t;
-typedef struct { kf_t kf; accel_conditioner_t cond; uint16_t zero_run; } accel_axis_t;
+typedef struct { kf_t kf; accel_conditioner_t cond; uint16_t zero_run; uint8_t structured; } accel_axis_t;
 typedef struct { accel_axis_t axis[2]; } accel_integrator_t;
 void accel_integrator_default_model(kf_model_t *model, accel_conditioner_t *cond);
 arm_status accel_integrator_init(accel_integrator_t *ai, const kf_model_t *model,

@@ -17,6 +17,7 @@ typedef struct {
     kf_t kf;                    /* x = [p, v, a] */
     accel_conditioner_t cond;
     uint16_t zero_run;          /* consecutive discriminated-zero samples, saturates at N */
+    uint8_t structured;         /* 1: A and C have the (5.23) pattern: closed-form KF steps */
 } accel_axis_t;
 
 typedef struct {

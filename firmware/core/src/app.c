@@ -168,6 +168,7 @@ static void fusion_step(app_t *app, const imu_sample_t *raw, app_output_t *out)
 {
     const app_params_t *prm = &app->prm;
     imu_sample_t cal;
+    attitude_trig_t trig;
     float level[3], s, c;
 
     imu_calib_apply(&prm->calib, raw, &cal);
@@ -176,14 +177,15 @@ static void fusion_step(app_t *app, const imu_sample_t *raw, app_output_t *out)
     memcpy(out->mag_cal, cal.mag_uT, sizeof(out->mag_cal));
 
     tilt_fusion_step(&app->tilt, cal.gyro_rad_s, cal.accel_m_s2, &out->roll_rad, &out->pitch_rad);
-    out->mag_yaw_rad = fw_wrap_pi(attitude_mag_yaw(cal.mag_uT, out->roll_rad, out->pitch_rad) -
+    attitude_trig(out->roll_rad, out->pitch_rad, &trig);
+    out->mag_yaw_rad = fw_wrap_pi(attitude_mag_yaw_trig(cal.mag_uT, &trig) -
                                   prm->mag_heading_offset_rad);
     out->yaw_rad = yaw_fusion_step(&app->yaw, cal.gyro_rad_s[2], out->mag_yaw_rad);
     out->gyro_bias_rad_s = app->yaw.kf.x[1];
     out->gyro_yaw_rad = app->yaw.gyro_only_rad;
 
     /* Gravity-free acceleration, level frame -> navigation frame with the fused yaw (Fig. 18). */
-    attitude_level_accel(cal.accel_m_s2, out->roll_rad, out->pitch_rad, prm->gravity_m_s2, level);
+    attitude_level_accel_trig(cal.accel_m_s2, &trig, prm->gravity_m_s2, level);
     fw_sincosf(out->yaw_rad, &s, &c);
     out->accel_nav_m_s2[0] = c * level[0] - s * level[1];
     out->accel_nav_m_s2[1] = s * level[0] + c * level[1];

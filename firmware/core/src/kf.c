@@ -27,18 +27,20 @@ arm_status kf_init(kf_t *kf, const kf_model_t *model, const float *x0)
 void kf_predict(kf_t *kf, const float *u)
 {
     const kf_model_t *md = &kf->model;
-    const uint16_t n = md->n;
+    const unsigned n = md->n, p = md->p;
     float xp[KF_MAX_N];
-    uint16_t i, j;
+    unsigned i, j, k;
 
     for (i = 0; i < n; i++) {
+        const float *a_row = &md->A[i * n];
         float acc = 0.0f;
         for (j = 0; j < n; j++) {
-            acc += md->A[i * n + j] * kf->x[j];
+            acc += a_row[j] * kf->x[j];
         }
         if (u != NULL) {
-            for (j = 0; j < md->p; j++) {
-                acc += md->B[i * md->p + j] * u[j];
+            const float *b_row = &md->B[i * p];
+            for (j = 0; j < p; j++) {
+                acc += b_row[j] * u[j];
             }
         }
         xp[i] = acc;
@@ -46,19 +48,35 @@ void kf_predict(kf_t *kf, const float *u)
     memcpy(kf->x, xp, sizeof(float) * n);
 
     if (!md->steady) {
-        /* P- = A P A' + Q (5.14) */
-        float AP[KF_MAX_N * KF_MAX_N], At[KF_MAX_N * KF_MAX_N], APAt[KF_MAX_N * KF_MAX_N];
-        arm_matrix_instance_f32 mA, mP, mAP, mAt, mAPAt, mQ;
-        mat(&mA, n, n, (float *)md->A);
-        mat(&mP, n, n, kf->P);
-        mat(&mAP, n, n, AP);
-        mat(&mAt, n, n, At);
-        mat(&mAPAt, n, n, APAt);
-        mat(&mQ, n, n, (float *)md->Q);
-        (void)arm_mat_mult_f32(&mA, &mP, &mAP);
-        (void)arm_mat_trans_f32(&mA, &mAt);
-        (void)arm_mat_mult_f32(&mAP, &mAt, &mAPAt);
-        (void)arm_mat_add_f32(&mAPAt, &mQ, &mP);
+        /* P- = A P A' + Q (5.14) as plain loops: T = A P, then the upper triangle of
+         * T A' + Q, mirrored (P stays exactly symmetric). Written out rather than with
+         * arm_mat_mult/trans: at n <= 4 the general routines' index set-up costs more than
+         * the arithmetic, and the accelerometer filters run this twice per 50 Hz sample. */
+        float T[KF_MAX_N * KF_MAX_N];
+        for (i = 0; i < n; i++) {
+            const float *a_row = &md->A[i * n];
+            float *t_row = &T[i * n];
+            for (j = 0; j < n; j++) {
+                const float *p_col = &kf->P[j];
+                float acc = 0.0f;
+                for (k = 0; k < n; k++) {
+                    acc += a_row[k] * p_col[k * n];
+                }
+                t_row[j] = acc;
+            }
+        }
+        for (i = 0; i < n; i++) {
+            const float *t_row = &T[i * n];
+            for (j = i; j < n; j++) {
+                const float *a_row = &md->A[j * n];
+                float acc = md->Q[i * n + j];
+                for (k = 0; k < n; k++) {
+                    acc += t_row[k] * a_row[k];
+                }
+                kf->P[i * n + j] = acc;
+                kf->P[j * n + i] = acc;
+            }
+        }
     }
 }
 
@@ -81,7 +99,40 @@ arm_status kf_update(kf_t *kf, const float *innovation)
     const uint16_t n = md->n, m = md->m;
     uint16_t i, j;
 
-    if (!md->steady) {
+    if (!md->steady && m == 1u) {
+        /* Scalar measurement: S = C P C' + R is a number, K = P C' / S, and with P
+         * symmetric C P = (P C')', so P = P - K (P C')' (5.12, 5.13) needs no inverse. */
+        float PCt[KF_MAX_N];
+        float S = md->R[0];
+        float inv_S;
+        unsigned a, b;
+        for (a = 0; a < n; a++) {
+            const float *p_row = &kf->P[a * n];
+            float acc = 0.0f;
+            for (b = 0; b < n; b++) {
+                acc += p_row[b] * md->C[b];
+            }
+            PCt[a] = acc;
+        }
+        for (a = 0; a < n; a++) {
+            S += md->C[a] * PCt[a];
+        }
+        if (!(S > 0.0f)) {                  /* also catches NaN */
+            kf->status = ARM_MATH_SINGULAR;
+            return ARM_MATH_SINGULAR;
+        }
+        inv_S = 1.0f / S;
+        for (a = 0; a < n; a++) {
+            kf->K[a] = PCt[a] * inv_S;
+        }
+        for (a = 0; a < n; a++) {
+            for (b = a; b < n; b++) {
+                const float v = kf->P[a * n + b] - kf->K[a] * PCt[b];
+                kf->P[a * n + b] = v;
+                kf->P[b * n + a] = v;
+            }
+        }
+    } else if (!md->steady) {
         /* K = P- C' (C P- C' + R)^-1 (5.12); P = (I - K C) P- (5.13) */
         float Ct[KF_MAX_N * KF_MAX_M], PCt[KF_MAX_N * KF_MAX_M], CPCt[KF_MAX_M * KF_MAX_M];
         float S[KF_MAX_M * KF_MAX_M], Sinv[KF_MAX_M * KF_MAX_M];
