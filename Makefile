@@ -15,7 +15,7 @@ CORE_FP     := -std=c99 -O2 -ffp-contract=off -fno-math-errno
 CORE_INC    := -Ifirmware/core/include -I$(GEN)
 CORE_SRCS   := $(wildcard firmware/core/src/*.c)
 
-.PHONY: all main venv generate core-check core test report clean help
+.PHONY: all main venv generate core-check core test report fuzz clean help
 
 all: main
 
@@ -33,7 +33,8 @@ help:
 	@echo "make test       all tests (pytest)"
 	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
 	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"
-	@echo "make flash-ready / flash / qemu-test / bench   firmware targets"
+	@echo "make flash-ready / flash / mps2 / qemu-test / bench   firmware targets"
+	@echo "make fuzz       fuzz the C protocol decoder for FUZZ_SECONDS (default 60; needs clang)"
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -66,6 +67,11 @@ HAVE_ARM_GCC := $(shell command -v arm-none-eabi-gcc 2>/dev/null)
 
 test: $(GEN_STAMP) $(if $(HAVE_ARM_GCC),flash-ready mps2)
 	$(PY) -m pytest
+
+# libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang).
+FUZZ_SECONDS ?= 60
+fuzz: $(STAMP)
+	PY=$(PY) fuzz/run.sh $(FUZZ_SECONDS)
 
 clean:
 	rm -rf build

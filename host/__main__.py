@@ -9,6 +9,8 @@ import argparse
 import importlib
 import sys
 
+from codegen.errors import CodegenError
+
 from .errors import UserError
 
 # module name -> subcommand(s) it registers
@@ -46,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except UserError as exc:
+    except (UserError, CodegenError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

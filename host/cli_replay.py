@@ -58,10 +58,14 @@ def read_log(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise UserError(f"{p}: cannot read ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
         raise UserError(f"{p}: not a text file") from None
-    rows = list(csv.reader(io.StringIO(text)))
-    rows = [r for r in rows if r and any(c.strip() for c in r)]
-    if not rows:
+    # (line number, cells); blank lines and '#' comment lines (monitor logs start with two:
+    # protocol and design hash, units) are skipped but keep the line numbers of the rest.
+    numbered = [(li, r) for li, r in enumerate(csv.reader(io.StringIO(text)), start=1)
+                if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
+    if not numbered:
         raise UserError(f"{p}: empty file (expected a header {','.join(COLUMNS)})")
+    lines = [li for li, _ in numbered]
+    rows = [r for _, r in numbered]
     header = [h.strip() for h in rows[0]]
     missing = [c for c in COLUMNS if c not in header]
     if missing:
@@ -69,7 +73,7 @@ def read_log(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                         f"{','.join(COLUMNS)})")
     idx = [header.index(c) for c in COLUMNS]
     data = np.zeros((len(rows) - 1, len(COLUMNS)))
-    for li, r in enumerate(rows[1:], start=2):
+    for row_i, (li, r) in enumerate(zip(lines[1:], rows[1:])):
         for j, (col, k) in enumerate(zip(COLUMNS, idx)):
             if k >= len(r):
                 raise UserError(f"{p}: line {li}: missing value for column {col}")
@@ -80,13 +84,13 @@ def read_log(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
                 raise UserError(f"{p}: line {li}: column {col} is not a number: {cell!r}") from None
             if not math.isfinite(v):
                 raise UserError(f"{p}: line {li}: column {col} is not finite: {cell!r}")
-            data[li - 2, j] = v
+            data[row_i, j] = v
     if len(data) < 2:
         raise UserError(f"{p}: needs at least 2 samples, got {len(data)}")
     t = data[:, 0]
     bad = np.flatnonzero(np.diff(t) <= 0.0)
     if len(bad):
-        raise UserError(f"{p}: line {bad[0] + 3}: time does not increase "
+        raise UserError(f"{p}: line {lines[bad[0] + 2]}: time does not increase "
                         f"({t[bad[0]]:g} s then {t[bad[0] + 1]:g} s)")
     return t, data[:, 1:]
 
