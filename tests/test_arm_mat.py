@@ -436,7 +436,8 @@ def test_inverse_hypothesis(a):
         # refused on purpose: its pivots underflow and its inverse would overflow). Known
         # limitation, see arm_mat_inverse_f32.c: the pivot test compares a pivot with rows
         # already divided by their own pivots, so entries spanning more than ~1e6 can be
-        # refused although well conditioned, e.g. [[0, 1e-12], [1e-12, 1e-12]].
+        # refused although well conditioned, e.g. [[1, 1e-12], [1e-12, 1e-12]]; a matrix that
+        # is merely small overall is scaled by a power of two first.
         assert cond > 1e4, cond
 
 
@@ -447,10 +448,16 @@ def dynamic_range(a) -> float:
 
 def test_inverse_known_limitation_is_conservative():
     """The documented false alarm errs on the safe side: SINGULAR, never a wrong inverse."""
-    a = np.float32([[0, 1e-12], [1e-12, 1e-12]])
+    a = np.float32([[1, 1e-12], [1e-12, 1e-12]])
     status, x, _ = inverse(a)
     assert status == SINGULAR or (status == SUCCESS and np.allclose(
         x, np.linalg.inv(a.astype(np.float64)), rtol=1e-5))
+    # small overall is no limitation: cond 2.6 at any scale
+    for scale in (1e-30, 2.220446e-16, 1e-12, 1e-6, 1.0, 1e6, 1e30):
+        a = np.float32([[0, 1], [1, 1]]) * np.float32(scale)
+        status, x, _ = inverse(a)
+        assert status == SUCCESS, scale
+        np.testing.assert_allclose(x, np.linalg.inv(a.astype(np.float64)), rtol=1e-6)
     status, x, _ = inverse([[0, 1], [1, 1]])
     assert status == SUCCESS and np.allclose(x, [[-1, 1], [1, 0]])
 

@@ -16,7 +16,7 @@
  *
  * Known limitation: rows already divided by their pivots are compared with a later,
  * undivided pivot, so a matrix whose entries span more than ~1e6 in magnitude can be
- * reported singular although well conditioned ([[0, 1e-12], [1e-12, 1e-12]]). It errs on
+ * reported singular although well conditioned ([[1, 1e-12], [1e-12, 1e-12]]). It errs on
  * the safe side; the Kalman innovation covariances this serves are SPD with entries of one
  * scale. (Row equilibration and a row-maximum test were tried: each traded this case for
  * missed rank deficiency or a worse pivot order.)
@@ -79,9 +79,36 @@ arm_status arm_mat_inverse_f32(const arm_matrix_instance_f32 *pSrc, arm_matrix_i
             return ARM_MATH_NANINF;
         }
     }
-    for (i = 0u; i < n; i++) {
-        for (j = 0u; j < n; j++) {
-            b[i * n + j] = (i == j) ? 1.0f : 0.0f;
+    /* Scale A by a power of two s (exact) so its largest |element| is in [1, 2), and start
+     * from s I: Gauss-Jordan on [s A | s I] gives A^-1 unchanged, with the same pivot order.
+     * The relative pivot test below compares a pivot (scaled like A) with rows already
+     * divided by their pivots (O(1)); without this, any matrix smaller than ~1e-6 overall,
+     * such as [[0, 1e-12], [1e-12, 1e-12]], was reported singular. */
+    {
+        arm_mat_inverse_bits_t amax, scale;
+        uint32_t e;
+        amax.f = 0.0f;
+        for (i = 0u; i < count; i++) {
+            float32_t v = arm_mat_inverse_fabs(a[i]);
+            if (v > amax.f) {
+                amax.f = v;
+            }
+        }
+        e = (amax.u >> 23) & 0xffu;
+        if (e == 0u) {
+            return ARM_MATH_SINGULAR;       /* zero or subnormal matrix */
+        }
+        if (e > 253u) {
+            e = 253u;                       /* 2^-127 is subnormal: A ends in [2, 4) */
+        }
+        scale.u = (254u - e) << 23;         /* 2^(127 - e) */
+        for (i = 0u; i < count; i++) {
+            a[i] *= scale.f;
+        }
+        for (i = 0u; i < n; i++) {
+            for (j = 0u; j < n; j++) {
+                b[i * n + j] = (i == j) ? scale.f : 0.0f;
+            }
         }
     }
     tol = (float32_t)n * ARM_MAT_INVERSE_REL_TOL;
