@@ -31,6 +31,9 @@ typedef struct {
 typedef struct {
     kf_model_t model; float x[...]; float P[...]; float K[...]; arm_status status;
 } kf_t;
+void kf_model_set(kf_model_t *model, uint16_t n, uint16_t m, uint16_t p, const float *A,
+                  const float *B, const float *C, const float *Q, const float *R,
+                  const float *P0, const float *K_ss, uint8_t steady);
 arm_status kf_init(kf_t *kf, const kf_model_t *model, const float *x0);
 void kf_predict(kf_t *kf, const float *u);
 void kf_innovation(const kf_t *kf, const float *y, float *innovation);

@@ -33,6 +33,11 @@ typedef struct {
     arm_status status;                  /* result of the last kf_update */
 } kf_t;
 
+/* Fills a model from flat row-major arrays (B and K_ss may be NULL: zeros), e.g. the
+ * generated <NAME>_KF_*_INIT initializers of kalman_gains.h. */
+void kf_model_set(kf_model_t *model, uint16_t n, uint16_t m, uint16_t p, const float *A,
+                  const float *B, const float *C, const float *Q, const float *R,
+                  const float *P0, const float *K_ss, uint8_t steady);
 /* Copies the model, sets x = x0 (NULL: zeros) and P = P0. ARM_MATH_ARGUMENT_ERROR on bad sizes. */
 arm_status kf_init(kf_t *kf, const kf_model_t *model, const float *x0);
 /* x- = A x + B u ; P- = A P A' + Q  (u may be NULL when p == 0). */

@@ -7,21 +7,10 @@
 
 void accel_integrator_default_model(kf_model_t *model, accel_conditioner_t *cond)
 {
-    static const float A[] = ACCEL_KF_A_INIT;
-    static const float C[] = ACCEL_KF_C_INIT;
-    static const float Q[] = ACCEL_KF_Q_INIT;
-    static const float R[] = ACCEL_KF_R_INIT;
-    static const float P0[] = ACCEL_KF_P0_INIT;
-    memset(model, 0, sizeof(*model));
-    model->n = ACCEL_KF_N;
-    model->m = ACCEL_KF_M;
-    model->p = 0u;
-    memcpy(model->A, A, sizeof(A));
-    memcpy(model->C, C, sizeof(C));
-    memcpy(model->Q, Q, sizeof(Q));
-    memcpy(model->R, R, sizeof(R));
-    memcpy(model->P0, P0, sizeof(P0));
-    model->steady = 0u;    /* (5.23) has unobservable unstable modes: no steady-state gain */
+    static const float A[] = ACCEL_KF_A_INIT, C[] = ACCEL_KF_C_INIT, Q[] = ACCEL_KF_Q_INIT;
+    static const float R[] = ACCEL_KF_R_INIT, P0[] = ACCEL_KF_P0_INIT;
+    /* (5.23) has unobservable unstable modes: no steady-state gain, recursive only. */
+    kf_model_set(model, ACCEL_KF_N, ACCEL_KF_M, 0u, A, NULL, C, Q, R, P0, NULL, 0u);
     cond->discriminator_m_s2 = ACCEL_KF_DISCRIMINATOR_M_S2;
     cond->zvu_buffer = ACCEL_KF_ZVU_BUFFER;
 }

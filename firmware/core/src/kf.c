@@ -8,6 +8,28 @@ static void mat(arm_matrix_instance_f32 *m, uint16_t rows, uint16_t cols, float 
     arm_mat_init_f32(m, rows, cols, data);
 }
 
+void kf_model_set(kf_model_t *model, uint16_t n, uint16_t m, uint16_t p, const float *A,
+                  const float *B, const float *C, const float *Q, const float *R,
+                  const float *P0, const float *K_ss, uint8_t steady)
+{
+    memset(model, 0, sizeof(*model));
+    model->n = n;
+    model->m = m;
+    model->p = p;
+    memcpy(model->A, A, sizeof(float) * n * n);
+    if (B != NULL) {
+        memcpy(model->B, B, sizeof(float) * n * p);
+    }
+    memcpy(model->C, C, sizeof(float) * m * n);
+    memcpy(model->Q, Q, sizeof(float) * n * n);
+    memcpy(model->R, R, sizeof(float) * m * m);
+    memcpy(model->P0, P0, sizeof(float) * n * n);
+    if (K_ss != NULL) {
+        memcpy(model->K_ss, K_ss, sizeof(float) * n * m);
+    }
+    model->steady = steady;
+}
+
 arm_status kf_init(kf_t *kf, const kf_model_t *model, const float *x0)
 {
     if (model->n == 0u || model->n > KF_MAX_N || model->m == 0u || model->m > KF_MAX_M ||

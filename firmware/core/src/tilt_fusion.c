@@ -7,25 +7,10 @@
 
 void tilt_fusion_default_model(kf_model_t *model)
 {
-    static const float A[] = TILT_KF_A_INIT;
-    static const float B[] = TILT_KF_B_INIT;
-    static const float C[] = TILT_KF_C_INIT;
-    static const float Q[] = TILT_KF_Q_INIT;
-    static const float R[] = TILT_KF_R_INIT;
-    static const float P0[] = TILT_KF_P0_INIT;
+    static const float A[] = TILT_KF_A_INIT, B[] = TILT_KF_B_INIT, C[] = TILT_KF_C_INIT;
+    static const float Q[] = TILT_KF_Q_INIT, R[] = TILT_KF_R_INIT, P0[] = TILT_KF_P0_INIT;
     static const float K[] = TILT_KF_K_INIT;
-    memset(model, 0, sizeof(*model));
-    model->n = TILT_KF_N;
-    model->m = TILT_KF_M;
-    model->p = TILT_KF_P;
-    memcpy(model->A, A, sizeof(A));
-    memcpy(model->B, B, sizeof(B));
-    memcpy(model->C, C, sizeof(C));
-    memcpy(model->Q, Q, sizeof(Q));
-    memcpy(model->R, R, sizeof(R));
-    memcpy(model->P0, P0, sizeof(P0));
-    memcpy(model->K_ss, K, sizeof(K));
-    model->steady = TILT_KF_STEADY;
+    kf_model_set(model, TILT_KF_N, TILT_KF_M, TILT_KF_P, A, B, C, Q, R, P0, K, TILT_KF_STEADY);
 }
 
 arm_status tilt_fusion_init(tilt_fusion_t *tf, const kf_model_t *model, float gravity_m_s2,

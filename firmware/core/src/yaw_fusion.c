@@ -7,25 +7,10 @@
 
 void yaw_fusion_default_model(kf_model_t *model)
 {
-    static const float A[] = YAW_KF_A_INIT;
-    static const float B[] = YAW_KF_B_INIT;
-    static const float C[] = YAW_KF_C_INIT;
-    static const float Q[] = YAW_KF_Q_INIT;
-    static const float R[] = YAW_KF_R_INIT;
-    static const float P0[] = YAW_KF_P0_INIT;
+    static const float A[] = YAW_KF_A_INIT, B[] = YAW_KF_B_INIT, C[] = YAW_KF_C_INIT;
+    static const float Q[] = YAW_KF_Q_INIT, R[] = YAW_KF_R_INIT, P0[] = YAW_KF_P0_INIT;
     static const float K[] = YAW_KF_K_INIT;
-    memset(model, 0, sizeof(*model));
-    model->n = YAW_KF_N;
-    model->m = YAW_KF_M;
-    model->p = YAW_KF_P;
-    memcpy(model->A, A, sizeof(A));
-    memcpy(model->B, B, sizeof(B));
-    memcpy(model->C, C, sizeof(C));
-    memcpy(model->Q, Q, sizeof(Q));
-    memcpy(model->R, R, sizeof(R));
-    memcpy(model->P0, P0, sizeof(P0));
-    memcpy(model->K_ss, K, sizeof(K));
-    model->steady = YAW_KF_STEADY;
+    kf_model_set(model, YAW_KF_N, YAW_KF_M, YAW_KF_P, A, B, C, Q, R, P0, K, YAW_KF_STEADY);
 }
 
 arm_status yaw_fusion_init(yaw_fusion_t *yf, const kf_model_t *model, float yaw0_rad)
