@@ -5,7 +5,7 @@
 #   make flash         flash it with pyocd (-t k64f)
 #   make qemu-test     a whole thesis scenario on the emulated Cortex-M4F vs the host core
 #   make bench         instruction counts, flash/RAM and stack depth -> build/bench.json
-#   make mps2          build/mps2/firmware-replay.elf and build/mps2/firmware-pil.elf
+#   make mps2          build/mps2/firmware-{replay,pil,sim}.elf (sim: the robot in a box)
 
 ARM_PREFIX  ?= arm-none-eabi-
 ARM_CC      := $(ARM_PREFIX)gcc
@@ -30,10 +30,12 @@ K64F_SRCS   := $(FW_COMMON_SRCS) $(wildcard firmware/board/k64f/*.c)
 MPS2_CORE_SRCS := $(CORE_SRCS)
 MPS2_PIL_SRCS  := $(FW_COMMON_SRCS) firmware/board/mps2/mps2_pil.c firmware/board/mps2/semihost.c
 MPS2_REPLAY_SRCS := $(CORE_SRCS) firmware/board/mps2/mps2_replay.c firmware/board/mps2/semihost.c
+MPS2_SIM_SRCS  := $(FW_COMMON_SRCS) firmware/board/mps2/mps2_sim.c firmware/board/mps2/semihost.c
 
 K64F_OBJS   := $(patsubst %.c,build/k64f/obj/%.o,$(K64F_SRCS)) build/k64f/obj/startup_k64f.o
 MPS2_PIL_OBJS := $(patsubst %.c,build/mps2/obj/%.o,$(MPS2_PIL_SRCS)) build/mps2/obj/startup_mps2.o
 MPS2_REPLAY_OBJS := $(patsubst %.c,build/mps2/obj/%.o,$(MPS2_REPLAY_SRCS)) build/mps2/obj/startup_mps2.o
+MPS2_SIM_OBJS := $(patsubst %.c,build/mps2/obj/%.o,$(MPS2_SIM_SRCS)) build/mps2/obj/startup_mps2.o
 
 K64F_ELF    := build/k64f/firmware.elf
 
@@ -94,7 +96,13 @@ build/mps2/firmware-replay.elf: $(MPS2_REPLAY_OBJS) firmware/linker/mps2.ld
 	$(Q)$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/mps2.ld -Wl,-Map=build/mps2/firmware-replay.map \
 	  $(MPS2_REPLAY_OBJS) $(FW_LIBS) -o $@
 
-mps2: build/mps2/firmware-replay.elf build/mps2/firmware-pil.elf
+# The robot in a box: fw_app streaming over a simulated robot (monitor / calibrate over QEMU).
+build/mps2/firmware-sim.elf: $(MPS2_SIM_OBJS) firmware/linker/mps2.ld
+	@echo "  LD $@"
+	$(Q)$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/mps2.ld -Wl,-Map=build/mps2/firmware-sim.map \
+	  $(MPS2_SIM_OBJS) $(FW_LIBS) -o $@
+
+mps2: build/mps2/firmware-replay.elf build/mps2/firmware-pil.elf build/mps2/firmware-sim.elf
 
 qemu-test: build/mps2/firmware-replay.elf
 	$(PY) tests/firmware_helpers/qemu_compare.py --elf build/mps2/firmware-replay.elf --qemu $(QEMU)
@@ -103,4 +111,4 @@ bench: flash-ready build/mps2/firmware-replay.elf
 	$(PY) bench/bench_firmware.py --elf build/mps2/firmware-replay.elf --image $(K64F_ELF) \
 	  --objdir build/k64f/obj --qemu $(QEMU) --out build/bench.json
 
--include $(K64F_OBJS:.o=.d) $(MPS2_PIL_OBJS:.o=.d) $(MPS2_REPLAY_OBJS:.o=.d)
+-include $(K64F_OBJS:.o=.d) $(MPS2_PIL_OBJS:.o=.d) $(MPS2_REPLAY_OBJS:.o=.d) $(MPS2_SIM_OBJS:.o=.d)
