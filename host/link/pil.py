@@ -166,17 +166,19 @@ def free_port() -> int:
 
 
 class Qemu:
-    """qemu-system-arm -M mps2-an386 running the PIL image with UART0 on a TCP socket."""
+    """qemu-system-arm -M mps2-an386 running an mps2 image (default: the PIL image; any
+    build/mps2/*.elf that talks on UART0, e.g. firmware-sim.elf) with UART0 on a TCP socket.
+    ``extra_args`` go on the QEMU command line before -kernel (e.g. ["-icount", "shift=3"])."""
 
     def __init__(self, elf=None, qemu: str | None = None, boot_timeout_s: float | None = None,
-                 config=None):
+                 config=None, extra_args=()):
         self.elf = Path(elf) if elf else DEFAULT_ELF
         exe = qemu or "qemu-system-arm"
         found = shutil.which(exe) if not Path(exe).exists() else exe
         if not found:
             raise UserError(f"{exe} not found: apt-get install qemu-system-arm, or give --qemu PATH")
         if not self.elf.exists():
-            raise UserError(f"{self.elf} not found: build it with `make mps2` (the PIL image)")
+            raise UserError(f"{self.elf} not found: build it with `make mps2`")
         self.exe = found
         s = load_settings(config)
         self.boot_timeout_s = s["pil_boot_timeout_s"] if boot_timeout_s is None else boot_timeout_s
@@ -185,7 +187,7 @@ class Qemu:
         self.cmd = [self.exe, "-M", "mps2-an386", "-cpu", "cortex-m4", "-display", "none",
                     "-monitor", "none", "-semihosting-config", "enable=on,target=native",
                     "-serial", f"tcp:127.0.0.1:{self.port},server=on,wait=on,nodelay=on",
-                    "-kernel", str(self.elf)]
+                    *[str(a) for a in extra_args], "-kernel", str(self.elf)]
         self.proc = subprocess.Popen(self.cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
     def connect(self) -> Link:
