@@ -115,3 +115,59 @@ def test_monitor_logs_the_emulated_robot(extra_args, tmp_path, capsys):
     assert np.all(np.abs(np.stack([d["ax"], d["ay"], d["az"]], 1) - ab - [0, 0, g]) <= 0.021)
     h, bz = sim_define("SIM_FIELD_H_UT"), sim_define("SIM_FIELD_Z_UT")
     assert np.all(np.abs(np.stack([d["mx"], d["my"], d["mz"]], 1) - hi - [h, 0, bz]) <= 0.31)
+
+
+@needs_sim
+def test_calibrate_mag_spins_the_emulated_robot_and_recovers_the_hard_iron(cfg, capsys):
+    with sim_firmware(ICOUNT) as url:
+        # 9.5 s at the w_max 0.8 rad/s: 1.2 turns, so min/max sees every extreme of the circle.
+        res = run_json(["calibrate", "mag", "--port", url, "--duration", "9.5", "--w", "0.8",
+                        "--config", str(cfg), "--write-config"], capsys)
+    hi = sim_vector("SIM_MAG_HARD_IRON", "UT")
+    assert res["source"] == url
+    assert 1.1 < res["turned_rev"] < 1.35            # from the board's simulated encoders
+    assert res["method"] == "minmax-xy" and res["n_points"] >= 90
+    # Bounded noise (+-0.3 uT) shifts a min or a max by at most 0.3 uT, so (max + min) / 2 is
+    # within 0.3 uT; 0.35 allows for the 0.8 rad/s x 0.02 s sampling of the circle's extremes.
+    assert res["hard_iron"][:2] == pytest.approx(hi[:2], abs=0.35)
+    assert res["hard_iron"][2] == 0.0                 # z: not observable, kept from the config
+    assert res["field_strength"] == pytest.approx(sim_define("SIM_FIELD_H_UT"), abs=0.35)
+    cal = calibration_of(cfg)
+    assert cal["mag_hard_iron"] == pytest.approx(res["hard_iron"], rel=1e-9)
+    assert cal["mag_soft_iron_inv"] == [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+
+
+@needs_sim
+def test_calibrate_gyro_and_accel_recover_the_emulated_biases(cfg, capsys):
+    with sim_firmware(ICOUNT) as url:
+        g = run_json(["calibrate", "gyro", "--port", url, "--duration", "2.5",
+                      "--config", str(cfg), "--write-config"], capsys)
+        a = run_json(["calibrate", "accel", "--port", url, "--duration", "2.5",
+                      "--config", str(cfg), "--write-config"], capsys)
+    # ~25 samples of uniform noise: std of the mean 0.002/sqrt(3*25) = 2.3e-4 rad/s and
+    # 0.02/sqrt(75) = 2.3e-3 m/s^2; the tolerances are about 4 of those.
+    assert g["n_samples"] >= 20 and not g["moved"] and a["n_samples"] >= 20 and not a["moved"]
+    assert g["gyro_offset_rad_s"] == pytest.approx(-sim_vector("SIM_GYRO_BIAS", "RAD_S"),
+                                                   abs=1e-3)
+    assert a["accel_offset_m_s2"] == pytest.approx(-sim_vector("SIM_ACCEL_BIAS", "M_S2"),
+                                                   abs=0.01)
+    cal = calibration_of(cfg)
+    assert cal["gyro_offset_rad_s"] == pytest.approx(g["gyro_offset_rad_s"], rel=1e-9)
+    assert cal["accel_offset_m_s2"] == pytest.approx(a["accel_offset_m_s2"], rel=1e-9)
+
+
+@needs_sim
+def test_calibrate_mag_warns_about_a_short_spin(cfg, capsys):
+    with sim_firmware(ICOUNT) as url:
+        assert main(["calibrate", "mag", "--port", url, "--duration", "2", "--w", "0.8",
+                     "--config", str(cfg)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: the robot turned only 0.2" in err and "Traceback" not in err
+
+
+@pytest.mark.skipif(not HAVE_QEMU, reason="qemu-system-arm missing")
+def test_missing_image_is_a_user_error(tmp_path):
+    from host.link.pil import Qemu
+
+    with pytest.raises(UserError, match="not found: build it with `make mps2`"):
+        Qemu(elf=tmp_path / "firmware-sim.elf")
