@@ -28,9 +28,9 @@ FW_LIBS     := -lc -lm -lgcc
 FW_COMMON_SRCS := $(CORE_SRCS) $(wildcard firmware/drivers/*.c) $(wildcard firmware/app/*.c)
 K64F_SRCS   := $(FW_COMMON_SRCS) $(wildcard firmware/board/k64f/*.c)
 MPS2_CORE_SRCS := $(CORE_SRCS)
-MPS2_PIL_SRCS  := $(FW_COMMON_SRCS) firmware/board/mps2/mps2_pil.c firmware/board/mps2/semihost.c
+MPS2_PIL_SRCS  := $(FW_COMMON_SRCS) firmware/board/mps2/mps2_pil.c firmware/board/mps2/mps2_uart.c firmware/board/mps2/semihost.c
 MPS2_REPLAY_SRCS := $(CORE_SRCS) firmware/board/mps2/mps2_replay.c firmware/board/mps2/semihost.c
-MPS2_SIM_SRCS  := $(FW_COMMON_SRCS) firmware/board/mps2/mps2_sim.c firmware/board/mps2/semihost.c
+MPS2_SIM_SRCS  := $(FW_COMMON_SRCS) firmware/board/mps2/mps2_sim.c firmware/board/mps2/mps2_uart.c firmware/board/mps2/semihost.c
 
 K64F_OBJS   := $(patsubst %.c,build/k64f/obj/%.o,$(K64F_SRCS)) build/k64f/obj/startup_k64f.o
 MPS2_PIL_OBJS := $(patsubst %.c,build/mps2/obj/%.o,$(MPS2_PIL_SRCS)) build/mps2/obj/startup_mps2.o

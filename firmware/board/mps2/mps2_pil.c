@@ -4,23 +4,9 @@
  * (START, feedback, controller, ...) are acknowledged as on the robot. Motor output is dropped. */
 #include <stdint.h>
 #include "fw_app.h"
+#include "mps2_uart.h"
 #include "semihost.h"
 
-#define UART0_DATA  0x40004000u
-#define UART0_STATE 0x40004004u
-#define UART0_CTRL  0x40004008u
-#define UART0_INTCLR 0x4000400Cu
-#define UART0_BAUD  0x40004010u
-#define NVIC_ISER0  0xE000E100u
-#define NVIC_ICPR0  0xE000E280u
-#define IRQ_UART0_RX 0              /* mps2-an386: UART0 RX is IRQ 0 */
-#define STATE_TX_FULL    0x1u
-#define STATE_RX_FULL    0x2u
-#define STATE_RX_OVERRUN 0x8u
-#define SYST_CSR 0xE000E010u
-#define SYST_RVR 0xE000E014u
-#define SYST_CVR 0xE000E018u
-#define REG32(a) (*(volatile uint32_t *)(uintptr_t)(a))
 
 static fw_app_t g_app;
 static uint32_t g_us_hi, g_last_cvr;
@@ -46,33 +32,6 @@ static size_t hal_motor_send(void *ctx, const uint8_t *data, size_t n)
     return n;
 }
 
-static size_t hal_link_send(void *ctx, const uint8_t *data, size_t n)
-{
-    size_t i;
-    (void)ctx;
-    for (i = 0u; i < n; ++i) {
-        while (REG32(UART0_STATE) & STATE_TX_FULL) {
-        }
-        REG32(UART0_DATA) = data[i];
-    }
-    return n;
-}
-
-static int hal_link_recv(void *ctx, uint8_t *b)
-{
-    uint32_t st = REG32(UART0_STATE);
-    (void)ctx;
-    if (st & STATE_RX_OVERRUN) {
-        REG32(UART0_STATE) = STATE_RX_OVERRUN;     /* write 1 to clear */
-        return HAL_RX_OVERRUN;
-    }
-    if (st & STATE_RX_FULL) {
-        *b = (uint8_t)REG32(UART0_DATA);
-        return 1;
-    }
-    return 0;
-}
-
 static uint32_t hal_time_us(void *ctx)
 {
     /* SysTick at 25 MHz, 24 bits: extend in software (called often enough in the poll loop). */
@@ -85,7 +44,7 @@ static uint32_t hal_time_us(void *ctx)
 }
 
 static const hal_t g_hal = {
-    0, hal_imu, hal_enc, hal_motor_send, 0, hal_link_send, hal_link_recv, hal_time_us, 0,
+    0, hal_imu, hal_enc, hal_motor_send, 0, mps2_uart_send, mps2_uart_recv, hal_time_us, 0,
 };
 
 int main(void)
