@@ -7,26 +7,14 @@
 
 static int wr(fxas21002_t *dev, uint8_t reg, uint8_t val)
 {
-    uint8_t b[2];
-    int rc;
-    b[0] = reg;
-    b[1] = val;
-    rc = dev->bus->write(dev->bus->ctx, dev->addr7, b, 2u);
-    if (rc != I2C_OK) {
-        dev->last_bus_err = rc;
-        return FXAS21002_ERR_BUS;
-    }
-    return FXAS21002_OK;
+    return i2c_write_reg8(dev->bus, dev->addr7, reg, val, &dev->last_bus_err) == I2C_OK
+               ? FXAS21002_OK : FXAS21002_ERR_BUS;
 }
 
 static int rd(fxas21002_t *dev, uint8_t reg, uint8_t *buf, uint16_t n)
 {
-    int rc = dev->bus->read_reg(dev->bus->ctx, dev->addr7, reg, buf, n);
-    if (rc != I2C_OK) {
-        dev->last_bus_err = rc;
-        return FXAS21002_ERR_BUS;
-    }
-    return FXAS21002_OK;
+    return i2c_read_regs(dev->bus, dev->addr7, reg, buf, n, &dev->last_bus_err) == I2C_OK
+               ? FXAS21002_OK : FXAS21002_ERR_BUS;
 }
 
 int fxas21002_init(fxas21002_t *dev, const i2c_bus_t *bus, uint8_t addr7, uint16_t range_dps)

@@ -19,4 +19,30 @@ typedef struct {
     int (*read_reg)(void *ctx, uint8_t addr7, uint8_t reg, uint8_t *data, uint16_t n);
 } i2c_bus_t;
 
+/* One register write [reg, val] and a burst read from reg: I2C_OK or the bus's I2C_ERR_*,
+ * also stored in *last_err on failure (the drivers keep it for diagnostics). */
+static inline int i2c_write_reg8(const i2c_bus_t *bus, uint8_t addr7, uint8_t reg, uint8_t val,
+                                 int *last_err)
+{
+    uint8_t b[2];
+    int rc;
+    b[0] = reg;
+    b[1] = val;
+    rc = bus->write(bus->ctx, addr7, b, 2u);
+    if (rc != I2C_OK) {
+        *last_err = rc;
+    }
+    return rc;
+}
+
+static inline int i2c_read_regs(const i2c_bus_t *bus, uint8_t addr7, uint8_t reg, uint8_t *buf,
+                                uint16_t n, int *last_err)
+{
+    int rc = bus->read_reg(bus->ctx, addr7, reg, buf, n);
+    if (rc != I2C_OK) {
+        *last_err = rc;
+    }
+    return rc;
+}
+
 #endif
