@@ -15,7 +15,6 @@ soft iron (a flat spin does not observe them; the thesis neglects soft iron too)
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys

@@ -15,7 +15,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UserError
 
 ROOT = Path(__file__).resolve().parent.parent
 COMPARE_FIELDS = ("pose_fb", "pose_ref", "pose_odo", "yaw_rad", "mag_yaw_rad", "gyro_yaw_rad",
@@ -48,22 +47,13 @@ def design_hash_local() -> int | None:
 
 def run_pil(args) -> int:
     from host import params as P
-    from host.sim import config as C
     from host.sim import metrics as M
     from host.sim import runner as R
 
+    from .cli_simulate import check_run_args
     from .link.pil import PilApp, Qemu
 
-    R.check_choice(args.scenario, C.SCENARIOS, "scenario")
-    R.check_choice(args.controller, C.CONTROLLERS, "controller")
-    R.check_choice(args.feedback, C.FEEDBACKS, "feedback")
-    if args.seed is not None and args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}")
-    cfg = C.load(args.config)
-    plot_dir = None
-    if args.plot is not None:
-        from host.report import ensure_dir
-        plot_dir = ensure_dir(args.plot, "--plot")
+    cfg, plot_dir = check_run_args(args)
     ps = P.load(args.config, controller=args.controller, feedback=args.feedback,
                 trajectory=args.scenario)
 

@@ -72,15 +72,15 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def run_simulate(args) -> int:
+def check_run_args(args):
+    """The checks `simulate` and `pil` share: scenario, controller, feedback, seed, config and
+    --plot folder. Returns (sim config, plot folder or None); UserError on a bad value."""
     from host.sim import config as C
-    from host.sim import metrics as M
     from host.sim import runner as R
 
     R.check_choice(args.scenario, C.SCENARIOS, "scenario")
     R.check_choice(args.controller, C.CONTROLLERS, "controller")
     R.check_choice(args.feedback, C.FEEDBACKS, "feedback")
-    R.check_choice(args.engine, R.ENGINES, "engine")
     if args.seed is not None and args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
     cfg = C.load(args.config)
@@ -88,6 +88,15 @@ def run_simulate(args) -> int:
     if args.plot is not None:
         from host.report import ensure_dir
         plot_dir = ensure_dir(args.plot, "--plot")
+    return cfg, plot_dir
+
+
+def run_simulate(args) -> int:
+    from host.sim import metrics as M
+    from host.sim import runner as R
+
+    R.check_choice(args.engine, R.ENGINES, "engine")
+    cfg, plot_dir = check_run_args(args)
 
     def progress(frac: float) -> None:
         if not args.json:

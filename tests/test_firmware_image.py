@@ -1,7 +1,6 @@
 """The FRDM-K64F image (make flash-ready): vector table, Flash Configuration Field, memory
 placement, ELF attributes for Cortex-M4 hard float, the FPU enabled before any float
 instruction, the link-time FCF guards, and the size budget. Needs arm-none-eabi-gcc."""
-import os
 import re
 import shutil
 import struct

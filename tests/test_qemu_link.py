@@ -14,7 +14,6 @@ DEADLINE fault in the middle of a spin; the monitor test runs both ways."""
 from __future__ import annotations
 
 import json
-import math
 import re
 import shutil
 import tomllib

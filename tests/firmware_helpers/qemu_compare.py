@@ -211,8 +211,6 @@ def host_outputs(recs: np.ndarray, feedback: int, controller: int, trajectory: i
 
 def compare(fw: bytes, host: bytes, n: int) -> dict:
     """Per-step, per-field comparison; bit-exact means the byte strings are equal."""
-    from host.core import ffi
-
     size = len(host) // n
     a = np.frombuffer(fw, np.uint8).reshape(n, size)
     b = np.frombuffer(host, np.uint8).reshape(n, size)
@@ -234,7 +232,6 @@ def compare(fw: bytes, host: bytes, n: int) -> dict:
             n_ for n_ in OUTPUT_DTYPE.names
             if not np.array_equal(np.atleast_1d(fa[k][n_]).view(np.uint8),
                                   np.atleast_1d(fb[k][n_]).view(np.uint8))]}
-        del ffi
     return report
 
 
