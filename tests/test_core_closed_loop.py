@@ -73,3 +73,23 @@ def test_board_fault_stops_motors():
     app.report_fault(P.FAULT_DEADLINE)
     rec = app.step(imu, (0, 0))
     assert rec["faults"] == P.FAULT_DEADLINE and np.all(rec["wheel_rad_s"] == 0)
+
+
+def test_reference_latches_faults_like_the_core():
+    ps = P.load(feedback="truth")
+    apps = [CoreApp(ps), RefApp(ps)]
+    imu = np.r_[0, 0, 0, 0, 0, 9.8, 20, 0, -40]
+    recs = []
+    for a in apps:
+        a.start()
+        rows = [a.step(imu, (0, 0), truth=[0.0, -0.2, 0.0]) for _ in range(7)]
+        bad = imu.copy()
+        bad[4] = np.inf
+        rows.append(a.step(bad, (0, 0)))                  # a non-control tick
+        rows += [a.step(imu, (0, 0)) for _ in range(3)]
+        recs.append(np.array(rows))
+    c, r = recs
+    for f in ("state", "faults", "control_ran"):
+        np.testing.assert_array_equal(c[f], r[f], err_msg=f)
+    np.testing.assert_allclose(c["v_m_s"], r["v_m_s"], atol=1e-5)
+    assert c["v_m_s"][6] != 0 and np.all(c["v_m_s"][7:] == 0) and c["state"][-1] == P.APP_FAULT

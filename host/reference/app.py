@@ -50,9 +50,18 @@ class RefApp:
             self.state = APP_IDLE
 
     def report_fault(self, bits):
+        """Latches: state FAULT and a zero command until reset (app_report_fault)."""
         if bits:
             self.faults |= bits
             self.state = APP_FAULT
+            self.cmd = self._zero_cmd(self.cmd["e"], self.cmd["v_ff"], self.cmd["w_ff"])
+
+    def _run_time(self):
+        running = self.state in (APP_RUNNING, APP_DONE)
+        return self.params.imu_dt_s * (self.tick - self.start_tick) if running else 0.0
+
+    def _agm_pose(self):
+        return self.odo_gm.pose + [self.accel[0].kf.x[0], self.accel[1].kf.x[0], 0.0]
 
     def _control(self, enc):
         prm = self.params
@@ -65,12 +74,10 @@ class RefApp:
         elif fb == "gm":
             self.pose_fb = self.odo_gm.pose.copy()
         elif fb == "agm":
-            self.pose_fb = self.odo_gm.pose + [self.accel[0].kf.x[0], self.accel[1].kf.x[0], 0.0]
+            self.pose_fb = self._agm_pose()
         else:
             self.pose_fb = self.truth.copy()
-        running = self.state in (APP_RUNNING, APP_DONE)
-        t = prm.imu_dt_s * (self.tick - self.start_tick) if running else 0.0
-        pose_ref, v_r, w_r, done = self.traj.eval(t)
+        pose_ref, v_r, w_r, done = self.traj.eval(self._run_time())
         self.pose_ref, self.v_ref, self.w_ref = pose_ref, v_r, w_r
         self.cmd = control(prm, pose_ref, v_r, w_r, self.pose_fb)
         if not (np.all(np.isfinite(self.cmd["e"])) and np.isfinite(self.cmd["v"])
@@ -109,16 +116,11 @@ class RefApp:
                 self.report_fault(FAULT_NONFINITE)
         if out["control_ran"]:
             self._control(enc)
-        if self.faults:
-            self.state = APP_FAULT
-            self.cmd = self._zero_cmd(self.cmd["e"], self.cmd["v_ff"], self.cmd["w_ff"])
-        running = self.state in (APP_RUNNING, APP_DONE)
-        out["t_s"] = prm.imu_dt_s * (self.tick - self.start_tick) if running else 0.0
+        out["t_s"] = self._run_time()
         out["state"], out["faults"] = self.state, self.faults
         out["feedback"], out["controller"] = self.feedback, self.controller
-        disp = np.array([self.accel[0].kf.x[0], self.accel[1].kf.x[0], 0.0])
         out["pose_odo"], out["pose_gm"] = self.odo.pose, self.odo_gm.pose
-        out["pose_agm"] = self.odo_gm.pose + disp
+        out["pose_agm"] = self._agm_pose()
         out["pose_fb"], out["pose_ref"] = self.pose_fb, self.pose_ref
         out["v_ref_m_s"], out["w_ref_rad_s"] = self.v_ref, self.w_ref
         c = self.cmd

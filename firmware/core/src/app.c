@@ -164,6 +164,21 @@ static int all_finite(const float *v, int n)
     return 1;
 }
 
+/* Trajectory time at sample tick: counts from app_start while running (and past the end). */
+static float run_time_s(const app_t *app, uint32_t tick)
+{
+    return (app->state == APP_RUNNING || app->state == APP_DONE)
+               ? app->prm.imu_dt_s * (float)(tick - app->start_tick) : 0.0f;
+}
+
+/* Odometry with fused heading plus the accelerometer displacement (Odometry_AGM, Fig. 18). */
+static void agm_pose(const app_t *app, float pose[3])
+{
+    pose[0] = app->odo_gm.pose[0] + app->accel.axis[0].kf.x[0];
+    pose[1] = app->odo_gm.pose[1] + app->accel.axis[1].kf.x[0];
+    pose[2] = app->odo_gm.pose[2];
+}
+
 static void fusion_step(app_t *app, const imu_sample_t *raw, app_output_t *out)
 {
     const app_params_t *prm = &app->prm;
@@ -204,7 +219,6 @@ static void control_tick(app_t *app, const encoder_sample_t *enc, uint32_t tick)
     const float dt_s = prm->imu_dt_s * (float)prm->decimation;
     const float yaw = app->yaw.kf.x[0];
     traj_point_t pt;
-    float t_s;
 
     odometry_step(&app->odo, enc, dt_s, NULL);
     odometry_step(&app->odo_gm, enc, dt_s, &yaw);
@@ -217,18 +231,14 @@ static void control_tick(app_t *app, const encoder_sample_t *enc, uint32_t tick)
         memcpy(app->pose_fb, app->odo_gm.pose, sizeof(app->pose_fb));
         break;
     case FEEDBACK_AGM:
-        app->pose_fb[0] = app->odo_gm.pose[0] + app->accel.axis[0].kf.x[0];
-        app->pose_fb[1] = app->odo_gm.pose[1] + app->accel.axis[1].kf.x[0];
-        app->pose_fb[2] = app->odo_gm.pose[2];
+        agm_pose(app, app->pose_fb);
         break;
     default:
         memcpy(app->pose_fb, app->truth_pose, sizeof(app->pose_fb));
         break;
     }
 
-    t_s = (app->state == APP_RUNNING || app->state == APP_DONE)
-              ? prm->imu_dt_s * (float)(tick - app->start_tick) : 0.0f;
-    trajectory_eval(&app->traj, t_s, &pt);
+    trajectory_eval(&app->traj, run_time_s(app, tick), &pt);
     memcpy(app->pose_ref, pt.pose, sizeof(app->pose_ref));
     app->v_ref_m_s = pt.v_m_s;
     app->w_ref_rad_s = pt.w_rad_s;
@@ -269,22 +279,16 @@ void app_step(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, 
     if (out->control_ran) {
         control_tick(app, enc, tick);
     }
-    if (app->faults != 0u) {
-        app->state = APP_FAULT;
-        zero_command(&app->cmd);
-    }
+    /* Every fault went through app_report_fault: state FAULT, command zero, until reset. */
 
-    out->t_s = (app->state == APP_RUNNING || app->state == APP_DONE)
-                   ? prm->imu_dt_s * (float)(tick - app->start_tick) : 0.0f;
+    out->t_s = run_time_s(app, tick);
     out->state = (uint8_t)app->state;
     out->feedback = (uint8_t)prm->feedback;
     out->controller = (uint8_t)prm->ctrl.kind;
     out->faults = app->faults;
     memcpy(out->pose_odo, app->odo.pose, sizeof(out->pose_odo));
     memcpy(out->pose_gm, app->odo_gm.pose, sizeof(out->pose_gm));
-    out->pose_agm[0] = app->odo_gm.pose[0] + app->accel.axis[0].kf.x[0];
-    out->pose_agm[1] = app->odo_gm.pose[1] + app->accel.axis[1].kf.x[0];
-    out->pose_agm[2] = app->odo_gm.pose[2];
+    agm_pose(app, out->pose_agm);
     memcpy(out->pose_fb, app->pose_fb, sizeof(out->pose_fb));
     memcpy(out->pose_ref, app->pose_ref, sizeof(out->pose_ref));
     out->v_ref_m_s = app->v_ref_m_s;
