@@ -13,12 +13,25 @@ import numpy as np
 
 from .errors import UserError
 
-CONTROLLERS = ("lqr", "klancar")                    # controller_kind_t order
-FEEDBACKS = ("odometry", "gm", "agm", "truth")      # feedback_mode_t order
-APP_IDLE, APP_RUNNING, APP_DONE, APP_FAULT = range(4)
-FAULT_BITS = ("nonfinite", "kf", "deadline", "imu", "encoder", "motor", "link", "input")
-FAULT_NONFINITE, FAULT_KF, FAULT_DEADLINE, FAULT_IMU = 1, 2, 4, 8
-FAULT_ENCODER, FAULT_MOTOR, FAULT_LINK, FAULT_INPUT = 16, 32, 64, 128
+from .link import names as _names
+
+
+def _enum_names(enum: str, prefix: str) -> tuple[str, ...]:
+    """'lqr', 'klancar' ... in value order, read from the C header (never retyped here)."""
+    values = _names._enums()[enum]
+    assert sorted(values) == list(range(len(values))), enum
+    return tuple(values[v][len(prefix):].lower() for v in range(len(values)))
+
+
+CONTROLLERS = _enum_names("controller_kind_t", "CONTROLLER_")     # index = controller_kind_t
+FEEDBACKS = _enum_names("feedback_mode_t", "FEEDBACK_")           # index = feedback_mode_t
+APP_IDLE, APP_RUNNING, APP_DONE, APP_FAULT = (
+    _enum_names("app_state_t", "APP_").index(s) for s in ("idle", "running", "done", "fault"))
+_FAULT = {name: bit for bit, name in _names.fault_bits().items()}
+FAULT_NONFINITE, FAULT_KF, FAULT_DEADLINE, FAULT_IMU = (
+    _FAULT[n] for n in ("NONFINITE", "KF", "DEADLINE", "IMU"))
+FAULT_ENCODER, FAULT_MOTOR, FAULT_LINK, FAULT_INPUT = (
+    _FAULT[n] for n in ("ENCODER", "MOTOR", "LINK", "INPUT"))
 
 # app_output_t, with control_output_t flattened: (name, kind, shape). "f" = float, "u4"/"u1".
 OUTPUT_FIELDS = (

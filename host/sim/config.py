@@ -14,14 +14,15 @@ import numpy as np
 
 from codegen import config as cc
 from codegen.errors import ConfigError
+from host import params as P
 from host.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = ROOT / "codegen" / "robot.toml"
 
 SCENARIOS = ("l-curves", "square", "s-curve")
-CONTROLLERS = ("lqr", "klancar")
-FEEDBACKS = ("odometry", "gm", "agm", "truth")
+CONTROLLERS = P.CONTROLLERS
+FEEDBACKS = P.FEEDBACKS
 KICK_PROFILES = ("sine", "bang-bang")
 TURN_PROFILES = ("sine", "box", "bang-bang")
 
