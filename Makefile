@@ -11,7 +11,9 @@ GEN_STAMP := $(GEN)/.stamp
 
 HOST_CC     ?= gcc
 CORE_WARN   := -Wall -Wextra -Werror -Wdouble-promotion -Wshadow -Wstrict-prototypes -Wmissing-prototypes
-CORE_FP     := -std=c99 -O2 -ffp-contract=off -fno-math-errno
+# The core's numeric flags, one file for every build of it (K64F, QEMU, host cffi): without
+# -ffp-contract=off gcc fuses multiply-adds into the Cortex-M4F's VFMA and host/target differ.
+CORE_FP     := $(shell cat firmware/core/core.flags)
 CORE_INC    := -Ifirmware/core/include -I$(GEN)
 CORE_SRCS   := $(wildcard firmware/core/src/*.c)
 

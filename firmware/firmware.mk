@@ -48,7 +48,7 @@ $(FW_BOARDCFG): $(CONFIG) firmware/board/board_config.py $(STAMP)
 	$(PY) firmware/board/board_config.py --config $(CONFIG) --out $@
 
 # --- FRDM-K64F ---------------------------------------------------------------------------
-build/k64f/obj/%.o: %.c $(GEN_STAMP) $(FW_BOARDCFG)
+build/k64f/obj/%.o: %.c $(GEN_STAMP) $(FW_BOARDCFG) firmware/core/core.flags
 	@mkdir -p $(dir $@)
 	@echo "  CC [k64f] $<"
 	$(Q)$(ARM_CC) $(FW_CFLAGS) -DPROTO_BOARD_ID=PROTO_BOARD_K64F $(FW_INC) -c $< -o $@
@@ -76,7 +76,7 @@ flash: flash-ready
 	@sh firmware/board/k64f/flash.sh build/k64f/firmware.hex
 
 # --- QEMU mps2-an386 -----------------------------------------------------------------------
-build/mps2/obj/%.o: %.c $(GEN_STAMP) $(FW_BOARDCFG)
+build/mps2/obj/%.o: %.c $(GEN_STAMP) $(FW_BOARDCFG) firmware/core/core.flags
 	@mkdir -p $(dir $@)
 	@echo "  CC [mps2] $<"
 	$(Q)$(ARM_CC) $(FW_CFLAGS) -DPROTO_BOARD_ID=PROTO_BOARD_MPS2 $(FW_INC) -Ifirmware/board/mps2 -c $< -o $@

@@ -22,8 +22,9 @@ CDEF_DIR = Path(__file__).resolve().parent / "cdef"
 BUILD_DIR = ROOT / "build" / "cffi"
 MODULE = "_fwcore"
 
-# The same numeric flags as the firmware build (firmware/firmware.mk: CORE_FP_FLAGS).
-CORE_CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-fno-math-errno", "-fno-fast-math"]
+# The same numeric flags as the firmware builds (the Makefile's CORE_FP reads the same file).
+CORE_FLAGS_FILE = ROOT / "firmware" / "core" / "core.flags"
+CORE_CFLAGS = CORE_FLAGS_FILE.read_text().split()
 
 
 def sources() -> list[Path]:
@@ -33,7 +34,7 @@ def sources() -> list[Path]:
 def inputs() -> list[Path]:
     """Every file whose change requires a rebuild."""
     files = sources() + sorted(CORE_INC.glob("*.h")) + sorted(GEN_INC.glob("*.h"))
-    files += sorted(CDEF_DIR.glob("*.h")) + [Path(__file__).resolve()]
+    files += sorted(CDEF_DIR.glob("*.h")) + [CORE_FLAGS_FILE, Path(__file__).resolve()]
     return files
 
 
