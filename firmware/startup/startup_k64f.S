@@ -10,6 +10,8 @@
     .fpu fpv4-sp-d16
     .thumb
 
+#include "cortex_m4f_reset.inc"
+
 /* One vector: a weak alias to Default_Handler that a C handler of the same name overrides. */
     .macro vec name
     .weak \name
@@ -135,14 +137,7 @@ __isr_vector:
     .type Reset_Handler, %function
 Reset_Handler:
     cpsid   i
-    /* FPU: CPACR (0xE000ED88) CP10 and CP11 full access, then DSB/ISB so that the very next
-     * instruction may be a float one. */
-    ldr     r0, =0xE000ED88
-    ldr     r1, [r0]
-    orr     r1, r1, #(0xF << 20)
-    str     r1, [r0]
-    dsb
-    isb
+    fpu_enable                      /* before any float instruction: see the top */
     /* WDOG (0x40052000): UNLOCK = 0xC520 then 0xD928 (<= 20 bus clocks apart), then
      * STCTRLH = 0x01D2 (WDOGEN = 0), all within 256 bus clocks of reset. */
     ldr     r0, =0x40052000
@@ -152,23 +147,7 @@ Reset_Handler:
     strh    r2, [r0, #0x0E]
     movw    r1, #0x01D2
     strh    r1, [r0, #0x00]
-    /* .data: copy the load image from flash. */
-    ldr     r0, =__data_load__
-    ldr     r1, =__data_start__
-    ldr     r2, =__data_end__
-1:  cmp     r1, r2
-    ittt    lo
-    ldrlo   r3, [r0], #4
-    strlo   r3, [r1], #4
-    blo     1b
-    /* .bss: zero. */
-    ldr     r1, =__bss_start__
-    ldr     r2, =__bss_end__
-    movs    r3, #0
-2:  cmp     r1, r2
-    itt     lo
-    strlo   r3, [r1], #4
-    blo     2b
+    c_runtime_init
     /* Interrupts stay masked: main() enables them once the board is configured. */
     bl      main
 3:  wfi

@@ -7,6 +7,8 @@
     .fpu fpv4-sp-d16
     .thumb
 
+#include "cortex_m4f_reset.inc"
+
     .macro vec name
     .weak \name
     .thumb_set \name, Default_Handler
@@ -42,27 +44,8 @@ __isr_vector:
     .type Reset_Handler, %function
 Reset_Handler:
     cpsid   i
-    ldr     r0, =0xE000ED88         /* CPACR: CP10, CP11 full access */
-    ldr     r1, [r0]
-    orr     r1, r1, #(0xF << 20)
-    str     r1, [r0]
-    dsb
-    isb
-    ldr     r0, =__data_load__
-    ldr     r1, =__data_start__
-    ldr     r2, =__data_end__
-1:  cmp     r1, r2
-    ittt    lo
-    ldrlo   r3, [r0], #4
-    strlo   r3, [r1], #4
-    blo     1b
-    ldr     r1, =__bss_start__
-    ldr     r2, =__bss_end__
-    movs    r3, #0
-2:  cmp     r1, r2
-    itt     lo
-    strlo   r3, [r1], #4
-    blo     2b
+    fpu_enable
+    c_runtime_init
     bl      main
     bl      mps2_exit               /* main returned: leave QEMU with its status */
 3:  b       3b
