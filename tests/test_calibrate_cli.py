@@ -3,15 +3,14 @@ simulated robot with known hard iron and sensor biases) and offline on CSVs, che
 values the data were made from; every bad-input path exits 2."""
 from __future__ import annotations
 
-import json
 import math
 import shutil
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from cli_helpers import calibration_of, copy_config, run_json
 from host.__main__ import main
 from host.link.fake_firmware import FakeFirmware, SpinPlant
 
@@ -21,18 +20,7 @@ CONFIG = ROOT / "codegen" / "robot.toml"
 
 @pytest.fixture
 def cfg(tmp_path):
-    p = tmp_path / "robot.toml"
-    shutil.copy(CONFIG, p)
-    return p
-
-
-def calibration_of(path) -> dict:
-    return tomllib.loads(Path(path).read_text())["calibration"]
-
-
-def run_json(argv, capsys) -> dict:
-    assert main(argv + ["--json"]) == 0
-    return json.loads(capsys.readouterr().out)
+    return copy_config(tmp_path)
 
 
 def test_mag_over_the_link_spins_fits_writes_and_applies(cfg, tmp_path, capsys):

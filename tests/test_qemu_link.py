@@ -13,7 +13,6 @@ but tick durations count instructions, 8 ns each), so a loaded test machine cann
 DEADLINE fault in the middle of a spin; the monitor test runs both ways."""
 from __future__ import annotations
 
-import json
 import re
 import shutil
 import tomllib
@@ -23,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cli_helpers import calibration_of, copy_config, run_json
 from host.__main__ import main
 from host.errors import UserError
 from host.link.logfile import read_csv
@@ -66,18 +66,7 @@ def sim_firmware(extra_args=()):
 
 @pytest.fixture
 def cfg(tmp_path):
-    p = tmp_path / "robot.toml"
-    shutil.copy(CONFIG, p)
-    return p
-
-
-def calibration_of(path) -> dict:
-    return tomllib.loads(Path(path).read_text())["calibration"]
-
-
-def run_json(argv, capsys) -> dict:
-    assert main(argv + ["--json"]) == 0
-    return json.loads(capsys.readouterr().out)
+    return copy_config(tmp_path)
 
 
 @needs_sim
