@@ -71,6 +71,26 @@ class SimConfig:
     kicks: tuple[Pulse, ...]
     kick_settle_s: float
     divergence_m: float
+    # [sim.slope], [sim.motor_field] (optional tables; absent or zero = level floor, no field)
+    slope_angle_rad: float = 0.0
+    slope_direction_rad: float = 0.0
+    motor_field_uT_per_rad_s: np.ndarray = field(
+        default_factory=lambda: np.zeros((3, 2)))   # columns: right, left wheel; body x, y, z
+
+    @property
+    def sloped(self) -> bool:
+        return self.slope_angle_rad != 0.0
+
+    @property
+    def motor_field_on(self) -> bool:
+        return bool(np.any(self.motor_field_uT_per_rad_s))
+
+    def slope_matrix(self) -> np.ndarray:
+        """R_s: plane coordinates -> nav (NWU). The plane rises by slope_angle_rad towards the
+        nav direction slope_direction_rad (counter-clockwise from nav X = magnetic north):
+        R_s = R_z(beta) R_y(-alpha) R_z(-beta). The horizontal line across the slope keeps its
+        direction, so plane X/Y are nav X/Y unrolled onto the slope (R_s = I when level)."""
+        return slope_matrix(self.slope_angle_rad, self.slope_direction_rad)
 
     def trajectory(self, name: str):
         try:
@@ -87,7 +107,24 @@ class SimConfig:
 
 
 _SIM_KEYS = ("seed", "substeps", "tail_s", "start_pose_error", "wheels", "gyro", "accel",
-             "magnetometer", "mount", "angular_disturbance", "kicks", "metrics")
+             "magnetometer", "mount", "angular_disturbance", "kicks", "metrics", "slope",
+             "motor_field")
+
+
+def slope_matrix(angle_rad: float, direction_rad: float) -> np.ndarray:
+    """R_z(beta) R_y(-alpha) R_z(-beta): plane coordinates -> nav, see SimConfig.slope_matrix."""
+    ca, sa = math.cos(angle_rad), math.sin(angle_rad)
+    cb, sb = math.cos(direction_rad), math.sin(direction_rad)
+    rz = np.array([[cb, -sb, 0.0], [sb, cb, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[ca, 0.0, -sa], [0.0, 1.0, 0.0], [sa, 0.0, ca]])       # R_y(-alpha)
+    return rz @ ry @ rz.T
+
+
+def _optional(sim: Mapping, key: str, allowed: tuple[str, ...]) -> Mapping:
+    """An optional [sim.KEY] table: absent means all its keys at their neutral defaults."""
+    if key not in sim:
+        return {}
+    return _sub(sim, key, allowed)
 
 
 def _pulse(t: Mapping, w: str, profiles: tuple[str, ...]) -> tuple[float, str]:
@@ -119,6 +156,16 @@ def parse(base: "cc.Config", path: Path) -> SimConfig:
                                             "profile"))
     kk = _sub(sim, "kicks", ("enabled", "duration_s", "profile", "events"))
     met = _sub(sim, "metrics", ("kick_settle_s", "divergence_m"))
+    slope = _optional(sim, "slope", ("angle_deg", "direction_deg"))
+    motor = _optional(sim, "motor_field", ("right_uT_per_rad_s", "left_uT_per_rad_s"))
+    slope_deg = (cc.require_number(slope, "angle_deg", "sim.slope", minimum=-30.0, maximum=30.0)
+                 if "angle_deg" in slope else 0.0)
+    slope_dir = (cc.require_number(slope, "direction_deg", "sim.slope", minimum=-360.0,
+                                   maximum=360.0) if "direction_deg" in slope else 0.0)
+    motor_k = np.zeros((3, 2))
+    for j, key in enumerate(("right_uT_per_rad_s", "left_uT_per_rad_s")):
+        if key in motor:
+            motor_k[:, j] = _vec(motor, key, "sim.motor_field", 3, minimum=-100.0, maximum=100.0)
 
     soft = np.array(cc.require_matrix(mag, "soft_iron", "sim.magnetometer", 3, 3))
     if abs(np.linalg.det(soft)) < 1e-9:
@@ -188,6 +235,8 @@ def parse(base: "cc.Config", path: Path) -> SimConfig:
                                         maximum=60.0),
         divergence_m=cc.require_number(met, "divergence_m", "sim.metrics",
                                        exclusive_minimum=0.0),
+        slope_angle_rad=math.radians(slope_deg), slope_direction_rad=math.radians(slope_dir),
+        motor_field_uT_per_rad_s=motor_k,
     )
 
 

@@ -51,6 +51,26 @@ def check_choice(value: str, options: tuple[str, ...], what: str) -> str:
     return value
 
 
+def estimator_names() -> tuple[str, ...]:
+    """The attitude estimators the core offers: host.params.ESTIMATORS once the config has a
+    [fusion] estimator switch (issue 8), else only the thesis filters (5.19, 5.21)."""
+    from host import params as P
+
+    return tuple(getattr(P, "ESTIMATORS", ("thesis",)))
+
+
+def estimator_overrides(name: str | None) -> dict:
+    """The host.params.load keyword selecting the estimator NAME (None: the config's own).
+    UserError for a name the core does not offer. While host.params has no ESTIMATORS, only
+    "thesis" (the one estimator there is) is accepted and nothing is passed on."""
+    from host import params as P
+
+    if name is None:
+        return {}
+    check_choice(name, estimator_names(), "estimator")
+    return {"estimator": name} if hasattr(P, "ESTIMATORS") else {}
+
+
 def make_app(engine: str, config_path, scenario: str, controller: str, feedback: str,
              pose0: np.ndarray | None = None, **overrides):
     """A CoreApp or RefApp for the run (overrides: yaw_mode, tilt_mode)."""
@@ -72,14 +92,16 @@ def n_samples_for(cfg: C.SimConfig, scenario: str) -> int:
 
 def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
              engine: str = "core", seed: int | None = None, app=None,
-             app_overrides: dict | None = None,
+             app_overrides: dict | None = None, estimator: str | None = None,
              progress: Callable[[float], None] | None = None) -> SimResult:
     """One closed-loop run. `app` replaces the core (any object with start/step/run and
-    .params.decimation), for tests."""
+    .params.decimation), for tests. estimator: the core's attitude estimator by name
+    (estimator_names(); None: the config's)."""
     check_choice(scenario, C.SCENARIOS, "scenario")
     check_choice(controller, C.CONTROLLERS, "controller")
     check_choice(feedback, C.FEEDBACKS, "feedback")
     check_choice(engine, ENGINES, "engine")
+    overrides = {**estimator_overrides(estimator), **(app_overrides or {})}
     seed = cfg.seed if seed is None else int(seed)
     if seed < 0:
         raise UserError(f"--seed must be >= 0, got {seed}")
@@ -95,13 +117,14 @@ def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
     if app is None:
         # the core starts from the trajectory start: it does not know the true start error
         app = make_app(engine, cfg.path, scenario, controller, feedback, pose0=ref0,
-                       **(app_overrides or {}))
+                       **overrides)
     if int(app.params.decimation) != D:
         raise UserError("the core's decimation differs from rates.control_dt_s / imu_dt_s")
 
     imu = np.zeros((n, 9))
     enc = np.zeros((n, 2), dtype=np.int64)
-    sens.imu(plant.pose[0:1, 2], np.zeros(1), np.zeros((1, 2)), 0, imu[0:1])
+    sens.imu(plant.pose[0:1, 2], np.zeros(1), np.zeros((1, 2)), 0, imu[0:1],
+             wheel_rad_s=plant.wheel_rad_s[0:1])
     enc[0] = sens.encoders(plant.wheel_angle_rad[0:1])[0]
     use_truth = feedback == "truth"
     t0 = time.perf_counter()
@@ -115,7 +138,8 @@ def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
     while k < n - 1:
         m = plant.advance(cmd, D)
         sl = slice(k + 1, k + 1 + m)
-        sens.imu_from_truth(plant.pose, plant.vel_nav, k + 1, k + 1 + m, imu[sl])
+        sens.imu_from_truth(plant.pose, plant.vel_nav, k + 1, k + 1 + m, imu[sl],
+                            wheel_rad_s=plant.wheel_rad_s)
         enc[sl] = sens.encoders(plant.wheel_angle_rad[sl])
         out = app.run(imu[sl], enc[sl], plant.pose[sl] if use_truth else None)
         rec[sl] = out
@@ -128,4 +152,5 @@ def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
     return SimResult(cfg=cfg, scenario=scenario, controller=controller, feedback=feedback,
                      engine=engine, seed=seed, t=np.arange(n) * dt, truth=plant.pose.copy(),
                      imu=imu, enc=enc, rec=rec, wheel_rad_s=plant.wheel_rad_s.copy(),
-                     vel_nav=plant.vel_nav.copy(), wall_s=wall)
+                     vel_nav=plant.vel_nav.copy(), wall_s=wall,
+                     extra={"estimator": estimator} if estimator is not None else {})
