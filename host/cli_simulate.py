@@ -15,7 +15,21 @@ section, the encoders x4 quadrature. The disturbances of 6.1 are applied: a 0.5 
 nav Y at 30 s (seen by the accelerometer only). --json prints one object with
 rms_tracking_error_m, max_tracking_error_m, final_error_m, yaw_rmse_rad,
 position_estimate_rmse_m, kicks [{t, true_m, detected_m}], saturated_fraction and diverged
-(a diverged run has null metrics). Exit status 2 on bad input."""
+(a diverged run has null metrics). Exit status 2 on bad input.
+
+--log FILE.csv (or FILE.csv.gz) writes the sensor stream the core was fed, one row per IMU
+sample, plain CSV with a header, so `python -m host replay FILE.csv` runs on it:
+  t_s                 s
+  gx,gy,gz ax,ay,az   rad/s, m/s^2: raw (before the config's [calibration]), IMU axes
+  mx,my,mz            uT, raw (hard/soft iron of [sim.magnetometer] included)
+  qw,qx,qy,qz         truth, unit quaternion IMU -> nav; nav is NWU: x = magnetic north,
+                      y west, z up (the frame of host/baselines.py)
+  x_m,y_m,z_m         truth position in nav, m (z_m = 0 on a level floor)
+  yaw                 truth, rad: the Z-Y-X yaw of q (= the plant heading on a level floor)
+  movement            1 while the reference trajectory runs, 0 in the sim.tail_s after it
+The scenario's [sim.slope] (angle_deg, direction_deg) tilts the floor and [sim.motor_field]
+adds a magnetic field proportional to the wheel speeds (both off in the shipped config).
+--estimator NAME picks the core's attitude estimator (default: the config's)."""
 
 REPORT_EPILOG = """\
 Runs l-curves, square and s-curve with LQR and Klancar and all four feedbacks through the C core
@@ -46,6 +60,12 @@ def register(sub) -> None:
                    "(default agm: odometry + gyro/magnetometer yaw + accelerometer)")
     p.add_argument("--engine", default="core", metavar="NAME",
                    help="core (C core via cffi, default) | reference (float64 NumPy)")
+    p.add_argument("--estimator", metavar="NAME", default=None,
+                   help="the core's attitude estimator: "
+                   f"{' | '.join(_estimator_names())} (default: the config's)")
+    p.add_argument("--log", metavar="FILE.csv", default=None,
+                   help="write the raw sensor stream fed to the core and the truth "
+                   "(quaternion IMU -> nav NWU, position, yaw, movement) as CSV, see below")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
     p.add_argument("--plot", metavar="DIR", default=None,
                    help="write the run's figures (yaw, accelerometer, XY, velocities, errors) "
@@ -62,6 +82,12 @@ def register(sub) -> None:
                    help="output folder (default build/report)")
     _common(r)
     r.set_defaults(func=run_report)
+
+
+def _estimator_names() -> tuple[str, ...]:
+    from host.sim.runner import estimator_names
+
+    return estimator_names()
 
 
 def _fmt(v) -> str:
@@ -96,15 +122,23 @@ def run_simulate(args) -> int:
     from host.sim import runner as R
 
     R.check_choice(args.engine, R.ENGINES, "engine")
+    R.estimator_overrides(args.estimator)              # unknown name: one line, exit 2
     cfg, plot_dir = check_run_args(args)
+    log_path = _check_log_path(args.log)
 
     def progress(frac: float) -> None:
         if not args.json:
             print(f"  {frac * 100:3.0f} %", file=sys.stderr, flush=True)
 
     res = R.simulate(cfg, args.scenario, args.controller, args.feedback, engine=args.engine,
-                     seed=args.seed, progress=progress if args.engine == "reference" else None)
+                     seed=args.seed, estimator=args.estimator,
+                     progress=progress if args.engine == "reference" else None)
     m = M.compute(res)
+    if args.estimator is not None:
+        m["estimator"] = args.estimator
+    if log_path is not None:
+        from host.sim import log as L
+        m["log"] = str(L.write_log(res, log_path))
     if plot_dir is not None:
         from host import plots
         m["plots"] = [str(p) for p in plots.run_figures(res, plot_dir)]
@@ -126,7 +160,23 @@ def run_simulate(args) -> int:
               f"after it {_fmt(a['heading_estimate_error_after_rad'])} rad")
     for p in m.get("plots", []):
         print(f"  wrote {p}")
+    if log_path is not None:
+        print(f"  wrote {m['log']} ({len(res.t)} samples at {1.0 / cfg.imu_dt_s:g} Hz)")
     return 0
+
+
+def _check_log_path(path):
+    """--log FILE: its folder must exist (checked before the run, so no work is lost)."""
+    if path is None:
+        return None
+    from pathlib import Path
+
+    p = Path(path)
+    if p.is_dir():
+        raise UserError(f"--log {p}: is a folder, expected a file name such as run.csv")
+    if not p.parent.is_dir():
+        raise UserError(f"--log {p}: folder {p.parent} does not exist")
+    return p
 
 
 def run_report(args) -> int:
