@@ -1,0 +1,144 @@
+"""Yaw RMSE in simulation (issue 8): the core's fused yaw against x-io Fusion (imufusion),
+Madgwick and Mahony (ahrs) and VQF (vqf), all run on the same logged sensor stream.
+
+Two conditions, both the l-curves scenario with the thesis disturbances (the 0.5 rad angular
+disturbance at 10 s and the 0.5 m kicks): the shipped config (level floor, no motor field), and
+the same on a slope (default 5 deg rising towards nav 30 deg) with a motor-induced magnetic
+field proportional to the wheel speeds. For every estimator the core offers (host.params, via
+host.sim.runner.estimator_names) one closed-loop run is made with it in the loop; its stream is
+written with `simulate --log`'s writer, read back with `replay`'s reader, and the baselines run
+on exactly those samples (calibrated with the config's [calibration] as the core does), all
+with their library defaults. VQF is shown once more with its rest-time bias estimation and its
+magnetic disturbance rejection off (context only, not a baseline): a wheeled robot turning
+slower than VQF's 2 deg/s rest threshold on a smooth floor looks at rest to it, so it takes the
+turn rate for gyro bias, and the thesis's heavy magnetometer noise
+(sim.magnetometer.yaw_noise_var_rad2) keeps its magnetic disturbance flag up. RMSE is
+over t >= --skip-s (x-io Fusion ramps its gain for its first seconds) against the log's truth
+yaw. Prints a table; asserts nothing.
+
+    .venv/bin/python bench/bench_sim_yaw.py [--seed N] [--feedback agm] [--slope-deg 5]
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import tomlkit
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from host import baselines as BL  # noqa: E402
+from host import params as P  # noqa: E402
+from host.cli_replay import read_log  # noqa: E402
+from host.sim import config as C  # noqa: E402
+from host.sim import log as L  # noqa: E402
+from host.sim import runner as R  # noqa: E402
+
+
+def sloped_config(src: Path, out: Path, angle_deg: float, direction_deg: float,
+                  motor: list[float]) -> Path:
+    doc = tomlkit.parse(src.read_text())
+    sim = doc["sim"]
+    if "slope" not in sim:
+        sim["slope"] = tomlkit.table()
+    if "motor_field" not in sim:
+        sim["motor_field"] = tomlkit.table()
+    sim["slope"]["angle_deg"] = angle_deg
+    sim["slope"]["direction_deg"] = direction_deg
+    sim["motor_field"]["right_uT_per_rad_s"] = list(motor)
+    # mirror image for the left motor: same x and z, opposite y (motors either side of the IMU)
+    sim["motor_field"]["left_uT_per_rad_s"] = [motor[0], -motor[1], motor[2]]
+    out.write_text(tomlkit.dumps(doc))
+    return out
+
+
+def rmse(yaw: np.ndarray, truth: np.ndarray, keep: np.ndarray) -> tuple[float, float]:
+    e = BL.wrap(np.asarray(yaw, float) - truth)[keep]
+    return float(np.sqrt(np.mean(e * e))), float(np.max(np.abs(e)))
+
+
+def run_condition(label: str, cfg_path: Path, args, tmp: Path) -> list[tuple]:
+    cfg = C.load(cfg_path)
+    rows = []
+    for est in R.estimator_names():
+        res = R.simulate(cfg, "l-curves", "lqr", args.feedback, seed=args.seed, estimator=est)
+        log = L.write_log(res, tmp / f"{label.split()[0]}_{est}.csv")
+        t, imu = read_log(log)                          # the samples as `replay` sees them
+        truth = L.read_columns(log)["yaw"]
+        ps = P.load(cfg_path, trajectory="l-curves", **R.estimator_overrides(est))
+        cal = BL.calibrate(ps, imu)
+        dt = float(np.median(np.diff(t)))
+        yaw0 = float(res.truth[0, 2])
+        off = ps.mag_heading_offset_rad
+        est_yaw = {
+            f"core: {est}": res.rec["yaw_rad"],
+            "x-io Fusion (imufusion)": BL.wrap(BL.yaw_imufusion(cal, dt) - off),
+            "Madgwick (ahrs)": BL.wrap(BL.yaw_madgwick(cal, dt, yaw0 + off) - off),
+            "Mahony (ahrs)": BL.wrap(BL.yaw_mahony(cal, dt, yaw0 + off) - off),
+            "VQF (vqf)": BL.wrap(BL.yaw_vqf(cal, dt) - off),
+            "VQF, rest+mag. rej. off": BL.wrap(BL.yaw_vqf(
+                cal, dt, restBiasEstEnabled=False, magDistRejectionEnabled=False) - off),
+        }
+        keep = t >= args.skip_s
+        for name, y in est_yaw.items():
+            r, mx = rmse(y, truth, keep)
+            rows.append((label, est, name, r, mx))
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default=str(C.DEFAULT_CONFIG), help="config file")
+    ap.add_argument("--seed", type=int, default=None, help="noise seed (default: sim.seed)")
+    ap.add_argument("--feedback", default="agm",
+                    help="pose feedback of the closed loop (default agm, as the report)")
+    ap.add_argument("--slope-deg", type=float, default=5.0, help="slope angle, deg")
+    ap.add_argument("--slope-direction-deg", type=float, default=30.0,
+                    help="nav direction the slope rises towards, deg")
+    ap.add_argument("--motor-uT-per-rad-s", type=float, nargs=3, default=[0.5, 0.2, 1.0],
+                    metavar=("X", "Y", "Z"),
+                    help="right motor's body-frame field per rad/s of its wheel, uT; the left "
+                    "motor gets (X, -Y, Z)")
+    ap.add_argument("--skip-s", type=float, default=2.0, help="start-up excluded from RMSE, s")
+    args = ap.parse_args()
+    src = Path(args.config)
+    base = C.load(src)
+    turn = base.turn
+    m = args.motor_uT_per_rad_s
+    print(f"l-curves, LQR, feedback {args.feedback}, seed {base.seed if args.seed is None else args.seed}; "
+          f"angular disturbance: {turn.amount[0]:.2f} rad at {turn.t_s:g} s" if turn else
+          "angular disturbance off in this config")
+    print(f"slope condition: {args.slope_deg:g} deg rising towards nav {args.slope_direction_deg:g}"
+          f" deg; motor field right [{m[0]:g}, {m[1]:g}, {m[2]:g}] uT/(rad/s), left "
+          f"[{m[0]:g}, {-m[1]:g}, {m[2]:g}]; RMSE over t >= {args.skip_s:g} s")
+    with tempfile.TemporaryDirectory() as td:
+        tmp = Path(td)
+        slope = sloped_config(src, tmp / "slope.toml", args.slope_deg, args.slope_direction_deg,
+                              m)
+        rows = run_condition("level", src, args, tmp)
+        rows += run_condition(f"slope {args.slope_deg:g} deg + motor field", slope, args, tmp)
+    print()
+    print(f"{'condition':28s} {'loop':8s} {'estimator':26s} {'yaw RMSE rad':>12s} "
+          f"{'deg':>7s} {'max deg':>8s}")
+    for cond, loop, name, r, mx in rows:
+        print(f"{cond:28s} {loop:8s} {name:26s} {r:12.4f} {math.degrees(r):7.2f} "
+              f"{math.degrees(mx):8.2f}")
+    print()
+    for cond in dict.fromkeys(r[0] for r in rows):
+        for loop in dict.fromkeys(r[1] for r in rows if r[0] == cond):
+            sel = [r for r in rows if r[0] == cond and r[1] == loop]
+            core = sel[0]
+            best = min((r for r in sel[1:] if not r[2].endswith("off")), key=lambda r: r[3])
+            verdict = "no worse than" if core[3] <= best[3] else "worse than"
+            print(f"{cond}: core {loop} {core[3]:.4f} rad is {verdict} the best baseline, "
+                  f"{best[2]} {best[3]:.4f} rad ({core[3] / best[3]:.2f}x)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
