@@ -16,7 +16,7 @@ turn rate for gyro bias, and the thesis's heavy magnetometer noise
 over t >= --skip-s (x-io Fusion ramps its gain for its first seconds) against the log's truth
 yaw. Prints a table; asserts nothing.
 
-    .venv/bin/python bench/bench_sim_yaw.py [--seed N] [--feedback agm] [--slope-deg 5]
+    .venv/bin/python bench/bench_sim_yaw.py [--seed N] [--feedback agm truth] [--slope-deg 5]
 """
 from __future__ import annotations
 
@@ -34,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from host import baselines as BL  # noqa: E402
 from host import params as P  # noqa: E402
 from host.cli_replay import read_log  # noqa: E402
+from host.errors import UserError  # noqa: E402
 from host.sim import config as C  # noqa: E402
 from host.sim import log as L  # noqa: E402
 from host.sim import runner as R  # noqa: E402
@@ -64,9 +65,9 @@ def rmse(yaw: np.ndarray, truth: np.ndarray, keep: np.ndarray) -> tuple[float, f
 def run_condition(label: str, cfg_path: Path, args, tmp: Path) -> list[tuple]:
     cfg = C.load(cfg_path)
     rows = []
-    for est in R.estimator_names():
-        res = R.simulate(cfg, "l-curves", "lqr", args.feedback, seed=args.seed, estimator=est)
-        log = L.write_log(res, tmp / f"{label.split()[0]}_{est}.csv")
+    for fb, est in ((fb, est) for fb in args.feedback for est in R.estimator_names()):
+        res = R.simulate(cfg, "l-curves", "lqr", fb, seed=args.seed, estimator=est)
+        log = L.write_log(res, tmp / f"{label.split()[0]}_{fb}_{est}.csv")
         t, imu = read_log(log)                          # the samples as `replay` sees them
         truth = L.read_columns(log)["yaw"]
         ps = P.load(cfg_path, trajectory="l-curves", **R.estimator_overrides(est))
@@ -86,7 +87,7 @@ def run_condition(label: str, cfg_path: Path, args, tmp: Path) -> list[tuple]:
         keep = t >= args.skip_s
         for name, y in est_yaw.items():
             r, mx = rmse(y, truth, keep)
-            rows.append((label, est, name, r, mx))
+            rows.append((label, f"{fb}, {est}", name, r, mx))
     return rows
 
 
@@ -95,8 +96,10 @@ def main() -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default=str(C.DEFAULT_CONFIG), help="config file")
     ap.add_argument("--seed", type=int, default=None, help="noise seed (default: sim.seed)")
-    ap.add_argument("--feedback", default="agm",
-                    help="pose feedback of the closed loop (default agm, as the report)")
+    ap.add_argument("--feedback", nargs="+", default=["agm", "truth"],
+                    help="pose feedback(s) of the closed loop (default: agm, the report's "
+                    "stream, and truth, which keeps the estimator out of the loop so every "
+                    "estimator sees the very same stream)")
     ap.add_argument("--slope-deg", type=float, default=5.0, help="slope angle, deg")
     ap.add_argument("--slope-direction-deg", type=float, default=30.0,
                     help="nav direction the slope rises towards, deg")
@@ -110,9 +113,10 @@ def main() -> int:
     base = C.load(src)
     turn = base.turn
     m = args.motor_uT_per_rad_s
-    print(f"l-curves, LQR, feedback {args.feedback}, seed {base.seed if args.seed is None else args.seed}; "
-          f"angular disturbance: {turn.amount[0]:.2f} rad at {turn.t_s:g} s" if turn else
-          "angular disturbance off in this config")
+    seed = base.seed if args.seed is None else args.seed
+    print(f"l-curves, LQR, feedback {' and '.join(args.feedback)}, seed {seed}; "
+          + (f"angular disturbance: {turn.amount[0]:.2f} rad at {turn.t_s:g} s" if turn else
+             "angular disturbance off in this config"))
     print(f"slope condition: {args.slope_deg:g} deg rising towards nav {args.slope_direction_deg:g}"
           f" deg; motor field right [{m[0]:g}, {m[1]:g}, {m[2]:g}] uT/(rad/s), left "
           f"[{m[0]:g}, {-m[1]:g}, {m[2]:g}]; RMSE over t >= {args.skip_s:g} s")
@@ -123,10 +127,10 @@ def main() -> int:
         rows = run_condition("level", src, args, tmp)
         rows += run_condition(f"slope {args.slope_deg:g} deg + motor field", slope, args, tmp)
     print()
-    print(f"{'condition':28s} {'loop':8s} {'estimator':26s} {'yaw RMSE rad':>12s} "
+    print(f"{'condition':28s} {'feedback, in loop':18s} {'estimator':26s} {'yaw RMSE rad':>12s} "
           f"{'deg':>7s} {'max deg':>8s}")
     for cond, loop, name, r, mx in rows:
-        print(f"{cond:28s} {loop:8s} {name:26s} {r:12.4f} {math.degrees(r):7.2f} "
+        print(f"{cond:28s} {loop:18s} {name:26s} {r:12.4f} {math.degrees(r):7.2f} "
               f"{math.degrees(mx):8.2f}")
     print()
     for cond in dict.fromkeys(r[0] for r in rows):
@@ -135,10 +139,14 @@ def main() -> int:
             core = sel[0]
             best = min((r for r in sel[1:] if not r[2].endswith("off")), key=lambda r: r[3])
             verdict = "no worse than" if core[3] <= best[3] else "worse than"
-            print(f"{cond}: core {loop} {core[3]:.4f} rad is {verdict} the best baseline, "
+            print(f"{cond} ({loop}): core {core[3]:.4f} rad is {verdict} the best baseline, "
                   f"{best[2]} {best[3]:.4f} rad ({core[3] / best[3]:.2f}x)")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except UserError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from host.errors import UserError
@@ -147,6 +148,13 @@ def run_simulate(args) -> int:
         return 0
     print(f"{args.scenario}, {args.controller}, feedback {args.feedback}, engine {args.engine}, "
           f"seed {res.seed}: {m['duration_s']:.1f} s simulated in {res.wall_s:.3f} s")
+    if cfg.sloped:
+        print(f"  on a {math.degrees(cfg.slope_angle_rad):g} deg slope rising towards nav "
+              f"{math.degrees(cfg.slope_direction_rad):g} deg (sim.slope)")
+    if cfg.motor_field_on:
+        k = cfg.motor_field_uT_per_rad_s
+        print(f"  motor field (sim.motor_field), uT per rad/s: right {k[:, 0].tolist()}, "
+              f"left {k[:, 1].tolist()}")
     if m["diverged"]:
         print(f"  DIVERGED: {m['diverged_reason']}")
     for k in M.METRIC_KEYS:

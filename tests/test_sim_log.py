@@ -286,6 +286,27 @@ def test_motor_field_is_proportional_to_wheel_speed(tmp_path):
     np.testing.assert_allclose(m_on[stopped, 6:9], m_off[stopped, 6:9], atol=1e-5)
 
 
+# ------------------------------------------------------------------- baselines on a sim log
+def test_baselines_track_a_noise_free_simulated_log_on_a_slope(tmp_path):
+    """Every baseline the benchmark uses, VQF's ENU -> NWU turn included, follows the truth
+    yaw of a logged noise-free slope run (a frame slip gives errors of ~1 rad)."""
+    from host import baselines as BL
+    from host.cli_replay import read_log
+
+    cfg = load_with(tmp_path, SLOPE, quiet=True)
+    res = R.simulate(cfg, "s-curve", "lqr", "truth")
+    p = L.write_log(res, tmp_path / "s.csv")
+    t, imu = read_log(p)
+    truth = L.read_columns(p)["yaw"]
+    dt, y0 = 0.02, float(truth[0])
+    for name, yaw in (("vqf", BL.yaw_vqf(imu, dt)), ("imufusion", BL.yaw_imufusion(imu, dt)),
+                      ("madgwick", BL.yaw_madgwick(imu, dt, y0)),
+                      ("mahony", BL.yaw_mahony(imu, dt, y0))):
+        e = M.wrap(yaw - truth)[t >= 3.0]
+        # the kicks tilt the accelerometer-corrected filters for a moment (Madgwick: 0.03 rad)
+        assert math.sqrt(np.mean(e * e)) < 0.01 and np.max(np.abs(e)) < 0.1, name
+
+
 # ------------------------------------------------------------------------------- config keys
 @pytest.mark.parametrize("changes,key", [
     ({"sim.slope.angle_deg": 45.0}, "sim.slope.angle_deg"),

@@ -1,2 +1,3 @@
 """Closed-loop simulation of the thesis experiments (chapter 6): plant, sensors, disturbances,
-the runner that drives the C core (or the float64 reference) and the metrics."""
+the runner that drives the C core (or the float64 reference), the metrics, and the run as an IMU
+log with truth (log.py, `simulate --log`)."""

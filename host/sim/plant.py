@@ -6,6 +6,11 @@ w(t) = c + (w0 - c) exp(-t / tau) exactly; the plant splits every IMU sample int
 sub-steps, takes the exact mean wheel speeds over each sub-step and moves along the closed-form
 arc for them (chord v h sinc, heading at the sub-step midpoint). Wheel angles (for the encoders)
 and speeds at the sample instants are exact.
+
+On a slope (sim.slope) nothing here changes: the wheels roll in the plane and hold the robot
+when commanded to stand, so the pose, velocities and pushes are all in the plane's coordinates
+(nav X/Y unrolled onto the slope, SimConfig.slope_matrix maps them into nav); the sensors and
+host/sim/log.py carry the tilt.
 """
 from __future__ import annotations
 
