@@ -40,6 +40,20 @@ from host.sim import log as L  # noqa: E402
 from host.sim import runner as R  # noqa: E402
 
 
+def vqf_yaw(imu: np.ndarray, dt_s: float, **params) -> np.ndarray:
+    """VQF's yaw (rad, NWU) with its defaults unless params (VQFParams names) say otherwise.
+    Uses host.baselines' VQF where it has one (issue 8 item 4); else the same call here: VQF's
+    online 9-D quaternion, whose nav frame is ENU (north = +Y), turned by -pi/2 about Z."""
+    if "vqf" in BL.BASELINES:
+        return BL.quat_yaw(BL.quaternions("vqf", imu, dt_s, **params))
+    from vqf import VQF
+
+    c = np.ascontiguousarray
+    q = np.asarray(VQF(dt_s, **params).updateBatch(c(imu[:, 0:3], float), c(imu[:, 3:6], float),
+                                                   c(imu[:, 6:9], float))["quat9D"], float)
+    return BL.wrap(BL.quat_yaw(q) - math.pi / 2)
+
+
 def sloped_config(src: Path, out: Path, angle_deg: float, direction_deg: float,
                   motor: list[float]) -> Path:
     doc = tomlkit.parse(src.read_text())
@@ -80,8 +94,8 @@ def run_condition(label: str, cfg_path: Path, args, tmp: Path) -> list[tuple]:
             "x-io Fusion (imufusion)": BL.wrap(BL.yaw_imufusion(cal, dt) - off),
             "Madgwick (ahrs)": BL.wrap(BL.yaw_madgwick(cal, dt, yaw0 + off) - off),
             "Mahony (ahrs)": BL.wrap(BL.yaw_mahony(cal, dt, yaw0 + off) - off),
-            "VQF (vqf)": BL.wrap(BL.yaw_vqf(cal, dt) - off),
-            "VQF, rest+mag. rej. off": BL.wrap(BL.yaw_vqf(
+            "VQF (vqf)": BL.wrap(vqf_yaw(cal, dt) - off),
+            "VQF, rest+mag. rej. off": BL.wrap(vqf_yaw(
                 cal, dt, restBiasEstEnabled=False, magDistRejectionEnabled=False) - off),
         }
         keep = t >= args.skip_s

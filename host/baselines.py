@@ -172,20 +172,3 @@ def yaw_table(imu_cal: np.ndarray, dt_s: float, yaw_true: np.ndarray, fused_yaw:
                      "max_abs_rad": float(np.max(np.abs(e))),
                      "final_abs_rad": float(abs(e[-1]))}
     return out
-
-
-def yaw_vqf(imu: np.ndarray, dt_s: float, quaternions: bool = False, **params) -> np.ndarray:
-    """VQF (PyPI vqf, Laidig & Seel 2023), 9-D with its defaults (rest detection, bias
-    estimation, magnetic disturbance rejection on) unless params (VQFParams names) say
-    otherwise, online (causal) update. VQF's nav frame is ENU (north = +Y), so its quaternion is
-    turned by -pi/2 about Z into NWU here."""
-    from vqf import VQF
-
-    out = VQF(dt_s, **params).updateBatch(np.ascontiguousarray(imu[:, 0:3], float),
-                                np.ascontiguousarray(imu[:, 3:6], float),
-                                np.ascontiguousarray(imu[:, 6:9], float))
-    q = np.asarray(out["quat9D"], float)
-    h = math.sqrt(0.5)                        # q_z(-pi/2) * q_enu, as [w, x, y, z]
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    q = h * np.stack([w + z, x + y, y - x, z - w], axis=1)
-    return q if quaternions else quat_yaw(q)

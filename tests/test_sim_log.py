@@ -288,10 +288,17 @@ def test_motor_field_is_proportional_to_wheel_speed(tmp_path):
 
 # ------------------------------------------------------------------- baselines on a sim log
 def test_baselines_track_a_noise_free_simulated_log_on_a_slope(tmp_path):
-    """Every baseline the benchmark uses, VQF's ENU -> NWU turn included, follows the truth
-    yaw of a logged noise-free slope run (a frame slip gives errors of ~1 rad)."""
+    """Every baseline bench/bench_sim_yaw.py uses, VQF's ENU -> NWU turn included, follows the
+    truth yaw of a logged noise-free slope run (a frame slip gives errors of ~1 rad)."""
+    import importlib.util
+
     from host import baselines as BL
     from host.cli_replay import read_log
+
+    spec = importlib.util.spec_from_file_location("bench_sim_yaw",
+                                                  ROOT / "bench" / "bench_sim_yaw.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
 
     cfg = load_with(tmp_path, SLOPE, quiet=True)
     res = R.simulate(cfg, "s-curve", "lqr", "truth")
@@ -299,7 +306,7 @@ def test_baselines_track_a_noise_free_simulated_log_on_a_slope(tmp_path):
     t, imu = read_log(p)
     truth = L.read_columns(p)["yaw"]
     dt, y0 = 0.02, float(truth[0])
-    for name, yaw in (("vqf", BL.yaw_vqf(imu, dt)), ("imufusion", BL.yaw_imufusion(imu, dt)),
+    for name, yaw in (("vqf", bench.vqf_yaw(imu, dt)), ("imufusion", BL.yaw_imufusion(imu, dt)),
                       ("madgwick", BL.yaw_madgwick(imu, dt, y0)),
                       ("mahony", BL.yaw_mahony(imu, dt, y0))):
         e = M.wrap(yaw - truth)[t >= 3.0]
