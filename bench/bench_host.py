@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
             t_imuf.append(f)
     print(f"host batched loops, {args.samples} samples of the l-curves stream ({1 / dt:.0f} Hz), "
           f"median of {args.repeat} interleaved runs")
-    print(f"{"engine":52s} {'samples/s':>12s} {'ns/sample':>10s}")
+    print(f"{'engine':52s} {'samples/s':>12s} {'ns/sample':>10s}")
 
     def row(name, times, n):
         med = statistics.median(times)

@@ -1,5 +1,6 @@
 /* accel_integrator.c - accelerometer double integration (5.23, 5.24) per navigation axis with the
  * threshold discriminator and zero-velocity update (ZVU) of 6.1.2. */
+#include <float.h>
 #include <string.h>
 #include "accel_integrator.h"
 #include "fw_math.h"
@@ -107,6 +108,14 @@ static float axis_step(accel_axis_t *ax, float a_m_s2)
         kf_predict(&ax->kf, NULL);
         kf_innovation(&ax->kf, &a, &innov);
         (void)kf_update(&ax->kf, &innov);
+    }
+    /* With the discriminator's zeros as measurements the acceleration state decays by (1 - k2)
+     * a sample and passes through the subnormal range (below FLT_MIN) on most samples; x86
+     * handles subnormals in microcode, about twice the cost of the whole host step. Flush it:
+     * the value is below 1.2e-38 m/s^2, far under any result's resolution, and the same C
+     * decides on both targets, so host and Cortex-M4 stay bit-identical. */
+    if (ax->kf.x[2] < FLT_MIN && ax->kf.x[2] > -FLT_MIN) {
+        ax->kf.x[2] = 0.0f;
     }
 
     /* ZVU: N consecutive zero accelerations mean the body is not accelerating: the integrated
