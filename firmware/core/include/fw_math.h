@@ -29,6 +29,8 @@
 #ifndef FW_MATH_H
 #define FW_MATH_H
 
+#include <stdint.h>
+
 #define FW_PI_F                 (3.14159274f)   /* float32 nearest pi (8.7e-8 above pi) */
 #define FW_HALF_PI_F            (1.57079637f)
 #define FW_TWO_PI_F             (6.28318548f)
@@ -52,8 +54,17 @@ float fw_atanf(float x);
 float fw_sqrtf(float x);
 /* x wrapped to [-FW_PI_F, FW_PI_F): x - 2 pi k for the integer k that lands there. */
 float fw_wrap_pi(float x_rad);
-/* 1 when x is neither infinite nor NaN (a bit test: immune to -ffast-math). */
-int fw_isfinite(float x);
+/* 1 when x is neither infinite nor NaN (a bit test: immune to -ffast-math). Inline: the app
+ * tests every input and estimate of every tick, and a call costs more than the test. */
+static inline int fw_isfinite(float x)
+{
+    union {
+        float f;
+        uint32_t u;
+    } v;
+    v.f = x;
+    return (v.u & 0x7f800000u) != 0x7f800000u;
+}
 /* |x| by clearing the sign bit (also for NaN and -0). */
 float fw_fabsf(float x);
 /* x limited to [lo, hi] (lo <= hi required; if lo > hi the result is lo). NaN is returned

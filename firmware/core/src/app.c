@@ -261,13 +261,12 @@ void app_step(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, 
     const app_params_t *prm = &app->prm;
     const uint32_t tick = app->tick;
 
-    memset(out, 0, sizeof(*out));
-    out->tick = tick;
-    out->control_ran = (uint8_t)((tick % prm->decimation) == 0u);
-
+    /* Every field of *out is written below on every tick (fusion_step writes all of its own),
+     * so there is no per-tick memset; only a sample that is not fused leaves its fields 0. */
     if (!all_finite(imu->gyro_rad_s, 3) || !all_finite(imu->accel_m_s2, 3) ||
         !all_finite(imu->mag_uT, 3)) {
         /* A bad sample is not fused: it would poison the filter states for good. */
+        memset(out, 0, sizeof(*out));
         app_report_fault(app, APP_FAULT_INPUT);
     } else {
         fusion_step(app, imu, out);
@@ -276,6 +275,8 @@ void app_step(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, 
             app_report_fault(app, APP_FAULT_NONFINITE);
         }
     }
+    out->tick = tick;
+    out->control_ran = (uint8_t)((tick % prm->decimation) == 0u);
     if (out->control_ran) {
         control_tick(app, enc, tick);
     }

@@ -70,11 +70,6 @@ static int fw_isnan(float x)
     return (fw_bits(x) & 0x7fffffffu) > 0x7f800000u;
 }
 
-int fw_isfinite(float x)
-{
-    return (fw_bits(x) & 0x7f800000u) != 0x7f800000u;
-}
-
 float fw_fabsf(float x)
 {
     fw_bits_t v;
