@@ -271,6 +271,7 @@ class TiltKfCfg:
     mode: str
     p0_diag: tuple[float, float, float, float]
     accel_reject_m_s2: float    # skip the accelerometer update above this gravity residual (0: never)
+    accel_recovery_s: float     # ... but accept again after this long of consecutive skips
 
 
 @dataclass(frozen=True)
@@ -451,12 +452,14 @@ def _yaw_kf(data: Mapping) -> YawKfCfg:
 def _tilt_kf(data: Mapping) -> TiltKfCfg:
     w = "tilt_kf"
     t = require_table(data, w)
-    reject_unknown(t, ("q", "r_diag", "mode", "p0_diag", "accel_reject_m_s2"), w)
+    reject_unknown(t, ("q", "r_diag", "mode", "p0_diag", "accel_reject_m_s2", "accel_recovery_s"), w)
     return TiltKfCfg(q=_variance(t, "q", w, strict=False),
                      r_diag=_variance_list(t, "r_diag", w, 2, strict=True),  # type: ignore
                      mode=require_string(t, "mode", w, KF_MODES),
                      p0_diag=_variance_list(t, "p0_diag", w, 4, strict=False),  # type: ignore
-                     accel_reject_m_s2=require_number(t, "accel_reject_m_s2", w, minimum=0.0))
+                     accel_reject_m_s2=require_number(t, "accel_reject_m_s2", w, minimum=0.0),
+                     accel_recovery_s=require_number(t, "accel_recovery_s", w,
+                                                     exclusive_minimum=0.0, maximum=3600.0))
 
 
 def _accel_kf(data: Mapping) -> AccelKfCfg:

@@ -84,6 +84,7 @@ def fill_app_params(prm_c, ps: P.ParamSet) -> None:
     prm_c.mag_heading_offset_rad = ps.mag_heading_offset_rad
     prm_c.gravity_m_s2 = ps.gravity_m_s2
     prm_c.tilt_reject_m_s2 = ps.tilt_reject_m_s2
+    prm_c.tilt_recovery_s = ps.tilt_recovery_s
     prm_c.imu_dt_s = ps.imu_dt_s
     prm_c.decimation = ps.decimation
 

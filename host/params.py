@@ -74,6 +74,7 @@ class ParamSet:
     decimation: int
     gravity_m_s2: float
     tilt_reject_m_s2: float          # tilt KF skips accelerometer updates above this residual
+    tilt_recovery_s: float           # ... until this long of consecutive skips: the gate recovers
     wheel_base_m: float
     wheel_radius_m: float
     counts_per_rev: float
@@ -151,7 +152,7 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
     cal = cfg.calibration
     return ParamSet(
         imu_dt_s=dt, decimation=cfg.rates.decimation, gravity_m_s2=cfg.robot.gravity_m_s2,
-        tilt_reject_m_s2=cfg.tilt_kf.accel_reject_m_s2,
+        tilt_reject_m_s2=cfg.tilt_kf.accel_reject_m_s2, tilt_recovery_s=cfg.tilt_kf.accel_recovery_s,
         wheel_base_m=cfg.robot.wheel_base_m, wheel_radius_m=cfg.robot.wheel_radius_m,
         counts_per_rev=float(cfg.robot.encoder_ppr * cfg.robot.encoder_quadrature),
         v_max_m_s=cfg.limits.v_max_m_s, w_max_rad_s=cfg.limits.w_max_rad_s,

@@ -191,7 +191,7 @@ def test_models_follow_the_thesis_equations():
 
 
 def test_tilt_gain_is_two_decoupled_yaw_like_filters():
-    d = kalman.design_tilt(TiltKfCfg(0.01, (0.01, 0.03), "steady", (0.1,) * 4, 0.5), 0.02)
+    d = kalman.design_tilt(TiltKfCfg(0.01, (0.01, 0.03), "steady", (0.1,) * 4, 0.5, 1.0), 0.02)
     k1 = kalman.steady_state(kalman.yaw_model(0.01, 0.01, 0.02)).K[:, 0]
     k2 = kalman.steady_state(kalman.yaw_model(0.01, 0.03, 0.02)).K[:, 0]
     np.testing.assert_allclose(d.K[[0, 1], 0], k1, rtol=1e-8)

@@ -304,7 +304,7 @@ def test_tilt_filter_does_not_mistake_a_push_for_tilt(reject):
     prm = ffi.new("app_params_t *")
     fill_app_params(prm, ps)
     tf = ffi.new("tilt_fusion_t *")
-    assert lib.tilt_fusion_init(tf, ffi.addressof(prm.tilt_model), 9.8, reject) == 0
+    assert lib.tilt_fusion_init(tf, ffi.addressof(prm.tilt_model), 9.8, reject, 1.0) == 0
     roll, pitch = ffi.new("float *"), ffi.new("float *")
     for _ in range(100):
         lib.tilt_fusion_step(tf, fl([0, 0, 0]), fl([0, 0, 9.8]), roll, pitch)
@@ -318,7 +318,7 @@ def test_tilt_filter_does_not_mistake_a_push_for_tilt(reject):
     else:
         assert pitch[0] < -0.25 and tf.rejected == 0
         assert abs(lv[0]) < 0.5                 # ... and is cancelled without the rejection
-    assert lib.tilt_fusion_init(tf, ffi.addressof(prm.tilt_model), 9.8, -1.0) == lib.ARM_MATH_ARGUMENT_ERROR
+    assert lib.tilt_fusion_init(tf, ffi.addressof(prm.tilt_model), 9.8, -1.0, 1.0) == lib.ARM_MATH_ARGUMENT_ERROR
 
 
 def test_closed_form_accel_kf_equals_the_general_filter():

@@ -39,15 +39,19 @@ void kf_predict(kf_t *kf, const float *u);
 void kf_innovation(const kf_t *kf, const float *y, float *innovation);
 arm_status kf_update(kf_t *kf, const float *innovation);
 
-typedef struct { kf_t kf; float gyro_only_rad; float mag_yaw_rad; } yaw_fusion_t;
+typedef struct { kf_t kf; float gyro_only_rad; float mag_yaw_rad; uint8_t closed_form; } yaw_fusion_t;
 void yaw_fusion_default_model(kf_model_t *model);
 arm_status yaw_fusion_init(yaw_fusion_t *yf, const kf_model_t *model, float yaw0_rad);
 float yaw_fusion_step(yaw_fusion_t *yf, float gyro_z_rad_s, float mag_yaw_rad);
 
-typedef struct { kf_t kf; float gravity_m_s2; float reject_m_s2; uint32_t rejected; } tilt_fusion_t;
+typedef struct {
+    kf_t kf; float gravity_m_s2; float reject_m_s2; uint32_t rejected; uint32_t recovery_samples;
+    uint32_t reject_run; float norm_lo_sq; float norm_hi_sq; uint8_t recovering; uint8_t primed;
+    uint8_t closed_form;
+} tilt_fusion_t;
 void tilt_fusion_default_model(kf_model_t *model);
 arm_status tilt_fusion_init(tilt_fusion_t *tf, const kf_model_t *model, float gravity_m_s2,
-                            float reject_m_s2);
+                            float reject_m_s2, float recovery_s);
 void tilt_fusion_step(tilt_fusion_t *tf, const float gyro_rad_s[3], const float accel_m_s2[3],
                       float *roll_rad, float *pitch_rad);
 
@@ -112,7 +116,8 @@ typedef struct {
     kf_model_t yaw_model; kf_model_t tilt_model; kf_model_t accel_model;
     accel_conditioner_t accel_cond; imu_calib_t calib; odometry_params_t odo;
     control_params_t ctrl;
-    float mag_heading_offset_rad; float gravity_m_s2; float tilt_reject_m_s2; float imu_dt_s;
+    float mag_heading_offset_rad; float gravity_m_s2; float tilt_reject_m_s2; float tilt_recovery_s;
+    float imu_dt_s;
     uint16_t decimation;
 } app_params_t;
 

@@ -19,7 +19,8 @@ class RefApp:
         self.traj = Trajectory(params.trajectory_start, params.trajectory_segments)
         p0 = self.traj.start if pose0 is None else np.asarray(pose0, float)
         self.yaw = YawFusion(params.yaw_model, p0[2])
-        self.tilt = TiltFusion(params.tilt_model, params.gravity_m_s2, params.tilt_reject_m_s2)
+        self.tilt = TiltFusion(params.tilt_model, params.gravity_m_s2, params.tilt_reject_m_s2,
+                               params.tilt_recovery_s)
         self.accel = [AccelAxis(params.accel_model, params.discriminator_m_s2, params.zvu_buffer)
                       for _ in range(2)]
         od = (params.wheel_base_m, params.wheel_radius_m, params.counts_per_rev)

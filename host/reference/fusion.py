@@ -95,22 +95,56 @@ class YawFusion:
 
 class TiltFusion:
     """(5.21): states [theta, b_theta, psi, b_psi], inputs [gyro_y, gyro_x]. The accelerometer
-    update is skipped while |a - g_body(predicted attitude)| > reject (the body accelerates)."""
+    update is skipped while |a - g_body(predicted attitude)| > reject (the body accelerates);
+    after recovery_s of consecutive skips (in samples of the model's T_s = B[0, 0]) every sample
+    with | |a| - g | <= reject is taken again until the first test passes (the recovery). Roll
+    and pitch start from the first sample with | |a| - g | <= reject (any sample if reject is
+    0), the biases from 0. Mirrors firmware/core/src/tilt_fusion.c in float64."""
 
-    def __init__(self, model, gravity=9.8, reject=0.0):
+    def __init__(self, model, gravity=9.8, reject=0.0, recovery_s=1.0):
         self.kf = KalmanFilter(model)
         self.g, self.reject = gravity, reject
+        ts = float(np.asarray(model.B, float).ravel()[0])
+        if not (recovery_s > 0.0 and ts > 0.0):
+            raise ValueError("recovery_s and the model's T_s must be > 0")
+        self.recovery_samples = max(1, int(recovery_s / ts + 0.5))
         self.rejected = 0
+        self.reject_run = 0
+        self.recovering = False
+        self.primed = False
+
+    def _residual_ok(self, accel):
+        th, psi = self.kf.x[0], self.kf.x[2]
+        g_body = self.g * np.array([-np.sin(th), np.sin(psi) * np.cos(th), np.cos(psi) * np.cos(th)])
+        return np.linalg.norm(np.asarray(accel) - g_body) <= self.reject
+
+    def _accept(self, accel):
+        if not self.reject > 0:
+            return True
+        norm_ok = abs(np.linalg.norm(accel) - self.g) <= self.reject
+        if not self.primed:
+            return norm_ok
+        if self._residual_ok(accel):
+            self.reject_run, self.recovering = 0, False
+            return True
+        if self.recovering:
+            return norm_ok
+        self.reject_run += 1
+        if self.reject_run >= self.recovery_samples:
+            self.recovering = True
+        return False
 
     def step(self, gyro, accel):
         self.kf.predict([gyro[1], gyro[0]])
-        th, psi = self.kf.x[0], self.kf.x[2]
-        g_body = self.g * np.array([-np.sin(th), np.sin(psi) * np.cos(th), np.cos(psi) * np.cos(th)])
-        if self.reject > 0 and np.linalg.norm(np.asarray(accel) - g_body) > self.reject:
+        if not self._accept(accel):
             self.rejected += 1
             return float(self.kf.x[2]), float(self.kf.x[0])
         roll_a, pitch_a = accel_roll_pitch(accel)
-        self.kf.update([wrap_pi(pitch_a - self.kf.x[0]), wrap_pi(roll_a - self.kf.x[2])])
+        if not self.primed:
+            self.kf.x[0], self.kf.x[2] = pitch_a, roll_a
+            self.primed = True
+        else:
+            self.kf.update([wrap_pi(pitch_a - self.kf.x[0]), wrap_pi(roll_a - self.kf.x[2])])
         return float(self.kf.x[2]), float(self.kf.x[0])
 
 

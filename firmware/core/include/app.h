@@ -46,6 +46,7 @@ typedef struct {
     float mag_heading_offset_rad;   /* subtracted from the magnetometer yaw */
     float gravity_m_s2;
     float tilt_reject_m_s2;         /* tilt_fusion_init's reject_m_s2 */
+    float tilt_recovery_s;          /* tilt_fusion_init's recovery_s */
     float imu_dt_s;
     uint16_t decimation;            /* control every decimation-th IMU sample */
 } app_params_t;

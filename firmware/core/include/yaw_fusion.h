@@ -9,6 +9,7 @@ typedef struct {
     kf_t kf;                /* x = [phi, b_phi] */
     float gyro_only_rad;    /* pure gyro integration, for comparison (Fig. 19) */
     float mag_yaw_rad;      /* last magnetometer yaw measurement */
+    uint8_t closed_form;    /* 1: steady (5.19) shape: the KF steps written out (same bits) */
 } yaw_fusion_t;
 
 /* Generated defaults (kalman_gains.h) into model. */

@@ -23,6 +23,7 @@ void app_default_params(app_params_t *prm)
     prm->mag_heading_offset_rad = CAL_MAG_HEADING_OFFSET_RAD;
     prm->gravity_m_s2 = ROBOT_GRAVITY_M_S2;
     prm->tilt_reject_m_s2 = TILT_KF_ACCEL_REJECT_M_S2;
+    prm->tilt_recovery_s = TILT_KF_ACCEL_RECOVERY_S;
     prm->imu_dt_s = RATE_IMU_DT_S;
     prm->decimation = RATE_CONTROL_DECIMATION;
 }
@@ -40,7 +41,8 @@ static int reset_estimators(app_t *app, const float pose0[3])
 {
     const app_params_t *prm = &app->prm;
     if (yaw_fusion_init(&app->yaw, &prm->yaw_model, pose0[2]) != ARM_MATH_SUCCESS ||
-        tilt_fusion_init(&app->tilt, &prm->tilt_model, prm->gravity_m_s2, prm->tilt_reject_m_s2) !=
+        tilt_fusion_init(&app->tilt, &prm->tilt_model, prm->gravity_m_s2, prm->tilt_reject_m_s2,
+                         prm->tilt_recovery_s) !=
             ARM_MATH_SUCCESS ||
         accel_integrator_init(&app->accel, &prm->accel_model, &prm->accel_cond) != ARM_MATH_SUCCESS) {
         return -1;
