@@ -17,14 +17,31 @@ CORE_FP     := $(shell cat firmware/core/core.flags)
 CORE_INC    := -Ifirmware/core/include -I$(GEN)
 CORE_SRCS   := $(wildcard firmware/core/src/*.c)
 
-.PHONY: all main venv generate core-check core test report fuzz clean help
+.PHONY: all main venv generate core-check core test report fuzz clean help firmware-skipped arm-toolchain
 
 all: main
 
+# The ARM toolchain is checked before anything uses it: without it `make` builds everything
+# else and says what it skipped; the firmware targets stop with the install command.
+ARM_PREFIX   ?= arm-none-eabi-
+ARM_INSTALL  := sudo apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
+HAVE_ARM_GCC := $(shell command -v $(ARM_PREFIX)gcc 2>/dev/null)
+
 # The main job: design + headers, the K64F image, and the closed-loop demo (all scenarios,
 # both controllers, every feedback, through the C core) with its report.
-main: generate core-check flash-ready report
-	@echo "main job done: firmware in build/k64f/, report in build/report/report.md"
+main: generate core-check $(if $(HAVE_ARM_GCC),flash-ready,firmware-skipped) report
+	@echo "main job done: $(if $(HAVE_ARM_GCC),firmware in build/k64f/,firmware SKIPPED (no $(ARM_PREFIX)gcc)), report in build/report/report.md"
+
+firmware-skipped:
+	@echo "make: $(ARM_PREFIX)gcc not found: skipping the K64F image (build/k64f/); install the ARM toolchain with: $(ARM_INSTALL)"
+
+arm-toolchain:
+ifeq ($(HAVE_ARM_GCC),)
+	@echo "error: $(ARM_PREFIX)gcc not found (the firmware targets need it); install the ARM toolchain with: $(ARM_INSTALL)" >&2; exit 2
+endif
+
+# Before firmware.mk's own prerequisites, so the check runs first.
+flash-ready flash mps2 qemu-test bench: arm-toolchain
 
 report: $(GEN_STAMP)
 	$(PY) -m host report --out build/report
@@ -65,9 +82,7 @@ core: $(GEN_STAMP)
 
 # The emulated-target tests (QEMU replay, PIL) run against build/mps2/*.elf: build them first
 # whenever the ARM toolchain is there, so a C change never meets a stale image.
-HAVE_ARM_GCC := $(shell command -v arm-none-eabi-gcc 2>/dev/null)
-
-test: $(GEN_STAMP) $(if $(HAVE_ARM_GCC),flash-ready mps2)
+test: $(GEN_STAMP) $(if $(HAVE_ARM_GCC),flash-ready mps2,firmware-skipped)
 	$(PY) -m pytest
 
 # libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang).
