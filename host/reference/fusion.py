@@ -101,7 +101,7 @@ class TiltFusion:
     and pitch start from the first sample with | |a| - g | <= reject (any sample if reject is
     0), the biases from 0. Mirrors firmware/core/src/tilt_fusion.c in float64."""
 
-    def __init__(self, model, gravity=9.8, reject=0.0, recovery_s=1.0):
+    def __init__(self, model, gravity, reject, recovery_s):
         self.kf = KalmanFilter(model)
         self.g, self.reject = gravity, reject
         ts = float(np.asarray(model.B, float).ravel()[0])
