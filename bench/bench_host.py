@@ -11,8 +11,9 @@ magnetometer uT), tiled to --samples. Every engine gets the same samples:
   vqf        VQF.updateBatch(gyr, acc, mag) (PyPI vqf: the loop runs in C++)
   imufusion  Ahrs.update per sample from Python: imufusion has no batch call, so this figure
              includes the Python loop (what a user of it pays)
-Figures are the median of --repeat interleaved runs (core, vqf, imufusion, core, ...), so a
-busy machine slows all of them alike.
+Figures are the median of --repeat interleaved runs (core, vqf, imufusion, core, ...) of this
+process's CPU time (time.process_time: time spent waiting for a busy machine's CPU does not
+count; all three loops are single-threaded).
 """
 from __future__ import annotations
 
@@ -41,9 +42,9 @@ def run_core(params, imu, enc):
     from host.coreapp import CoreApp
     app = CoreApp(params)
     app.start()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     app.run(imu, enc)
-    return time.perf_counter() - t0
+    return time.process_time() - t0
 
 
 def run_vqf(imu, dt):
@@ -55,9 +56,9 @@ def run_vqf(imu, dt):
     acc = np.ascontiguousarray(imu[:, 3:6], float)
     mag = np.ascontiguousarray(imu[:, 6:9], float)
     f = VQF(dt)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     f.updateBatch(gyr, acc, mag)
-    return time.perf_counter() - t0
+    return time.process_time() - t0
 
 
 def run_imufusion(imu, dt, limit):
@@ -74,10 +75,10 @@ def run_imufusion(imu, dt, limit):
     st.convention = imufusion.CONVENTION_NWU
     st.sample_rate = 1.0 / dt
     ahrs.set_settings(st)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for i in range(len(x)):
         ahrs.update(gyr[i], acc[i], mag[i])
-    return time.perf_counter() - t0, len(x)
+    return time.process_time() - t0, len(x)
 
 
 def main(argv: list[str] | None = None) -> int:
