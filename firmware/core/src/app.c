@@ -23,6 +23,7 @@ void app_default_params(app_params_t *prm)
     prm->mag_heading_offset_rad = CAL_MAG_HEADING_OFFSET_RAD;
     prm->gravity_m_s2 = ROBOT_GRAVITY_M_S2;
     prm->tilt_reject_m_s2 = TILT_KF_ACCEL_REJECT_M_S2;
+    prm->tilt_recovery_s = TILT_KF_ACCEL_RECOVERY_S;
     prm->imu_dt_s = RATE_IMU_DT_S;
     prm->decimation = RATE_CONTROL_DECIMATION;
 }
@@ -40,7 +41,8 @@ static int reset_estimators(app_t *app, const float pose0[3])
 {
     const app_params_t *prm = &app->prm;
     if (yaw_fusion_init(&app->yaw, &prm->yaw_model, pose0[2]) != ARM_MATH_SUCCESS ||
-        tilt_fusion_init(&app->tilt, &prm->tilt_model, prm->gravity_m_s2, prm->tilt_reject_m_s2) !=
+        tilt_fusion_init(&app->tilt, &prm->tilt_model, prm->gravity_m_s2, prm->tilt_reject_m_s2,
+                         prm->tilt_recovery_s) !=
             ARM_MATH_SUCCESS ||
         accel_integrator_init(&app->accel, &prm->accel_model, &prm->accel_cond) != ARM_MATH_SUCCESS) {
         return -1;
@@ -261,13 +263,12 @@ void app_step(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, 
     const app_params_t *prm = &app->prm;
     const uint32_t tick = app->tick;
 
-    memset(out, 0, sizeof(*out));
-    out->tick = tick;
-    out->control_ran = (uint8_t)((tick % prm->decimation) == 0u);
-
+    /* Every field of *out is written below on every tick (fusion_step writes all of its own),
+     * so there is no per-tick memset; only a sample that is not fused leaves its fields 0. */
     if (!all_finite(imu->gyro_rad_s, 3) || !all_finite(imu->accel_m_s2, 3) ||
         !all_finite(imu->mag_uT, 3)) {
         /* A bad sample is not fused: it would poison the filter states for good. */
+        memset(out, 0, sizeof(*out));
         app_report_fault(app, APP_FAULT_INPUT);
     } else {
         fusion_step(app, imu, out);
@@ -276,6 +277,8 @@ void app_step(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, 
             app_report_fault(app, APP_FAULT_NONFINITE);
         }
     }
+    out->tick = tick;
+    out->control_ran = (uint8_t)((tick % prm->decimation) == 0u);
     if (out->control_ran) {
         control_tick(app, enc, tick);
     }
