@@ -9,19 +9,21 @@ import argparse
 import json
 import os
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from . import __version__
-from .errors import CalibrationError, CodegenError
+from .errors import CalibrationError, CodegenError, one_line
 
 EPILOG = """\
 examples:
   python -m codegen                      render firmware/generated/*.h from codegen/robot.toml
   python -m codegen --check              exit 1 if firmware/generated/ is out of date (CI)
   python -m codegen --json | jq .lqr.K   print the whole design as JSON, write nothing
+  python -m codegen --ranges             the physical range every numeric config key must be in
   python -m codegen calibrate-mag spin.csv --method ellipsoid --plot mag.png --write-config
   python -m codegen calibrate-gyro still.csv --write-config
 
@@ -53,13 +55,28 @@ def cmd_generate(args: argparse.Namespace) -> int:
     from .design import build_design, design_json
     from .render import diff_headers, render_all, write_headers
 
+    if args.ranges:
+        from .config import ranges_markdown
+        sys.stdout.write(ranges_markdown())
+        return 0
     cfg = load_config(args.config)
-    design = build_design(cfg)
-    if args.json:
+    # Solver warnings (numpy/scipy RuntimeWarnings of a failing Riccati solve) are not shown: a
+    # design that fails says so in one ConfigError line, one that succeeds is checked whole
+    # (validate_design, and every number must render as a float32 literal).
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        design = build_design(cfg)
+        try:
+            texts = render_all(design)  # everything is rendered before anything is written
+        except CodegenError:
+            raise
+        except (ValueError, OverflowError) as exc:
+            raise CodegenError(f"{cfg.source_name}: the design cannot be written as C: "
+                               f"{exc}") from None
+    if args.json:                       # the same checks as rendering: --json renders too
         json.dump(design_json(design), sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
         return 0
-    texts = render_all(design)          # everything is rendered before anything is written
     out = Path(args.out) if args.out else _default_out()
     if args.check:
         bad = diff_headers(texts, out)
@@ -249,6 +266,9 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--check", action="store_true",
                       help="render in memory and exit 1 if the headers in --out are missing "
                            "or differ byte for byte (for CI); write nothing")
+    mode.add_argument("--ranges", action="store_true",
+                      help="print the physical range of every numeric config key (the table "
+                           "the config is checked against; also in codegen/README.md)")
     parser.set_defaults(func=cmd_generate)
 
     sub = parser.add_subparsers(dest="command", metavar="COMMAND",
@@ -298,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except CodegenError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except BrokenPipeError:         # e.g. `python -m codegen --json | head`
         return 0

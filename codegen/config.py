@@ -68,6 +68,15 @@ def _type_name(value: Any) -> str:
     return type(value).__name__
 
 
+def _show(value: Any, limit: int = 60) -> str:
+    """repr of a config value for an error line, cut to ``limit`` characters (a huge integer,
+    a long string or a deeply nested list stays one short line)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**limit:
+        return f"an integer of {len(str(abs(value)))} digits"
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _get(table: Mapping, key: str, where: str) -> Any:
     if not isinstance(table, Mapping):
         raise ConfigError(where, f"must be a table, got {_type_name(table)}")
@@ -83,17 +92,21 @@ def check_number(value: Any, name: str, *, minimum: float | None = None,
     bounds; ``name`` is the dotted key used in the error. Returns it as a float."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(name, f"must be a number, got {_type_name(value)}")
-    x = float(value)
+    try:
+        x = float(value)
+    except OverflowError:           # a TOML integer beyond the float range, e.g. 10**400
+        raise ConfigError(name, f"must be a finite number, got an integer of "
+                          f"{len(str(abs(value)))} digits") from None
     if not math.isfinite(x):
-        raise ConfigError(name, f"must be finite, got {value!r}")
+        raise ConfigError(name, f"must be finite, got {_show(value)}")
     if minimum is not None and x < minimum:
-        raise ConfigError(name, f"must be >= {minimum:g}, got {value!r}")
+        raise ConfigError(name, f"must be >= {minimum:g}, got {_show(value)}")
     if exclusive_minimum is not None and x <= exclusive_minimum:
-        raise ConfigError(name, f"must be > {exclusive_minimum:g}, got {value!r}")
+        raise ConfigError(name, f"must be > {exclusive_minimum:g}, got {_show(value)}")
     if maximum is not None and x > maximum:
-        raise ConfigError(name, f"must be <= {maximum:g}, got {value!r}")
+        raise ConfigError(name, f"must be <= {maximum:g}, got {_show(value)}")
     if exclusive_maximum is not None and x >= exclusive_maximum:
-        raise ConfigError(name, f"must be < {exclusive_maximum:g}, got {value!r}")
+        raise ConfigError(name, f"must be < {exclusive_maximum:g}, got {_show(value)}")
     return x
 
 
@@ -116,11 +129,11 @@ def require_int(table: Mapping, key: str, where: str = "", *, minimum: int | Non
     name = dotted(where, key)
     value = _get(table, key, where)
     if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(name, f"must be an integer, got {_type_name(value)} {value!r}")
+        raise ConfigError(name, f"must be an integer, got {_type_name(value)} {_show(value)}")
     if minimum is not None and value < minimum:
-        raise ConfigError(name, f"must be >= {minimum}, got {value}")
+        raise ConfigError(name, f"must be >= {minimum}, got {_show(value)}")
     if maximum is not None and value > maximum:
-        raise ConfigError(name, f"must be <= {maximum}, got {value}")
+        raise ConfigError(name, f"must be <= {maximum}, got {_show(value)}")
     return value
 
 
@@ -128,7 +141,7 @@ def require_bool(table: Mapping, key: str, where: str = "") -> bool:
     """``table[key]`` as a bool (TOML ``true``/``false``)."""
     value = _get(table, key, where)
     if not isinstance(value, bool):
-        raise ConfigError(dotted(where, key), f"must be true or false, got {value!r}")
+        raise ConfigError(dotted(where, key), f"must be true or false, got {_show(value)}")
     return value
 
 
@@ -140,7 +153,8 @@ def require_string(table: Mapping, key: str, where: str = "",
     if not isinstance(value, str):
         raise ConfigError(name, f"must be a string, got {_type_name(value)}")
     if choices is not None and value not in choices:
-        raise ConfigError(name, f"must be one of {', '.join(map(repr, choices))}, got {value!r}")
+        raise ConfigError(name, f"must be one of {', '.join(map(repr, choices))}, got "
+                          f"{_show(value)}")
     return value
 
 
@@ -208,7 +222,153 @@ def load_toml(path: str | Path) -> tuple[dict, bytes]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(str(p), f"invalid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(str(p), "invalid TOML: arrays or tables nested too deeply") from None
+    except ValueError as exc:       # e.g. an integer of more than 4300 digits
+        raise ConfigError(str(p), f"invalid TOML: {exc}") from None
     return data, raw
+
+
+# --------------------------------------------------------------------------------------------
+# physical ranges (one table)
+# --------------------------------------------------------------------------------------------
+
+#: Smallest positive normal and largest finite float32: every number rendered into a header
+#: must be 0 or have a magnitude in [FLT_MIN, FLT_MAX], else it would become 0.0f or inf.
+FLT_MIN = 1.1754943508222875e-38
+FLT_MAX = 3.4028234663852886e38
+
+#: Full scales of the IMU (shared hardware-notes.md 4, 5): FXOS8700CQ accelerometer +-8 g at its
+#: widest setting, magnetometer +-1200 uT; FXAS21002C gyroscope +-2000 dps at its widest.
+ACCEL_FULL_SCALE_M_S2 = 8.0 * 9.80665
+GYRO_FULL_SCALE_RAD_S = 2000.0 * math.pi / 180.0
+MAG_FULL_SCALE_UT = 1200.0
+
+
+@dataclass(frozen=True)
+class Range:
+    """Physical range of a config key: ``lo <= x <= hi`` (``magnitude``: ``lo <= |x| <= hi``,
+    for signed keys that must not be zero). ``unit`` is printed after the numbers."""
+    lo: float
+    hi: float
+    unit: str
+    why: str
+    magnitude: bool = False
+
+    def text(self) -> str:
+        u = f" {self.unit}" if self.unit else ""
+        if self.magnitude:
+            return f"+-({self.lo:g} .. {self.hi:g}){u}"
+        return f"{self.lo:g} .. {self.hi:g}{u}"
+
+    def contains(self, x: float) -> bool:
+        return self.lo <= (abs(x) if self.magnitude else x) <= self.hi
+
+
+_VAR = Range(0.0, 1e4, "", "a variance in the squared unit of its state (0 allowed)")
+_VAR_MEAS = Range(1e-12, 1e4, "", "a measurement variance (R must be positive definite)")
+#: Longest segment (a line is timed by line_m / |v_m_s|), s: keeps the float32 trajectory clock
+#: of the core resolving a 20 ms tick over a whole 32-segment trajectory.
+MAX_SEGMENT_S = 3600.0
+
+#: The one table of physical ranges of the keys this module validates. Key patterns: ``*`` is
+#: any trajectory name, ``[i]`` any list index (each entry is checked). Printed by
+#: ``python -m codegen --ranges``; codegen/README.md carries the same table (a test compares).
+RANGES: dict[str, Range] = {
+    "robot.wheel_base_m": Range(0.01, 10.0, "m", "wheel separation of a wheeled robot"),
+    "robot.wheel_radius_m": Range(0.005, 2.0, "m", "wheel radius"),
+    "robot.encoder_ppr": Range(1, 100000, "pulses/rev", "encoder resolution"),
+    "robot.gravity_m_s2": Range(9.5, 10.0, "m/s^2", "g at the Earth's surface (9.78-9.83)"),
+    "rates.imu_dt_s": Range(0.00125, 1.0, "s", "800 Hz (fastest FXOS8700CQ/FXAS21002C rate) to 1 Hz"),
+    "rates.control_dt_s": Range(0.00125, 10.0, "s", "control period"),
+    "limits.v_max_m_s": Range(0.01, 5.0, "m/s", "speed limit of a floor robot"),
+    "limits.w_max_rad_s": Range(0.01, 20.0, "rad/s", "turn-rate limit"),
+    "lqr.q_diag[i]": Range(0.0, 1e6, "", "LQR state weight"),
+    "lqr.r_diag[i]": Range(1e-6, 1e6, "", "LQR input weight"),
+    "lqr.v_r_m_s": Range(-5.0, 5.0, "m/s", "operating-point speed"),
+    "lqr.w_r_rad_s": Range(-20.0, 20.0, "rad/s", "operating-point turn rate"),
+    "klancar.zeta": Range(0.01, 10.0, "", "damping ratio"),
+    "klancar.g": Range(0.001, 1e4, "", "gain g of (3.16)"),
+    "yaw_kf.q": _VAR, "yaw_kf.r": _VAR_MEAS, "yaw_kf.p0_diag[i]": _VAR,
+    "tilt_kf.q": _VAR, "tilt_kf.r_diag[i]": _VAR_MEAS, "tilt_kf.p0_diag[i]": _VAR,
+    "tilt_kf.accel_reject_m_s2": Range(0.0, ACCEL_FULL_SCALE_M_S2, "m/s^2",
+                                       "0 (off) to the accelerometer full scale"),
+    "accel_kf.q": _VAR, "accel_kf.r": _VAR_MEAS, "accel_kf.p0_diag[i]": _VAR,
+    "accel_kf.discriminator_m_s2": Range(0.0, ACCEL_FULL_SCALE_M_S2, "m/s^2",
+                                         "up to the accelerometer full scale (8 g)"),
+    "accel_kf.zvu_buffer": Range(1, ACCEL_ZVU_MAX, "samples", "ACCEL_ZVU_MAX of the core"),
+    "calibration.accel_offset_m_s2[i]": Range(-ACCEL_FULL_SCALE_M_S2, ACCEL_FULL_SCALE_M_S2,
+                                              "m/s^2", "FXOS8700CQ full scale, +-8 g"),
+    "calibration.gyro_offset_rad_s[i]": Range(-GYRO_FULL_SCALE_RAD_S, GYRO_FULL_SCALE_RAD_S,
+                                              "rad/s", "FXAS21002C full scale, +-2000 dps"),
+    "calibration.mag_hard_iron[i]": Range(-MAG_FULL_SCALE_UT, MAG_FULL_SCALE_UT, "uT",
+                                          "FXOS8700CQ magnetometer range, +-1200 uT"),
+    "calibration.mag_soft_iron_inv[i][j]": Range(-10.0, 10.0, "", "W^-1 entry (det W = 1 fits "
+                                                 "give entries near 1)"),
+    "calibration.mag_heading_offset_rad": Range(-2.0 * math.pi, 2.0 * math.pi, "rad",
+                                                "one turn either way"),
+    "trajectories.*.v_m_s": Range(0.001, 5.0, "m/s", "reference speed (sign: direction; also "
+                                  "<= limits.v_max_m_s)", magnitude=True),
+    "trajectories.*.start[0]": Range(-1e4, 1e4, "m", "start x"),
+    "trajectories.*.start[1]": Range(-1e4, 1e4, "m", "start y"),
+    "trajectories.*.start[2]": Range(-2.0 * math.pi, 2.0 * math.pi, "rad", "start heading"),
+    "trajectories.*.segments[i].line_m": Range(0.001, 1e4, "m", "line length (and at most "
+                                               f"{MAX_SEGMENT_S:g} s at v_m_s)"),
+    "trajectories.*.segments[i].arc_s": Range(0.001, MAX_SEGMENT_S, "s", "arc duration"),
+    "trajectories.*.segments[i].w_rad_s": Range(-20.0, 20.0, "rad/s", "arc turn rate (also "
+                                                "<= limits.w_max_rad_s)"),
+    "trajectories.*.segments[i].turn_rad": Range(-2.0 * math.pi, 2.0 * math.pi, "rad",
+                                                 "heading step"),
+}
+
+
+def check_range(x: Any, name: str, key: str) -> Any:
+    """Check the number ``x`` of the dotted key ``name`` against ``RANGES[key]`` and the float32
+    range; returns it. One line on failure: the key, the value and the range."""
+    rng = RANGES[key] if key in RANGES else RANGES[_range_key(key)]
+    if x != 0.0 and not FLT_MIN <= abs(x) <= FLT_MAX:
+        raise ConfigError(name, f"{x!r} is outside the float32 range (0 or {FLT_MIN:.3g} .. "
+                          f"{FLT_MAX:.3g} in magnitude); physical range {rng.text()}")
+    if not rng.contains(x):
+        unit = f" {rng.unit}" if rng.unit else ""
+        shown = f"{x:g}" if isinstance(x, float) else (str(x) if abs(x) < 10**30 else
+                                                       f"an integer of {len(str(abs(x)))} digits")
+        raise ConfigError(name, f"{shown}{unit} is outside the physical range {rng.text()} "
+                          f"({rng.why})")
+    return x
+
+
+def _range_key(name: str) -> str:
+    """Dotted key -> its RANGES pattern: list indices become [i] ([i][j] for a matrix)."""
+    key = re.sub(r"\[\d+\]\[\d+\]", "[i][j]", name)
+    return re.sub(r"\[\d+\]", "[i]", key)
+
+
+def _ranged(table: Mapping, key: str, where: str, **bounds: float) -> float:
+    """:func:`require_number` (with ``bounds``), then the physical range of RANGES."""
+    name = dotted(where, key)
+    return check_range(require_number(table, key, where, **bounds), name, name)
+
+
+def _ranged_int(table: Mapping, key: str, where: str, **bounds: int) -> int:
+    name = dotted(where, key)
+    value = require_int(table, key, where, **bounds)
+    check_range(value, name, name)      # an int: compared exactly, never converted to float
+    return value
+
+
+def _ranged_list(values: Sequence[float], name: str) -> tuple[float, ...]:
+    """Each entry of a checked number list against the range of ``name[i]``."""
+    return tuple(check_range(x, dotted(name, i), _range_key(dotted(name, i)))
+                 for i, x in enumerate(values))
+
+
+def ranges_markdown() -> str:
+    """The RANGES table as Markdown (``python -m codegen --ranges``, codegen/README.md)."""
+    lines = ["| key | range | why |", "|---|---|---|"]
+    for key, rng in RANGES.items():
+        lines.append(f"| `{key}` | {rng.text()} | {rng.why} |")
+    return "\n".join(lines) + "\n"
 
 
 # --------------------------------------------------------------------------------------------
@@ -357,19 +517,19 @@ def _robot(data: Mapping) -> RobotCfg:
     if quad not in (1, 2, 4):
         raise ConfigError("robot.encoder_quadrature", f"must be 1, 2 or 4, got {quad}")
     return RobotCfg(
-        wheel_base_m=require_number(t, "wheel_base_m", "robot", exclusive_minimum=0.0),
-        wheel_radius_m=require_number(t, "wheel_radius_m", "robot", exclusive_minimum=0.0),
-        encoder_ppr=require_int(t, "encoder_ppr", "robot", minimum=1),
+        wheel_base_m=_ranged(t, "wheel_base_m", "robot", exclusive_minimum=0.0),
+        wheel_radius_m=_ranged(t, "wheel_radius_m", "robot", exclusive_minimum=0.0),
+        encoder_ppr=_ranged_int(t, "encoder_ppr", "robot", minimum=1),
         encoder_quadrature=quad,
-        gravity_m_s2=require_number(t, "gravity_m_s2", "robot", exclusive_minimum=0.0),
+        gravity_m_s2=_ranged(t, "gravity_m_s2", "robot", exclusive_minimum=0.0),
     )
 
 
 def _rates(data: Mapping) -> RatesCfg:
     t = require_table(data, "rates")
     reject_unknown(t, ("imu_dt_s", "control_dt_s"), "rates")
-    imu = require_number(t, "imu_dt_s", "rates", exclusive_minimum=0.0)
-    ctl = require_number(t, "control_dt_s", "rates", exclusive_minimum=0.0)
+    imu = _ranged(t, "imu_dt_s", "rates", exclusive_minimum=0.0)
+    ctl = _ranged(t, "control_dt_s", "rates", exclusive_minimum=0.0)
     ratio = ctl / imu
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
@@ -384,8 +544,8 @@ def _limits(data: Mapping) -> LimitsCfg:
     t = require_table(data, "limits")
     reject_unknown(t, ("v_max_m_s", "w_max_rad_s"), "limits")
     return LimitsCfg(
-        v_max_m_s=require_number(t, "v_max_m_s", "limits", exclusive_minimum=0.0),
-        w_max_rad_s=require_number(t, "w_max_rad_s", "limits", exclusive_minimum=0.0),
+        v_max_m_s=_ranged(t, "v_max_m_s", "limits", exclusive_minimum=0.0),
+        w_max_rad_s=_ranged(t, "w_max_rad_s", "limits", exclusive_minimum=0.0),
     )
 
 
@@ -402,17 +562,19 @@ def _lqr(data: Mapping) -> LqrCfg:
         if v <= 0.0:
             raise ConfigError(f"lqr.r_diag[{i}]", f"R must be positive definite: diagonal "
                               f"entry {v:g} <= 0")
+    _ranged_list(q, "lqr.q_diag")
+    _ranged_list(r, "lqr.r_diag")
     return LqrCfg(q_diag=q, r_diag=r,  # type: ignore[arg-type]
-                  v_r_m_s=require_number(t, "v_r_m_s", "lqr"),
-                  w_r_rad_s=require_number(t, "w_r_rad_s", "lqr"),
+                  v_r_m_s=_ranged(t, "v_r_m_s", "lqr"),
+                  w_r_rad_s=_ranged(t, "w_r_rad_s", "lqr"),
                   discrete=require_bool(t, "discrete", "lqr"))
 
 
 def _klancar(data: Mapping) -> KlancarCfg:
     t = require_table(data, "klancar")
     reject_unknown(t, ("zeta", "g"), "klancar")
-    return KlancarCfg(zeta=require_number(t, "zeta", "klancar", exclusive_minimum=0.0),
-                      g=require_number(t, "g", "klancar", exclusive_minimum=0.0))
+    return KlancarCfg(zeta=_ranged(t, "zeta", "klancar", exclusive_minimum=0.0),
+                      g=_ranged(t, "g", "klancar", exclusive_minimum=0.0))
 
 
 def _variance(t: Mapping, key: str, where: str, *, strict: bool) -> float:
@@ -423,7 +585,7 @@ def _variance(t: Mapping, key: str, where: str, *, strict: bool) -> float:
     if strict and x == 0.0:
         raise ConfigError(name, "a measurement variance must be > 0 (R must be positive "
                           "definite)")
-    return x
+    return check_range(x, name, name)
 
 
 def _variance_list(t: Mapping, key: str, where: str, length: int, *, strict: bool
@@ -436,7 +598,7 @@ def _variance_list(t: Mapping, key: str, where: str, length: int, *, strict: boo
         if strict and x == 0.0:
             raise ConfigError(dotted(name, i), "a measurement variance must be > 0 (R must be "
                               "positive definite)")
-    return vals
+    return _ranged_list(vals, name)
 
 
 def _yaw_kf(data: Mapping) -> YawKfCfg:
@@ -456,7 +618,7 @@ def _tilt_kf(data: Mapping) -> TiltKfCfg:
                      r_diag=_variance_list(t, "r_diag", w, 2, strict=True),  # type: ignore
                      mode=require_string(t, "mode", w, KF_MODES),
                      p0_diag=_variance_list(t, "p0_diag", w, 4, strict=False),  # type: ignore
-                     accel_reject_m_s2=require_number(t, "accel_reject_m_s2", w, minimum=0.0))
+                     accel_reject_m_s2=_ranged(t, "accel_reject_m_s2", w, minimum=0.0))
 
 
 def _accel_kf(data: Mapping) -> AccelKfCfg:
@@ -465,8 +627,8 @@ def _accel_kf(data: Mapping) -> AccelKfCfg:
     reject_unknown(t, ("q", "r", "discriminator_m_s2", "zvu_buffer", "p0_diag"), w)
     return AccelKfCfg(
         q=_variance(t, "q", w, strict=False), r=_variance(t, "r", w, strict=True),
-        discriminator_m_s2=require_number(t, "discriminator_m_s2", w, minimum=0.0),
-        zvu_buffer=require_int(t, "zvu_buffer", w, minimum=1, maximum=ACCEL_ZVU_MAX),
+        discriminator_m_s2=_ranged(t, "discriminator_m_s2", w, minimum=0.0),
+        zvu_buffer=_ranged_int(t, "zvu_buffer", w, minimum=1, maximum=ACCEL_ZVU_MAX),
         p0_diag=_variance_list(t, "p0_diag", w, 3, strict=False))  # type: ignore
 
 
@@ -494,14 +656,21 @@ def _calibration(data: Mapping) -> CalibrationCfg:
     reject_unknown(t, ("accel_offset_m_s2", "gyro_offset_rad_s", "mag_hard_iron",
                        "mag_soft_iron_inv", "mag_heading_offset_rad"), w)
     soft = require_matrix(t, "mag_soft_iron_inv", w, 3, 3)
+    for i, row in enumerate(soft):
+        for j, x in enumerate(row):
+            check_range(x, f"calibration.mag_soft_iron_inv[{i}][{j}]",
+                        "calibration.mag_soft_iron_inv[i][j]")
     check_soft_iron(soft, "calibration.mag_soft_iron_inv")
+
+    def vec(key: str) -> Any:
+        return _ranged_list(require_number_list(t, key, w, length=3), dotted(w, key))
     return CalibrationCfg(
-        accel_offset_m_s2=require_number_list(t, "accel_offset_m_s2", w, length=3),  # type: ignore
-        gyro_offset_rad_s=require_number_list(t, "gyro_offset_rad_s", w, length=3),  # type: ignore
-        mag_hard_iron=require_number_list(t, "mag_hard_iron", w, length=3),  # type: ignore
+        accel_offset_m_s2=vec("accel_offset_m_s2"),
+        gyro_offset_rad_s=vec("gyro_offset_rad_s"),
+        mag_hard_iron=vec("mag_hard_iron"),
         mag_soft_iron_inv=soft,
-        mag_heading_offset_rad=require_number(t, "mag_heading_offset_rad", w,
-                                              minimum=-2.0 * math.pi, maximum=2.0 * math.pi))
+        mag_heading_offset_rad=_ranged(t, "mag_heading_offset_rad", w,
+                                       minimum=-2.0 * math.pi, maximum=2.0 * math.pi))
 
 
 def c_ident(name: str) -> str:
@@ -518,18 +687,26 @@ def _segment(seg: Any, name: str, v_m_s: float, limits: LimitsCfg) -> SegmentCfg
         if k not in ("line_m", "arc_s", "w_rad_s", "turn_rad"):
             raise ConfigError(dotted(name, k), "unknown segment key (expected line_m, "
                               "arc_s + w_rad_s, or turn_rad)")
+    seg_key = "trajectories.*.segments[i]."
     if keys == {"line_m"}:
         d = check_number(seg["line_m"], dotted(name, "line_m"), exclusive_minimum=0.0)
+        check_range(d, dotted(name, "line_m"), seg_key + "line_m")
+        if d / abs(v_m_s) > MAX_SEGMENT_S:
+            raise ConfigError(dotted(name, "line_m"), f"{d:g} m at {abs(v_m_s):g} m/s takes "
+                              f"{d / abs(v_m_s):.6g} s, more than {MAX_SEGMENT_S:g} s per segment")
         return SegmentCfg("line", d)
     if keys == {"arc_s", "w_rad_s"}:
         dur = check_number(seg["arc_s"], dotted(name, "arc_s"), exclusive_minimum=0.0)
+        check_range(dur, dotted(name, "arc_s"), seg_key + "arc_s")
         w = check_number(seg["w_rad_s"], dotted(name, "w_rad_s"))
         if abs(w) > limits.w_max_rad_s:
             raise ConfigError(dotted(name, "w_rad_s"), f"|w| = {abs(w):g} rad/s exceeds "
                               f"limits.w_max_rad_s = {limits.w_max_rad_s:g}")
+        check_range(w, dotted(name, "w_rad_s"), seg_key + "w_rad_s")
         return SegmentCfg("arc", dur, w)
     if keys == {"turn_rad"}:
-        return SegmentCfg("turn", check_number(seg["turn_rad"], dotted(name, "turn_rad")))
+        a = check_number(seg["turn_rad"], dotted(name, "turn_rad"))
+        return SegmentCfg("turn", check_range(a, dotted(name, "turn_rad"), seg_key + "turn_rad"))
     if "arc_s" in keys and "w_rad_s" not in keys:
         raise ConfigError(dotted(name, "w_rad_s"), "missing key (an arc needs arc_s and w_rad_s)")
     if "w_rad_s" in keys and "arc_s" not in keys:
@@ -563,7 +740,10 @@ def _trajectories(data: Mapping, limits: LimitsCfg) -> tuple[TrajectoryCfg, ...]
         if abs(v) > limits.v_max_m_s:
             raise ConfigError(dotted(w, "v_m_s"), f"|v| = {abs(v):g} m/s exceeds "
                               f"limits.v_max_m_s = {limits.v_max_m_s:g}")
+        check_range(v, dotted(w, "v_m_s"), "trajectories.*.v_m_s")
         start = require_number_list(body, "start", w, length=3)
+        for i, x in enumerate(start):
+            check_range(x, dotted(dotted(w, "start"), i), f"trajectories.*.start[{i}]")
         raw = require_list(body, "segments", w, min_length=1)
         if len(raw) > TRAJ_MAX_SEGMENTS:
             raise ConfigError(dotted(w, "segments"), f"at most {TRAJ_MAX_SEGMENTS} segments "

@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 
+def one_line(text: str) -> str:
+    """``text`` with control characters (a newline in a quoted TOML key or a file name) escaped,
+    so an error message is always exactly one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 class CodegenError(ValueError):
     """Base class: a user mistake in the config, a data file or a flag (never a bug)."""
 
@@ -16,7 +22,7 @@ class ConfigError(CodegenError):
     def __init__(self, key: str, problem: str):
         self.key = key
         self.problem = problem
-        super().__init__(f"{key}: {problem}" if key else problem)
+        super().__init__(one_line(f"{key}: {problem}" if key else problem))
 
 
 class CalibrationError(CodegenError):
