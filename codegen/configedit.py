@@ -3,11 +3,13 @@ the key order and all other sections (tomlkit round-trip).
 
 The edited text is validated with :func:`codegen.config.parse_config` before it replaces the
 file (written to a temporary file in the same directory, then os.replace), so a failed or
-invalid update leaves the config untouched. Used by ``python -m codegen calibrate-* --write-config``
-and by the host's ``calibrate`` command.
+invalid update leaves the config untouched; so does a full disk or any other OSError (one
+ConfigError line, see :func:`write_text_atomic`). Used by
+``python -m codegen calibrate-* --write-config`` and by the host's ``calibrate`` command.
 """
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 import tomllib
@@ -78,7 +80,10 @@ def update_calibration(path: str | Path, *, accel_offset_m_s2: Sequence[float] |
     """
     p = Path(path)
     _, raw = load_toml(p)                   # readable and valid TOML, else ConfigError
-    doc = tomlkit.parse(raw.decode("utf-8"))
+    try:
+        doc = tomlkit.parse(raw.decode("utf-8"))
+    except RecursionError:
+        raise ConfigError(str(p), "invalid TOML: arrays or tables nested too deeply") from None
     if "calibration" not in doc:
         raise ConfigError("calibration", f"{p} has no [calibration] table to update")
     table = doc["calibration"]
@@ -96,14 +101,69 @@ def update_calibration(path: str | Path, *, accel_offset_m_s2: Sequence[float] |
         written.append("calibration.mag_heading_offset_rad")
     text = tomlkit.dumps(doc)
     parse_config(tomllib.loads(text), source_name=p.name, raw=text.encode("utf-8"))
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.chmod(tmp, p.stat().st_mode & 0o7777)    # mkstemp makes 0600; keep the file's mode
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_text_atomic(p, text)
     return written
+
+
+def _why(exc: OSError) -> str:
+    code = errno.errorcode.get(exc.errno or 0)
+    return f"{exc.strerror or exc}" + (f" ({code})" if code else "")
+
+
+def _overwrite_in_place(target: Path, data: bytes) -> None:
+    """Rewrite ``target`` through its own inode (a bind-mounted file cannot be renamed over).
+    The blocks are reserved first, so a full disk fails before the first byte changes."""
+    with open(target, "r+b") as fh:
+        old_size = os.fstat(fh.fileno()).st_size
+        if len(data) > old_size:
+            try:
+                os.posix_fallocate(fh.fileno(), 0, len(data))
+            except OSError as exc:
+                if exc.errno not in (errno.EOPNOTSUPP, errno.EINVAL):
+                    raise
+                raise OSError(exc.errno, "cannot reserve space to rewrite a mount point in "
+                              "place") from None
+        fh.write(data)
+        fh.truncate(len(data))
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Replace the file at ``path`` by ``text`` (UTF-8) so that it is never left truncated.
+
+    The new text goes into a temporary file in the directory of the real file (symlinks are
+    followed, so a link keeps pointing at the config and the rename never crosses file systems),
+    is flushed to disk, then renamed over it. A target that cannot be renamed over (a bind-mounted
+    file: EBUSY, or EXDEV) is rewritten in place after its space is reserved. Any OSError (a full
+    disk, no permission, a read-only file system) becomes one ConfigError line; the file is then
+    unchanged and no temporary file is left.
+    """
+    shown = Path(path)
+    target = Path(os.path.realpath(shown))
+    data = text.encode("utf-8")
+    tmp = None
+    try:
+        mode = target.stat().st_mode & 0o7777
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, mode)                 # mkstemp makes 0600; keep the file's mode
+        try:
+            os.replace(tmp, target)
+            tmp = None
+        except OSError as exc:
+            if exc.errno not in (errno.EXDEV, errno.EBUSY):
+                raise
+            _overwrite_in_place(target, data)
+    except OSError as exc:
+        raise ConfigError(str(shown), f"cannot write the config: {_why(exc)}; it is "
+                          "unchanged") from None
+    finally:
+        if tmp is not None:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
