@@ -132,10 +132,11 @@ def _report_written(args: argparse.Namespace, note: str | None) -> None:
 
 
 def cmd_calibrate_mag(args: argparse.Namespace) -> int:
-    from .calibration import fit_mag, read_csv_columns
+    from .calibration import check_mag_fit, fit_mag, read_csv_columns
 
     pts = read_csv_columns(args.csv, ("mx", "my", "mz"))
     fit = fit_mag(pts, args.method)
+    check_mag_fit(fit)                  # nothing implausible is printed or written
     if args.plot:
         _plot_mag(pts, fit, Path(args.plot))
     result = {
@@ -146,7 +147,7 @@ def cmd_calibrate_mag(args: argparse.Namespace) -> int:
         "hard_iron_std": None if fit.hard_iron_std is None else fit.hard_iron_std.tolist(),
         "field_strength_std": fit.field_strength_std,
         "convention": "B_c = soft_iron_inv (B_m - hard_iron), |B_c| ~ field_strength; "
-                      "units of the input",
+                      "uT",
     }
     note = None
     if args.write_config is not None:
@@ -172,18 +173,26 @@ def cmd_calibrate_mag(args: argparse.Namespace) -> int:
 
 
 def _cmd_offset(args: argparse.Namespace, kind: str) -> int:
-    from .calibration import fit_accel_offset, fit_gyro_offset, read_csv_columns
-    from .config import load_config
+    from . import calibration as cal
+    from .config import load_config, load_toml
 
     if kind == "accel":
-        pts = read_csv_columns(args.csv, ("ax", "ay", "az"))
-        g = load_config(_config_path(args)).robot.gravity_m_s2
-        fit = fit_accel_offset(pts, g)
+        pts = cal.read_csv_columns(args.csv, ("ax", "ay", "az"))
+        cfg = load_config(_config_path(args))
+        g = cfg.robot.gravity_m_s2
+        fit = cal.fit_accel_offset(pts, g)
+        warn = cal.check_accel_offset(fit, g, full_scale_m_s2=cal.sensor_full_scales(
+            cfg.tables)[0], force=args.force)
         key, unit = "accel_offset_m_s2", "m/s^2"
     else:
-        pts = read_csv_columns(args.csv, ("gx", "gy", "gz"))
-        fit = fit_gyro_offset(pts)
+        pts = cal.read_csv_columns(args.csv, ("gx", "gy", "gz"))
+        fit = cal.fit_gyro_offset(pts)
+        tables, _ = load_toml(_config_path(args))
+        warn = cal.check_gyro_offset(fit, full_scale_rad_s=cal.sensor_full_scales(tables)[1],
+                                     force=args.force)
         key, unit = "gyro_offset_rad_s", "rad/s"
+    for line in warn:
+        print(f"warning: {line}", file=sys.stderr)
     note = _write_config(args, **{key: fit.offset}) if args.write_config is not None else None
     if args.json:
         out = {key: fit.offset.tolist(), "mean": fit.mean.tolist(), "std": fit.std.tolist(),
@@ -243,6 +252,12 @@ def _add_calibrate_common(p: argparse.ArgumentParser) -> None:
                    help="config file (for g and the default --write-config target)")
 
 
+def _add_still_force(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--force", action="store_true",
+                   help="use a recording that was not still (std above the limit of "
+                        "codegen.calibration) instead of refusing it; a warning is printed")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m codegen",
@@ -277,7 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
         "calibrate-mag", help="hard/soft-iron fit of magnetometer samples (4.26)-(4.40)",
         description="Fit the magnetometer hard iron V, soft iron W and field strength B to raw "
         "samples so that B_c = W^-1 (B_m - V) lies on a sphere of radius B (4.26)-(4.30). "
-        "The CSV needs a header row with columns mx,my,mz (any unit, extra columns allowed). "
+        "The CSV needs a header row with columns mx,my,mz (in uT, as the firmware logs them; "
+        "extra columns allowed); a field strength outside 5-200 uT or a result beyond the "
+        "FXOS8700CQ range is refused. "
         "Rotate the sensor through as many orientations as possible: a spin in place alone "
         "gives a flat circle, which the sphere and ellipsoid fits refuse (use --method minmax "
         "for that).")
@@ -297,6 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
         "with the sensor still and level (CSV columns ax,ay,az in m/s^2, >= 10 rows; g is "
         "[robot] gravity_m_s2 of the config).")
     p.add_argument("csv", metavar="FILE.csv", help="samples with columns ax,ay,az (m/s^2)")
+    _add_still_force(p)
     _add_calibrate_common(p)
     p.set_defaults(func=lambda a: _cmd_offset(a, "accel"))
 
@@ -305,6 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Gyroscope offset w_o = -mean(w_m) (4.25) from a recording with the sensor "
         "still (CSV columns gx,gy,gz in rad/s, >= 10 rows).")
     p.add_argument("csv", metavar="FILE.csv", help="samples with columns gx,gy,gz (rad/s)")
+    _add_still_force(p)
     _add_calibrate_common(p)
     p.set_defaults(func=lambda a: _cmd_offset(a, "gyro"))
     return parser

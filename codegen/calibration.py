@@ -21,6 +21,13 @@ line, a quadric that is not an ellipsoid, a centre or radius whose least-squares
 exceeds 2 % of the field strength, calibrated directions covering only a cap of the sphere)
 with a CalibrationError, never a silent wrong fit. The sphere and ellipsoid fits report that uncertainty (hard_iron_std,
 field_strength_std).
+
+A fit that succeeded is then checked for plausibility before anything prints or writes it, one
+function per kind, called by ``python -m codegen calibrate-*`` and ``python -m host calibrate``:
+:func:`check_mag_fit` (finite, field strength of the Earth's field in uT, hard iron inside the
+FXOS8700CQ range, a soft iron near identity), :func:`check_gyro_offset` and
+:func:`check_accel_offset` (finite, offsets small against the configured full scale of the
+FXAS21002C / FXOS8700CQ, |mean| = g, and a recording that was still unless forced).
 """
 from __future__ import annotations
 
@@ -418,3 +425,147 @@ def fit_mag(points, method: str = "ellipsoid") -> MagFit:
     if method not in fits:
         raise CalibrationError(f"unknown method {method!r} (expected {', '.join(METHODS)})")
     return fits[method](points)
+
+
+# --------------------------------------------------------------------------------------------
+# plausibility of a result (before it is printed or written into the config)
+# --------------------------------------------------------------------------------------------
+
+#: A still robot: per-axis standard deviation of the recording above this means it moved
+#: (FXAS21002C noise is ~0.002 rad/s, FXOS8700CQ ~0.01 m/s^2 per sample at 50 Hz).
+STILL_GYRO_STD_RAD_S = 0.02
+STILL_ACCEL_STD_M_S2 = 0.3
+#: An offset larger than this fraction of the sensor's configured full scale is not a bias but
+#: a wrong unit, a tilted or moving robot, or a broken sensor.
+MAX_OFFSET_FRACTION = 0.1
+#: |mean acceleration| of a still recording must be g within this fraction.
+GRAVITY_TOLERANCE = 0.1
+#: Plausible field strength B of a magnetometer fit, uT: the Earth's field is 22-67 uT at the
+#: surface (a flat spin sees only its horizontal part, less), bent by steel indoors. Outside it
+#: the samples are not in uT (raw counts are 0.1 uT) or not the Earth's field.
+FIELD_RANGE_UT = (5.0, 200.0)
+#: Eigenvalues of a plausible soft-iron correction W^-1 (det-normalised fits give ~0.8-1.2).
+SOFT_IRON_EIG_RANGE = (1.0 / 3.0, 3.0)
+#: Widest full scales of the IMU (shared hardware-notes.md 4, 5): used when a config has no
+#: [board] accel_range_g / gyro_range_dps.
+ACCEL_RANGES_G = (2, 4, 8)
+GYRO_RANGES_DPS = (250, 500, 1000, 2000)
+MAG_FULL_SCALE_UT = 1200.0
+
+
+def sensor_full_scales(tables) -> tuple[float, float]:
+    """(accelerometer m/s^2, gyroscope rad/s) full scale configured in [board] (accel_range_g,
+    gyro_range_dps) of a parsed config; the sensors' widest setting where absent or invalid."""
+    board = tables.get("board", {}) if hasattr(tables, "get") else {}
+    board = board if hasattr(board, "get") else {}
+    g = board.get("accel_range_g", ACCEL_RANGES_G[-1])
+    dps = board.get("gyro_range_dps", GYRO_RANGES_DPS[-1])
+    g = g if g in ACCEL_RANGES_G and not isinstance(g, bool) else ACCEL_RANGES_G[-1]
+    dps = dps if dps in GYRO_RANGES_DPS and not isinstance(dps, bool) else GYRO_RANGES_DPS[-1]
+    return g * 9.80665, dps * math.pi / 180.0
+
+
+def _finite(what: str, **values) -> None:
+    for name, v in values.items():
+        if v is None:
+            continue
+        a = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(a)):
+            raise CalibrationError(f"{what}: the fitted {name} is not finite "
+                                   f"({np.array2string(a.ravel(), precision=3)}); the samples "
+                                   "are out of the sensor's range or degenerate")
+
+
+def _vec(v) -> str:
+    return "[" + ", ".join(f"{x:.4g}" for x in np.asarray(v, dtype=float).ravel()) + "]"
+
+
+def _still(fit: OffsetFit, what: str, limit: float, unit: str, force: bool) -> list[str]:
+    worst = float(np.max(fit.std))
+    if worst <= limit:
+        return []
+    msg = (f"{what}: the sensor was not still (std up to {worst:.3g} {unit} > {limit:g} "
+           f"{unit})")
+    if not force:
+        raise CalibrationError(f"{msg}; record again without touching the robot, or pass "
+                               "--force to use it anyway")
+    return [f"{msg}; used anyway (--force)"]
+
+
+def _offset_size(fit: OffsetFit, what: str, full_scale: float, unit: str, sensor: str) -> None:
+    limit = MAX_OFFSET_FRACTION * full_scale
+    worst = float(np.max(np.abs(fit.offset)))
+    if worst > limit:
+        raise CalibrationError(
+            f"{what}: offset {_vec(fit.offset)} {unit} is implausible: more than "
+            f"{100 * MAX_OFFSET_FRACTION:g} % of the {sensor} full scale +-{full_scale:.4g} {unit} "
+            f"(limit {limit:.3g} {unit}); check the unit and that the robot was still")
+
+
+def check_gyro_offset(fit: OffsetFit, *, full_scale_rad_s: float = GYRO_RANGES_DPS[-1] *
+                      math.pi / 180.0, force: bool = False) -> list[str]:
+    """Refuse a gyroscope offset that would break or mislead the next build: non-finite, more
+    than MAX_OFFSET_FRACTION of the configured FXAS21002C full scale, or from a recording that
+    moved (std > STILL_GYRO_STD_RAD_S; accepted with ``force``, returning the warning line).
+
+    Raises
+    ------
+    CalibrationError
+        one line naming the value and the limit.
+    """
+    what = "gyroscope"
+    _finite(what, offset=fit.offset, mean=fit.mean, std=fit.std)
+    _offset_size(fit, what, full_scale_rad_s, "rad/s", "FXAS21002C")
+    return _still(fit, what, STILL_GYRO_STD_RAD_S, "rad/s", force)
+
+
+def check_accel_offset(fit: OffsetFit, gravity_m_s2: float, *,
+                       full_scale_m_s2: float = ACCEL_RANGES_G[-1] * 9.80665,
+                       force: bool = False) -> list[str]:
+    """Refuse an accelerometer offset (4.24) that would break or mislead the next build:
+    non-finite, |mean| not g within GRAVITY_TOLERANCE (not at rest, or not m/s^2), an offset
+    beyond MAX_OFFSET_FRACTION of the configured FXOS8700CQ full scale, or a recording that moved
+    (std > STILL_ACCEL_STD_M_S2; accepted with ``force``, returning the warning line)."""
+    what = "accelerometer"
+    _finite(what, offset=fit.offset, mean=fit.mean, std=fit.std)
+    g_seen = float(np.linalg.norm(fit.mean))
+    if abs(g_seen - gravity_m_s2) > GRAVITY_TOLERANCE * gravity_m_s2:
+        raise CalibrationError(
+            f"{what}: the mean acceleration has magnitude {g_seen:.4g} m/s^2, not g = "
+            f"{gravity_m_s2:g} m/s^2 +- {100 * GRAVITY_TOLERANCE:g} %: the robot was not at rest "
+            "or the samples are not in m/s^2")
+    _offset_size(fit, what, full_scale_m_s2, "m/s^2", "FXOS8700CQ")
+    return _still(fit, what, STILL_ACCEL_STD_M_S2, "m/s^2", force)
+
+
+def check_mag_fit(fit: MagFit, *, full_scale_uT: float = MAG_FULL_SCALE_UT) -> None:
+    """Refuse a magnetometer fit that would break or mislead the next build: any non-finite
+    number, a field strength outside FIELD_RANGE_UT (not the Earth's field, or not uT), a hard
+    iron that with the field exceeds the FXOS8700CQ range (+-1200 uT), or a soft-iron correction
+    with eigenvalues outside SOFT_IRON_EIG_RANGE.
+
+    Raises
+    ------
+    CalibrationError
+        one line naming the value and the limit.
+    """
+    what = f"magnetometer {fit.method} fit"
+    _finite(what, hard_iron=fit.hard_iron, soft_iron_inv=fit.soft_iron_inv,
+            field_strength=fit.field_strength, residual_rms=fit.residual_rms)
+    lo, hi = FIELD_RANGE_UT
+    b = float(fit.field_strength)
+    if not lo <= b <= hi:
+        raise CalibrationError(
+            f"{what}: field strength {b:.4g} uT is implausible (expected {lo:g} .. {hi:g} uT; "
+            "the Earth's field is 22-67 uT): are the samples in uT?")
+    worst = float(np.max(np.abs(fit.hard_iron)))
+    if worst + b > full_scale_uT:
+        raise CalibrationError(
+            f"{what}: hard iron {_vec(fit.hard_iron)} uT plus the field {b:.4g} uT exceeds the "
+            f"FXOS8700CQ range +-{full_scale_uT:g} uT: the sensor would saturate")
+    eig = np.linalg.eigvalsh(0.5 * (fit.soft_iron_inv + fit.soft_iron_inv.T))
+    elo, ehi = SOFT_IRON_EIG_RANGE
+    if eig[0] < elo or eig[-1] > ehi:
+        raise CalibrationError(
+            f"{what}: soft-iron correction with eigenvalues {_vec(eig)} is implausible "
+            f"(expected {elo:.3g} .. {ehi:g}): a magnet or steel next to the sensor, or a bad fit")

@@ -23,6 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+# Above these the robot was not still: one definition, in codegen.calibration.
+from codegen.calibration import STILL_ACCEL_STD_M_S2, STILL_GYRO_STD_RAD_S
+
 from .cli_monitor import add_link_args, connect, positive
 from .errors import UserError
 from .link import names
@@ -30,8 +33,6 @@ from .link import names
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CONFIG = ROOT / "codegen" / "robot.toml"
 MAG_METHODS = ("auto", "ellipsoid", "sphere", "minmax")
-STILL_GYRO_STD_RAD_S = 0.02     # above this the robot was not still (noise is ~0.002 rad/s)
-STILL_ACCEL_STD_M_S2 = 0.3
 
 
 def _codegen_error(exc) -> UserError:
@@ -257,7 +258,20 @@ def _source(args):
         raise UserError("give exactly one of --port (record from the robot) and --csv (a log)")
 
 
+def _checked(check):
+    """Run a codegen.calibration check_* (refuses implausible results); its warnings go to
+    stderr, its CalibrationError becomes the one-line UserError."""
+    from codegen.errors import CodegenError
+    try:
+        for line in check() or ():
+            print(f"warning: {line}", file=sys.stderr)
+    except CodegenError as exc:
+        raise _codegen_error(exc) from None
+
+
 def run_mag(args) -> int:
+    from codegen import calibration as cal
+
     _source(args)
     if args.w == 0 or not math.isfinite(args.w):
         raise UserError("--w must be a non-zero turn rate in rad/s")
@@ -276,6 +290,7 @@ def run_mag(args) -> int:
         else:
             pts = _csv_points(args.csv, ("mx", "my", "mz"))
         fit, note = fit_mag_points(pts, args.method, float(cfg.calibration.mag_hard_iron[2]))
+        _checked(lambda: cal.check_mag_fit(fit))
         if args.plot:
             plot_mag(pts, fit, Path(args.plot))
         written = None
@@ -333,8 +348,13 @@ def run_offset(args, kind: str) -> int:
         except CodegenError as exc:
             raise _codegen_error(exc) from None
         key = "accel_offset_m_s2" if kind == "accel" else "gyro_offset_rad_s"
-        limit = STILL_ACCEL_STD_M_S2 if kind == "accel" else STILL_GYRO_STD_RAD_S
-        moved = float(np.max(fit.std)) > limit
+        moved = float(np.max(fit.std)) > (STILL_ACCEL_STD_M_S2 if kind == "accel"
+                                          else STILL_GYRO_STD_RAD_S)
+        fs_accel, fs_gyro = cal.sensor_full_scales(cfg.tables)
+        _checked(lambda: cal.check_accel_offset(fit, cfg.robot.gravity_m_s2,
+                                                full_scale_m_s2=fs_accel, force=args.force)
+                 if kind == "accel" else
+                 cal.check_gyro_offset(fit, full_scale_rad_s=fs_gyro, force=args.force))
         written = write_config(args.config, **{key: fit.offset}) if args.write_config else None
         if args.apply:
             if link is None:
@@ -354,9 +374,6 @@ def run_offset(args, kind: str) -> int:
               f"({fit.n} samples)")
         print(f"{'mean':18s} [" + ", ".join(f"{x:.6g}" for x in fit.mean) + f"] {unit}")
         print(f"{'std':18s} [" + ", ".join(f"{x:.3g}" for x in fit.std) + f"] {unit}")
-    if moved:
-        print(f"warning: the sensor was not still (std up to {np.max(fit.std):.3g} {unit} > "
-              f"{limit:g}); record again without touching the robot", file=sys.stderr)
     for line in filter(None, [written, "applied to the running firmware (SET_CALIBRATION)"
                               if args.apply else None]):
         print(line, file=sys.stderr if args.json else sys.stdout)
@@ -384,6 +401,11 @@ def register(subparsers):
                        help="also send it to the running firmware (SET_CALIBRATION; lost at reset)")
         q.add_argument("--json", action="store_true", help="print the result as JSON")
 
+    def still(q):
+        q.add_argument("--force", action="store_true",
+                       help="use a recording that was not still instead of refusing it "
+                            "(a warning is printed)")
+
     m = sub.add_parser("mag", help="hard/soft iron from a spin in place (4.26-4.40)",
                        description="Turn the robot in place (SPIN) at --w rad/s for --duration "
                        "s while recording the raw magnetometer, then fit hard iron (and soft "
@@ -400,10 +422,12 @@ def register(subparsers):
                        description="Record the raw gyroscope of the still robot and compute "
                        "w_o = -mean (4.25).")
     common(g, 10.0)
+    still(g)
     g.set_defaults(func=lambda a: run_offset(a, "gyro"))
     a = sub.add_parser("accel", help="accelerometer offset from a still, level recording (4.24)",
                        description="Record the raw accelerometer of the still robot on a level "
                        "floor and compute a_o = [0, 0, g] - mean (4.24), g from robot.gravity_m_s2.")
     common(a, 10.0)
+    still(a)
     a.set_defaults(func=lambda a: run_offset(a, "accel"))
     return p

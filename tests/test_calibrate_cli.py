@@ -137,7 +137,9 @@ def test_moving_robot_is_flagged(tmp_path, capsys):
     g = rng.normal(0.0, 0.3, (200, 3))
     csv = tmp_path / "moving.csv"
     csv.write_text("gx,gy,gz\n" + "\n".join(",".join(f"{v:.6f}" for v in r) for r in g) + "\n")
-    assert main(["calibrate", "gyro", "--csv", str(csv)]) == 0
+    assert main(["calibrate", "gyro", "--csv", str(csv)]) == 2     # refused (issue #13)
+    assert "was not still" in capsys.readouterr().err
+    assert main(["calibrate", "gyro", "--csv", str(csv), "--force"]) == 0
     assert "was not still" in capsys.readouterr().err
 
 
