@@ -36,7 +36,8 @@ help:
 	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
 	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"
 	@echo "make flash-ready / flash / mps2 / qemu-test / bench   firmware targets"
-	@echo "make fuzz       fuzz the C protocol decoder for FUZZ_SECONDS (default 60; needs clang)"
+	@echo "make fuzz       fuzz the C protocol decoder and command handler for FUZZ_SECONDS (default 60;"
+	@echo "                needs clang): both harnesses, protocol.c coverage, C/Python differential"
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -70,7 +71,9 @@ HAVE_ARM_GCC := $(shell command -v arm-none-eabi-gcc 2>/dev/null)
 test: $(GEN_STAMP) $(if $(HAVE_ARM_GCC),flash-ready mps2)
 	$(PY) -m pytest
 
-# libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang).
+# libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang): two
+# harnesses (whole streams; fuzzed payloads in valid frames), branch coverage of protocol.c,
+# then the corpora decoded by C and Python and compared (fuzz/run.sh).
 FUZZ_SECONDS ?= 60
 fuzz: $(STAMP)
 	PY=$(PY) fuzz/run.sh $(FUZZ_SECONDS)

@@ -1,42 +1,112 @@
 #!/bin/sh
 # Fuzz the C protocol decoder and command handler with libFuzzer (clang -fsanitize=fuzzer,
-# address,undefined) for SECONDS (default 60) and print the crash-free execution count.
+# address,undefined) for SECONDS in total (default 60), then report what was reached:
 #
-#   fuzz/run.sh [SECONDS]        e.g. fuzz/run.sh 10 for a CI smoke run
+#   1. fuzz_decoder   whole byte streams through the decoder and the handler (fuzz_decoder.c)
+#   2. fuzz_commands  structure-aware: fuzzed payloads inside valid frames, so the command
+#                     validation of protocol.c is reached (fuzz_commands.c); prints how often
+#                     each validation outcome was hit
+#   3. coverage       clang source-based coverage (llvm-profdata, llvm-cov) of protocol.c and
+#                     proto_frame.c over both runs: branches, lines, regions
+#   4. differential   every input of both corpora decoded by the C decoder (host cffi build)
+#                     and the Python one (host/link) and compared (fuzz/differential.py)
 #
-# Needs clang with libFuzzer (Debian: apt-get install clang). Exit status: 0 no crash,
-# 1 a crash or sanitizer report (the reproducer is in build/fuzz/crash-*), 2 no clang.
+#   fuzz/run.sh [SECONDS]        e.g. fuzz/run.sh 20 for the CI smoke run (10 s per harness)
+#
+# Needs clang with libFuzzer (Debian: apt-get install clang; llvm-profdata and llvm-cov come
+# with it). Exit status: 0 no crash and C/Python agree, 1 a crash, sanitizer report, oracle
+# failure or C/Python difference (the reproducer is in build/fuzz/crash-* or diff-*), 2 no clang.
 set -eu
 SECONDS_TO_RUN=${1:-60}
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
-OUT="$ROOT/build/fuzz"
+OUT=${FUZZ_OUT:-$ROOT/build/fuzz}     # FUZZ_OUT: another build directory (the tests use one)
 CC=${FUZZ_CC:-clang}
 PY=${PY:-$ROOT/.venv/bin/python}
 [ -x "$PY" ] || PY=python3
+PROFDATA=${LLVM_PROFDATA:-llvm-profdata}
+LLVMCOV=${LLVM_COV:-llvm-cov}
 
 if ! command -v "$CC" >/dev/null 2>&1; then
     echo "fuzz/run.sh: $CC not found (apt-get install clang)" >&2
     exit 2
 fi
-mkdir -p "$OUT/corpus"
-echo "fuzz: building fuzz_decoder with $CC -fsanitize=fuzzer,address,undefined"
-# -fno-sanitize-recover: any undefined behaviour aborts the run instead of printing and going on.
-"$CC" -std=c99 -O1 -g -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
-    -ffp-contract=off -Wall -Wextra -Werror \
-    -I"$ROOT/firmware/core/include" -I"$ROOT/firmware/generated" \
-    "$ROOT/fuzz/fuzz_decoder.c" "$ROOT"/firmware/core/src/*.c -lm -o "$OUT/fuzz_decoder"
-"$PY" "$ROOT/fuzz/seed_corpus.py" "$OUT/corpus"
-echo "fuzz: running for ${SECONDS_TO_RUN} s"
-LOG="$OUT/fuzz.log"
-set +e
-(cd "$OUT" && ./fuzz_decoder -max_total_time="$SECONDS_TO_RUN" -max_len=4096 -print_final_stats=1 \
-    -artifact_prefix="$OUT/" corpus) >"$LOG" 2>&1
-STATUS=$?
-set -e
-RUNS=$(sed -n 's/^stat::number_of_executed_units: *\([0-9]*\).*/\1/p' "$LOG" | tail -n 1)
-if [ "$STATUS" -ne 0 ]; then
-    tail -n 40 "$LOG" >&2
-    echo "fuzz: CRASH after ${RUNS:-?} executions (see $LOG and $OUT/crash-*)" >&2
-    exit 1
+COVERAGE=1
+if ! command -v "$PROFDATA" >/dev/null 2>&1 || ! command -v "$LLVMCOV" >/dev/null 2>&1; then
+    echo "fuzz/run.sh: $PROFDATA / $LLVMCOV not found: no coverage report" >&2
+    COVERAGE=0
 fi
-echo "fuzz: ${RUNS:-?} executions in ${SECONDS_TO_RUN} s, no crash (corpus: $(ls "$OUT/corpus" | wc -l) inputs)"
+PER=$(( (SECONDS_TO_RUN + 1) / 2 ))
+mkdir -p "$OUT/corpus" "$OUT/corpus_commands" "$OUT/obj"
+rm -f "$OUT"/*.profraw
+
+# The core is compiled once (sanitizers + coverage mapping) and linked into both harnesses.
+# -fno-sanitize-recover: any undefined behaviour aborts the run instead of printing and going on.
+CFLAGS="-std=c99 -O1 -g -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all \
+ -fprofile-instr-generate -fcoverage-mapping -ffp-contract=off -Wall -Wextra -Werror \
+ -I$ROOT/firmware/core/include -I$ROOT/firmware/generated"
+echo "fuzz: building fuzz_decoder and fuzz_commands with $CC -fsanitize=fuzzer,address,undefined (+ coverage)"
+OBJS=""
+for f in "$ROOT"/firmware/core/src/*.c; do
+    o="$OUT/obj/$(basename "$f" .c).o"
+    # shellcheck disable=SC2086
+    "$CC" $CFLAGS -c "$f" -o "$o"
+    OBJS="$OBJS $o"
+done
+for h in fuzz_decoder fuzz_commands; do
+    # shellcheck disable=SC2086
+    "$CC" $CFLAGS -fsanitize=fuzzer "$ROOT/fuzz/$h.c" $OBJS -lm -o "$OUT/$h"
+done
+"$PY" "$ROOT/fuzz/seed_corpus.py" "$OUT/corpus"
+"$PY" "$ROOT/fuzz/seed_corpus.py" --commands "$OUT/corpus_commands"
+
+run_one() {     # name corpus: fuzz for PER seconds; prints the execution count
+    name=$1 corpus=$2
+    log="$OUT/$name.log"
+    set +e
+    (cd "$OUT" && LLVM_PROFILE_FILE="$OUT/$name-%p.profraw" FUZZ_OUTCOMES="$OUT/$name.outcomes" \
+        "./$name" -max_total_time="$PER" -max_len=4096 -print_final_stats=1 \
+        -artifact_prefix="$OUT/$name-" "$corpus") >"$log" 2>&1
+    status=$?
+    set -e
+    runs=$(sed -n 's/^stat::number_of_executed_units: *\([0-9]*\).*/\1/p' "$log" | tail -n 1)
+    if [ "$status" -ne 0 ]; then
+        tail -n 40 "$log" >&2
+        echo "fuzz: $name CRASH after ${runs:-?} executions (see $log and $OUT/$name-crash-*)" >&2
+        exit 1
+    fi
+    echo "fuzz: $name: ${runs:-?} executions in $PER s, no crash (corpus: $(ls "$corpus" | wc -l) inputs)"
+}
+
+echo "fuzz: running each harness for $PER s"
+run_one fuzz_decoder "$OUT/corpus"
+run_one fuzz_commands "$OUT/corpus_commands"
+echo "fuzz: command validation outcomes reached by fuzz_commands:"
+sed -n 's/^/  /p' "$OUT/fuzz_commands.outcomes" | grep -v ' ACK ' || true
+
+if [ "$COVERAGE" -eq 1 ]; then
+    "$PROFDATA" merge -sparse "$OUT"/*.profraw -o "$OUT/fuzz.profdata"
+    "$LLVMCOV" report "$OUT/fuzz_commands" -object "$OUT/fuzz_decoder" \
+        -instr-profile="$OUT/fuzz.profdata" "$ROOT/firmware/core/src/protocol.c" \
+        "$ROOT/firmware/core/src/proto_frame.c" >"$OUT/coverage.txt"
+    "$LLVMCOV" export -summary-only "$OUT/fuzz_commands" -object "$OUT/fuzz_decoder" \
+        -instr-profile="$OUT/fuzz.profdata" "$ROOT/firmware/core/src/protocol.c" \
+        "$ROOT/firmware/core/src/proto_frame.c" >"$OUT/coverage.json"
+    "$PY" - "$OUT/coverage.json" <<'EOF'
+import json, sys
+from pathlib import Path
+for f in json.load(open(sys.argv[1]))["data"][0]["files"]:
+    s = f["summary"]
+    b, l, r = s["branches"], s["lines"], s["regions"]
+    print(f"fuzz: coverage of {Path(f['filename']).name}: branches {b['covered']}/{b['count']} "
+          f"({b['percent']:.1f} %), lines {l['covered']}/{l['count']} ({l['percent']:.1f} %), "
+          f"regions {r['covered']}/{r['count']} ({r['percent']:.1f} %)")
+EOF
+    echo "fuzz: per-line counts: $LLVMCOV show $OUT/fuzz_commands -object $OUT/fuzz_decoder -instr-profile=$OUT/fuzz.profdata firmware/core/src/protocol.c"
+fi
+
+# The differential comparison: the wire bytes of every corpus input, C decoder vs Python.
+rm -rf "$OUT/wire_commands"
+mkdir -p "$OUT/wire_commands"
+(cd "$OUT" && LLVM_PROFILE_FILE=/dev/null FUZZ_WIRE_OUT="$OUT/wire_commands" ./fuzz_commands -runs=0 corpus_commands) \
+    >"$OUT/wire.log" 2>&1 || { tail -n 20 "$OUT/wire.log" >&2; exit 1; }
+(cd "$ROOT" && "$PY" fuzz/differential.py "$OUT/corpus" "$OUT/wire_commands")

@@ -1,7 +1,10 @@
 """Write a seed corpus for fuzz_decoder: one valid frame of every message type (built by the
-independent Python encoder, host/link), a few multi-frame streams and some damaged ones.
+independent Python encoder, host/link), a few multi-frame streams and some damaged ones; or, with
+--commands, for fuzz_commands: the same messages as its records (selector, length, flags,
+payload; see fuzz/fuzz_commands.c), alone and in sequences that reach the running state.
 
     python fuzz/seed_corpus.py build/fuzz/corpus
+    python fuzz/seed_corpus.py --commands build/fuzz/corpus_commands
 """
 from __future__ import annotations
 
@@ -34,6 +37,32 @@ SAMPLES = {
 }
 
 
+def record(name: str, flags: int = 0, **fields) -> bytes:
+    """One fuzz_commands record: message index in the generated table (the order of
+    spec.MESSAGES), a length byte (segments for LOAD_TRAJECTORY), flags, the payload."""
+    m = spec.BY_NAME[name]
+    fields = fields or SAMPLES.get(name, {})
+    payload = pack(name, **fields)[1] if fields else bytes(m.base_len)
+    tail = (len(payload) - m.base_len) // m.tail_len if m.tail_len else 0
+    return bytes([spec.MESSAGES.index(m), tail, flags]) + payload
+
+
+def command_corpus(d: Path) -> int:
+    d.mkdir(parents=True, exist_ok=True)
+    seeds = {f"cmd_{m.name.lower()}": record(m.name) for m in spec.MESSAGES}
+    seeds["cmd_palette_calibration"] = record("SET_CALIBRATION", flags=1)
+    seeds["cmd_palette_trajectory"] = record("LOAD_TRAJECTORY", flags=1 | (1 << 2))
+    seeds["cmd_run"] = b"".join([record("LOAD_TRAJECTORY"), record("START"), record("SENSOR"),
+                                 record("SPIN"), record("SET_CALIBRATION"), record("REINIT"),
+                                 record("STOP"), record("SPIN"), record("SENSOR")])
+    seeds["cmd_too_many"] = record("LOAD_TRAJECTORY")[:3] + pack(
+        "LOAD_TRAJECTORY", **SAMPLES["LOAD_TRAJECTORY"])[1][:14] + bytes([40])
+    for name, data in seeds.items():
+        (d / name).write_bytes(data)
+    print(f"seed corpus: {len(list(d.iterdir()))} files in {d}")
+    return 0
+
+
 def main(out: str) -> int:
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
@@ -60,4 +89,8 @@ def main(out: str) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1] if len(sys.argv) > 1 else str(ROOT / "build" / "fuzz" / "corpus")))
+    args = sys.argv[1:]
+    if args and args[0] == "--commands":
+        sys.exit(command_corpus(Path(args[1] if len(args) > 1 else
+                                     ROOT / "build" / "fuzz" / "corpus_commands")))
+    sys.exit(main(args[0] if args else str(ROOT / "build" / "fuzz" / "corpus")))

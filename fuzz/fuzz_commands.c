@@ -1,0 +1,353 @@
+/* fuzz_commands.c - structure-aware libFuzzer harness for the command handler (protocol.c).
+ *
+ * fuzz_decoder.c mutates whole wire frames, so nearly every input fails the CRC and the command
+ * validation is never reached. Here the fuzzer's bytes describe a sequence of messages, and the
+ * harness builds a VALID frame (COBS + CRC, proto_frame) around each fuzzed payload, feeds the
+ * frame through the decoder and hands what comes out to proto_handle_command on a live app_t
+ * (SENSOR messages step the app, so states change as on the robot). Input format, repeated:
+ *
+ *   sel    message = PROTO_MSG_LIST[sel % count] (the generated table: new messages are fuzzed
+ *          without touching this file)
+ *   lenb   a valid payload length for that message (fixed + (lenb % (max + 1)) * tail), or,
+ *          when lenb == 0xFF, any length from the next byte (mostly dropped by the decoder)
+ *   flags  bit 0: float palette: every 4-byte word from offset 2 + ((flags >> 2) & 3) is replaced
+ *          by a special float (NaN, inf, 0, FLT_MAX, denormal, limits...) picked by its first
+ *          byte, so non-finite and boundary arguments are common instead of 1 in 256
+ *          bit 1: flip one bit of the finished frame (the decoder's error paths)
+ *   payload the message's bytes (zero-filled when the input ends)
+ *
+ * Checked beyond "no crash, no sanitizer report" (oracle): every command is answered with its
+ * type and seq; an accepted SET_CALIBRATION / LOAD_TRAJECTORY / SPIN / REINIT carried only
+ * finite numbers, the documented argument limits and the state that allows it. Counts of each
+ * validation outcome (too many segments, count mismatch, non-finite, bad SPIN arguments, bad
+ * state) are written to $FUZZ_OUTCOMES at exit, so a run shows which branches it reached.
+ * With $FUZZ_WIRE_OUT set, the wire bytes built for each input are saved there (one file per
+ * input) for the differential C/Python comparison of fuzz/differential.py. */
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "protocol.h"
+#include "fw_math.h"
+
+typedef struct {
+    const char *name;
+    uint8_t id;
+    uint8_t fixed, tail, tail_max;
+} msg_desc_t;
+
+#define PROTO_DESC(name, id, fixed, tail, tail_max) {#name, id, fixed, tail, tail_max},
+static const msg_desc_t MSGS[] = {PROTO_MSG_LIST(PROTO_DESC)};
+#undef PROTO_DESC
+#define N_MSGS (sizeof(MSGS) / sizeof(MSGS[0]))
+
+/* Outcome counters: [message index][status + 4] (status 0..-4), and named reasons. */
+enum {
+    R_TRAJ_TOO_MANY, R_TRAJ_COUNT_MISMATCH, R_TRAJ_NONFINITE, R_TRAJ_STATE, R_TRAJ_OK,
+    R_SPIN_NONFINITE, R_SPIN_ZERO_W, R_SPIN_DURATION, R_SPIN_STATE, R_SPIN_OK,
+    R_CAL_NONFINITE, R_CAL_STATE, R_CAL_OK, R_REINIT_NONFINITE, R_REINIT_STATE, R_REINIT_OK,
+    R_FEEDBACK_BAD, R_CONTROLLER_BAD, R_START_FAULT, R_NOT_COMMAND, N_REASONS
+};
+static const char *const REASON_NAMES[N_REASONS] = {
+    "LOAD_TRAJECTORY too many segments", "LOAD_TRAJECTORY count mismatch",
+    "LOAD_TRAJECTORY non-finite", "LOAD_TRAJECTORY while running", "LOAD_TRAJECTORY accepted",
+    "SPIN non-finite", "SPIN w = 0", "SPIN duration out of (0, 600] s", "SPIN bad state",
+    "SPIN accepted", "SET_CALIBRATION non-finite", "SET_CALIBRATION while running",
+    "SET_CALIBRATION accepted", "REINIT non-finite", "REINIT while running", "REINIT accepted",
+    "SET_FEEDBACK bad mode", "SET_CONTROLLER bad kind", "START in FAULT", "not a command",
+};
+static unsigned long g_status[N_MSGS][5];
+static unsigned long g_reason[N_REASONS];
+static const char *g_wire_dir;
+static unsigned long g_inputs;
+static app_t g_app;             /* static: app_t is large for a fuzzer thread's stack */
+
+static void check(int ok, const char *what)
+{
+    if (!ok) {
+        fprintf(stderr, "fuzz_commands: oracle failed: %s\n", what);
+        abort();
+    }
+}
+
+static void write_outcomes(void)
+{
+    const char *path = getenv("FUZZ_OUTCOMES");
+    FILE *f;
+    size_t i;
+    if (path == NULL || (f = fopen(path, "w")) == NULL) {
+        return;
+    }
+    fprintf(f, "inputs %lu\n", g_inputs);
+    for (i = 0; i < N_REASONS; i++) {
+        fprintf(f, "%s: %lu\n", REASON_NAMES[i], g_reason[i]);
+    }
+    for (i = 0; i < N_MSGS; i++) {
+        fprintf(f, "%s ACK ok %lu, bad_arg %lu, bad_len %lu, bad_state %lu, failed %lu\n",
+                MSGS[i].name, g_status[i][4], g_status[i][3], g_status[i][2], g_status[i][1],
+                g_status[i][0]);
+    }
+    fclose(f);
+}
+
+int LLVMFuzzerInitialize(int *argc, char ***argv);
+int LLVMFuzzerInitialize(int *argc, char ***argv)
+{
+    (void)argc;
+    (void)argv;
+    g_wire_dir = getenv("FUZZ_WIRE_OUT");
+    atexit(write_outcomes);
+    return 0;
+}
+
+static float palette(uint8_t b)
+{
+    static const uint32_t bits[16] = {
+        0x7FC00000u, 0xFFC00000u, 0x7F800000u, 0xFF800000u,   /* NaN, -NaN, +inf, -inf */
+        0x00000000u, 0x80000000u, 0x00000001u, 0x7F7FFFFFu,   /* 0, -0, denormal, FLT_MAX */
+        0xFF7FFFFFu, 0x3F800000u, 0xBF800000u, 0x3ECCCCCDu,   /* -FLT_MAX, 1, -1, 0.4 */
+        0x44160000u, 0x44160001u, 0x7F000000u, 0x3A83126Fu,   /* 600, next after 600, 1.7e38, 0.001 */
+    };
+    float v;
+    memcpy(&v, &bits[b & 15u], sizeof(v));
+    return v;
+}
+
+static float f32_at(const proto_msg_t *m, unsigned off)
+{
+    uint32_t u = (uint32_t)m->payload[off] | ((uint32_t)m->payload[off + 1u] << 8) |
+                 ((uint32_t)m->payload[off + 2u] << 16) | ((uint32_t)m->payload[off + 3u] << 24);
+    float v;
+    memcpy(&v, &u, sizeof(v));
+    return v;
+}
+
+static int all_finite(const proto_msg_t *m, unsigned off, unsigned n)
+{
+    unsigned i;
+    for (i = 0; i < n; i++) {
+        if (!fw_isfinite(f32_at(m, off + 4u * i))) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static size_t desc_index(uint8_t type)
+{
+    size_t i;
+    for (i = 0; i < N_MSGS; i++) {
+        if (MSGS[i].id == type) {
+            return i;
+        }
+    }
+    return N_MSGS;
+}
+
+/* Classify the outcome of one command (the oracle) and count it. */
+static void judge(const proto_msg_t *cmd, const proto_msg_t *ack, app_state_t before)
+{
+    const size_t di = desc_index(cmd->type);
+    int8_t status;
+    uint16_t seq;
+
+    if (cmd->type == PROTO_MSG_HELLO_REQ) {
+        check(ack->type == PROTO_MSG_HELLO, "HELLO_REQ answered by HELLO");
+        check(ack->payload[PROTO_HELLO_SEQ_OFF] == cmd->payload[0] &&
+              ack->payload[PROTO_HELLO_SEQ_OFF + 1] == cmd->payload[1], "HELLO echoes seq");
+        g_status[di][4]++;
+        return;
+    }
+    check(ack->type == PROTO_MSG_ACK && ack->len == PROTO_ACK_LEN, "a command gets an ACK");
+    check(ack->payload[PROTO_ACK_CMD_OFF] == cmd->type, "the ACK names the command");
+    seq = (uint16_t)(ack->payload[PROTO_ACK_SEQ_OFF] | (ack->payload[PROTO_ACK_SEQ_OFF + 1] << 8));
+    check(seq == (cmd->len >= 2u ? (uint16_t)(cmd->payload[0] | (cmd->payload[1] << 8)) : 0u),
+          "the ACK echoes seq");
+    status = (int8_t)ack->payload[PROTO_ACK_STATUS_OFF];
+    check(status <= 0 && status >= -4, "a known status");
+    if (di < N_MSGS) {
+        g_status[di][status + 4]++;
+    }
+
+    switch (cmd->type) {
+    case PROTO_MSG_LOAD_TRAJECTORY: {
+        const unsigned n = cmd->payload[PROTO_LOAD_TRAJECTORY_N_OFF];
+        const unsigned k = (cmd->len - PROTO_LOAD_TRAJECTORY_LEN) / PROTO_LOAD_TRAJECTORY_SEG_LEN;
+        const int finite = all_finite(cmd, PROTO_LOAD_TRAJECTORY_START_POSE_OFF, 3u) &&
+                           all_finite(cmd, PROTO_LOAD_TRAJECTORY_SEG_OFF, 4u * k);
+        if (status == PROTO_STATUS_OK) {
+            check(before != APP_RUNNING && n == k && n <= PROTO_LOAD_TRAJECTORY_MAX_SEGMENTS &&
+                  finite, "LOAD_TRAJECTORY accepted only when valid");
+            g_reason[R_TRAJ_OK]++;
+        } else if (before == APP_RUNNING) {
+            g_reason[R_TRAJ_STATE]++;
+        } else if (n > PROTO_LOAD_TRAJECTORY_MAX_SEGMENTS) {
+            g_reason[R_TRAJ_TOO_MANY]++;
+        } else if (n != k) {
+            g_reason[R_TRAJ_COUNT_MISMATCH]++;
+        } else if (!finite) {
+            g_reason[R_TRAJ_NONFINITE]++;
+        }
+        break;
+    }
+    case PROTO_MSG_SPIN: {
+        const float w = f32_at(cmd, PROTO_SPIN_W_RAD_S_OFF);
+        const float d = f32_at(cmd, PROTO_SPIN_DURATION_S_OFF);
+        if (status == PROTO_STATUS_OK) {
+            check(before != APP_RUNNING && before != APP_FAULT && fw_isfinite(w) && w != 0.0f &&
+                  fw_isfinite(d) && d > 0.0f && d <= 600.0f, "SPIN accepted only when valid");
+            check(g_app.state == APP_RUNNING, "an accepted SPIN runs");
+            g_reason[R_SPIN_OK]++;
+        } else if (before == APP_RUNNING || before == APP_FAULT) {
+            g_reason[R_SPIN_STATE]++;
+        } else if (!fw_isfinite(w) || !fw_isfinite(d)) {
+            g_reason[R_SPIN_NONFINITE]++;
+        } else if (w == 0.0f) {
+            g_reason[R_SPIN_ZERO_W]++;
+        } else if (!(d > 0.0f) || d > 600.0f) {
+            g_reason[R_SPIN_DURATION]++;
+        }
+        break;
+    }
+    case PROTO_MSG_SET_CALIBRATION: {
+        const int finite = all_finite(cmd, PROTO_SET_CALIBRATION_ACCEL_OFFSET_M_S2_OFF, 18u);
+        if (status == PROTO_STATUS_OK) {
+            check(before != APP_RUNNING && finite, "SET_CALIBRATION accepted only when valid");
+            g_reason[R_CAL_OK]++;
+        } else if (before == APP_RUNNING) {
+            g_reason[R_CAL_STATE]++;
+        } else if (!finite) {
+            g_reason[R_CAL_NONFINITE]++;
+        }
+        break;
+    }
+    case PROTO_MSG_REINIT: {
+        const int finite = all_finite(cmd, PROTO_REINIT_POSE0_OFF, PROTO_REINIT_POSE0_N);
+        if (status == PROTO_STATUS_OK) {
+            check(before != APP_RUNNING && finite, "REINIT accepted only when valid");
+            g_reason[R_REINIT_OK]++;
+        } else if (before == APP_RUNNING) {
+            g_reason[R_REINIT_STATE]++;
+        } else if (!finite) {
+            g_reason[R_REINIT_NONFINITE]++;
+        }
+        break;
+    }
+    case PROTO_MSG_SET_FEEDBACK:
+        if (cmd->payload[PROTO_SET_FEEDBACK_FEEDBACK_OFF] > (uint8_t)FEEDBACK_TRUTH) {
+            check(status != PROTO_STATUS_OK, "an unknown feedback is refused");
+            g_reason[R_FEEDBACK_BAD]++;
+        }
+        break;
+    case PROTO_MSG_SET_CONTROLLER:
+        if (cmd->payload[PROTO_SET_CONTROLLER_CONTROLLER_OFF] > (uint8_t)CONTROLLER_KLANCAR) {
+            check(status != PROTO_STATUS_OK, "an unknown controller is refused");
+            g_reason[R_CONTROLLER_BAD]++;
+        }
+        break;
+    case PROTO_MSG_START:
+        if (before == APP_FAULT) {
+            check(status != PROTO_STATUS_OK, "START is refused in FAULT");
+            g_reason[R_START_FAULT]++;
+        }
+        break;
+    default:
+        break;
+    }
+}
+
+static void save_wire(const uint8_t *wire, size_t n)
+{
+    char path[4096];
+    FILE *f;
+    snprintf(path, sizeof(path), "%s/wire-%lu", g_wire_dir, g_inputs);
+    if ((f = fopen(path, "wb")) != NULL) {
+        fwrite(wire, 1, n, f);
+        fclose(f);
+    }
+}
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    static uint8_t stream[1u << 16];    /* the whole wire stream of this input (for the dump) */
+    size_t used = 0, pos = 0;
+    proto_decoder_t dec;
+
+    g_inputs++;
+    {
+        app_params_t prm;
+        app_default_params(&prm);
+        check(app_init(&g_app, &prm, NULL) == 0, "app_init");
+    }
+    proto_decoder_init(&dec);
+    while (pos + 3u <= size) {
+        const msg_desc_t *d = &MSGS[data[pos] % N_MSGS];
+        const uint8_t lenb = data[pos + 1u];
+        const uint8_t flags = data[pos + 2u];
+        proto_msg_t m, got, reply;
+        uint8_t wire[PROTO_MAX_FRAME];
+        size_t len, i, n;
+        pos += 3u;
+        if (lenb == 0xFFu && pos < size) {
+            len = data[pos++] % (PROTO_MAX_PAYLOAD + 1u);
+        } else {
+            len = d->fixed + (size_t)(d->tail ? lenb % (d->tail_max + 1u) : 0u) * d->tail;
+        }
+        memset(&m, 0, sizeof(m));
+        m.type = d->id;
+        m.len = (uint8_t)len;
+        for (i = 0; i < len && pos < size; i++) {
+            m.payload[i] = data[pos++];
+        }
+        if (flags & 1u) {
+            for (i = 2u + ((flags >> 2) & 3u); i + 4u <= len; i += 4u) {
+                const float v = palette(m.payload[i]);
+                memcpy(&m.payload[i], &v, sizeof(v));      /* little-endian host */
+            }
+        }
+        n = proto_frame(&m, wire, sizeof(wire));
+        check(n > 0, "every payload <= PROTO_MAX_PAYLOAD frames");
+        if ((flags & 2u) && pos < size) {
+            const uint8_t b = data[pos++];
+            wire[b % n] ^= (uint8_t)(1u << (b >> 5));
+        }
+        if (g_wire_dir != NULL && used + n <= sizeof(stream)) {
+            memcpy(&stream[used], wire, n);
+            used += n;
+        }
+        memset(&got, 0, sizeof(got));
+        for (i = 0; i < n; i++) {
+            if (!proto_decoder_feed(&dec, wire[i], &got)) {
+                continue;
+            }
+            check(got.len <= PROTO_MAX_PAYLOAD, "decoded length");
+            {
+                const app_state_t before = g_app.state;
+                if (proto_handle_command(&g_app, &got, &reply)) {
+                    judge(&got, &reply, before);
+                } else if (got.type == PROTO_MSG_SENSOR) {
+                    uint32_t tick;
+                    imu_sample_t imu;
+                    encoder_sample_t enc;
+                    float truth[3];
+                    uint8_t has_truth;
+                    app_output_t out;
+                    check(proto_unpack_sensor(&got, &tick, &imu, &enc, truth, &has_truth) == 0,
+                          "a decoded SENSOR unpacks");
+                    if (has_truth) {
+                        app_set_truth(&g_app, truth);
+                    }
+                    app_step(&g_app, &imu, &enc, &out);
+                } else {
+                    g_reason[R_NOT_COMMAND]++;
+                }
+            }
+        }
+    }
+    if (g_wire_dir != NULL && used > 0) {
+        save_wire(stream, used);
+    }
+    return 0;
+}
