@@ -106,7 +106,7 @@ static float palette(uint8_t b)
         0x7FC00000u, 0xFFC00000u, 0x7F800000u, 0xFF800000u,   /* NaN, -NaN, +inf, -inf */
         0x00000000u, 0x80000000u, 0x00000001u, 0x7F7FFFFFu,   /* 0, -0, denormal, FLT_MAX */
         0xFF7FFFFFu, 0x3F800000u, 0xBF800000u, 0x3ECCCCCDu,   /* -FLT_MAX, 1, -1, 0.4 */
-        0x44160000u, 0x44160001u, 0x7F000000u, 0x3A83126Fu,   /* 600, next after 600, 1.7e38, 0.001 */
+        0x44160000u, 0x44160001u, 0x7F000000u, 0x3A83126Fu,   /* 600, 600+, 1.7e38, 0.001 */
     };
     float v;
     memcpy(&v, &bits[b & 15u], sizeof(v));
