@@ -32,6 +32,7 @@ FXAS21002C / FXOS8700CQ, |mean| = g, and a recording that was still unless force
 from __future__ import annotations
 
 import csv
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -116,6 +117,17 @@ class MagFit:
     def apply(self, points: np.ndarray) -> np.ndarray:
         """Calibrated points (4.30): rows of soft_iron_inv (B_m - hard_iron)."""
         return (np.asarray(points, dtype=float) - self.hard_iron) @ self.soft_iron_inv.T
+
+
+def _quiet(fit):
+    """Run a fit without numpy floating-point warnings: data near the float64 limits overflow
+    inside the least squares, and what comes out is refused as a CalibrationError (or by the
+    check_* functions) in one line instead of a RuntimeWarning on stderr."""
+    @functools.wraps(fit)
+    def wrapper(*args, **kwargs):
+        with np.errstate(all="ignore"):
+            return fit(*args, **kwargs)
+    return wrapper
 
 
 # --------------------------------------------------------------------------------------------
@@ -271,6 +283,7 @@ def _residual_rms(points: np.ndarray, v: np.ndarray, w_inv: np.ndarray, b: float
 # accelerometer and gyroscope (4.24, 4.25)
 # --------------------------------------------------------------------------------------------
 
+@_quiet
 def _offset(samples, expected: np.ndarray, what: str) -> OffsetFit:
     x = _points(samples, MIN_STILL_SAMPLES, what)
     mean = x.mean(axis=0)
@@ -299,6 +312,7 @@ def fit_gyro_offset(samples) -> OffsetFit:
 # magnetometer (4.26)-(4.40)
 # --------------------------------------------------------------------------------------------
 
+@_quiet
 def fit_minmax(points) -> MagFit:
     """Hard iron from the per-axis extremes (4.38)-(4.40); W = I; B = mean |B_m - V|."""
     x = _points(points, MIN_POINTS["minmax"], "minmax fit")
@@ -310,6 +324,7 @@ def fit_minmax(points) -> MagFit:
     return MagFit("minmax", v, eye, eye.copy(), b, _residual_rms(x, v, eye, b), len(x))
 
 
+@_quiet
 def fit_sphere(points) -> MagFit:
     """Least-squares sphere (4.31)-(4.37): V and B with W = I.
 
@@ -366,6 +381,7 @@ def _ellipsoid_params(p: np.ndarray) -> np.ndarray:
     return np.append(c, det ** (-1.0 / 6.0) if det > 0.0 else np.nan)
 
 
+@_quiet
 def fit_ellipsoid(points) -> MagFit:
     """General ellipsoid fit (4.26)-(4.30): hard iron V, soft iron W (symmetric PD), B.
 
@@ -419,6 +435,7 @@ def fit_ellipsoid(points) -> MagFit:
                   hard_iron_std=s * std[:3], field_strength_std=s * float(std[3]))
 
 
+@_quiet
 def fit_mag(points, method: str = "ellipsoid") -> MagFit:
     """Dispatch to :func:`fit_ellipsoid`, :func:`fit_sphere` or :func:`fit_minmax`."""
     fits = {"ellipsoid": fit_ellipsoid, "sphere": fit_sphere, "minmax": fit_minmax}

@@ -289,7 +289,8 @@ def run_mag(args) -> int:
                       "or more gives a better fit (raise --duration or --w)", file=sys.stderr)
         else:
             pts = _csv_points(args.csv, ("mx", "my", "mz"))
-        fit, note = fit_mag_points(pts, args.method, float(cfg.calibration.mag_hard_iron[2]))
+        with np.errstate(all="ignore"):     # huge values: refused by check_mag_fit, not warned
+            fit, note = fit_mag_points(pts, args.method, float(cfg.calibration.mag_hard_iron[2]))
         _checked(lambda: cal.check_mag_fit(fit))
         if args.plot:
             plot_mag(pts, fit, Path(args.plot))

@@ -215,3 +215,23 @@ def test_check_functions_return_the_forced_warning():
     assert cal.sensor_full_scales({"board": {"accel_range_g": 2, "gyro_range_dps": 250}}) == \
         pytest.approx((2 * 9.80665, 250 * math.pi / 180))
     assert cal.sensor_full_scales({}) == pytest.approx((8 * 9.80665, 2000 * math.pi / 180))
+
+
+def test_subprocess_prints_only_the_error_line(cfg, tmp_path):
+    """No numpy RuntimeWarning (overflow in the least squares) reaches the terminal."""
+    import subprocess
+    import sys
+    root = Path(__file__).resolve().parent.parent
+    big = write_csv(tmp_path / "big.csv", "mx,my,mz", tumble() * 1e200)
+    huge = write_csv(tmp_path / "huge.csv", "mx,my,mz", spin(1e202 / 22))
+    gyro = write_csv(tmp_path / "g.csv", "gx,gy,gz", np.array([[1e308, 0.0, 0.0]] * 20))
+    for argv in (["codegen", "calibrate-mag", str(big), "--method", "ellipsoid"],
+                 ["codegen", "calibrate-mag", str(big), "--method", "minmax"],
+                 ["codegen", "calibrate-gyro", str(gyro), "--config", str(cfg)],
+                 ["host", "calibrate", "mag", "--csv", str(huge), "--config", str(cfg)],
+                 ["host", "calibrate", "gyro", "--csv", str(gyro), "--config", str(cfg)]):
+        r = subprocess.run([sys.executable, "-W", "default", "-m", *argv], capture_output=True,
+                           text=True, cwd=root)
+        assert r.returncode == 2, (argv, r.stderr)
+        assert len(r.stderr.splitlines()) == 1 and r.stderr.startswith("error: "), \
+            (argv, r.stderr)
