@@ -148,11 +148,12 @@ def test_moving_still_recording_is_refused_unless_forced(cfg, tmp_path):
     assert rc == 0 and "not still" in err
 
 
-def test_moving_robot_over_the_link_is_refused_unless_forced(cfg):
-    plant = SpinPlant(seed=1, gyro_noise=0.1)
-    with FakeFirmware("stream", tick_s=0.0005, plant=plant) as fw:
-        argv = ["calibrate", "gyro", "--port", fw.url, "--duration", "1.0", "--config", str(cfg),
-                "--write-config"]
+@pytest.mark.parametrize("sensor,plant", [("gyro", dict(gyro_noise=0.1)),
+                                          ("accel", dict(accel_noise=0.6))])
+def test_moving_robot_over_the_link_is_refused_unless_forced(cfg, sensor, plant):
+    with FakeFirmware("stream", tick_s=0.0005, plant=SpinPlant(seed=1, **plant)) as fw:
+        argv = ["calibrate", sensor, "--port", fw.url, "--duration", "1.0", "--config",
+                str(cfg), "--write-config"]
         refused(host_main, argv, cfg, "not still")
         rc, _, err = run(host_main, argv + ["--force"])
         assert rc == 0 and "not still" in err
