@@ -225,7 +225,9 @@ def load_toml(path: str | Path) -> tuple[dict, bytes]:
     except RecursionError:
         raise ConfigError(str(p), "invalid TOML: arrays or tables nested too deeply") from None
     except ValueError as exc:       # e.g. an integer of more than 4300 digits
-        raise ConfigError(str(p), f"invalid TOML: {exc}") from None
+        why = ("an integer with more than 4300 digits" if "integer string conversion" in str(exc)
+               else str(exc))
+        raise ConfigError(str(p), f"invalid TOML: {why}") from None
     return data, raw
 
 
