@@ -9,19 +9,21 @@ import argparse
 import json
 import os
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from . import __version__
-from .errors import CalibrationError, CodegenError
+from .errors import CalibrationError, CodegenError, one_line
 
 EPILOG = """\
 examples:
   python -m codegen                      render firmware/generated/*.h from codegen/robot.toml
   python -m codegen --check              exit 1 if firmware/generated/ is out of date (CI)
   python -m codegen --json | jq .lqr.K   print the whole design as JSON, write nothing
+  python -m codegen --ranges             the physical range every numeric config key must be in
   python -m codegen calibrate-mag spin.csv --method ellipsoid --plot mag.png --write-config
   python -m codegen calibrate-gyro still.csv --write-config
 
@@ -53,13 +55,28 @@ def cmd_generate(args: argparse.Namespace) -> int:
     from .design import build_design, design_json
     from .render import diff_headers, render_all, write_headers
 
+    if args.ranges:
+        from .config import ranges_markdown
+        sys.stdout.write(ranges_markdown())
+        return 0
     cfg = load_config(args.config)
-    design = build_design(cfg)
-    if args.json:
+    # Solver warnings (numpy/scipy RuntimeWarnings of a failing Riccati solve) are not shown: a
+    # design that fails says so in one ConfigError line, one that succeeds is checked whole
+    # (validate_design, and every number must render as a float32 literal).
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        design = build_design(cfg)
+        try:
+            texts = render_all(design)  # everything is rendered before anything is written
+        except CodegenError:
+            raise
+        except (ValueError, OverflowError) as exc:
+            raise CodegenError(f"{cfg.source_name}: the design cannot be written as C: "
+                               f"{exc}") from None
+    if args.json:                       # the same checks as rendering: --json renders too
         json.dump(design_json(design), sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
         return 0
-    texts = render_all(design)          # everything is rendered before anything is written
     out = Path(args.out) if args.out else _default_out()
     if args.check:
         bad = diff_headers(texts, out)
@@ -115,10 +132,11 @@ def _report_written(args: argparse.Namespace, note: str | None) -> None:
 
 
 def cmd_calibrate_mag(args: argparse.Namespace) -> int:
-    from .calibration import fit_mag, read_csv_columns
+    from .calibration import check_mag_fit, fit_mag, read_csv_columns
 
     pts = read_csv_columns(args.csv, ("mx", "my", "mz"))
     fit = fit_mag(pts, args.method)
+    check_mag_fit(fit)                  # nothing implausible is printed or written
     if args.plot:
         _plot_mag(pts, fit, Path(args.plot))
     result = {
@@ -129,7 +147,7 @@ def cmd_calibrate_mag(args: argparse.Namespace) -> int:
         "hard_iron_std": None if fit.hard_iron_std is None else fit.hard_iron_std.tolist(),
         "field_strength_std": fit.field_strength_std,
         "convention": "B_c = soft_iron_inv (B_m - hard_iron), |B_c| ~ field_strength; "
-                      "units of the input",
+                      "uT",
     }
     note = None
     if args.write_config is not None:
@@ -155,18 +173,26 @@ def cmd_calibrate_mag(args: argparse.Namespace) -> int:
 
 
 def _cmd_offset(args: argparse.Namespace, kind: str) -> int:
-    from .calibration import fit_accel_offset, fit_gyro_offset, read_csv_columns
-    from .config import load_config
+    from . import calibration as cal
+    from .config import load_config, load_toml
 
     if kind == "accel":
-        pts = read_csv_columns(args.csv, ("ax", "ay", "az"))
-        g = load_config(_config_path(args)).robot.gravity_m_s2
-        fit = fit_accel_offset(pts, g)
+        pts = cal.read_csv_columns(args.csv, ("ax", "ay", "az"))
+        cfg = load_config(_config_path(args))
+        g = cfg.robot.gravity_m_s2
+        fit = cal.fit_accel_offset(pts, g)
+        warn = cal.check_accel_offset(fit, g, full_scale_m_s2=cal.sensor_full_scales(
+            cfg.tables)[0], force=args.force)
         key, unit = "accel_offset_m_s2", "m/s^2"
     else:
-        pts = read_csv_columns(args.csv, ("gx", "gy", "gz"))
-        fit = fit_gyro_offset(pts)
+        pts = cal.read_csv_columns(args.csv, ("gx", "gy", "gz"))
+        fit = cal.fit_gyro_offset(pts)
+        tables, _ = load_toml(_config_path(args))
+        warn = cal.check_gyro_offset(fit, full_scale_rad_s=cal.sensor_full_scales(tables)[1],
+                                     force=args.force)
         key, unit = "gyro_offset_rad_s", "rad/s"
+    for line in warn:
+        print(f"warning: {line}", file=sys.stderr)
     note = _write_config(args, **{key: fit.offset}) if args.write_config is not None else None
     if args.json:
         out = {key: fit.offset.tolist(), "mean": fit.mean.tolist(), "std": fit.std.tolist(),
@@ -226,6 +252,12 @@ def _add_calibrate_common(p: argparse.ArgumentParser) -> None:
                    help="config file (for g and the default --write-config target)")
 
 
+def _add_still_force(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--force", action="store_true",
+                   help="use a recording that was not still (std above the limit of "
+                        "codegen.calibration) instead of refusing it; a warning is printed")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m codegen",
@@ -249,6 +281,9 @@ def build_parser() -> argparse.ArgumentParser:
     mode.add_argument("--check", action="store_true",
                       help="render in memory and exit 1 if the headers in --out are missing "
                            "or differ byte for byte (for CI); write nothing")
+    mode.add_argument("--ranges", action="store_true",
+                      help="print the physical range of every numeric config key (the table "
+                           "the config is checked against; also in codegen/README.md)")
     parser.set_defaults(func=cmd_generate)
 
     sub = parser.add_subparsers(dest="command", metavar="COMMAND",
@@ -257,7 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
         "calibrate-mag", help="hard/soft-iron fit of magnetometer samples (4.26)-(4.40)",
         description="Fit the magnetometer hard iron V, soft iron W and field strength B to raw "
         "samples so that B_c = W^-1 (B_m - V) lies on a sphere of radius B (4.26)-(4.30). "
-        "The CSV needs a header row with columns mx,my,mz (any unit, extra columns allowed). "
+        "The CSV needs a header row with columns mx,my,mz (in uT, as the firmware logs them; "
+        "extra columns allowed); a field strength outside 5-200 uT or a result beyond the "
+        "FXOS8700CQ range is refused. "
         "Rotate the sensor through as many orientations as possible: a spin in place alone "
         "gives a flat circle, which the sphere and ellipsoid fits refuse (use --method minmax "
         "for that).")
@@ -277,6 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
         "with the sensor still and level (CSV columns ax,ay,az in m/s^2, >= 10 rows; g is "
         "[robot] gravity_m_s2 of the config).")
     p.add_argument("csv", metavar="FILE.csv", help="samples with columns ax,ay,az (m/s^2)")
+    _add_still_force(p)
     _add_calibrate_common(p)
     p.set_defaults(func=lambda a: _cmd_offset(a, "accel"))
 
@@ -285,6 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Gyroscope offset w_o = -mean(w_m) (4.25) from a recording with the sensor "
         "still (CSV columns gx,gy,gz in rad/s, >= 10 rows).")
     p.add_argument("csv", metavar="FILE.csv", help="samples with columns gx,gy,gz (rad/s)")
+    _add_still_force(p)
     _add_calibrate_common(p)
     p.set_defaults(func=lambda a: _cmd_offset(a, "gyro"))
     return parser
@@ -298,7 +337,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except CodegenError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except BrokenPipeError:         # e.g. `python -m codegen --json | head`
         return 0
