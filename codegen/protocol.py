@@ -6,7 +6,10 @@ byte offsets of every field, status codes, board ids, the [link] settings) is re
 
 Frame on the wire (see firmware/core/include/protocol.h)::
 
-    COBS( type u8 | payload | crc16 u16-le ) 0x00        crc16 = CRC-16/CCITT-FALSE(type | payload)
+    0x00 COBS( type u8 | payload | crc16 u16-le ) 0x00   crc16 = CRC-16/CCITT-FALSE(type | payload)
+
+Both sides send a leading delimiter before every frame (version 2): whatever noise the receiver
+buffered ends there, so one burst costs at most the frame it hit, never the next one.
 
 Payloads are packed little-endian, fields in the order listed here. Floats are IEEE-754 float32
 throughout (the Cortex-M4F has no double-precision FPU, and the telemetry must fit
@@ -26,7 +29,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-PROTO_VERSION = 1
+PROTO_VERSION = 2           # 2: leading delimiter on every frame, HEARTBEAT, command limits
 MAX_PAYLOAD = 240           # PROTO_MAX_PAYLOAD in protocol.h
 TRAJ_MAX_SEGMENTS = 32      # TRAJ_MAX_SEGMENTS in trajectory.h (the core's table size)
 
@@ -254,6 +257,9 @@ MESSAGES: tuple[Message, ...] = (
         _seq(),
         _f("pose0", "m,m,rad", "initial pose estimate", 3),
     ), command=True),
+    Message("HEARTBEAT", 0x1A, "host->fw", "keep-alive, not answered: any valid host frame "
+            "resets the firmware's link watchdog (board.link_timeout_ms); a host tool that "
+            "starts motion sends one every link.heartbeat_s while it waits", (_seq("host counter"),)),
     Message("SENSOR", 0x20, "host->fw", "PIL: one 50 Hz sample; answered by one TELEMETRY", (
         _u32("tick", doc="host sample index"),
         _f("imu", "rad/s,m/s^2,uT", "RAW " + IMU_DOC, 9, IMU_COLUMNS),
@@ -269,9 +275,10 @@ BY_ID = {m.id: m for m in MESSAGES}
 # ACK status codes (int8).
 STATUS = {
     "OK": 0,
-    "BAD_ARG": -1,      # value out of range or not finite
+    "BAD_ARG": -1,      # value out of range or not finite (see COMMAND_LIMITS)
     "BAD_LEN": -2,      # payload length does not match (e.g. n and the segments sent)
-    "BAD_STATE": -3,    # not allowed now (e.g. LOAD_TRAJECTORY while RUNNING, START in FAULT)
+    "BAD_STATE": -3,    # not allowed now (LOAD_TRAJECTORY, SET_CALIBRATION, a feedback or
+                        # controller switch while RUNNING; START in FAULT)
     "FAILED": -4,       # the core refused it (app_* returned an error)
 }
 STATUS_TEXT = {
@@ -280,6 +287,21 @@ STATUS_TEXT = {
     -2: "payload length does not match",
     -3: "not allowed in the current state",
     -4: "refused by the core",
+}
+
+# Largest magnitude SET_CALIBRATION accepts per element (BAD_ARG beyond, like a NaN): an offset
+# larger than the sensor's widest full-scale range cannot come from calibrating that sensor
+# (FXOS8700CQ accelerometer +-8 g, FXAS21002C gyroscope +-2000 dps, FXOS8700CQ magnetometer
+# +-1200 uT: shared hardware notes / datasheets), and a soft-iron inverse that scales a field by
+# more than 10 is not a distortion correction. The firmware checks these in protocol.c
+# (PROTO_CAL_*_MAX of protocol_msgs.h); trajectory and spin speeds are checked against the
+# core's own limits.v_max_m_s / w_max_rad_s (robot_params.h).
+STANDARD_GRAVITY_M_S2 = 9.80665
+COMMAND_LIMITS = {
+    "ACCEL_OFFSET_M_S2": 8.0 * STANDARD_GRAVITY_M_S2,
+    "GYRO_OFFSET_RAD_S": 2000.0 * math.pi / 180.0,
+    "MAG_HARD_IRON_UT": 1200.0,
+    "MAG_SOFT_IRON_INV": 10.0,
 }
 
 # HELLO board_id values: which build answered.
@@ -297,6 +319,8 @@ LINK_KEYS = {
     "rx_timeout_s": (float, 3.0, "positive", "no valid frame for this long: device stopped answering"),
     "pil_boot_timeout_s": (float, 10.0, "positive", "PIL: wait for the emulated firmware's HELLO"),
     "pil_step_timeout_s": (float, 5.0, "positive", "PIL: wait for the TELEMETRY answering a SENSOR"),
+    "heartbeat_s": (float, 0.1, "positive", "keep-alive period of a tool that started motion "
+                    "(at most a third of board.link_timeout_ms)"),
 }
 STANDARD_BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)
 
@@ -341,7 +365,26 @@ def link_settings(config_path: str | Path | None = None) -> dict:
         if check == "baud" and value not in STANDARD_BAUDS:
             raise LinkConfigError(f"link.{key}: {value} is not a standard baud rate")
         out[key] = value
+    timeout_ms = data.get("board", {}).get("link_timeout_ms") if isinstance(
+        data.get("board"), dict) else None
+    if isinstance(timeout_ms, int) and not isinstance(timeout_ms, bool) and timeout_ms > 0:
+        if out["heartbeat_s"] * 3.0 > timeout_ms / 1000.0:
+            raise LinkConfigError(f"link.heartbeat_s: {out['heartbeat_s']:g} s must be at most a "
+                                  f"third of board.link_timeout_ms ({timeout_ms} ms), or the "
+                                  "firmware stops a run that is still being watched")
     return out
+
+
+def board_link_timeout_ms(config_path: str | Path | None = None) -> int | None:
+    """board.link_timeout_ms of the config (the firmware's link watchdog), None when absent."""
+    import tomllib
+
+    try:
+        data = tomllib.loads(Path(config_path or DEFAULT_CONFIG).read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return None
+    v = data.get("board", {}).get("link_timeout_ms") if isinstance(data.get("board"), dict) else None
+    return v if isinstance(v, int) and not isinstance(v, bool) else None
 
 
 def schema() -> dict:
@@ -356,6 +399,7 @@ def schema() -> dict:
         ],
         "status": STATUS,
         "boards": BOARDS,
+        "limits": COMMAND_LIMITS,
     }
 
 
@@ -408,6 +452,14 @@ def generator_version() -> str:
     return tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
 
 
+def _c_f32(x: float) -> str:
+    """A float32 C literal of x (rounded to float32 first)."""
+    import struct
+
+    text = "%.9g" % struct.unpack("<f", struct.pack("<f", x))[0]
+    return text + ("f" if ("." in text or "e" in text) else ".0f")
+
+
 def _context() -> dict:
     check()
     input_blob = json.dumps(schema(), sort_keys=True, separators=(",", ":")).encode()
@@ -435,6 +487,7 @@ def _context() -> dict:
         "messages": messages,
         "status": [{"name": k, "value": v, "text": STATUS_TEXT[v]} for k, v in STATUS.items()],
         "boards": [{"name": k, "value": v} for k, v in BOARDS.items()],
+        "limits": [{"name": k, "value": _c_f32(v)} for k, v in COMMAND_LIMITS.items()],
         "max_len": max(m.max_len for m in MESSAGES),
     }
 

@@ -12,6 +12,7 @@ import sys
 from codegen.errors import CodegenError
 
 from .errors import UserError
+from .link.safety import Terminated
 
 # module name -> subcommand(s) it registers
 COMMAND_MODULES = [
@@ -48,6 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Terminated as exc:          # SIGTERM / SIGHUP: the tools' finally blocks sent STOP
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_status
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ import numpy as np
 from .cli_monitor import add_link_args, connect, positive
 from .errors import UserError
 from .link import names
+from .link.safety import MotionGuard, check_faults
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CONFIG = ROOT / "codegen" / "robot.toml"
@@ -86,7 +87,12 @@ def _first_telemetry(link):
 
 
 def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, dict]:
-    """Turns the robot in place and returns the raw magnetometer samples taken while it turned."""
+    """Turns the robot in place and returns the raw magnetometer samples taken while it turned.
+
+    The spin runs inside a MotionGuard (host.link.safety): HEARTBEATs keep the firmware's link
+    watchdog fed while the samples come in, and STOP goes out on every exit the host can catch
+    (the end of the spin, Ctrl-C, SIGTERM, SIGHUP, an exception); a LINK fault ends it with a
+    one-line error."""
     first = _first_telemetry(link)
     feedback0 = first["feedback"]
     link.command("STOP")
@@ -95,28 +101,32 @@ def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, di
     pts, started, yaw0, yaw_last, turned = [], False, None, None, 0.0
     prog = Progress(duration_s, "spinning")
     try:
-        link.command("SPIN", w_rad_s=w_rad_s, duration_s=duration_s)
-        deadline = time.monotonic() + duration_s + 5.0 + link.rx_timeout_s
-        while time.monotonic() < deadline:
-            p = link.telemetry()
-            if p["state"] == 1:
-                started = True
-                pts.append(p["imu_raw"][6:9])
-                yaw = p["pose_odo"][2]
-                if yaw_last is not None:
-                    turned += abs(math.remainder(yaw - yaw_last, 2 * math.pi))
-                yaw0 = yaw if yaw0 is None else yaw0
-                yaw_last = yaw
-                prog.update(p["t_s"], f"{len(pts)} samples, {turned / (2 * math.pi):.2f} rev")
-            elif started:
-                break               # DONE (or stopped): the spin is over
-            elif p["state"] == 3:
-                raise UserError("the firmware latched faults during the spin: " +
-                                ",".join(names.fault_names(p["faults"])))
-        prog.done()
+        with MotionGuard(link):
+            link.command("SPIN", w_rad_s=w_rad_s, duration_s=duration_s)
+            deadline = time.monotonic() + duration_s + 5.0 + link.rx_timeout_s
+            while time.monotonic() < deadline:
+                p = link.telemetry()
+                check_faults(p, int(first["faults"]), started=True, where="calibrate mag")
+                if p["state"] == 1:
+                    started = True
+                    pts.append(p["imu_raw"][6:9])
+                    yaw = p["pose_odo"][2]
+                    if yaw_last is not None:
+                        turned += abs(math.remainder(yaw - yaw_last, 2 * math.pi))
+                    yaw0 = yaw if yaw0 is None else yaw0
+                    yaw_last = yaw
+                    prog.update(p["t_s"], f"{len(pts)} samples, {turned / (2 * math.pi):.2f} rev")
+                elif started:
+                    break               # DONE (or stopped): the spin is over
+                elif p["state"] == 3:
+                    raise UserError("the firmware latched faults during the spin: " +
+                                    ",".join(names.fault_names(p["faults"])))
+            prog.done()
     finally:
-        link.command("STOP", check=False)
-        link.command("SET_FEEDBACK", check=False, feedback=feedback0)
+        try:                            # best effort: must not hide what ended the spin
+            link.command("SET_FEEDBACK", check=False, feedback=feedback0)
+        except UserError:
+            print("warning: could not restore the feedback after the spin", file=sys.stderr)
     if not started:
         raise UserError("the robot never started spinning (state stayed "
                         f"{names.state_name(first['state'])})")

@@ -21,7 +21,9 @@ from .errors import UserError
 from .link import Link, LinkTimeout
 from .link import names
 from .link.link import board_baud, board_name, load_settings
+from .link.integrity import SeqCounter, impossible
 from .link.logfile import TelemetryLog, read_csv
+from .link.safety import MotionGuard, check_faults
 
 ROOT = Path(__file__).resolve().parent.parent
 REFRESH_S = 0.2           # tty view refresh period
@@ -99,23 +101,37 @@ def connect(args, quiet: bool = False) -> tuple[Link, object]:
 # ---- monitor ----------------------------------------------------------------------------------
 
 class View:
-    """Formats the live state; counts lost frames from the telemetry seq."""
+    """Formats the live state; counts lost, duplicated and out-of-order frames from the
+    telemetry seq and frames with impossible content (host.link.integrity)."""
 
     def __init__(self, link: Link, hello):
         self.link, self.hello = link, hello
-        self.frames = 0
-        self.lost = 0
-        self.last_seq = None
+        self.seq = SeqCounter()
+        self.impossible = 0
         self.last = None
 
-    def update(self, p) -> None:
-        if self.last_seq is not None:
-            gap = (p["seq"] - self.last_seq - 1) & 0xFFFFFFFF
-            if gap < 0x80000000:
-                self.lost += gap
-        self.last_seq = p["seq"]
-        self.frames += 1
+    @property
+    def frames(self) -> int:
+        return self.seq.frames
+
+    @property
+    def lost(self) -> int:
+        return self.seq.lost
+
+    def update(self, p) -> str | None:
+        """Counts p; returns why its content is impossible (then it is not shown), or None."""
+        self.seq.update(p["seq"])
+        why = impossible(p)
+        if why is not None:
+            self.impossible += 1
+            return why
         self.last = p
+        return None
+
+    def link_summary(self) -> str:
+        return (f"{self.seq.summary()}, {self.impossible} impossible"
+                + (f", {self.link.queue_dropped} dropped by the host queue"
+                   if self.link.queue_dropped else ""))
 
     def _faults(self, p) -> str:
         return ",".join(names.fault_names(p["faults"])) or "none"
@@ -148,7 +164,8 @@ class View:
             f"enc {p['enc'][0]} {p['enc'][1]}",
             f"timing   fusion {p['fusion_us']} us  control {p['control_us']} us  max tick "
             f"{p['max_tick_us']} us  deadline misses {p['deadline_misses']}",
-            f"link     frames {self.frames}  lost {self.lost}  host decoder crc {d.crc_errors} "
+            f"link     frames {self.frames}  lost {self.lost}  dup {self.seq.duplicates}  "
+            f"impossible {self.impossible}  host decoder crc {d.crc_errors} "
             f"malformed {d.malformed} overrun {d.overruns} | firmware rx ok {p['rx_frames_ok']} "
             f"crc {p['rx_crc_errors']} malformed {p['rx_malformed']} overrun {p['rx_overruns']}",
         ]
@@ -163,7 +180,8 @@ class View:
                 f"fb={names.feedback_name(p['feedback'])} ctl={names.controller_name(p['controller'])} "
                 f"pose=({fb[0]:.3f},{fb[1]:.3f},{fb[2]:.3f}) e=({e[0]:.3f},{e[1]:.3f},{e[2]:.3f}) "
                 f"v={p['v_m_s']:.3f} w={p['w_rad_s']:.3f} faults={self._faults(p)} "
-                f"frames={self.frames} lost={self.lost} errors={d.errors}")
+                f"frames={self.frames} lost={self.lost} dup={self.seq.duplicates} "
+                f"impossible={self.impossible} errors={d.errors}")
 
 
 def trajectory_segments(config, name: str):
@@ -205,61 +223,99 @@ def prepare_run(link, args) -> bool:
 
 
 def run_monitor(args) -> int:
+    """Monitor (and optionally start) a run. Safety (README "Safety"): the tool that starts a
+    run keeps the link alive and sends STOP on every exit it can catch (host.link.safety.
+    MotionGuard); the STOP goes out before the log is closed, so a failing disk cannot skip it;
+    a LINK fault reported by the firmware ends the monitor with exit status 2."""
     if args.duration is not None and args.duration <= 0:
         raise UserError("--duration must be > 0")
     link, hello = connect(args)
-    try:
-        started = prepare_run(link, args)
-    except BaseException:
-        link.close()
-        raise
     log = None
-    tty = sys.stdout.isatty()
+    guard = None
     view = View(link, hello)
+    tty = sys.stdout.isatty()
     t0 = time.monotonic()
-    next_draw = t0
-    status = 0
+    error = None
     try:
         if args.log:
             log = TelemetryLog(args.log, hello, source=args.port, dt_s=imu_dt_s(args.config))
-        while True:
-            now = time.monotonic()
-            if args.duration is not None and now - t0 >= args.duration:
-                break
-            try:
-                p = link.telemetry()
-            except LinkTimeout:
-                if tty:
-                    sys.stdout.write("\n")
-                raise
-            view.update(p)
+        if args.start:
+            guard = MotionGuard(link, stop_on_exit=not args.keep_running).__enter__()
+        started = prepare_run(link, args)
+        faults0 = None
+        t0 = time.monotonic()
+        next_draw = t0
+
+        def handle(p) -> None:
+            nonlocal faults0
+            why = view.update(p)
             if log is not None:
-                log.write(time.monotonic() - t0, p)
-            now = time.monotonic()
-            if now >= next_draw:
-                if tty:
-                    sys.stdout.write("\x1b[H\x1b[J" + "\n".join(view.lines()) + "\n")
+                if why is None:
+                    log.write(time.monotonic() - t0, p)
                 else:
-                    sys.stdout.write(view.line() + "\n")
-                sys.stdout.flush()
-                next_draw = now + (REFRESH_S if tty else LINE_S)
-    except KeyboardInterrupt:
-        status = 0
+                    log.write_flagged(time.monotonic() - t0, p, why)
+            if why is None:
+                if faults0 is None:
+                    faults0 = int(p["faults"])
+                check_faults(p, faults0, started=started, where="monitor")
+
+        try:
+            while True:
+                now = time.monotonic()
+                if args.duration is not None and now - t0 >= args.duration:
+                    # Drain what has already arrived: those frames are part of the run.
+                    link.drain()
+                    while link.queue:
+                        p = link.queue.popleft()
+                        if p.name == "TELEMETRY":
+                            handle(p)
+                    break
+                wait = None
+                if args.duration is not None:
+                    wait = max(min(link.rx_timeout_s, t0 + args.duration - now), 0.01)
+                try:
+                    p = link.telemetry(wait)
+                except LinkTimeout:
+                    if (args.duration is not None and time.monotonic() - t0 >= args.duration
+                            and time.monotonic() - link.last_rx_s < link.rx_timeout_s):
+                        continue            # the run ended while waiting: drain, then stop
+                    if tty:
+                        sys.stdout.write("\n")
+                    raise
+                handle(p)
+                now = time.monotonic()
+                if now >= next_draw:
+                    if tty:
+                        sys.stdout.write("\x1b[H\x1b[J" + "\n".join(view.lines()) + "\n")
+                    else:
+                        sys.stdout.write(view.line() + "\n")
+                    sys.stdout.flush()
+                    next_draw = now + (REFRESH_S if tty else LINE_S)
+        except KeyboardInterrupt:
+            pass
+    except UserError as exc:
+        error = exc
     finally:
+        # STOP first (the run we started ends with us: motors to zero), then the log.
+        if guard is not None:
+            guard.__exit__(None, None, None)
         if log is not None:
-            log.close()
-        if started and not args.keep_running:
-            try:                        # the run we started ends with us: motors to zero
-                link.command("STOP", check=False)
-            except UserError:
-                pass
+            try:
+                log.close()
+            except UserError as exc:
+                error = error or exc
         link.close()
     d = link.decoder
-    print(f"monitor: {view.frames} telemetry frames in {time.monotonic() - t0:.1f} s, {view.lost} "
-          f"lost (seq gaps), host decoder errors: {d.crc_errors} crc, {d.malformed} malformed, "
-          f"{d.overruns} overrun" + (f"; logged {log.rows} rows to {args.log}" if log else ""),
+    print(f"monitor: {view.frames} telemetry frames in {time.monotonic() - t0:.1f} s, "
+          f"{view.link_summary()}; host decoder errors: {d.crc_errors} crc, {d.malformed} "
+          f"malformed, {d.overruns} overrun" + (f"; logged {log.rows} rows to {args.log}" if log
+                                                 else "")
+          + (f" ({log.flagged} impossible frames as '# impossible frame' comments)"
+             if log is not None and log.flagged else ""),
           file=sys.stderr)
-    return status
+    if error is not None:
+        raise error
+    return 0
 
 
 # ---- plot -------------------------------------------------------------------------------------
@@ -405,8 +461,12 @@ def register(subparsers):
         "the link counters, refreshed in place on a terminal (one plain line per second when "
         "stdout is not a terminal). --log writes every telemetry field to CSV (header row, units "
         "in the names; gx..mz raw IMU columns usable by `host replay` and `calibrate --csv`). "
-        "Stops after --duration seconds or on Ctrl-C. Exit status 2 when the port cannot be "
-        "opened, the firmware speaks another protocol, or the device stops answering.")
+        "Stops after --duration seconds (reading what has already arrived first) or on Ctrl-C; "
+        "the summary counts lost, duplicated and out-of-order frames (telemetry seq) and frames "
+        "with impossible content (logged as '# impossible frame' comments). Exit status 2 when "
+        "the port cannot be opened, the firmware speaks another protocol, the device stops "
+        "answering, the log cannot be written (the robot is stopped first) or the firmware "
+        "reports a LINK fault (or, for a run started here, any fault).")
     add_link_args(p)
     p.add_argument("--log", metavar="FILE.csv", help="write every telemetry frame to this CSV")
     p.add_argument("--duration", type=positive, metavar="S",
@@ -422,9 +482,15 @@ def register(subparsers):
     run.add_argument("--trajectory", metavar="NAME",
                      help="load a trajectory of the config (l-curves, square, s-curve, ...)")
     run.add_argument("--start", action="store_true",
-                     help="start the run; it is stopped when the monitor ends")
+                     help="start the run and keep the link alive (a HEARTBEAT every "
+                          "link.heartbeat_s); it is stopped when the monitor ends, however it "
+                          "ends (Ctrl-C, --duration, SIGTERM, SIGHUP, an error); if the monitor "
+                          "is killed, the firmware's link watchdog stops it after "
+                          "board.link_timeout_ms")
     run.add_argument("--keep-running", action="store_true",
-                     help="with --start: do not send STOP when the monitor ends")
+                     help="with --start: do not send STOP when the monitor ends (the link "
+                          "watchdog still stops the robot board.link_timeout_ms later unless "
+                          "another `monitor --start` takes over)")
     p.set_defaults(func=run_monitor)
 
     q = subparsers.add_parser(

@@ -52,6 +52,7 @@ def run_pil(args) -> int:
 
     from .cli_simulate import check_run_args
     from .link.pil import PilApp, Qemu
+    from .link.safety import MotionGuard
 
     cfg, plot_dir = check_run_args(args)
     ps = P.load(args.config, controller=args.controller, feedback=args.feedback,
@@ -79,9 +80,10 @@ def run_pil(args) -> int:
                     print(f"  pil {frac * 100:3.0f} %  ({app.round_trips} samples, "
                           f"{time.perf_counter() - t_boot:.1f} s)", file=sys.stderr, flush=True)
 
-            res = R.simulate(cfg, args.scenario, args.controller, args.feedback, seed=args.seed,
-                             app=app, progress=progress)
-            link.command("STOP", check=False)
+            # STOP on every exit the host can catch (end, Ctrl-C, SIGTERM, SIGHUP, errors).
+            with MotionGuard(link):
+                res = R.simulate(cfg, args.scenario, args.controller, args.feedback,
+                                 seed=args.seed, app=app, progress=progress)
         finally:
             link.close()
     finally:

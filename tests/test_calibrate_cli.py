@@ -107,7 +107,8 @@ def test_mag_offline_on_a_monitor_log(tmp_path, capsys):
     """A `monitor --log` file feeds calibrate --csv directly (comment lines, extra columns)."""
     log = tmp_path / "spin.csv"
     plant = SpinPlant(seed=5, hard_iron=(-4.0, 9.0, 1.0))
-    with FakeFirmware("stream", tick_s=0.0005, plant=plant) as fw:
+    # link_timeout_ms=0: the spin is left running by a link that is closed (no watchdog here)
+    with FakeFirmware("stream", tick_s=0.0005, plant=plant, link_timeout_ms=0) as fw:
         from host.link import Link
 
         with Link(fw.url) as link:

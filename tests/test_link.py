@@ -126,8 +126,9 @@ def test_rejected_command_raises_with_the_status_text():
 
 
 def test_another_protocol_version_is_refused_clearly():
-    with FakeFirmware("stream", hello_version=2) as fw, Link(fw.url, **FASTLINK) as link:
-        with pytest.raises(ProtocolMismatch, match="protocol version 2"):
+    other = spec.PROTO_VERSION + 1
+    with FakeFirmware("stream", hello_version=other) as fw, Link(fw.url, **FASTLINK) as link:
+        with pytest.raises(ProtocolMismatch, match=f"protocol version {other}"):
             link.hello()
     with FakeFirmware("stream", hello_schema=0x12345678) as fw, Link(fw.url, **FASTLINK) as link:
         with pytest.raises(ProtocolMismatch, match="layouts 0x12345678"):
@@ -135,12 +136,13 @@ def test_another_protocol_version_is_refused_clearly():
 
 
 def test_a_hello_of_another_layout_is_recognised():
-    # protocol version 2 with a longer HELLO: our decoder drops it as malformed, the link says why
-    foreign = framing.frame(spec.BY_NAME["HELLO"].id, bytes([2]) + bytes(40))
+    # another protocol version with a longer HELLO: our decoder drops it as malformed, the link
+    # says why
+    foreign = framing.frame(spec.BY_NAME["HELLO"].id, bytes([spec.PROTO_VERSION + 1]) + bytes(40))
     srv = RawServer(foreign, repeat_s=0.1)
     try:
-        with Link(srv.url, **FASTLINK) as link, pytest.raises(ProtocolMismatch,
-                                                              match="protocol version 2"):
+        with Link(srv.url, **FASTLINK) as link, pytest.raises(
+                ProtocolMismatch, match=f"protocol version {spec.PROTO_VERSION + 1}"):
             link.hello()
     finally:
         srv.close()

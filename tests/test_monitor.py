@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from codegen import protocol as spec
+
 from host.__main__ import main
 from host.link.codec import telemetry_columns
 from host.link.fake_firmware import FakeFirmware
@@ -24,11 +26,11 @@ def test_monitor_logs_every_field_and_prints_plain_lines(tmp_path, capsys):
         rc = main(["monitor", "--port", fw.url, "--duration", "1.5", "--log", str(log)])
     assert rc == 0
     out, err = capsys.readouterr()
-    assert "connected to socket://" in err and "firmware, protocol 1" in err
+    assert "connected to socket://" in err and f"firmware, protocol {spec.PROTO_VERSION}" in err
     assert "state=idle" in out and "faults=none" in out
-    assert "telemetry frames" in err and "0 lost" in err
+    assert "telemetry frames" in err and "0 lost" in err and "0 duplicated" in err
     lines = log.read_text().splitlines()
-    assert lines[0].startswith("# nwmr telemetry log: protocol 1") and "board HOST" in lines[0]
+    assert lines[0].startswith(f"# nwmr telemetry log: protocol {spec.PROTO_VERSION} ") and "board HOST" in lines[0]
     assert lines[1].startswith("# units:")
     header = lines[2].split(",")
     assert header == ["host_t_s", "t_s"] + telemetry_columns()

@@ -3,7 +3,10 @@
  * HC-06, host commands, and the board-side safety checks (deadline, sensors, driver, link).
  *
  * Safety: any latched fault, and any state but RUNNING, sends zero wheel speeds on every tick;
- * the Roboteq's own watchdog (^RWD, set here at boot) stops the motors if the loop itself dies. */
+ * the Roboteq's own watchdog (^RWD, set here at boot) stops the motors if the loop itself dies;
+ * the link watchdog (cfg.link_timeout_ms, board.link_timeout_ms) latches APP_FAULT_LINK when no
+ * valid host frame (a command or a HEARTBEAT) came for that long while running, so a killed host
+ * or a dropped radio link stops the robot. */
 #include <string.h>
 #include "fw_app.h"
 #include "board_config.h"
@@ -33,9 +36,14 @@ static uint32_t now_us(const fw_app_t *fa)
     return fa->hal->time_us != NULL ? fa->hal->time_us(fa->hal->ctx) : 0u;
 }
 
+/* Every frame goes out as 0x00 COBS(...) 0x00: the leading delimiter ends whatever a noise
+ * burst left in the host's decoder, so the burst costs at most the frame it hit. */
 static void send_msg(fw_app_t *fa, const proto_msg_t *msg)
 {
-    size_t n = proto_frame(msg, fa->frame, sizeof fa->frame);
+    size_t n = proto_frame(msg, &fa->frame[1], sizeof fa->frame - 1u);
+    fa->frame[0] = 0u;
+    if (n != 0u)
+        n++;
     if (n == 0u || fa->hal->link_send == NULL ||
         fa->hal->link_send(fa->hal->ctx, fa->frame, n) != n)
         fa->stats.link_tx_dropped++;

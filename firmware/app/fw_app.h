@@ -16,7 +16,7 @@ typedef struct {
     uint32_t deadline_us;           /* tick processing longer than this is a missed deadline */
     uint16_t imu_max_stale;         /* consecutive stale IMU reads before an IMU fault */
     uint32_t motor_reply_timeout_ms;/* 0: do not expect '+' from the motor driver */
-    uint32_t link_timeout_ms;       /* 0: off */
+    uint32_t link_timeout_ms;       /* no host frame for this long while running: LINK fault (0: off) */
     uint16_t motor_watchdog_ms;     /* ^RWD */
     uint8_t motor_mode;             /* ^MMOD */
     uint8_t motor_echo_off;
@@ -52,7 +52,7 @@ typedef struct {
     uint32_t link_rx_us;            /* time of the last valid frame from the host */
     uint8_t have_imu;
     proto_msg_t rx, tx;             /* kept here, not on the stack: the budget is in the image */
-    uint8_t frame[PROTO_MAX_FRAME];
+    uint8_t frame[PROTO_MAX_FRAME + 1];   /* + the leading delimiter */
 } fw_app_t;
 
 /* Fills cfg from board_config.h. */

@@ -107,7 +107,8 @@ def load(path: Path) -> dict:
         raise BoardConfigError("board.hc06_name: 1-20 letters, digits, '-' or '_'")
     out["BOARD_HC06_NAME"] = name
     out["BOARD_TELEMETRY_DECIMATION"] = _get(b, "board", "telemetry_decimation", int, 1, 250)
-    out["BOARD_LINK_TIMEOUT_MS"] = _get(b, "board", "link_timeout_ms", int, 0, 600000)
+    # The link watchdog is always on: a killed host or a dropped radio link must stop the robot.
+    out["BOARD_LINK_TIMEOUT_MS"] = _get(b, "board", "link_timeout_ms", int, 100, 60000)
     out["BOARD_DEADLINE_US"] = _get(b, "board", "deadline_us", int, 1000, 1000000)
     return out
 

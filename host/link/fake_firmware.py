@@ -9,9 +9,15 @@ Two modes:
     app_step; one TELEMETRY every ``telemetry_decimation`` ticks (monitor, calibrate).
   * ``"pil"``: processor in the loop. Each SENSOR frame is one app_step, answered by one TELEMETRY.
 
+As fw_app.c: every frame goes out with a leading delimiter, and in stream mode the link watchdog
+latches APP_FAULT_LINK when no valid host frame came for ``link_timeout_ms`` (wall clock; default
+board.link_timeout_ms of codegen/robot.toml, 0: off) while running; the plant's pose is the
+truth for feedback "truth".
+
 Fault injection for tests: ``hello_version`` (answer HELLO_REQ with another protocol version),
 ``hello_schema`` (another layout hash), ``drop_acks`` (swallow the first n replies),
-``mute_after`` (stop sending after n frames: a device that stops answering).
+``mute_after`` (stop sending after n frames: a device that stops answering), ``raw_tx`` (bytes
+to send verbatim, e.g. frames with impossible content, once the first TELEMETRY is out).
 """
 from __future__ import annotations
 
@@ -79,7 +85,8 @@ class FakeFirmware:
     def __init__(self, mode: str = "stream", *, tick_s: float = 0.002, telemetry_decimation: int = 5,
                  plant: SpinPlant | None = None, hello_at_boot: bool = True,
                  hello_version: int | None = None, hello_schema: int | None = None,
-                 drop_acks: int = 0, mute_after: int | None = None, board_id: int = 0):
+                 drop_acks: int = 0, mute_after: int | None = None, board_id: int = 0,
+                 link_timeout_ms: int | None = None, raw_tx: bytes = b""):
         if mode not in ("stream", "pil"):
             raise ValueError(mode)
         from host.core import ffi, lib
@@ -95,6 +102,12 @@ class FakeFirmware:
         self.drop_acks = drop_acks
         self.mute_after = mute_after
         self.board_id = board_id
+        if link_timeout_ms is None:
+            link_timeout_ms = spec.board_link_timeout_ms() or 0
+        self.link_timeout_s = link_timeout_ms / 1000.0
+        self.raw_tx = bytes(raw_tx)
+        self.link_faults = 0
+        self.last_rx_s = time.monotonic()
         self.sent_frames = 0
         self.commands: list[str] = []
         self.error: BaseException | None = None
@@ -143,13 +156,13 @@ class FakeFirmware:
         if self.mute_after is not None and self.sent_frames >= self.mute_after:
             return
         n = self.lib.proto_frame(msg, self.wire, self.lib.PROTO_MAX_FRAME)
-        conn.sendall(bytes(self.ffi.buffer(self.wire, n)))
+        conn.sendall(b"\x00" + bytes(self.ffi.buffer(self.wire, n)))
         self.sent_frames += 1
 
     def _send_py(self, conn, name: str, **fields) -> None:
         if self.mute_after is not None and self.sent_frames >= self.mute_after:
             return
-        conn.sendall(frame(*pack(name, **fields)))
+        conn.sendall(b"\x00" + frame(*pack(name, **fields)))
         self.sent_frames += 1
 
     def _hello(self, conn, seq: int) -> None:
@@ -178,6 +191,14 @@ class FakeFirmware:
                                      ffi.addressof(self.dec, "stats"), self.seq, self.tx)
             self.seq += 1
             self._send(conn, self.tx)
+
+    def _watchdog(self) -> None:
+        """fw_app.c's link watchdog: no host frame for link_timeout_s while running."""
+        lib = self.lib
+        if (self.link_timeout_s > 0 and self.app.state == lib.APP_RUNNING and
+                time.monotonic() - self.last_rx_s > self.link_timeout_s):
+            lib.app_report_fault(self.app, lib.APP_FAULT_LINK)
+            self.link_faults += 1
 
     def _handle(self, conn) -> None:
         lib, ffi = self.lib, self.ffi
@@ -229,6 +250,7 @@ class FakeFirmware:
         try:
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             conn.settimeout(0.0005 if self.mode == "stream" else 0.05)
+            self.last_rx_s = time.monotonic()
             if boot and self.hello_at_boot:
                 self._hello(conn, 0)
             next_tick = time.monotonic()
@@ -239,13 +261,21 @@ class FakeFirmware:
                         return          # the host closed the port
                     for b in data:
                         if self.lib.proto_decoder_feed(self.dec, b, self.rx):
+                            self.last_rx_s = time.monotonic()
                             self._handle(conn)
                 except (socket.timeout, BlockingIOError):
                     pass
                 if self.mode == "stream" and time.monotonic() >= next_tick:
                     next_tick = max(next_tick + self.tick_s, time.monotonic() - 0.1)
                     imu, enc = self.plant.sample()
-                    self._step(conn, imu, enc)
-                    self.plant.advance(tuple(self.out.ctrl.wheel_rad_s))
+                    self._step(conn, imu, enc, truth=self.plant.pose)
+                    self._watchdog()
+                    if self.raw_tx and self.seq > 0:
+                        conn.sendall(self.raw_tx)
+                        self.raw_tx = b""
+                    wheels = tuple(self.out.ctrl.wheel_rad_s)
+                    if self.app.state != self.lib.APP_RUNNING or self.app.faults:
+                        wheels = (0.0, 0.0)
+                    self.plant.advance(wheels)
         except (BrokenPipeError, ConnectionResetError):
             return

@@ -95,6 +95,11 @@ class Link:
         self.retries = s["retries"] if retries is None else retries
         self.hello_timeout_s = s["hello_timeout_s"] if hello_timeout_s is None else hello_timeout_s
         self.rx_timeout_s = s["rx_timeout_s"] if rx_timeout_s is None else rx_timeout_s
+        self.heartbeat_s = s["heartbeat_s"]
+        # Keep-alive: while True, every wait on the port sends a HEARTBEAT when nothing was sent
+        # for heartbeat_s (tools that start motion turn it on; see host.link.safety).
+        self.keepalive = False
+        self.heartbeats = 0
         self.port = port if port is not None else open_port(url, self.baud)
         self.decoder = Decoder()
         self.queue: deque[Packet] = deque()
@@ -103,6 +108,7 @@ class Link:
         self.hello_info: Packet | None = None
         self._seq = 0
         self.last_rx_s = time.monotonic()
+        self.last_tx_s = 0.0
 
     # -- context manager -------------------------------------------------------------------
     def __enter__(self):
@@ -118,20 +124,39 @@ class Link:
             pass
 
     # -- bytes -----------------------------------------------------------------------------
-    def _poll(self, wait_s: float) -> int:
-        """Reads what the port has (waiting up to about wait_s for the first byte); queues the
-        decoded packets; returns how many arrived."""
+    def _pending(self) -> int:
+        """Bytes waiting in the port: pyserial's in_waiting, or for socket:// (whose in_waiting
+        is only 0/1) the kernel's count (FIONREAD)."""
+        sock = getattr(self.port, "_socket", None)
+        if sock is not None:
+            try:
+                import array
+                import fcntl
+                import termios
+
+                buf = array.array("i", [0])
+                fcntl.ioctl(sock.fileno(), termios.FIONREAD, buf)
+                return int(buf[0])
+            except (ImportError, OSError, ValueError):
+                pass
+        return int(getattr(self.port, "in_waiting", 0) or 0)
+
+    def _read(self, wait_s: float) -> bytes:
         import serial
 
         try:
-            n = getattr(self.port, "in_waiting", 0)
+            n = self._pending()
             data = self.port.read(n if n else 1) if wait_s > 0 or n else b""
-            if data:
-                more = getattr(self.port, "in_waiting", 0)
-                if more:
-                    data += self.port.read(more)
+            while data and len(data) < 65536:
+                more = self._pending()
+                if not more:
+                    break
+                data += self.port.read(more)
         except (serial.SerialException, OSError) as exc:
             raise PortError(f"port {self.url}: read failed: {exc}") from None
+        return data
+
+    def _feed(self, data: bytes) -> int:
         count = 0
         for t, payload in self.decoder.feed(data):
             try:
@@ -147,6 +172,12 @@ class Link:
         if count:
             self.last_rx_s = time.monotonic()
         return count
+
+    def _poll(self, wait_s: float) -> int:
+        """Reads what the port has (waiting up to about wait_s for the first byte); queues the
+        decoded packets; returns how many arrived. Sends the keep-alive when it is due."""
+        self._keepalive()
+        return self._feed(self._read(wait_s))
 
     def send_raw(self, data: bytes) -> None:
         import serial
@@ -165,11 +196,52 @@ class Link:
         # half-sent frame of an earlier session), so this frame is never merged with it.
         self.send_raw(b"\x00" + frame(t, payload))
         self.tx_frames += 1
+        self.last_tx_s = time.monotonic()
+
+    def _keepalive(self) -> None:
+        if self.keepalive and time.monotonic() - self.last_tx_s >= self.heartbeat_s:
+            self.heartbeat()
+
+    def heartbeat(self) -> None:
+        """One HEARTBEAT (not answered): resets the firmware's link watchdog."""
+        self.heartbeats += 1
+        self.send("HEARTBEAT", seq=self.heartbeats & 0xFFFF)
+
+    def drain(self, quiet_s: float = 0.03) -> int:
+        """Reads everything that has already arrived into the queue (all bytes waiting in the
+        port now, then until it stays quiet for quiet_s, at most 4 x quiet_s: a device that
+        keeps streaming is cut there); returns how many packets came. Called before closing so
+        frames still in the OS buffers are not lost."""
+        import serial
+
+        count = 0
+        pending = self._pending()
+        try:
+            while pending > 0:
+                data = self.port.read(min(pending, 65536))
+                if not data:
+                    break
+                pending -= len(data)
+                count += self._feed(data)
+        except (serial.SerialException, OSError) as exc:
+            raise PortError(f"port {self.url}: read failed: {exc}") from None
+        end = time.monotonic() + 4 * quiet_s
+        quiet_until = time.monotonic() + quiet_s
+        while time.monotonic() < end:
+            got = self._feed(self._read(quiet_s))
+            count += got
+            now = time.monotonic()
+            if got:
+                quiet_until = now + quiet_s
+            elif now >= quiet_until:
+                break
+        return count
 
     # -- packets ---------------------------------------------------------------------------
     def recv(self, timeout_s: float = 0.0) -> Packet | None:
         """The next packet, waiting up to timeout_s; None when none arrived."""
         deadline = time.monotonic() + timeout_s
+        self._keepalive()
         while not self.queue:
             left = deadline - time.monotonic()
             self._poll(left)

@@ -15,7 +15,9 @@ wheel_r_rad_s). Lines starting with '#' are comments.
 from __future__ import annotations
 
 import csv
+import errno
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -40,29 +42,87 @@ def _fmt(v) -> str:
 
 
 class TelemetryLog:
-    """Writes TELEMETRY packets as CSV rows; flushes every row so a crash loses nothing."""
+    """Writes TELEMETRY packets as CSV rows, whole rows only.
 
-    def __init__(self, path, hello: Packet | None = None, source: str = "", dt_s: float = 0.02):
+    Every row goes to the file in one unbuffered write (so a crash loses nothing); when a write
+    fails (a full disk: ENOSPC, /dev/full) the file is cut back to the last whole row and one
+    UserError says so: the caller (monitor) stops the robot first, then reports it. ``stream``
+    replaces the file (tests: an object whose write raises OSError)."""
+
+    def __init__(self, path, hello: Packet | None = None, source: str = "", dt_s: float = 0.02,
+                 stream=None):
         self.path = Path(path)
         self.dt_s = dt_s
-        try:
-            self.f = open(self.path, "w", newline="")
-        except OSError as exc:
-            raise UserError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
         self.rows = 0
-        self.f.write(header_comment(hello, source) + "\n")
-        self.f.write(UNITS_LINE + "\n")
-        self.w = csv.writer(self.f, lineterminator="\n")
-        self.w.writerow(COLUMNS)
+        self.flagged = 0
+        self.bytes_ok = 0
+        self.failed: str | None = None
+        if stream is None:
+            try:
+                stream = open(self.path, "wb", buffering=0)
+            except OSError as exc:
+                raise UserError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
+        self.f = stream
+        try:
+            self._write(header_comment(hello, source) + "\n" + UNITS_LINE + "\n" +
+                        ",".join(COLUMNS) + "\n")
+        except UserError:
+            self._close_quietly()
+            raise
+
+    def _write(self, text: str) -> None:
+        if self.failed is not None:
+            raise UserError(self.failed)
+        data = memoryview(text.encode())
+        try:
+            while data:
+                n = self.f.write(data)
+                if not n:
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                data = data[n:]
+            flush = getattr(self.f, "flush", None)
+            if flush is not None:
+                flush()
+        except OSError as exc:
+            self._cut()
+            self.failed = (f"cannot write log {self.path}: {exc.strerror or exc} (after "
+                           f"{self.rows} rows; the file ends at the last whole row)")
+            raise UserError(self.failed) from None
+        self.bytes_ok += len(text.encode())
+
+    def _cut(self) -> None:
+        """Back to the last whole row (a device like /dev/full cannot be truncated: ignored)."""
+        try:
+            self.f.truncate(self.bytes_ok)
+        except (OSError, ValueError, AttributeError):
+            pass
+
+    def row_text(self, host_t_s: float, p: Packet) -> str:
+        return ",".join([_fmt(round(host_t_s, 6)), _fmt(round(p["tick"] * self.dt_s, 6))] +
+                        [_fmt(v) for v in telemetry_row(p)]) + "\n"
 
     def write(self, host_t_s: float, p: Packet) -> None:
-        self.w.writerow([_fmt(round(host_t_s, 6)), _fmt(round(p["tick"] * self.dt_s, 6))] +
-                        [_fmt(v) for v in telemetry_row(p)])
-        self.f.flush()
+        self._write(self.row_text(host_t_s, p))
         self.rows += 1
 
+    def write_flagged(self, host_t_s: float, p: Packet, reason: str) -> None:
+        """A frame with a valid checksum but impossible content: kept, as a comment line (which
+        every reader skips) naming the reason, so no tool takes it for data."""
+        self._write(f"# impossible frame ({reason}): " + self.row_text(host_t_s, p))
+        self.flagged += 1
+
+    def _close_quietly(self) -> None:
+        try:
+            self.f.close()
+        except OSError:
+            pass
+
     def close(self) -> None:
-        self.f.close()
+        """Closes the file; UserError (one line) when the last data cannot be written."""
+        try:
+            self.f.close()
+        except OSError as exc:
+            raise UserError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
 
     def __enter__(self):
         return self

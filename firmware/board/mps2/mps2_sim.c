@@ -164,7 +164,7 @@ int main(void)
     fw_app_default_cfg(&cfg);
     cfg.pil = 0u;                                   /* the robot's streaming mode */
     cfg.motor_reply_timeout_ms = 0u;                /* no motor driver to answer '+' */
-    cfg.link_timeout_ms = 0u;
+    /* cfg.link_timeout_ms stays board.link_timeout_ms: a host that dies stops this robot too. */
     if (fw_app_init(&g_app, &g_hal, &cfg) != 0) {
         sh_puts("sim: app_init failed\n");
         return 5;
@@ -181,6 +181,11 @@ int main(void)
             /* Ticks beyond one since the last pass were not processed: missed deadlines. */
             uint32_t missed = (uint32_t)(g_ticks - done - 1u);
             done = g_ticks;
+            /* The plant's pose is the simulation's ground truth (feedback "truth"). */
+            {
+                const float truth[3] = {g_plant.x_m, g_plant.y_m, g_plant.yaw_rad};
+                app_set_truth(&g_app.app, truth);
+            }
             fw_app_tick(&g_app, missed);
             plant_advance(&g_plant, &g_app);
             continue;                               /* drain the link before sleeping */

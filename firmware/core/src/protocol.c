@@ -15,6 +15,13 @@
 #define PROTO_BOARD_ID PROTO_BOARD_HOST     /* the board build defines its own */
 #endif
 
+/* FEEDBACK_TRUTH feeds the controller the pose app_set_truth supplied: only a simulation has one
+ * (host core, PIL SENSOR frames, the mps2 robot in a box). On the robot nothing supplies it, the
+ * pose would freeze while the wheels turn: the K64F build refuses it altogether. */
+#ifndef PROTO_ALLOW_TRUTH_FEEDBACK
+#define PROTO_ALLOW_TRUTH_FEEDBACK (PROTO_BOARD_ID != PROTO_BOARD_K64F)
+#endif
+
 /* A spin longer than this is a typo, not a calibration (the thesis turns the robot a few times). */
 #define PROTO_SPIN_MAX_S 600.0f
 
@@ -97,6 +104,17 @@ static int get_f32s(const proto_msg_t *m, unsigned off, float *v, unsigned n)
     for (i = 0; i < n; i++) {
         v[i] = get_f32(m, off + 4u * i);
         ok = ok && fw_isfinite(v[i]);
+    }
+    return ok;
+}
+
+/* get_f32s and |v[i]| <= max for every element (a finite but absurd value is as bad as a NaN). */
+static int get_f32s_within(const proto_msg_t *m, unsigned off, float *v, unsigned n, float max)
+{
+    unsigned i;
+    int ok = get_f32s(m, off, v, n);
+    for (i = 0; i < n; i++) {
+        ok = ok && fw_fabsf(v[i]) <= max;
     }
     return ok;
 }
@@ -246,6 +264,10 @@ static int8_t load_trajectory(app_t *app, const proto_msg_t *cmd)
         v[3] = get_f32(cmd, off + PROTO_LOAD_TRAJECTORY_SEG_W_RAD_S_OFF);
         finite = finite && fw_isfinite(v[0]) && fw_isfinite(v[1]) && fw_isfinite(v[2]) &&
                  fw_isfinite(v[3]);
+        /* A reference faster than the command limits cannot be tracked: the saturated
+         * controller falls behind and the error grows without bound. */
+        finite = finite && fw_fabsf(v[2]) <= app->prm.ctrl.v_max_m_s &&
+                 fw_fabsf(v[3]) <= app->prm.ctrl.w_max_rad_s;
         seg[i].turn_rad = v[0];
         seg[i].duration_s = v[1];
         seg[i].v_m_s = v[2];
@@ -265,10 +287,14 @@ static int8_t set_calibration(app_t *app, const proto_msg_t *cmd)
     if (app->state == APP_RUNNING) {
         return PROTO_STATUS_BAD_STATE;      /* changing the sensor model mid-run moves the estimate */
     }
-    ok = get_f32s(cmd, PROTO_SET_CALIBRATION_ACCEL_OFFSET_M_S2_OFF, cal.accel_offset_m_s2, 3u);
-    ok = get_f32s(cmd, PROTO_SET_CALIBRATION_GYRO_OFFSET_RAD_S_OFF, cal.gyro_offset_rad_s, 3u) && ok;
-    ok = get_f32s(cmd, PROTO_SET_CALIBRATION_MAG_HARD_IRON_OFF, cal.mag_hard_iron, 3u) && ok;
-    ok = get_f32s(cmd, PROTO_SET_CALIBRATION_MAG_SOFT_IRON_INV_OFF, cal.mag_soft_iron_inv, 9u) && ok;
+    ok = get_f32s_within(cmd, PROTO_SET_CALIBRATION_ACCEL_OFFSET_M_S2_OFF, cal.accel_offset_m_s2,
+                         3u, PROTO_CAL_ACCEL_OFFSET_M_S2_MAX);
+    ok = get_f32s_within(cmd, PROTO_SET_CALIBRATION_GYRO_OFFSET_RAD_S_OFF, cal.gyro_offset_rad_s,
+                         3u, PROTO_CAL_GYRO_OFFSET_RAD_S_MAX) && ok;
+    ok = get_f32s_within(cmd, PROTO_SET_CALIBRATION_MAG_HARD_IRON_OFF, cal.mag_hard_iron, 3u,
+                         PROTO_CAL_MAG_HARD_IRON_UT_MAX) && ok;
+    ok = get_f32s_within(cmd, PROTO_SET_CALIBRATION_MAG_SOFT_IRON_INV_OFF, cal.mag_soft_iron_inv,
+                         9u, PROTO_CAL_MAG_SOFT_IRON_INV_MAX) && ok;
     if (!ok) {
         return PROTO_STATUS_BAD_ARG;
     }
@@ -291,7 +317,8 @@ static int8_t spin(app_t *app, const proto_msg_t *cmd)
         return PROTO_STATUS_BAD_STATE;
     }
     if (!fw_isfinite(w_rad_s) || !fw_isfinite(duration_s) || w_rad_s == 0.0f ||
-        !(duration_s > 0.0f) || duration_s > PROTO_SPIN_MAX_S) {
+        fw_fabsf(w_rad_s) > app->prm.ctrl.w_max_rad_s || !(duration_s > 0.0f) ||
+        duration_s > PROTO_SPIN_MAX_S) {
         return PROTO_STATUS_BAD_ARG;
     }
     memcpy(pose, app->pose_fb, sizeof(pose));
@@ -361,9 +388,14 @@ int proto_handle_command(app_t *app, const proto_msg_t *cmd, proto_msg_t *ack)
             app_reset_fault(app);
             break;
         case PROTO_MSG_SET_FEEDBACK: {
+            /* A switch mid-run makes the pose the controller sees jump under it (the same value
+             * again, a resend, changes nothing and is accepted). */
             const uint8_t mode = cmd->payload[PROTO_SET_FEEDBACK_FEEDBACK_OFF];
-            if (mode > (uint8_t)FEEDBACK_TRUTH) {
+            if (mode > (uint8_t)FEEDBACK_TRUTH ||
+                (mode == (uint8_t)FEEDBACK_TRUTH && !PROTO_ALLOW_TRUTH_FEEDBACK)) {
                 status = PROTO_STATUS_BAD_ARG;
+            } else if (app->state == APP_RUNNING && mode != (uint8_t)app->prm.feedback) {
+                status = PROTO_STATUS_BAD_STATE;
             } else {
                 app_set_feedback(app, (feedback_mode_t)mode);
             }
@@ -373,6 +405,8 @@ int proto_handle_command(app_t *app, const proto_msg_t *cmd, proto_msg_t *ack)
             const uint8_t kind = cmd->payload[PROTO_SET_CONTROLLER_CONTROLLER_OFF];
             if (kind > (uint8_t)CONTROLLER_KLANCAR) {
                 status = PROTO_STATUS_BAD_ARG;
+            } else if (app->state == APP_RUNNING && kind != (uint8_t)app->prm.ctrl.kind) {
+                status = PROTO_STATUS_BAD_STATE;
             } else {
                 app_set_controller(app, (controller_kind_t)kind);
             }
