@@ -18,7 +18,7 @@ import numpy as np
 from codegen import protocol as spec
 
 from .errors import UserError
-from .link import Link, LinkTimeout
+from .link import CommandRejected, Link, LinkTimeout
 from .link import names
 from .link.link import board_baud, board_name, load_settings
 from .link.integrity import SeqCounter, impossible
@@ -199,7 +199,13 @@ def prepare_run(link, args) -> bool:
         link.command("RESET_FAULT")
     try:
         if args.feedback:
-            link.command("SET_FEEDBACK", feedback=names.feedback_value(args.feedback))
+            try:
+                link.command("SET_FEEDBACK", feedback=names.feedback_value(args.feedback))
+            except CommandRejected as exc:
+                if args.feedback == "truth" and exc.status == spec.STATUS["BAD_ARG"]:
+                    raise UserError("this firmware refuses feedback 'truth': it exists only in "
+                                    "simulation (the robot has no ground-truth pose)") from None
+                raise
         if args.controller:
             link.command("SET_CONTROLLER", controller=names.controller_value(args.controller))
     except ValueError as exc:

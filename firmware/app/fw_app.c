@@ -129,6 +129,11 @@ void fw_app_process(fw_app_t *fa, const imu_sample_t *imu, const encoder_sample_
     if (fa->app.faults != 0u) {
         fa->out.faults = fa->app.faults;    /* a fault reported after the step shows now */
         fa->out.state = (uint8_t)fa->app.state;
+        /* ... with the command the motors actually got: zero (fw_app_fault sent the stop). */
+        fa->out.ctrl.v_m_s = 0.0f;
+        fa->out.ctrl.w_rad_s = 0.0f;
+        fa->out.ctrl.wheel_rad_s[0] = 0.0f;
+        fa->out.ctrl.wheel_rad_s[1] = 0.0f;
     }
 
     if (force_telemetry || ++fa->telemetry_phase >= fa->cfg.telemetry_decimation) {
