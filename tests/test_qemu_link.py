@@ -22,9 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen import protocol as spec
-
 from cli_helpers import calibration_of, copy_config, run_json
+from codegen import protocol as spec
 from host.__main__ import main
 from host.errors import UserError
 from host.link.logfile import read_csv
@@ -79,11 +78,13 @@ def test_monitor_logs_the_emulated_robot(extra_args, tmp_path, capsys):
         rc = main(["monitor", "--port", url, "--duration", "2", "--log", str(log)])
     assert rc == 0
     out, err = capsys.readouterr()
-    assert f"connected to {url}: MPS2 firmware, protocol {spec.PROTO_VERSION}" in err       # HELLO handshake
-    assert "0 lost" in err and "0 duplicated" in err and "host decoder errors: 0 crc, 0 malformed, 0 overrun" in err
+    assert f"connected to {url}: MPS2 firmware, protocol {spec.PROTO_VERSION}" in err  # HELLO
+    assert "0 lost" in err and "0 duplicated" in err
+    assert "host decoder errors: 0 crc, 0 malformed, 0 overrun" in err
     assert "state=idle" in out and "faults=none" in out
     lines = log.read_text().splitlines()
-    assert lines[0].startswith(f"# nwmr telemetry log: protocol {spec.PROTO_VERSION} ") and "board MPS2" in lines[0]
+    assert lines[0].startswith(f"# nwmr telemetry log: protocol {spec.PROTO_VERSION} ")
+    assert "board MPS2" in lines[0]
     d = read_csv(log)
     n = len(d["tick"])
     assert 12 <= n <= 30                             # 10 frames/s of real time for 2 s

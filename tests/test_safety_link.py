@@ -489,3 +489,19 @@ def test_link_drain_reads_what_has_arrived():
         assert link.drain() == 12 and len(link.queue) == 12
     finally:
         link.close()
+
+
+def test_a_link_fault_during_the_mag_spin_exits_2_naming_it(tmp_path, capsys):
+    text = CONFIG.read_text()
+    text = text.replace(f"link_timeout_ms = {LINK_TIMEOUT_MS} ", "link_timeout_ms = 30000 ")
+    text = text.replace("heartbeat_s = 0.1 ", "heartbeat_s = 5.0 ")   # too slow for the fake's 200 ms
+    cfg = tmp_path / "robot.toml"
+    cfg.write_text(text)
+    assert spec.link_settings(cfg)["heartbeat_s"] == 5.0
+    with FakeFirmware("stream", tick_s=0.02, link_timeout_ms=200) as fw:
+        rc = main(["calibrate", "mag", "--port", fw.url, "--duration", "20", "--config", str(cfg)])
+        assert fw.link_faults >= 1
+        assert "STOP" in fw.commands[fw.commands.index("SPIN"):]
+    err = capsys.readouterr().err
+    assert rc == 2 and "Traceback" not in err
+    assert "error: calibrate mag: the firmware latched a LINK fault" in err
