@@ -399,7 +399,10 @@ def register(subparsers):
                        "s while recording the raw magnetometer, then fit hard iron (and soft "
                        "iron when the data span 3-D). Method auto: ellipsoid for 3-D data, "
                        "otherwise min/max in x, y keeping the config's z (a flat spin does not "
-                       "observe z).")
+                       "observe z). The spin is stopped however the tool ends (Ctrl-C, SIGTERM, "
+                       "SIGHUP, an error); if it is killed, the firmware's link watchdog stops "
+                       "the robot after board.link_timeout_ms (exit status 2 names a LINK "
+                       "fault).")
     common(m, 30.0)
     m.add_argument("--w", type=float, default=0.4, metavar="RAD_S",
                    help="turn rate of the spin (default 0.4 rad/s; 30 s is about 2 turns)")
