@@ -1,11 +1,13 @@
-"""Yaw baselines on the same IMU stream as the thesis filter (5.19): x-io Fusion AHRS
-(imufusion), Madgwick and Mahony (ahrs package), gyro-only integration (5.17) and the
-magnetometer alone (4.20/4.23), all with library defaults unless stated.
+"""Attitude baselines on the same IMU stream as the core's estimators: x-io Fusion AHRS
+(imufusion), Madgwick and Mahony (ahrs package), VQF (vqf package), gyro-only integration
+(5.17) and the magnetometer alone (4.20/4.23), all with library defaults unless stated. Every
+AHRS baseline outputs quaternions (``quaternions``, or ``stream`` to feed it chunk by chunk);
+roll/pitch/yaw are derived from them (Z-Y-X).
 
 Frames: body x forward, y left, z up; nav X = magnetic north, Z up, yaw counter-clockwise about
 Z -- the NWU convention of imufusion and the frame of ahrs' Madgwick MARG update (gravity
-reference [0, 0, 1], field reference in the x-z plane); ahrs' Mahony puts north on +Y instead,
-which is undone here. The tests feed
+reference [0, 0, 1], field reference in the x-z plane); ahrs' Mahony and VQF put north on +Y
+(ENU) instead, which is undone here (every quaternion returned is body -> NWU). The tests feed
 a noise-free rotating stream and check every baseline tracks it, so a convention slip fails.
 Input is calibrated (4.24, 4.25, 4.30) first with the config's calibration, as the core does.
 """
@@ -15,7 +17,7 @@ import math
 
 import numpy as np
 
-BASELINES = ("imufusion", "madgwick", "mahony")
+BASELINES = ("imufusion", "madgwick", "mahony", "vqf")
 
 
 def wrap(a):
@@ -77,79 +79,158 @@ def _initial_quaternion(imu: np.ndarray, yaw0_rad: float) -> np.ndarray:
                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
+def euler_quat(roll, pitch, yaw) -> np.ndarray:
+    """(n, 4) [w, x, y, z] body -> nav of Z-Y-X Euler angles (rad): q = Rz(yaw) Ry(pitch) Rx(roll),
+    the inverse of quat_euler."""
+    r, p, y = (0.5 * np.asarray(a, float) for a in (roll, pitch, yaw))
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=-1)
+
+
+def rotate_heading(q: np.ndarray, angle_rad: float) -> np.ndarray:
+    """Quaternions of the same attitudes in a nav frame turned by -angle about z (yaw - angle)."""
+    from host.scoring import quat_about_z, quat_mul
+
+    return quat_mul(quat_about_z(-angle_rad), q)
+
+
+def _need(module: str):
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        from host.errors import UserError
+
+        raise UserError(f"baseline needs the Python package {module!r}: "
+                        f".venv/bin/pip install {module}") from None
+
+
+class Stream:
+    """A baseline filter fed chunk by chunk (state kept between chunks): update(imu_cal (k, 9))
+    returns (k, 4) quaternions [w, x, y, z], body -> NWU nav (X = magnetic north, Z up)."""
+
+    def update(self, imu: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+class FusionStream(Stream):
+    """x-io Fusion AHRS (imufusion), NWU, gain 0.5 (its default), other settings its defaults."""
+
+    def __init__(self, dt_s: float, gain: float = 0.5):
+        imufusion = _need("imufusion")
+        self.ahrs = imufusion.Ahrs()
+        s = imufusion.AhrsSettings()
+        s.convention = imufusion.CONVENTION_NWU
+        s.gain = gain
+        s.sample_rate = 1.0 / dt_s
+        self.ahrs.set_settings(s)
+
+    def update(self, imu):
+        gyro_dps = np.degrees(imu[:, 0:3])
+        acc_g = imu[:, 3:6] / 9.80665
+        mag = np.ascontiguousarray(imu[:, 6:9])
+        q = np.zeros((len(imu), 4))
+        ahrs = self.ahrs
+        for i in range(len(imu)):
+            ahrs.update(gyro_dps[i], acc_g[i], mag[i])
+            q[i] = ahrs.get_quaternion()
+        return q
+
+
+class AhrsStream(Stream):
+    """ahrs.filters Madgwick / Mahony MARG update, started at the first sample's accelerometer
+    tilt and yaw0 (default: its tilt-compensated magnetometer yaw). north_yaw_rad: the yaw the
+    filter's own nav frame gives a body facing magnetic north (undone on output)."""
+
+    def __init__(self, kind: str, dt_s: float, yaw0_rad: float | None = None, **settings):
+        filters = _need("ahrs").filters
+        cls = {"madgwick": filters.Madgwick, "mahony": filters.Mahony}[kind]
+        self.filt = cls(frequency=1.0 / dt_s, **settings)
+        self.north = math.pi / 2 if kind == "mahony" else 0.0
+        self.dt, self.yaw0, self.q = dt_s, yaw0_rad, None
+
+    def update(self, imu):
+        if self.q is None:
+            y0 = float(yaw_mag_only(imu[:1])[0]) if self.yaw0 is None else self.yaw0
+            self.q = _initial_quaternion(imu, y0 + self.north)
+        q, filt, dt = self.q, self.filt, self.dt
+        qs = np.zeros((len(imu), 4))
+        gyr, acc, mag = imu[:, 0:3], imu[:, 3:6], imu[:, 6:9]
+        for i in range(len(imu)):
+            q = np.asarray(filt.updateMARG(q, gyr=gyr[i], acc=acc[i], mag=mag[i], dt=dt), float)
+            qs[i] = q
+        self.q = q
+        return rotate_heading(qs, self.north) if self.north else qs
+
+
+class VqfStream(Stream):
+    """VQF (PyPI vqf), online, default settings (magnetic disturbance rejection on): its 9-D
+    quaternion, whose nav frame is ENU (north = +Y), turned into NWU."""
+
+    def __init__(self, dt_s: float, **params):
+        self.vqf = _need("vqf").VQF(dt_s, **params)
+
+    def update(self, imu):
+        c = np.ascontiguousarray
+        out = self.vqf.updateBatch(c(imu[:, 0:3]), c(imu[:, 3:6]), c(imu[:, 6:9]))
+        return rotate_heading(np.asarray(out["quat9D"], float), math.pi / 2)
+
+
+def stream(name: str, dt_s: float, yaw0_rad: float | None = None, **settings) -> Stream:
+    """The named baseline as a chunked filter (see BASELINES)."""
+    if name == "imufusion":
+        return FusionStream(dt_s, **settings)
+    if name in ("madgwick", "mahony"):
+        return AhrsStream(name, dt_s, yaw0_rad, **settings)
+    if name == "vqf":
+        return VqfStream(dt_s, **settings)
+    raise ValueError(f"unknown baseline {name!r}")
+
+
+def quaternions(name: str, imu: np.ndarray, dt_s: float, yaw0_rad: float | None = None,
+                **settings) -> np.ndarray:
+    """(n, 4) body -> NWU quaternions of a baseline over a whole calibrated stream."""
+    return stream(name, dt_s, yaw0_rad, **settings).update(np.asarray(imu, float))
+
+
 def yaw_imufusion(imu: np.ndarray, dt_s: float, gain: float = 0.5,
                   quaternions: bool = False) -> np.ndarray:
-    """x-io Fusion AHRS, NWU, default gain 0.5, no rejection, gyro range off."""
-    import imufusion
-
-    ahrs = imufusion.Ahrs()
-    s = imufusion.AhrsSettings()
-    s.convention = imufusion.CONVENTION_NWU
-    s.gain = gain
-    s.sample_rate = 1.0 / dt_s
-    ahrs.set_settings(s)
-    gyro_dps = np.degrees(imu[:, 0:3])
-    acc_g = imu[:, 3:6] / 9.80665
-    mag = np.ascontiguousarray(imu[:, 6:9])
-    q = np.zeros((len(imu), 4))
-    for i in range(len(imu)):
-        ahrs.update(gyro_dps[i], acc_g[i], mag[i])
-        q[i] = ahrs.get_quaternion()
+    """x-io Fusion AHRS, NWU, default gain 0.5."""
+    q = FusionStream(dt_s, gain).update(np.asarray(imu, float))
     return q if quaternions else quat_yaw(q)
 
 
-def _ahrs_loop(filt, imu: np.ndarray, dt_s: float, yaw0_rad: float,
-               north_yaw_rad: float = 0.0, euler: bool = False):
-    """north_yaw_rad: the yaw the filter's own nav frame gives a body facing magnetic north."""
-    q = _initial_quaternion(imu, yaw0_rad + north_yaw_rad)
-    qs = np.zeros((len(imu), 4))
-    gyr, acc, mag = imu[:, 0:3], imu[:, 3:6], imu[:, 6:9]
-    for i in range(len(imu)):
-        q = np.asarray(filt.updateMARG(q, gyr=gyr[i], acc=acc[i], mag=mag[i], dt=dt_s), float)
-        qs[i] = q
-    roll, pitch, yaw = quat_euler(qs)
-    yaw = wrap(yaw - north_yaw_rad)
-    return (roll, pitch, yaw) if euler else yaw
+def _ahrs(kind, imu, dt_s, yaw0_rad, euler):
+    q = AhrsStream(kind, dt_s, yaw0_rad).update(np.asarray(imu, float))
+    return quat_euler(q) if euler else quat_yaw(q)
 
 
 def yaw_madgwick(imu: np.ndarray, dt_s: float, yaw0_rad: float = 0.0, euler: bool = False):
     """Madgwick MARG filter (ahrs.filters.Madgwick, its default gain 0.041 for MARG)."""
-    from ahrs.filters import Madgwick
-
-    return _ahrs_loop(Madgwick(frequency=1.0 / dt_s), imu, dt_s, yaw0_rad, euler=euler)
+    return _ahrs("madgwick", imu, dt_s, yaw0_rad, euler)
 
 
 def yaw_mahony(imu: np.ndarray, dt_s: float, yaw0_rad: float = 0.0, euler: bool = False):
     """Mahony filter (ahrs.filters.Mahony, defaults k_P = 1, k_I = 0.3). Its MARG update puts
     the horizontal field on the nav +Y axis (north = Y, ENU), so facing north is yaw +pi/2 there."""
-    from ahrs.filters import Mahony
-
-    return _ahrs_loop(Mahony(frequency=1.0 / dt_s), imu, dt_s, yaw0_rad, math.pi / 2,
-                      euler=euler)
+    return _ahrs("mahony", imu, dt_s, yaw0_rad, euler)
 
 
-def run_baseline(name: str, imu: np.ndarray, dt_s: float, yaw0_rad: float = 0.0) -> np.ndarray:
-    if name == "imufusion":
-        return yaw_imufusion(imu, dt_s)
-    if name == "madgwick":
-        return yaw_madgwick(imu, dt_s, yaw0_rad)
-    if name == "mahony":
-        return yaw_mahony(imu, dt_s, yaw0_rad)
-    raise ValueError(f"unknown baseline {name!r}")
+def run_baseline(name: str, imu: np.ndarray, dt_s: float, yaw0_rad: float = 0.0,
+                 **settings) -> np.ndarray:
+    if name not in BASELINES:
+        raise ValueError(f"unknown baseline {name!r}")
+    return quat_yaw(quaternions(name, imu, dt_s, yaw0_rad, **settings))
 
 
 def attitude(name: str, imu: np.ndarray, dt_s: float, yaw0_rad: float | None = None):
     """Roll, pitch, yaw (rad) of a baseline over a calibrated stream. yaw0 None: the first
-    sample's tilt-compensated magnetometer yaw (Fusion initialises itself)."""
-    if yaw0_rad is None:
-        yaw0_rad = float(yaw_mag_only(imu[:1])[0])
-    if name == "imufusion":
-        return quat_euler(yaw_imufusion(imu, dt_s, quaternions=True))
-    if name == "madgwick":
-        return yaw_madgwick(imu, dt_s, yaw0_rad, euler=True)
-    if name == "mahony":
-        return yaw_mahony(imu, dt_s, yaw0_rad, euler=True)
-    raise ValueError(f"unknown baseline {name!r}")
+    sample's tilt-compensated magnetometer yaw (Fusion and VQF initialise themselves)."""
+    if name not in BASELINES:
+        raise ValueError(f"unknown baseline {name!r}")
+    return quat_euler(quaternions(name, imu, dt_s, yaw0_rad))
 
 
 def yaw_table(imu_cal: np.ndarray, dt_s: float, yaw_true: np.ndarray, fused_yaw: np.ndarray,

@@ -1,16 +1,25 @@
-"""`replay`: attitude of a recorded IMU log through the C core's fusion filters (5.19, 5.21) or a
-baseline, at the log's own sample rate.
+"""`replay`: attitude of a recorded IMU log through one of the C core's estimators or a baseline,
+at the log's own sample rate, scored against the log's truth when it has one.
 
-The filters are re-derived for the log's median sample time with the codegen design functions
-(via host.params.load(imu_dt_s=...)) and handed to the core's tilt_fusion / yaw_fusion through
-cffi, sample by sample in the order app_step uses: calibration (4.24, 4.25, 4.30), tilt KF,
-tilt-compensated magnetometer yaw (4.23) minus the heading offset, yaw KF.
+The core's filters are re-derived for the log's median sample time with the codegen design
+functions (host.params.load(imu_dt_s=...)) and run through cffi by app_step itself:
+calibration (4.24, 4.25, 4.30), then the configured estimator (`thesis`: tilt KF,
+tilt-compensated magnetometer yaw (4.23) minus the heading offset, yaw KF).
+
+Streaming: the log is read, run and written in chunks of codegen.csvlog.CHUNK_ROWS lines
+(the core keeps its state between chunks), so a log of any length runs in constant memory;
+the median sample time is that of the first chunk (65,536 samples: minutes of any log). Only
+--json without --out (which prints every estimate) and the truth scoring (16 bytes per
+scored sample) keep per-sample data.
+
+Frames: the core and every baseline estimate body -> NWU (x magnetic north, z up); a log's
+truth (qw,qx,qy,qz) may be in any z-up frame (the BROAD recordings are ENU): the scoring
+(host.scoring, as the BROAD paper defines it) removes one constant heading offset, so only
+"z up" matters.
 """
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
 import math
 import sys
@@ -18,149 +27,460 @@ from pathlib import Path
 
 import numpy as np
 
+from codegen.csvlog import CHUNK_ROWS, CsvError, CsvReader, show_cell
 from host.errors import UserError
 
 COLUMNS = ("t_s", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz")
-BASELINE_CHOICES = ("imufusion", "madgwick", "mahony")
+TRUTH = ("qw", "qx", "qy", "qz")
+OPTIONAL = TRUTH + ("movement",)
+BASELINE_CHOICES = ("imufusion", "madgwick", "mahony", "vqf")
+OUT_COLUMNS = ("t_s", "roll", "pitch", "yaw", "qw", "qx", "qy", "qz")
+# a time step outside [median / STEP_FACTOR, median x STEP_FACTOR] is a gap or a glitch
+STEP_FACTOR = 3.0
 
 EPILOG = """\
-Input: CSV with a header holding t_s,gx,gy,gz,ax,ay,az,mx,my,mz (any order, extra columns
-ignored): time in s, gyro in rad/s, accelerometer in m/s^2, magnetometer in any unit, raw
-(the config's [calibration] is applied). Any sample rate, uniform or not: the filters are
-designed for the median sample time. Output: CSV t_s,roll,pitch,yaw (rad) per sample, to
---out or standard output; --json prints a summary (and the estimates when there is no --out).
-Errors (missing column, text or NaN in a cell, fewer than 2 rows, non-increasing time):
-one line on stderr, exit status 2."""
+Input: CSV (or gzip-compressed CSV) with a header holding t_s,gx,gy,gz,ax,ay,az,mx,my,mz (any
+order, extra columns ignored): time in s, gyro in rad/s, accelerometer in m/s^2, magnetometer
+in any unit, raw (the config's [calibration] is applied). Optional truth: qw,qx,qy,qz (unit
+quaternion body -> any z-up frame, nan where missing) and movement (0/1: the samples scored).
+Any sample rate, uniform or not: the filters are designed for the median sample time; steps
+longer than 3x or shorter than 1/3 of it are reported on stderr (they are run as one median
+step). Output: CSV t_s,roll,pitch,yaw (rad, Z-Y-X) and qw,qx,qy,qz (body -> NWU) per sample,
+to --out (written whole or not at all) or standard output; --json prints a summary (and the
+estimates when there is no --out) with, when the log has truth, the RMS total / heading /
+inclination error in degrees (BROAD scoring: one constant heading offset removed).
+Errors (missing column, text or NaN in a cell, fewer than 2 rows, non-increasing time, a full
+disk): one line on stderr, exit status 2."""
+
+
+def estimator_names() -> tuple[str, ...]:
+    from host import params as P
+
+    return tuple(getattr(P, "ESTIMATORS", ("thesis",)))
 
 
 def register(sub) -> None:
-    p = sub.add_parser("replay", help="roll/pitch/yaw of a recorded IMU log (C core filters)",
-                       description="Replay a recorded IMU log through the C core's tilt and yaw "
-                       "Kalman filters (or a baseline AHRS) and write the attitude per sample.",
+    p = sub.add_parser("replay", help="attitude of a recorded IMU log (C core or a baseline)",
+                       description="Replay a recorded IMU log through the C core's attitude "
+                       "estimator (or a baseline AHRS), write the attitude per sample and, when "
+                       "the log has truth quaternions, score it.",
                        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("file", metavar="FILE.csv", help="IMU log (see below)")
+    p.add_argument("file", metavar="FILE.csv[.gz]", help="IMU log (see below)")
     p.add_argument("--out", metavar="EST.csv", default=None,
-                   help="write t_s,roll,pitch,yaw here (default: standard output)")
+                   help="write t_s,roll,pitch,yaw,qw,qx,qy,qz here (default: standard output)")
     p.add_argument("--json", action="store_true", help="print a JSON summary")
+    p.add_argument("--estimator", metavar="NAME", default=None,
+                   help="core estimator (thesis, or another the core has; default: the "
+                        "config's [fusion] estimator)")
     p.add_argument("--baseline", metavar="NAME", default=None,
-                   help="run imufusion | madgwick | mahony instead of the thesis filters")
+                   help="run " + " | ".join(BASELINE_CHOICES) + " instead of the core")
     p.add_argument("--config", metavar="FILE", default=None,
                    help="config file (default: codegen/robot.toml)")
     p.set_defaults(func=run)
 
 
-def read_log(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """(t (n,), imu (n, 9)) from the CSV, or UserError naming the problem and the line."""
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise UserError(f"{p}: cannot read ({exc.strerror or exc})") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{p}: not a text file") from None
-    # (line number, cells); blank lines and '#' comment lines (monitor logs start with two:
-    # protocol and design hash, units) are skipped but keep the line numbers of the rest.
-    numbered = [(li, r) for li, r in enumerate(csv.reader(io.StringIO(text)), start=1)
-                if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
-    if not numbered:
-        raise UserError(f"{p}: empty file (expected a header {','.join(COLUMNS)})")
-    lines = [li for li, _ in numbered]
-    rows = [r for _, r in numbered]
-    header = [h.strip() for h in rows[0]]
-    missing = [c for c in COLUMNS if c not in header]
-    if missing:
-        raise UserError(f"{p}: missing column(s) {', '.join(missing)} (header needs "
-                        f"{','.join(COLUMNS)})")
-    idx = [header.index(c) for c in COLUMNS]
-    data = np.zeros((len(rows) - 1, len(COLUMNS)))
-    for row_i, (li, r) in enumerate(zip(lines[1:], rows[1:])):
-        for j, (col, k) in enumerate(zip(COLUMNS, idx)):
-            if k >= len(r):
-                raise UserError(f"{p}: line {li}: missing value for column {col}")
-            cell = r[k].strip()
+# ---------------------------------------------------------------------------------- reading
+def log_error(exc: CsvError) -> UserError:
+    """The replay reader's messages (unchanged since the row-by-row reader)."""
+    p = exc.path
+    if exc.kind == "read":
+        return UserError(f"{p}: cannot read ({exc.reason})")
+    if exc.kind == "decode":
+        return UserError(f"{p}: not a text file")
+    if exc.kind == "empty":
+        return UserError(f"{p}: empty file (expected a header {','.join(COLUMNS)})")
+    if exc.kind == "missing":
+        return UserError(f"{p}: missing column(s) {', '.join(exc.missing)} (header needs "
+                         f"{','.join(COLUMNS)})")
+    li, col, cell = exc.line, exc.column, show_cell(exc.cell or "")
+    if exc.kind == "short":
+        return UserError(f"{p}: line {li}: missing value for column {col}")
+    if exc.kind == "text":
+        return UserError(f"{p}: line {li}: column {col} is not a number: {cell}")
+    if exc.kind == "nonfinite":
+        return UserError(f"{p}: line {li}: column {col} is not finite: {cell}")
+    if exc.kind == "range":
+        return UserError(f"{p}: line {li}: column {col} is outside the float32 range of the "
+                         f"core (|x| <= 3.4e38): {cell}")
+    return UserError(str(exc))
+
+
+class Chunk:
+    """One block of samples: t (k,), imu (k, 9) raw, truth (k, 4) or None, movement (k,) or
+    None, lines (k,) the file's line numbers."""
+
+    def __init__(self, t, imu, truth, movement, lines):
+        self.t, self.imu, self.truth, self.movement, self.lines = t, imu, truth, movement, lines
+
+    def __len__(self):
+        return len(self.t)
+
+
+class LogReader:
+    """Chunks of a replay log with its checks: at least 2 samples, time increasing (across
+    chunks too)."""
+
+    def __init__(self, path, chunk_rows: int = CHUNK_ROWS):
+        self.path = Path(path)
+        try:
+            self.rd = CsvReader(self.path, COLUMNS, OPTIONAL, finite=COLUMNS + ("movement",),
+                                chunk_rows=chunk_rows)
+        except CsvError as exc:
+            raise log_error(exc) from None
+        cols = self.rd.columns
+        self.has_truth = all(c in cols for c in TRUTH)
+        self._q = [cols.index(c) for c in TRUTH] if self.has_truth else None
+        self._m = cols.index("movement") if "movement" in cols else None
+        self._prev = None           # (t, line) of the last sample of the previous chunk
+
+    def close(self):
+        self.rd.close()
+
+    def _raw(self):
+        it = iter(self.rd)
+        while True:
             try:
-                v = float(cell)
-            except ValueError:
-                raise UserError(f"{p}: line {li}: column {col} is not a number: {cell!r}") from None
-            if not math.isfinite(v):
-                raise UserError(f"{p}: line {li}: column {col} is not finite: {cell!r}")
-            data[row_i, j] = v
-    if len(data) < 2:
-        raise UserError(f"{p}: needs at least 2 samples, got {len(data)}")
-    t = data[:, 0]
-    bad = np.flatnonzero(np.diff(t) <= 0.0)
-    if len(bad):
-        raise UserError(f"{p}: line {lines[bad[0] + 2]}: time does not increase "
-                        f"({t[bad[0]]:g} s then {t[bad[0] + 1]:g} s)")
-    return t, data[:, 1:]
+                lines, d = next(it)
+            except StopIteration:
+                return
+            except CsvError as exc:
+                raise log_error(exc) from None
+            yield lines, d
+
+    def __iter__(self):
+        pend_l, pend_d, first = [], [], True
+        for lines, d in self._raw():
+            if first:               # the first chunk must hold 2 samples (for the median dt)
+                pend_l.append(lines)
+                pend_d.append(d)
+                if sum(len(x) for x in pend_l) < 2:
+                    continue
+                lines, d = np.concatenate(pend_l), np.concatenate(pend_d)
+                first = False
+            yield self._chunk(lines, d)
+        if first:
+            n = sum(len(x) for x in pend_l)
+            raise UserError(f"{self.path}: needs at least 2 samples, got {n}")
+
+    def _chunk(self, lines, d) -> Chunk:
+        t = d[:, 0]
+        if self._prev is not None and t[0] <= self._prev[0]:
+            raise UserError(f"{self.path}: line {lines[0]}: time does not increase "
+                            f"({self._prev[0]:g} s then {t[0]:g} s)")
+        bad = np.flatnonzero(np.diff(t) <= 0.0)
+        if len(bad):
+            b = int(bad[0])
+            raise UserError(f"{self.path}: line {lines[b + 1]}: time does not increase "
+                            f"({t[b]:g} s then {t[b + 1]:g} s)")
+        self._prev = (float(t[-1]), int(lines[-1]))
+        truth = d[:, self._q] if self._q else None
+        mov = d[:, self._m] if self._m is not None else None
+        return Chunk(t, d[:, 1:10], truth, mov, lines)
 
 
-def core_attitude(params, imu: np.ndarray) -> np.ndarray:
-    """(n, 3) roll, pitch, yaw from the C core's own fusion pipeline (app_step: calibration,
-    tilt KF, tilt-compensated magnetometer yaw, yaw KF) with the ParamSet's models.
+def read_log(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(t (n,), imu (n, 9)) of a whole log, or UserError naming the problem and the line."""
+    rd = LogReader(path)
+    try:
+        parts = list(rd)
+    finally:
+        rd.close()
+    return (np.concatenate([c.t for c in parts]), np.concatenate([c.imu for c in parts]))
 
-    The log has no start pose: the yaw filter starts on the first sample's tilt-compensated
-    magnetometer heading."""
-    from host.coreapp import CoreApp
-    from host.reference.fusion import accel_roll_pitch, calibrate, mag_yaw, wrap_pi
 
-    g, a, m = calibrate(params, imu[0, 0:3], imu[0, 3:6], imu[0, 6:9])
-    roll0, pitch0 = accel_roll_pitch(a)
-    yaw0 = float(wrap_pi(mag_yaw(m, roll0, pitch0) - params.mag_heading_offset_rad))
-    app = CoreApp(params, pose0=[0.0, 0.0, yaw0])
-    out = app.run(imu, np.zeros((len(imu), 2), np.int32))
-    if np.any(out["faults"]):
-        raise UserError("the C core faulted on this log (non-finite sample or estimate)")
-    return np.column_stack([out["roll_rad"], out["pitch_rad"], out["yaw_rad"]]).astype(float)
+# --------------------------------------------------------------------------------- filters
+class CoreFilter:
+    """The C core's app_step over raw samples, chunk by chunk. The log has no start pose: the
+    core starts at the first sample's tilt-compensated magnetometer heading (the thesis yaw
+    filter's state; an estimator that initialises itself from the first samples ignores it)."""
+
+    def __init__(self, params, imu0: np.ndarray):
+        from host.coreapp import CoreApp
+        from host.reference.fusion import accel_roll_pitch, calibrate, mag_yaw, wrap_pi
+
+        g, a, m = calibrate(params, imu0[0:3], imu0[3:6], imu0[6:9])
+        roll0, pitch0 = accel_roll_pitch(a)
+        yaw0 = float(wrap_pi(mag_yaw(m, roll0, pitch0) - params.mag_heading_offset_rad))
+        self.app = CoreApp(params, pose0=[0.0, 0.0, yaw0])
+        self.has_quat = "quat" in self.app.dtype.names
+
+    def update(self, imu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from host import baselines as BL
+
+        out = self.app.run(imu, np.zeros((len(imu), 2), np.int32))
+        if np.any(out["faults"]):
+            raise UserError("the C core faulted on this log (non-finite sample or estimate)")
+        rpy = np.column_stack([out["roll_rad"], out["pitch_rad"], out["yaw_rad"]]).astype(float)
+        if self.has_quat:
+            q = np.asarray(out["quat"], float)
+        else:
+            q = BL.euler_quat(rpy[:, 0], rpy[:, 1], rpy[:, 2])
+        return rpy, q
+
+
+class BaselineFilter:
+    """A baseline on the calibrated stream; the heading offset applies to it too."""
+
+    def __init__(self, name: str, params, dt: float, **settings):
+        from host import baselines as BL
+
+        self.BL, self.params = BL, params
+        self.st = BL.stream(name, dt, **settings)
+
+    def update(self, imu):
+        BL = self.BL
+        q = self.st.update(BL.calibrate(self.params, imu))
+        if self.params.mag_heading_offset_rad:
+            q = BL.rotate_heading(q, self.params.mag_heading_offset_rad)
+        r, p, y = BL.quat_euler(q)
+        return np.column_stack([r, p, y]), q
+
+
+ROOT = Path(__file__).resolve().parent.parent
+PARAMS_CACHE = ROOT / "build" / "cache" / "replay-params"
+
+
+def _params_key(config, dt: float, estimator: str | None) -> str | None:
+    """Hash of everything a ParamSet at this dt is derived from: the config file's bytes and
+    the sources of the design (codegen/*.py) and of host/params.py."""
+    import hashlib
+
+    from codegen.config import DEFAULT_CONFIG
+
+    h = hashlib.sha256()
+    try:
+        h.update(Path(config if config is not None else DEFAULT_CONFIG).read_bytes())
+        for f in sorted((ROOT / "codegen").glob("*.py")) + [ROOT / "host" / "params.py"]:
+            h.update(f.name.encode() + b"\0" + f.read_bytes())
+    except OSError:
+        return None
+    h.update(repr((float(dt), estimator)).encode())
+    return h.hexdigest()[:32]
+
+
+def load_params(config, dt: float, estimator: str | None):
+    """ParamSet at the log's sample time, the controller left undesigned (never run here).
+
+    The design (codegen's DAREs, which import scipy.linalg: about 0.2 s of CPU) is memoised in
+    build/cache/replay-params/, keyed by the hash of the config and of the design sources, so
+    a replay at a rate seen before starts without it; no cache (unwritable build/) is fine."""
+    import inspect
+    import pickle
+
+    from host import params as P
+
+    if estimator is not None:
+        names = estimator_names()
+        if estimator not in names:
+            raise UserError(f"unknown estimator {estimator!r}: choose one of {', '.join(names)}")
+    key = _params_key(config, dt, estimator)
+    cached = PARAMS_CACHE / f"{key}.pkl"
+    if key is not None and cached.is_file():
+        try:
+            with open(cached, "rb") as f:
+                ps = pickle.load(f)
+            if isinstance(ps, P.ParamSet):
+                return ps
+        except Exception:       # a damaged or foreign cache entry: design afresh
+            pass
+    kw = {"imu_dt_s": dt}
+    sig = inspect.signature(P.load).parameters
+    if "control" in sig:
+        kw["control"] = False
+    if estimator is not None and "estimator" in sig:
+        kw["estimator"] = estimator
+    ps = P.load(config, **kw)
+    if key is not None:
+        try:
+            import os
+            import tempfile
+
+            PARAMS_CACHE.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=PARAMS_CACHE, suffix=".tmp")
+            with os.fdopen(fd, "wb") as f:
+                pickle.dump(ps, f)
+            os.replace(tmp, cached)
+        except OSError:
+            pass
+    return ps
+
+
+# ------------------------------------------------------------------------------------- run
+def _fmt_rows(t, rpy, q) -> str:
+    """Rows t_s,roll,pitch,yaw,qw,qx,qy,qz: t with 6 decimals (1 us), the rest with 7
+    decimals and a sign ("+0.1234567", 5e-8 rad resolution, finer than float32 near pi),
+    assembled digit by digit with NumPy; anything not finite or beyond +-9.99 falls back to
+    printf formatting ("%.7g")."""
+    vals = np.column_stack([rpy, q])
+    if not (np.all(np.isfinite(vals)) and np.abs(vals).max(initial=0.0) < 9.9999999):
+        fmt = "%.6f" + ",%.7g" * 7 + "\n"
+        return (fmt * len(t)) % tuple(np.column_stack([t, vals]).ravel().tolist())
+    s = np.rint(np.abs(vals) * 1e7).astype(np.int64)
+    b = np.empty(vals.shape + (11,), np.uint8)
+    b[..., 0] = ord(",")
+    b[..., 1] = np.where(np.signbit(vals), ord("-"), ord("+"))
+    b[..., 2] = s // 10_000_000 + 48
+    b[..., 3] = ord(".")
+    for k in range(7):
+        b[..., 4 + k] = (s // 10 ** (6 - k)) % 10 + 48
+    w = vals.shape[1] * 11
+    blk = b.reshape(len(t), w)
+    rows = np.empty((len(t), w + 1), np.uint8)
+    rows[:, :w] = blk
+    rows[:, w] = ord("\n")
+    body = rows.tobytes().decode("ascii")
+    ts = ("%.6f\n" * len(t) % tuple(t.tolist())).split("\n")
+    w += 1
+    return "".join([ts[i] + body[i * w:(i + 1) * w] for i in range(len(t))])
+
+
+class StepStats:
+    """Sample-time statistics against the design dt, over every step of every chunk."""
+
+    def __init__(self, dt: float):
+        self.dt = dt
+        self.max_dev = 0.0
+        self.long = [0, 0.0, 0]       # count, largest step, its line
+        self.short = [0, math.inf, 0]
+
+    def add(self, t_prev, t, lines):
+        steps = np.diff(t) if t_prev is None else np.diff(np.r_[t_prev, t])
+        ln = lines[1:] if t_prev is None else lines
+        if not len(steps):
+            return
+        self.max_dev = max(self.max_dev, float(np.max(np.abs(steps - self.dt))))
+        lo = steps > STEP_FACTOR * self.dt
+        if lo.any():
+            k = int(np.argmax(steps))
+            self.long[0] += int(lo.sum())
+            if steps[k] > self.long[1]:
+                self.long[1:] = [float(steps[k]), int(ln[k])]
+        sh = steps < self.dt / STEP_FACTOR
+        if sh.any():
+            k = int(np.argmin(steps))
+            self.short[0] += int(sh.sum())
+            if steps[k] < self.short[1]:
+                self.short[1:] = [float(steps[k]), int(ln[k])]
+
+    def warnings(self, path) -> list[str]:
+        out, dt = [], self.dt
+        if self.long[0]:
+            out.append(f"warning: {path}: {self.long[0]} time step(s) longer than "
+                       f"{STEP_FACTOR:g}x the median {dt:.4g} s (largest {self.long[1]:.4g} s "
+                       f"before line {self.long[2]}): the log has gaps, each was replayed as "
+                       f"one {dt:.4g} s step")
+        if self.short[0]:
+            out.append(f"warning: {path}: {self.short[0]} time step(s) shorter than 1/"
+                       f"{STEP_FACTOR:g} of the median {dt:.4g} s (smallest "
+                       f"{self.short[1]:.3g} s before line {self.short[2]}): each was "
+                       f"replayed as one {dt:.4g} s step")
+        return out
+
+    def summary(self) -> dict:
+        return {"longer_than_3x_median": self.long[0],
+                "largest_s": self.long[1] if self.long[0] else None,
+                "shorter_than_third_median": self.short[0],
+                "smallest_s": self.short[1] if self.short[0] else None}
+
+
+def replay(path, *, config=None, estimator: str | None = None, baseline: str | None = None,
+           sink=None, keep: bool = False, chunk_rows: int = CHUNK_ROWS,
+           baseline_settings: dict | None = None) -> dict:
+    """Run one filter over a log. sink(text) receives the output CSV rows chunk by chunk;
+    keep=True returns every estimate in the summary. Returns the summary dict (see --json)."""
+    if baseline is not None and baseline not in BASELINE_CHOICES:
+        raise UserError(f"unknown baseline {baseline!r}: choose one of "
+                        f"{', '.join(BASELINE_CHOICES)}")
+    if baseline is not None and estimator is not None:
+        raise UserError("give --estimator (a core estimator) or --baseline, not both")
+    rd = LogReader(path, chunk_rows)
+    try:
+        return _replay(rd, config, estimator, baseline, sink, keep, baseline_settings or {})
+    finally:
+        rd.close()
+
+
+def _replay(rd: LogReader, config, estimator, baseline, sink, keep, settings) -> dict:
+    from host.scoring import Scorer
+
+    filt = stats = None
+    scorer = Scorer() if rd.has_truth else None
+    kept: list[tuple] = []
+    n, t_prev, last = 0, None, None
+    for ch in rd:
+        if filt is None:
+            dt = float(np.median(np.diff(ch.t)))
+            if dt > 1.0:
+                raise UserError(f"{rd.path}: median sample time {dt:g} s is longer than 1 s: "
+                                "is t_s in seconds?")
+            ps = load_params(config, dt, estimator)
+            est = getattr(ps, "estimator", "thesis") if estimator is None else estimator
+            if baseline is None:
+                filt = CoreFilter(ps, ch.imu[0])
+                name = "thesis KF (C core)" if est == "thesis" else f"{est} (C core)"
+            else:
+                filt = BaselineFilter(baseline, ps, dt, **settings)
+                name, est = baseline, None
+            stats = StepStats(dt)
+        stats.add(t_prev, ch.t, ch.lines)
+        rpy, q = filt.update(ch.imu)
+        if scorer is not None:
+            scorer.add(q, ch.truth, ch.movement)
+        if sink is not None:
+            sink(_fmt_rows(ch.t, rpy, q))
+        if keep:
+            kept.append((ch.t, rpy, q))
+        n += len(ch)
+        t_prev, last = ch.t[-1], rpy[-1]
+    for w in stats.warnings(rd.path):
+        print(w, file=sys.stderr)
+    summary = {
+        "file": str(rd.path), "filter": name, "estimator": est, "baseline": baseline,
+        "n_samples": int(n), "dt_s": stats.dt, "rate_hz": 1.0 / stats.dt,
+        "uniform": bool(stats.max_dev <= 1e-6 + 1e-3 * stats.dt),
+        "max_dt_deviation_s": stats.max_dev, "irregular_steps": stats.summary(),
+        "final": {"roll": float(last[0]), "pitch": float(last[1]), "yaw": float(last[2])},
+    }
+    if scorer is not None:
+        try:
+            summary["orientation_error"] = dict(
+                scorer.result(), frame="estimate NWU, truth any z-up frame; one constant "
+                "heading offset removed (BROAD scoring), RMS over the scored samples, degrees")
+        except ValueError as exc:
+            summary["orientation_error"] = {"error": str(exc)}
+    if keep:
+        t = np.concatenate([k[0] for k in kept])
+        rpy = np.concatenate([k[1] for k in kept])
+        q = np.concatenate([k[2] for k in kept])
+        summary.update({"t_s": t.tolist(), "roll": rpy[:, 0].tolist(),
+                        "pitch": rpy[:, 1].tolist(), "yaw": rpy[:, 2].tolist()})
+        summary.update({c: q[:, i].tolist() for i, c in enumerate(TRUTH)})
+    return summary
 
 
 def run(args) -> int:
-    from host import baselines as BL
-    from host import params as P
+    from host.outfile import AtomicFile
 
-    if args.baseline is not None and args.baseline not in BASELINE_CHOICES:
-        raise UserError(f"unknown baseline {args.baseline!r}: choose one of "
-                        f"{', '.join(BASELINE_CHOICES)}")
-    t, imu = read_log(args.file)
-    dts = np.diff(t)
-    dt = float(np.median(dts))
-    if dt > 1.0:
-        raise UserError(f"{args.file}: median sample time {dt:g} s is longer than 1 s: is t_s in "
-                        "seconds?")
-    ps = P.load(args.config, imu_dt_s=dt)
-    if args.baseline is None:
-        att = core_attitude(ps, imu)
-        name = "thesis KF (C core)"
-    else:
-        cal = BL.calibrate(ps, imu)
-        r, p, y = BL.attitude(args.baseline, cal, dt)
-        # the heading offset applies to the baselines too (magnetic north vs nav X)
-        att = np.stack([r, p, BL.wrap(y - ps.mag_heading_offset_rad)], 1)
-        name = args.baseline
-    text = "t_s,roll,pitch,yaw\n" + "".join(
-        f"{ti:.6f},{a:.7g},{b:.7g},{c:.7g}\n" for ti, (a, b, c) in zip(t, att))
+    header = ",".join(OUT_COLUMNS) + "\n"
+    kw = dict(config=args.config, estimator=args.estimator, baseline=args.baseline)
     if args.out is not None:
-        try:
-            Path(args.out).write_text(text)
-        except OSError as exc:
-            raise UserError(f"--out {args.out}: cannot write ({exc.strerror or exc})") from None
-    if args.json:
-        summary = {
-            "file": str(args.file), "filter": name, "n_samples": int(len(t)),
-            "dt_s": dt, "rate_hz": 1.0 / dt,
-            "uniform": bool(np.max(np.abs(dts - dt)) <= 1e-6 + 1e-3 * dt),
-            "max_dt_deviation_s": float(np.max(np.abs(dts - dt))),
-            "out": args.out,
-            "final": {"roll": float(att[-1, 0]), "pitch": float(att[-1, 1]),
-                      "yaw": float(att[-1, 2])},
-        }
-        if args.out is None:
-            summary.update({"t_s": t.tolist(), "roll": att[:, 0].tolist(),
-                            "pitch": att[:, 1].tolist(), "yaw": att[:, 2].tolist()})
-        print(json.dumps(summary))
-    elif args.out is None:
-        sys.stdout.write(text)
+        with AtomicFile(args.out, "--out") as f:
+            f.write(header)
+            summary = replay(args.file, sink=f.write, **kw)
+    elif args.json:
+        summary = replay(args.file, keep=True, **kw)
     else:
-        print(f"{name}: {len(t)} samples at {1.0 / dt:.1f} Hz (median dt {dt:.4g} s) -> "
-              f"{args.out}", file=sys.stderr)
+        sys.stdout.write(header)
+        summary = replay(args.file, sink=sys.stdout.write, **kw)
+    summary["out"] = args.out
+    if args.json:
+        print(json.dumps(summary))
+    elif args.out is not None:
+        err = summary.get("orientation_error", {})
+        score = (f"; error vs truth: total {err['total_deg']:.2f} deg, heading "
+                 f"{err['heading_deg']:.2f} deg, inclination {err['inclination_deg']:.2f} deg"
+                 if "total_deg" in err else "")
+        print(f"{summary['filter']}: {summary['n_samples']} samples at "
+              f"{summary['rate_hz']:.1f} Hz (median dt {summary['dt_s']:.4g} s) -> "
+              f"{args.out}{score}", file=sys.stderr)
     return 0

@@ -111,22 +111,30 @@ def _choice(value, options, what):
 def load(config_path: str | Path | None = None, *, controller: str | None = None,
          feedback: str | None = None, trajectory: str | None = None,
          yaw_mode: str | None = None, tilt_mode: str | None = None,
-         imu_dt_s: float | None = None) -> ParamSet:
+         imu_dt_s: float | None = None, control: bool = True) -> ParamSet:
     """ParamSet from a config file (default: the shipped codegen/robot.toml).
 
     Overrides: controller, feedback ('truth' allowed), trajectory name, yaw/tilt KF mode
     ('steady' | 'recursive'), and the IMU sample time (filter matrices re-derived for it).
-    Config mistakes raise UserError with the dotted key."""
+    control=False skips the LQR design and the python-control import (about 1.3 s) for tools
+    that never run the controller (replay, evaluate): K is then zero (feedforward only; the
+    core evaluates the controller even when idle, so NaN would fault it): never start a run
+    with such a ParamSet. Config mistakes raise UserError with the dotted key."""
     from codegen.config import load_config
     from codegen.errors import CodegenError
-    from codegen import kalman, lqr
+    from codegen import kalman
     from codegen.trajectories import normalise
 
     dt = None if imu_dt_s is None else float(imu_dt_s)
     try:
         cfg = load_config(config_path)
         dt = cfg.rates.imu_dt_s if dt is None else dt
-        lqr_design = lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s)
+        if control:
+            from codegen import lqr
+
+            K = np.asarray(lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s).K, float)
+        else:
+            K = np.zeros((2, 3))
         yaw_d = kalman.design_yaw(cfg.yaw_kf, dt)
         tilt_d = kalman.design_tilt(cfg.tilt_kf, dt)
         accel_d = kalman.design_accel(cfg.accel_kf, dt)
@@ -157,7 +165,7 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
         v_max_m_s=cfg.limits.v_max_m_s, w_max_rad_s=cfg.limits.w_max_rad_s,
         controller=_choice(controller or cfg.firmware.default_controller, CONTROLLERS, "controller"),
         feedback=_choice(feedback or cfg.firmware.default_feedback, FEEDBACKS, "feedback"),
-        K=np.asarray(lqr_design.K, float), klancar_zeta=cfg.klancar.zeta, klancar_g=cfg.klancar.g,
+        K=K, klancar_zeta=cfg.klancar.zeta, klancar_g=cfg.klancar.g,
         yaw_model=kf(yaw_d, yaw_mode == "steady"),
         tilt_model=kf(tilt_d, tilt_mode == "steady"),
         accel_model=kf(accel_d, False),

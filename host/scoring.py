@@ -92,3 +92,44 @@ def orientation_errors(q_est, q_ref, movement=None) -> dict:
     return {"total_deg": rms_deg(total), "heading_deg": rms_deg(heading),
             "inclination_deg": rms_deg(inclination),
             "heading_offset_deg": float(np.degrees(offset)), "n_scored": n}
+
+
+class Scorer:
+    """orientation_errors over a stream fed chunk by chunk (replay, evaluate): keeps only the
+    heading error and the inclination angle of each scored sample (two float64: 16 bytes per
+    scored sample), since removing a heading offset leaves the inclination unchanged and turns
+    the heading error by the offset, cos(total'/2) = cos(incl/2) |cos((heading - offset)/2)|."""
+
+    def __init__(self):
+        self._h: list[np.ndarray] = []
+        self._i: list[np.ndarray] = []
+
+    def add(self, q_est, q_ref, movement=None) -> None:
+        q_est = np.asarray(q_est, float)
+        q_ref = np.asarray(q_ref, float)
+        use = np.all(np.isfinite(q_ref), axis=1) & np.all(np.isfinite(q_est), axis=1)
+        if movement is not None:
+            use &= np.asarray(movement, float) > 0.5
+        if not use.any():
+            return
+        q_e = quat_mul(_normalise(q_est[use]), quat_conj(_normalise(q_ref[use])))
+        _, heading, incl = error_angles(q_e)
+        self._h.append(heading)
+        self._i.append(incl)
+
+    def result(self) -> dict:
+        """The dict of orientation_errors; ValueError when nothing was scored."""
+        if not self._h:
+            raise ValueError("no sample to score (no finite truth inside the movement phase)")
+        h = np.concatenate(self._h)
+        incl = np.concatenate(self._i)
+        offset = float(np.arctan2(np.mean(np.sin(h)), np.mean(np.cos(h))))
+        h = (h - offset + np.pi) % (2.0 * np.pi) - np.pi
+        total = 2.0 * np.arccos(np.clip(np.cos(0.5 * incl) * np.abs(np.cos(0.5 * h)), 0.0, 1.0))
+
+        def rms_deg(x):
+            return float(np.degrees(np.sqrt(np.mean(np.square(x)))))
+
+        return {"total_deg": rms_deg(total), "heading_deg": rms_deg(h),
+                "inclination_deg": rms_deg(incl), "heading_offset_deg": float(np.degrees(offset)),
+                "n_scored": int(len(h))}

@@ -28,11 +28,46 @@ def stream():
 @pytest.mark.parametrize("name", B.BASELINES)
 def test_baselines_track_a_clean_rotation(stream, name):
     imu, phi, dt = stream
-    roll, pitch, yaw = B.attitude(name, imu, dt, yaw0_rad=0.0)
+    # VQF's rest detector (2 deg/s) takes the slowest phase of this stream (2.3 deg/s) for a
+    # rest and learns a false gyro bias from it: its frame is checked with that estimate off
+    # (exact tracking), its defaults on a faster stream below
+    kw = {"restBiasEstEnabled": False} if name == "vqf" else {}
+    roll, pitch, yaw = B.quat_euler(B.quaternions(name, imu, dt, yaw0_rad=0.0, **kw))
+    if name != "vqf":
+        np.testing.assert_allclose(B.attitude(name, imu, dt, yaw0_rad=0.0)[2], yaw, atol=1e-12)
     e = B.wrap(yaw - phi)[100:]
     assert np.sqrt(np.mean(e ** 2)) < 0.02          # lag of a complementary-type filter
     assert np.abs(roll).max() < 5e-3 and np.abs(pitch).max() < 5e-3  # level: only coupling
-    np.testing.assert_allclose(B.run_baseline(name, imu, dt), yaw, atol=1e-12)
+    np.testing.assert_allclose(B.run_baseline(name, imu, dt, **kw), yaw, atol=1e-12)
+
+
+def test_vqf_defaults_track_a_fast_rotation(stream):
+    imu, phi, dt = stream
+    fast = imu.copy()
+    fast[:, 2] *= 3.0                    # 3x the rate: never below the rest threshold
+    ang = B.yaw_gyro_only(fast, dt)
+    c, s = np.cos(ang), np.sin(ang)
+    bx, bz = imu[0, 6], imu[0, 8]
+    fast[:, 6], fast[:, 7], fast[:, 8] = bx * c, -bx * s, bz
+    roll, pitch, yaw = B.attitude("vqf", fast, dt)
+    assert np.sqrt(np.mean(B.wrap(yaw - ang)[100:] ** 2)) < 0.02
+    assert np.abs(roll).max() < 5e-3 and np.abs(pitch).max() < 5e-3
+
+
+def test_chunked_streams_equal_whole_runs(stream):
+    imu, _, dt = stream
+    for name in B.BASELINES:
+        whole = B.quaternions(name, imu, dt)
+        st = B.stream(name, dt)
+        parts = np.concatenate([st.update(imu[a:a + 400]) for a in range(0, len(imu), 400)])
+        np.testing.assert_allclose(parts, whole, atol=1e-12, err_msg=name)
+
+
+def test_euler_quat_inverts_quat_euler():
+    rng = np.random.default_rng(1)
+    r, p, y = rng.uniform(-3, 3, 50), rng.uniform(-1.5, 1.5, 50), rng.uniform(-3, 3, 50)
+    rr, pp, yy = B.quat_euler(B.euler_quat(r, p, y))
+    np.testing.assert_allclose(np.stack([rr, pp, yy]), np.stack([r, p, y]), atol=1e-9)
 
 
 def test_gyro_and_magnetometer_only_are_exact_without_noise(stream):

@@ -44,9 +44,9 @@ def test_replay_matches_the_closed_loop_filters_after_start(sim, log, tmp_path):
     out = tmp_path / "est.csv"
     r = run_cli(str(log), "--out", str(out))
     assert r.returncode == 0, r.stderr
-    assert out.read_text().splitlines()[0] == "t_s,roll,pitch,yaw"
+    assert out.read_text().splitlines()[0] == "t_s,roll,pitch,yaw,qw,qx,qy,qz"   # issue 8
     e = read_est(out)
-    assert e.shape == (len(sim.t), 4)
+    assert e.shape == (len(sim.t), 8)
     np.testing.assert_allclose(e[:, 0], sim.t, atol=1e-6)
     # the replay starts its yaw filter on the first magnetometer heading, the closed loop on the
     # trajectory start; after a few time constants both are the same filter on the same data
