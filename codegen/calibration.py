@@ -24,7 +24,6 @@ field_strength_std).
 """
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -118,55 +117,44 @@ class MagFit:
 def read_csv_columns(path: str | Path, columns: Sequence[str]) -> np.ndarray:
     """Read the named columns of a CSV file with a header row into an (n, len(columns)) array.
 
-    Extra columns are allowed; header names are matched case-insensitively after stripping
-    blanks; lines starting with '#' before the header and blank lines are skipped.
+    Plain or gzip-compressed, UTF-8 with or without BOM; extra columns are allowed; header
+    names are matched case-insensitively after stripping blanks; blank lines and lines
+    starting with '#' are skipped. The reading is codegen.csvlog's (bulk, any field size).
 
     Raises
     ------
     CalibrationError
-        unreadable file, no header, a missing column, a cell that is not a number, a short row.
+        unreadable file, no header, a missing column, a cell that is not a number, a short row,
+        a non-finite value or one beyond float32 range (the firmware's sensor type).
     """
+    from .csvlog import CsvError, read_columns, show_cell
+
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise CalibrationError(f"{p}: cannot read: {reason}") from None
-    lines = text.splitlines()
-    start = 0
-    while start < len(lines) and (not lines[start].strip() or lines[start].lstrip().startswith("#")):
-        start += 1
-    if start >= len(lines):
-        raise CalibrationError(f"{p}: empty file (expected a header row with "
-                               f"{','.join(columns)})")
-    reader = csv.reader(lines[start:])
-    header = [h.strip().lower() for h in next(reader)]
-    index = []
-    for col in columns:
-        if col.lower() not in header:
-            raise CalibrationError(f"{p}: missing column {col!r} (header has "
-                                   f"{', '.join(header) or 'nothing'})")
-        index.append(header.index(col.lower()))
-    rows = []
-    for lineno, row in enumerate(reader, start=start + 2):
-        if not row or all(not c.strip() for c in row):
-            continue
-        vals = []
-        for col, i in zip(columns, index):
-            if i >= len(row):
-                raise CalibrationError(f"{p}:{lineno}: column {col!r} is missing in this row")
-            cell = row[i].strip()
-            try:
-                x = float(cell)
-            except ValueError:
-                raise CalibrationError(f"{p}:{lineno}: column {col!r}: {cell!r} is not a "
-                                       "number") from None
-            if not math.isfinite(x):
-                raise CalibrationError(f"{p}:{lineno}: column {col!r}: {cell!r} is not a "
-                                       "finite number")
-            vals.append(x)
-        rows.append(vals)
-    return np.array(rows, dtype=float).reshape(-1, len(columns))
+        _lines, data, _cols = read_columns(p, columns, fold_case=True)
+    except CsvError as exc:
+        k, li, col = exc.kind, exc.line, exc.column
+        cell = show_cell(exc.cell or "")
+        if k == "read":
+            msg = f"{p}: cannot read: {exc.reason}"
+        elif k == "decode":
+            msg = f"{p}: cannot read: not UTF-8 text"
+        elif k == "empty":
+            msg = f"{p}: empty file (expected a header row with {','.join(columns)})"
+        elif k == "missing":
+            msg = (f"{p}: missing column {exc.missing[0]!r} (header has "
+                   f"{', '.join(exc.header) or 'nothing'})")
+        elif k == "short":
+            msg = f"{p}:{li}: column {col!r} is missing in this row"
+        elif k == "text":
+            msg = f"{p}:{li}: column {col!r}: {cell} is not a number"
+        elif k == "nonfinite":
+            msg = f"{p}:{li}: column {col!r}: {cell} is not a finite number"
+        else:
+            msg = (f"{p}:{li}: column {col!r}: {cell} is beyond the float32 range of the "
+                   "sensor data (|x| <= 3.4e38)")
+        raise CalibrationError(msg) from None
+    return data.reshape(-1, len(columns))
 
 
 def _points(points, minimum: int, what: str) -> np.ndarray:

@@ -118,16 +118,17 @@ def _skip(line: str) -> bool:
 class CsvReader:
     """Chunks (line numbers (k,), values (k, len(columns))) of the named columns of a log.
 
-    columns = required + the optional ones the header has (``self.columns``). ``finite``:
+    columns = required (None: every header column) + the optional ones the header has
+    (``self.columns``). ``finite``:
     column names whose values must be finite (default: every required one); ``float32``:
     refuse finite values beyond float32 range in those columns (the core and firmware are
     float32); ``fold_case``: match header names case-insensitively."""
 
-    def __init__(self, path, required: Sequence[str], optional: Sequence[str] = (), *,
+    def __init__(self, path, required: Sequence[str] | None, optional: Sequence[str] = (), *,
                  finite: Sequence[str] | None = None, float32: bool = True,
-                 fold_case: bool = False, chunk_rows: int = CHUNK_ROWS):
+                 fold_case: bool = False, chunk_rows: int | None = None):
         self.path = Path(path)
-        self.chunk_rows = int(chunk_rows)
+        self.chunk_rows = int(CHUNK_ROWS if chunk_rows is None else chunk_rows)
         self._f = open_text(self.path)
         self._lineno = 0
         key = (lambda s: s.strip().lower()) if fold_case else (lambda s: s.strip())
@@ -137,6 +138,8 @@ class CsvReader:
             raise CsvError("empty", self.path)
         self.header = [key(h) for h in _csv_cells(header_line)]
         self.header_line = self._lineno
+        if required is None:
+            required = list(dict.fromkeys(self.header))
         missing = [c for c in required if key(c) not in self.header]
         if missing:
             self.close()
@@ -236,7 +239,7 @@ class CsvReader:
         return out
 
 
-def read_columns(path, required: Sequence[str], optional: Sequence[str] = (),
+def read_columns(path, required: Sequence[str] | None, optional: Sequence[str] = (),
                  **kw) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Whole-file form: (line numbers (n,), values (n, k), column names)."""
     with CsvReader(path, required, optional, **kw) as rd:

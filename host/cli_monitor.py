@@ -287,7 +287,15 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .outfile import write_via_temp
+    from .plots import LOG_VALUE_LIMIT, check_log_values
+
     d = read_csv(csv_path, PLOT_COLUMNS)
+    for w in check_log_values(d, PLOT_COLUMNS, csv_path):
+        print(w, file=sys.stderr)
+    for c in PLOT_COLUMNS:              # out-of-range values are not drawn (they were warned)
+        v = d[c]
+        v[np.isfinite(v) & (np.abs(v) > LOG_VALUE_LIMIT)] = np.nan
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -303,10 +311,8 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     def save(fig, name):
         p = out / f"{stem}_{name}.png"
         fig.tight_layout()
-        try:
-            fig.savefig(p, dpi=110)
-        except OSError as exc:
-            raise UserError(f"cannot write {p}: {exc.strerror or exc}") from None
+        try:        # whole PNG or none: a temporary in the folder, renamed when complete
+            write_via_temp(p, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
         finally:
             plt.close(fig)
         paths.append(p)

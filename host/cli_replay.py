@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.csvlog import CHUNK_ROWS, CsvError, CsvReader, show_cell
+from codegen.csvlog import CsvError, CsvReader, show_cell
 from host.errors import UserError
 
 COLUMNS = ("t_s", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz")
@@ -120,7 +120,7 @@ class LogReader:
     """Chunks of a replay log with its checks: at least 2 samples, time increasing (across
     chunks too)."""
 
-    def __init__(self, path, chunk_rows: int = CHUNK_ROWS):
+    def __init__(self, path, chunk_rows: int | None = None):
         self.path = Path(path)
         try:
             self.rd = CsvReader(self.path, COLUMNS, OPTIONAL, finite=COLUMNS + ("movement",),
@@ -384,7 +384,7 @@ class StepStats:
 
 
 def replay(path, *, config=None, estimator: str | None = None, baseline: str | None = None,
-           sink=None, keep: bool = False, chunk_rows: int = CHUNK_ROWS,
+           sink=None, keep: bool = False, chunk_rows: int | None = None,
            baseline_settings: dict | None = None) -> dict:
     """Run one filter over a log. sink(text) receives the output CSV rows chunk by chunk;
     keep=True returns every estimate in the summary. Returns the summary dict (see --json)."""

@@ -200,3 +200,40 @@ def run_figures(res, out_dir) -> list[Path]:
             fig_xy({res.feedback: res}, out / f"{stem}_xy.png", res.feedback),
             fig_velocities(res, out / f"{stem}_velocities.png"),
             fig_errors(res, out / f"{stem}_errors.png")]
+
+
+# a plotted telemetry value beyond this is no robot's (poses in m, angles in rad, rates):
+# the axes would be scaled to it and every real curve flattened to a line
+LOG_VALUE_LIMIT = 1e6
+
+
+def check_log_values(d: dict, columns, path) -> list[str]:
+    """Warnings (one line each) for plotted columns that are NaN on every row or hold
+    infinite or out-of-range (|x| > LOG_VALUE_LIMIT) values; UserError when no column has a
+    single finite in-range value (nothing to draw)."""
+    from host.errors import UserError
+
+    warn, usable = [], 0
+    nan_cols, wild = [], []
+    for c in columns:
+        v = np.asarray(d[c], float)
+        fin = np.isfinite(v)
+        ok = fin & (np.abs(np.where(fin, v, 0.0)) <= LOG_VALUE_LIMIT)
+        if ok.any():
+            usable += 1
+        if not fin.any():
+            nan_cols.append(c)
+        elif not ok.all() and (fin.any()):
+            bad = ~ok & ~np.isnan(v)
+            if bad.any():
+                wild.append(f"{c} ({int(bad.sum())} rows, e.g. {v[bad][0]:.3g})")
+    if not usable:
+        raise UserError(f"{path}: nothing to plot: every plotted column is NaN, infinite or "
+                        f"beyond +-{LOG_VALUE_LIMIT:g} on every row")
+    if nan_cols:
+        warn.append(f"warning: {path}: column(s) {', '.join(nan_cols)} are NaN on every row: "
+                    "their curves are empty")
+    if wild:
+        warn.append(f"warning: {path}: infinite or out-of-range values (|x| > "
+                    f"{LOG_VALUE_LIMIT:g}) left out of the plots: {'; '.join(wild)}")
+    return warn

@@ -84,38 +84,32 @@ def header_comment(hello: Packet | None, source: str = "") -> str:
 
 
 def read_csv(path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
-    """Columns of a CSV (comment lines '#' skipped) as float arrays.
+    """Columns of a CSV (plain or gzip; comment lines '#' skipped) as float arrays (NaN allowed).
 
     UserError for a missing or unreadable file, no header, missing ``required`` columns, a text
-    or empty cell, or no data rows; the message names the file, the row and the column."""
+    or empty cell, or no data rows; the message names the file, the row and the column. The
+    reading itself is codegen.csvlog's (bulk, any field size, UTF-8 BOM accepted)."""
+    from codegen.csvlog import CsvError, read_columns, show_cell
+
     path = Path(path)
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise UserError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{path}: not a text CSV file") from None
-    lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines())
-             if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
-        raise UserError(f"{path}: no header row")
-    header = [h.strip() for h in next(csv.reader([lines[0][1]]))]
-    missing = [c for c in required if c not in header]
-    if missing:
-        raise UserError(f"{path}: missing column(s) {', '.join(missing)} "
-                        f"(has {', '.join(header[:12])}{'...' if len(header) > 12 else ''})")
-    rows = lines[1:]
-    if not rows:
+        _lines, data, cols = read_columns(path, list(required) if required else None,
+                                          finite=(), float32=False)
+    except CsvError as exc:
+        k = exc.kind
+        if k == "read":
+            msg = f"cannot read {path}: {exc.reason}"
+        elif k == "decode":
+            msg = f"{path}: not a text CSV file"
+        elif k == "empty":
+            msg = f"{path}: no header row"
+        elif k == "missing":
+            h = exc.header
+            msg = (f"{path}: missing column(s) {', '.join(exc.missing)} "
+                   f"(has {', '.join(h[:12])}{'...' if len(h) > 12 else ''})")
+        else:
+            msg = f"{path}:{exc.line}: column {exc.column}: {show_cell(exc.cell or '')} is not a number"
+        raise UserError(msg) from None
+    if not len(data):
         raise UserError(f"{path}: no data rows")
-    want = list(required) if required else header
-    idx = {c: header.index(c) for c in want}
-    data = {c: np.empty(len(rows)) for c in want}
-    for r, (lineno, ln) in enumerate(rows):
-        cells = next(csv.reader([ln]))
-        for c, j in idx.items():
-            try:
-                data[c][r] = float(cells[j])
-            except (IndexError, ValueError):
-                cell = cells[j] if j < len(cells) else ""
-                raise UserError(f"{path}:{lineno}: column {c}: {cell!r} is not a number") from None
-    return data
+    return {c: data[:, j].copy() for j, c in enumerate(cols)}
