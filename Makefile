@@ -17,7 +17,7 @@ CORE_FP     := $(shell cat firmware/core/core.flags)
 CORE_INC    := -Ifirmware/core/include -I$(GEN)
 CORE_SRCS   := $(wildcard firmware/core/src/*.c)
 
-.PHONY: all main venv generate core-check core test report fuzz clean help
+.PHONY: all main venv generate core-check core test report evaluate fuzz clean help
 
 all: main
 
@@ -27,11 +27,18 @@ main: generate core-check flash-ready report
 	@echo "main job done: firmware in build/k64f/, report in build/report/report.md"
 
 report: $(GEN_STAMP)
-	$(PY) -m host report --out build/report
+	NWMR_EVAL_DATA=$(EVAL_DATA) $(PY) -m host report --out build/report
+
+# Every estimator and baseline on the recordings with truth (a few minutes; not part of `make`):
+# writes build/evaluate/evaluate.json, which the next `make report` shows as a table.
+EVAL_DATA ?= ../shared/data/broad-dev
+evaluate: $(GEN_STAMP)
+	$(PY) -m host evaluate $(EVAL_DATA) --out build/evaluate/evaluate.json
 
 help:
 	@echo "make            main job: codegen, firmware image, closed-loop demo and report"
 	@echo "make report     only the closed-loop simulation report (build/report/)"
+	@echo "make evaluate   score every estimator and baseline on EVAL_DATA (default ../shared/data/broad-dev)"
 	@echo "make test       all tests (pytest)"
 	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
 	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"

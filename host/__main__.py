@@ -17,6 +17,7 @@ from .errors import UserError
 COMMAND_MODULES = [
     "host.cli_simulate",    # simulate
     "host.cli_replay",      # replay
+    "host.cli_evaluate",    # evaluate
     "host.cli_monitor",     # monitor, plot
     "host.cli_calibrate",   # calibrate
     "host.cli_pil",         # pil

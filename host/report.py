@@ -105,8 +105,63 @@ class Progress:
               flush=True)
 
 
+ROOT = Path(__file__).resolve().parent.parent
+# `make evaluate` (python -m host evaluate DATA --out ...) writes it; the report only reads it,
+# so `make` stays as fast as before and builds without the recordings.
+EVALUATION = ROOT / "build" / "evaluate" / "evaluate.json"
+
+
+def eval_data_dir() -> Path:
+    """The development recordings: $NWMR_EVAL_DATA, else ../shared/data/broad-dev beside the
+    repository (the Makefile's EVAL_DATA default)."""
+    import os
+
+    env = os.environ.get("NWMR_EVAL_DATA")
+    return Path(env) if env else ROOT.parent / "shared" / "data" / "broad-dev"
+
+
+def evaluation_md(path: Path | None = None) -> list[str]:
+    """The report's section on real recordings: the cached `evaluate` table, or why there is
+    none (no results yet, and whether the data folder is there)."""
+    from host.cli_evaluate import table_lines
+
+    path = EVALUATION if path is None else Path(path)
+    L = ["## Attitude on real recordings (evaluate)\n"]
+    data = eval_data_dir()
+    if not path.is_file():
+        if data.is_dir():
+            why = (f"the recordings are in `{data}` but `make evaluate` has not been run "
+                   f"(no `{path.name}` in `{path.parent}`)")
+        else:
+            why = (f"the data folder `{data}` is missing (the recordings are not in the "
+                   "repository; set EVAL_DATA / NWMR_EVAL_DATA to their folder)")
+        L.append(f"Not evaluated in this build: {why}. `make evaluate` runs every estimator and "
+                 "baseline on them (a few minutes) and the next `make report` shows the table.\n")
+        return L
+    try:
+        res = json.loads(path.read_text())
+        table = table_lines(res, markdown=True)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        L.append(f"The evaluation results `{path}` could not be read ({exc}).\n")
+        return L
+    from host.corebuild import source_hash
+
+    stale = res.get("core_source_hash") != source_hash()
+    L.append(f"RMS orientation error in degrees, total / heading / inclination, of every "
+             f"estimator and baseline on the logs in {', '.join(f'`{f}`' for f in res['folders'])} "
+             f"({len(res['trials'])} logs; `python -m host evaluate`, {res['wall_s']:g} s). "
+             f"Scoring: {res['scoring']}. Frames: {res['frames']}. Baseline settings: "
+             + ", ".join(f"{m} {v if isinstance(v, str) else v}" for m, v in res["settings"].items())
+             + ".\n")
+    if stale:
+        L.append("**These results are from another build of the C core** (source hash "
+                 f"{res.get('core_source_hash')}): rerun `make evaluate`.\n")
+    L += table + [""]
+    return L
+
+
 def build(config_path=None, out_dir: str | Path = "build/report", seed: int | None = None,
-          engine: str = "core", stream=sys.stderr) -> dict:
+          engine: str = "core", stream=sys.stderr, evaluation: Path | None = None) -> dict:
     cfg = C.load(config_path)
     out = ensure_dir(out_dir, "--out")
     seed = cfg.seed if seed is None else seed
@@ -178,7 +233,8 @@ def build(config_path=None, out_dir: str | Path = "build/report", seed: int | No
         "wall_s": round(time.perf_counter() - prog.t0, 2),
     }
     (out / "metrics.json").write_text(json.dumps(summary, indent=1))
-    (out / "report.md").write_text(render_md(cfg, summary, mets, figs, out))
+    md = render_md(cfg, summary, mets, figs, out) + "\n" + "\n".join(evaluation_md(evaluation))
+    (out / "report.md").write_text(md)
     print(f"report: {out / 'report.md'} ({len(figs)} figures, {summary['wall_s']:.1f} s)",
           file=stream)
     return summary

@@ -1,0 +1,168 @@
+"""Evaluation on logs with truth (issue 8 item 4): replay reads gzip, writes quaternions, takes
+--estimator, scores against qw,qx,qy,qz (+ movement) with the BROAD scoring; `evaluate` runs
+every estimator and baseline on every log and tabulates; the report shows the table or says
+why there is none. The logs are simulated (known truth), so no data folder is needed."""
+import gzip
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from host import report
+from host import scoring as S
+from host.scoring import quat_about_z
+from host.sim import config as C
+from host.sim import runner as R
+from sim_helpers import ROOT
+
+HEADER = "t_s,gx,gy,gz,ax,ay,az,mx,my,mz"
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "host", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return R.simulate(C.load(), "square", "lqr", "gm", seed=3)
+
+
+def truth_quat(sim, frame_turn=0.7):
+    """The sim's true attitude (level robot: a turn about z by the true yaw) in a z-up frame
+    turned by frame_turn from the estimator's: the scoring must not care."""
+    return quat_about_z(sim.truth[:, 2] + frame_turn)
+
+
+@pytest.fixture(scope="module")
+def logs(sim, tmp_path_factory):
+    d = tmp_path_factory.mktemp("eval")
+    q = truth_quat(sim)
+    q[:40] = np.nan                                   # tracking drop-out at the start
+    mov = (sim.t > 2.0).astype(int)
+    rows = [HEADER + ",qw,qx,qy,qz,movement"]
+    rows += [f"{t:.6f}," + ",".join(f"{v:.8g}" for v in r) + "," +
+             ",".join(f"{v:.9g}" for v in qq) + f",{m}"
+             for t, r, qq, m in zip(sim.t, sim.imu, q, mov)]
+    plain = d / "a_truth.csv"
+    plain.write_text("\n".join(rows) + "\n")
+    gz = d / "b_truth.csv.gz"
+    gz.write_bytes(gzip.compress(plain.read_bytes()))
+    bare = d / "c_no_truth.csv"
+    bare.write_text("\n".join([HEADER] + [",".join(r.split(",")[:10]) for r in rows[1:]]) + "\n")
+    return d, plain, gz, bare, q, mov
+
+
+def test_replay_scores_against_the_truth_and_writes_quaternions(logs, sim, tmp_path):
+    d, plain, gz, bare, q, mov = logs
+    out = tmp_path / "est.csv"
+    r = run_cli("replay", str(plain), "--out", str(out), "--json", "--estimator", "thesis")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    err = s["orientation_error"]
+    est = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert out.read_text().splitlines()[0] == "t_s,roll,pitch,yaw,qw,qx,qy,qz"
+    # the quaternion columns are the roll/pitch/yaw columns (Z-Y-X), unit norm
+    from host.baselines import euler_quat
+    qe = est[:, 4:8]
+    np.testing.assert_allclose(np.linalg.norm(qe, axis=1), 1.0, atol=1e-6)
+    dots = np.abs(np.sum(qe * euler_quat(est[:, 1], est[:, 2], est[:, 3]), axis=1))
+    np.testing.assert_allclose(dots, 1.0, atol=1e-6)
+    # the JSON score is the scoring function on the written estimate and the truth
+    ref = S.orientation_errors(qe, q, mov)
+    for k in ("total_deg", "heading_deg", "inclination_deg", "heading_offset_deg"):
+        assert err[k] == pytest.approx(ref[k], abs=2e-3), k
+    assert err["n_scored"] == ref["n_scored"] == int(np.sum(mov[40:]))
+    # the truth frame is turned by 0.7 rad: removed as the heading offset
+    assert err["heading_offset_deg"] == pytest.approx(-np.degrees(0.7), abs=3.0)
+    # the thesis filter on its own simulation: a few degrees of heading, ~0 inclination
+    assert err["heading_deg"] < 5.0 and err["inclination_deg"] < 1.0
+    # gzip: the same samples, the same result
+    r2 = run_cli("replay", str(gz), "--json", "--estimator", "thesis")
+    assert r2.returncode == 0, r2.stderr
+    s2 = json.loads(r2.stdout)
+    assert s2["orientation_error"] == err and s2["qw"] == pytest.approx(qe[:, 0].tolist(), abs=1e-6)
+
+
+def test_replay_vqf_baseline_and_estimator_choice(logs):
+    d, plain, *_ = logs
+    r = run_cli("replay", str(plain), "--baseline", "vqf", "--json", "--out", "/dev/null")
+    assert r.returncode == 0, r.stderr
+    e = json.loads(r.stdout)["orientation_error"]
+    # the simulated magnetometer is noisy (yaw std 9 deg): a working AHRS stays well below it
+    assert e["heading_deg"] < 8.0 and e["inclination_deg"] < 2.0
+    for bad, needle in ((["--estimator", "nope"], "unknown estimator"),
+                        (["--estimator", "thesis", "--baseline", "vqf"], "not both")):
+        r = run_cli("replay", str(plain), *bad)
+        assert r.returncode == 2 and needle in r.stderr and len(r.stderr.splitlines()) == 1
+
+
+def test_evaluate_tabulates_every_method_per_log_and_the_mean(logs):
+    d, plain, gz, bare, q, mov = logs
+    r = run_cli("evaluate", str(d), "--json", "--methods", "thesis,vqf")
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
+    assert res["methods"] == ["thesis", "vqf"]
+    assert [t["file"] for t in res["trials"]] == [plain.name, gz.name]
+    assert res["skipped_without_truth"] == [str(bare)]
+    for m in res["methods"]:
+        vals = [t["results"][m]["total_deg"] for t in res["trials"]]
+        assert vals[0] == pytest.approx(vals[1])                   # plain and gzip: same log
+        assert res["mean"][m]["total_deg"] == pytest.approx(np.mean(vals))
+    # the same number replay prints
+    one = json.loads(run_cli("replay", str(plain), "--baseline", "vqf", "--json",
+                             "--out", "/dev/null").stdout)["orientation_error"]
+    assert res["trials"][0]["results"]["vqf"]["total_deg"] == pytest.approx(one["total_deg"])
+    # progress: one line per (log, method) on stderr
+    assert len([ln for ln in r.stderr.splitlines() if ln.startswith("[")]) == 4
+    # human-readable: units and the mean row
+    r = run_cli("evaluate", str(plain), "--methods", "vqf")
+    assert r.returncode == 0 and "degrees" in r.stdout and "mean" in r.stdout
+
+
+def test_evaluate_bad_input_is_one_line(logs, tmp_path):
+    d, plain, gz, bare, *_ = logs
+    for args, needle in (([str(tmp_path / "nope")], "no such file or folder"),
+                         ([str(bare)], "no log with truth"),
+                         ([str(plain), "--methods", "kalman"], "unknown method")):
+        r = run_cli("evaluate", *args)
+        assert r.returncode == 2 and needle in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+
+
+def test_report_section_shows_the_table_or_names_the_missing_folder(tmp_path, monkeypatch):
+    monkeypatch.setenv("NWMR_EVAL_DATA", str(tmp_path / "no-such-data"))
+    md = "\n".join(report.evaluation_md(tmp_path / "absent.json"))
+    assert "Not evaluated" in md and str(tmp_path / "no-such-data") in md
+    (tmp_path / "data").mkdir()
+    monkeypatch.setenv("NWMR_EVAL_DATA", str(tmp_path / "data"))
+    assert "make evaluate" in "\n".join(report.evaluation_md(tmp_path / "absent.json"))
+    res = {"methods": ["thesis", "vqf"], "settings": {"vqf": "defaults"}, "scoring": "BROAD",
+           "frames": "z up", "folders": [str(tmp_path / "data")], "wall_s": 1.0,
+           "core_source_hash": "old",
+           "trials": [{"file": "02_x.csv.gz", "results": {
+               "thesis": {"total_deg": 100.0, "heading_deg": 60.0, "inclination_deg": 80.0},
+               "vqf": {"total_deg": 0.8, "heading_deg": 0.7, "inclination_deg": 0.4}}}],
+           "mean": {"thesis": {"total_deg": 100.0, "heading_deg": 60.0, "inclination_deg": 80.0},
+                    "vqf": {"total_deg": 0.8, "heading_deg": 0.7, "inclination_deg": 0.4}}}
+    (tmp_path / "e.json").write_text(json.dumps(res))
+    md = "\n".join(report.evaluation_md(tmp_path / "e.json"))
+    assert "| 02_x | 100.00 / 60.00 / 80.00 | 0.80 / 0.70 / 0.40 |" in md
+    assert "| **mean** |" in md and "another build of the C core" in md
+
+
+def test_chunked_scoring_equals_the_whole_scoring():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(1000, 4))
+    b = a + 0.3 * rng.normal(size=(1000, 4))
+    b[5] = np.nan
+    m = rng.uniform(size=1000) > 0.3
+    sc = S.Scorer()
+    for k in range(0, 1000, 300):
+        sc.add(a[k:k + 300], b[k:k + 300], m[k:k + 300])
+    whole = S.orientation_errors(a, b, m)
+    for k, v in sc.result().items():
+        assert v == pytest.approx(whole[k], rel=1e-12, abs=1e-12), k
