@@ -24,7 +24,16 @@ COMMAND_MODULES = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
+# subcommand -> the module registering it, so `python -m host replay ...` imports only what
+# replay needs (the link and calibration modules cost ~60 ms); any other argv (--help, a
+# command not listed here) builds the whole parser
+COMMAND_OF = {"simulate": "host.cli_simulate", "report": "host.cli_simulate",
+              "replay": "host.cli_replay", "evaluate": "host.cli_evaluate",
+              "monitor": "host.cli_monitor", "plot": "host.cli_monitor",
+              "calibrate": "host.cli_calibrate", "pil": "host.cli_pil"}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m host",
         description="Host tools for the NWMR trajectory-tracking firmware: closed-loop simulation "
@@ -33,13 +42,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMAND_MODULES:
+    mod = COMMAND_OF.get(command) if command is not None else None
+    for name in ([mod] if mod in COMMAND_MODULES else COMMAND_MODULES):
         importlib.import_module(name).register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv and not argv[0].startswith("-") else None)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

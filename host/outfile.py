@@ -5,11 +5,15 @@ written and flushed. A write error (disk full, quota, I/O) removes the temporary
 any earlier target untouched and becomes one UserError line.
 
 A target that exists and is not a regular file (/dev/stdout, a FIFO, /dev/full) is written
-directly: it cannot be replaced by a rename.
+directly: it cannot be replaced by a rename. A target that is a mount point of its own (a
+bind-mounted file: the rename fails with EXDEV or EBUSY) gets the finished temporary's bytes
+copied into it.
 """
 from __future__ import annotations
 
+import errno
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -82,7 +86,18 @@ class AtomicFile:
             self.f = None
             if self._tmp is not None:
                 os.chmod(self._tmp, 0o666 & ~_umask())
-                os.replace(self._tmp, self.path)
+                try:
+                    os.replace(self._tmp, self.path)
+                except OSError as exc:
+                    if exc.errno not in (errno.EXDEV, errno.EBUSY):
+                        raise
+                    # the target is itself a mount point (a bind-mounted file): it cannot
+                    # be renamed over, so its content is replaced in place (complete data,
+                    # already on disk in the temporary, copied over)
+                    with open(self._tmp, "rb") as src, open(self.path, "r+b") as dst:
+                        shutil.copyfileobj(src, dst)
+                        dst.truncate()
+                    os.unlink(self._tmp)
                 self._tmp = None
         except OSError as exc:
             self._abort()

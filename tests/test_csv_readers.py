@@ -232,3 +232,24 @@ def test_bulk_and_row_by_row_parsing_agree(tmp_path):
     rows = rd._parse_rows(np.array([3, 8]), ["1.5,2\n", "-1e-3, +7\n"])
     rd.close()
     np.testing.assert_array_equal(rows, [[1.5, 2.0], [-1e-3, 7.0]])
+
+
+def test_out_onto_a_mount_point_is_copied_in_place(tmp_path, monkeypatch, capsys):
+    """A bind-mounted --out file cannot be renamed over (EXDEV/EBUSY): its content is
+    replaced instead, and no temporary is left."""
+    import errno
+    import os
+
+    from host import outfile
+
+    def no_rename(src, dst):
+        raise OSError(errno.EXDEV, "Invalid cross-device link")
+
+    monkeypatch.setattr(outfile.os, "replace", no_rename)
+    out = tmp_path / "est.csv"
+    out.write_text("x" * 10_000_000)                # longer than the result: truncated
+    f = write(tmp_path / "log.csv")
+    assert host_main(["replay", str(f), "--out", str(out)]) == 0, capsys.readouterr().err
+    text = out.read_text()
+    assert text.startswith("t_s,roll,") and len(text.splitlines()) == 301 and "xx" not in text
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["est.csv", "log.csv"]
