@@ -288,7 +288,7 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     import matplotlib.pyplot as plt
 
     from .outfile import write_via_temp
-    from .plots import LOG_VALUE_LIMIT, check_log_values
+    from .plots import LOG_VALUE_LIMIT, check_log_values, thin
 
     d = read_csv(csv_path, PLOT_COLUMNS)
     for w in check_log_values(d, PLOT_COLUMNS, csv_path):
@@ -307,6 +307,10 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     if not ctl.any():
         ctl = np.ones(len(t), bool)
     paths = []
+    every = np.ones(len(t), bool)
+    # long logs: draw each figure's curves through their min/max envelope (plots.thin)
+    ix = thin(ctl, [d[c] for c in ("pose_ref_x_m", "pose_ref_y_m", "pose_fb_x_m", "pose_fb_y_m",
+                                   "pose_odo_x_m", "pose_odo_y_m")])
 
     def save(fig, name):
         p = out / f"{stem}_{name}.png"
@@ -318,10 +322,10 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
         paths.append(p)
 
     fig, ax = plt.subplots(figsize=(7, 6))
-    ax.plot(d["pose_ref_x_m"][ctl], d["pose_ref_y_m"][ctl], "k--", lw=1.2, label="reference")
-    ax.plot(d["pose_fb_x_m"][ctl], d["pose_fb_y_m"][ctl], color="tab:blue", lw=1.4,
+    ax.plot(d["pose_ref_x_m"][ix], d["pose_ref_y_m"][ix], "k--", lw=1.2, label="reference")
+    ax.plot(d["pose_fb_x_m"][ix], d["pose_fb_y_m"][ix], color="tab:blue", lw=1.4,
             label="estimate used by the controller")
-    ax.plot(d["pose_odo_x_m"][ctl], d["pose_odo_y_m"][ctl], color="tab:purple", lw=1.0,
+    ax.plot(d["pose_odo_x_m"][ix], d["pose_odo_y_m"][ix], color="tab:purple", lw=1.0,
             ls=":", label="odometry alone")
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
@@ -332,9 +336,10 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     save(fig, "xy")
 
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    ix = thin(ctl, [d[c] for c in ("e_x_m", "e_y_m", "e_phi_rad")])
     for ax, col, lab in zip(axes, ("e_x_m", "e_y_m", "e_phi_rad"),
                             ("$e_x$ (m)", "$e_y$ (m)", "$e_\\phi$ (rad)")):
-        ax.plot(t[ctl], d[col][ctl], color="tab:blue", lw=1.0)
+        ax.plot(t[ix], d[col][ix], color="tab:blue", lw=1.0)
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time (s)")
@@ -342,6 +347,8 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     save(fig, "errors")
 
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    ix = ctl = thin(ctl, [d[c] for c in ("v_m_s", "v_ref_m_s", "w_rad_s", "w_ref_rad_s",
+                                         "wheel_r_rad_s", "wheel_l_rad_s")])
     axes[0].step(t[ctl], d["v_m_s"][ctl], where="post", color="tab:blue", label="command v")
     axes[0].step(t[ctl], d["v_ref_m_s"][ctl], where="post", color="k", ls="--", lw=1,
                  label="reference $v_r$")
@@ -361,12 +368,15 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     save(fig, "velocities")
 
     fig, ax = plt.subplots(figsize=(9, 4.5))
-    ax.plot(t, np.unwrap(d["mag_yaw_rad"]), color="tab:orange", lw=0.6, alpha=0.7,
+    yaws = {c: np.unwrap(d[c]) for c in ("mag_yaw_rad", "gyro_yaw_rad", "pose_odo_phi_rad",
+                                         "yaw_rad")}
+    ix = thin(every, list(yaws.values()))
+    ax.plot(t[ix], yaws["mag_yaw_rad"][ix], color="tab:orange", lw=0.6, alpha=0.7,
             label="magnetometer only (4.23)")
-    ax.plot(t, np.unwrap(d["gyro_yaw_rad"]), color="tab:green", lw=1.2, label="gyro only")
-    ax.plot(t, np.unwrap(d["pose_odo_phi_rad"]), color="tab:purple", ls="--", lw=1.0,
+    ax.plot(t[ix], yaws["gyro_yaw_rad"][ix], color="tab:green", lw=1.2, label="gyro only")
+    ax.plot(t[ix], yaws["pose_odo_phi_rad"][ix], color="tab:purple", ls="--", lw=1.0,
             label="odometry")
-    ax.plot(t, np.unwrap(d["yaw_rad"]), color="tab:blue", lw=1.4, label="fused KF (5.19)")
+    ax.plot(t[ix], yaws["yaw_rad"][ix], color="tab:blue", lw=1.4, label="fused KF (5.19)")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("yaw (rad)")
     ax.grid(alpha=0.3)
@@ -376,6 +386,8 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
 
     bits = names.fault_bits()
     faults = d["faults"].astype(np.int64)
+    ix = thin(every, [(faults & bit) != 0 for bit in bits] + [d["state"]])
+    t, faults, state = t[ix], faults[ix], d["state"][ix]
     fig, (a, b) = plt.subplots(2, 1, figsize=(9, 5), sharex=True,
                                gridspec_kw={"height_ratios": [2, 1]})
     for i, (bit, name) in enumerate(sorted(bits.items())):
@@ -386,7 +398,7 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     a.set_ylim(-0.6, len(bits) - 0.4)
     a.set_title(f"{stem}: latched faults (red = set)")
     a.grid(alpha=0.3, axis="x")
-    b.step(t, d["state"], where="post", color="k")
+    b.step(t, state, where="post", color="k")
     b.set_yticks(range(4))
     b.set_yticklabels([names.state_name(i) for i in range(4)], fontsize=8)
     b.set_xlabel("time (s)")

@@ -237,3 +237,33 @@ def check_log_values(d: dict, columns, path) -> list[str]:
         warn.append(f"warning: {path}: infinite or out-of-range values (|x| > "
                     f"{LOG_VALUE_LIMIT:g}) left out of the plots: {'; '.join(wild)}")
     return warn
+
+
+def envelope_index(series, bins: int = 1500) -> np.ndarray:
+    """Indices to draw long series with: in each of `bins` equal bins, the first sample and
+    every series' minimum, maximum and first NaN (so spikes, steps and gaps survive), plus the
+    last sample. A 1,000-pixel-wide figure cannot show more; drawing 100,000 points per curve
+    costs matplotlib most of a second per figure. Short series are returned whole."""
+    series = [np.asarray(s, float) for s in series]
+    n = len(series[0]) if series else 0
+    if n <= 4 * bins:
+        return np.arange(n)
+    k = -(-n // bins)
+    m = (n // k) * k
+    base = np.arange(0, m, k)
+    idx = [base, np.arange(m, n), np.array([n - 1])]
+    for y in series:
+        Y = y[:m].reshape(-1, k)
+        nan = np.isnan(Y)
+        idx.append(base + np.argmin(np.where(nan, np.inf, Y), axis=1))
+        idx.append(base + np.argmax(np.where(nan, -np.inf, Y), axis=1))
+        if nan.any():
+            rows = np.flatnonzero(nan.any(axis=1))
+            idx.append(base[rows] + np.argmax(nan[rows], axis=1))
+    return np.unique(np.concatenate(idx))
+
+
+def thin(mask, series, bins: int = 1500) -> np.ndarray:
+    """envelope_index over the rows selected by mask (bool array), as indices of all rows."""
+    rows = np.flatnonzero(mask)
+    return rows[envelope_index([np.asarray(s)[rows] for s in series], bins)]

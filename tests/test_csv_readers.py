@@ -253,3 +253,21 @@ def test_out_onto_a_mount_point_is_copied_in_place(tmp_path, monkeypatch, capsys
     text = out.read_text()
     assert text.startswith("t_s,roll,") and len(text.splitlines()) == 301 and "xx" not in text
     assert sorted(p.name for p in tmp_path.iterdir()) == ["est.csv", "log.csv"]
+
+
+def test_plot_thinning_keeps_extremes_steps_and_gaps():
+    from host.plots import envelope_index, thin
+
+    n = 100_000
+    rng = np.random.default_rng(2)
+    y = rng.standard_normal(n)
+    y[12_345] = 50.0                                       # a one-sample spike
+    z = np.where(np.arange(n) > 70_000, 1.0, 0.0)          # a step
+    z[80_000:80_010] = np.nan                              # a gap
+    ix = envelope_index([y, z])
+    assert len(ix) < n / 10 and ix[0] == 0 and ix[-1] == n - 1
+    assert 12_345 in ix and y[ix].max() == 50.0 and y[ix].min() == y.min()
+    assert np.isnan(z[ix]).any() and set(np.unique(z[ix][~np.isnan(z[ix])])) == {0.0, 1.0}
+    assert np.array_equal(envelope_index([y[:5000]]), np.arange(5000))   # short: whole
+    mask = np.arange(n) % 5 == 0
+    assert np.all(mask[thin(mask, [y])])
