@@ -168,6 +168,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
         log = make_log(tmp / "log.csv", a.n)
+        size_mb = log.stat().st_size / 1e6
+        ncols = log.open().readline().count(",") + 1
         trees = {"after": ROOT}
         old = tree_for(a.before, tmp)
         if old is not None:
@@ -175,7 +177,7 @@ def main() -> int:
         res = {k: measure(v, log, tmp, a.repeat) for k, v in trees.items()}
     cols = list(res)
     print(f"CPU seconds (user + system, best of {a.repeat}) for a {a.n:,}-sample log "
-          f"({log.stat().st_size / 1e6 if log.exists() else 0:.1f} MB)")
+          f"({size_mb:.1f} MB, {ncols} columns)")
     rows = [
         ("replay --out, whole command", lambda r: r["replay"]),
         ("replay, design cache cleared", lambda r: r.get("replay_cold")),
