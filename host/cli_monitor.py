@@ -347,8 +347,8 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     save(fig, "errors")
 
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    ix = ctl = thin(ctl, [d[c] for c in ("v_m_s", "v_ref_m_s", "w_rad_s", "w_ref_rad_s",
-                                         "wheel_r_rad_s", "wheel_l_rad_s")])
+    ctl = thin(ctl, [d[c] for c in ("v_m_s", "v_ref_m_s", "w_rad_s", "w_ref_rad_s",
+                                   "wheel_r_rad_s", "wheel_l_rad_s")])
     axes[0].step(t[ctl], d["v_m_s"][ctl], where="post", color="tab:blue", label="command v")
     axes[0].step(t[ctl], d["v_ref_m_s"][ctl], where="post", color="k", ls="--", lw=1,
                  label="reference $v_r$")
@@ -385,7 +385,7 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     save(fig, "yaw")
 
     bits = names.fault_bits()
-    faults = d["faults"].astype(np.int64)
+    faults = np.nan_to_num(d["faults"]).astype(np.int64)      # a NaN cell: no fault drawn
     ix = thin(every, [(faults & bit) != 0 for bit in bits] + [d["state"]])
     t, faults, state = t[ix], faults[ix], d["state"][ix]
     fig, (a, b) = plt.subplots(2, 1, figsize=(9, 5), sharex=True,

@@ -306,32 +306,59 @@ def load_params(config, dt: float, estimator: str | None):
 
 
 # ------------------------------------------------------------------------------------- run
+def _digits(out: np.ndarray, v: np.ndarray, n: int) -> None:
+    """Write the n lowest decimal digits of the non-negative int64s v into out[..., :n]."""
+    for k in range(n):
+        out[..., n - 1 - k] = v % 10 + 48
+        v = v // 10
+
+
 def _fmt_rows(t, rpy, q) -> str:
     """Rows t_s,roll,pitch,yaw,qw,qx,qy,qz: t with 6 decimals (1 us), the rest with 7
     decimals and a sign ("+0.1234567", 5e-8 rad resolution, finer than float32 near pi),
-    assembled digit by digit with NumPy; anything not finite or beyond +-9.99 falls back to
-    printf formatting ("%.7g")."""
+    assembled digit by digit with NumPy (t increases, so rows whose t has the same number of
+    integer digits are contiguous and share one width). Anything negative in t, not finite
+    or beyond +-9.99 falls back to printf formatting ("%.6f", "%.7g")."""
     vals = np.column_stack([rpy, q])
-    if not (np.all(np.isfinite(vals)) and np.abs(vals).max(initial=0.0) < 9.9999999):
+    n = len(t)
+    if not (np.all(np.isfinite(vals)) and np.abs(vals).max(initial=0.0) < 9.9999999
+            and n and t[0] >= 0.0 and t[-1] < 1e12):
         fmt = "%.6f" + ",%.7g" * 7 + "\n"
-        return (fmt * len(t)) % tuple(np.column_stack([t, vals]).ravel().tolist())
+        return (fmt * n) % tuple(np.column_stack([t, vals]).ravel().tolist())
     s = np.rint(np.abs(vals) * 1e7).astype(np.int64)
     b = np.empty(vals.shape + (11,), np.uint8)
     b[..., 0] = ord(",")
     b[..., 1] = np.where(np.signbit(vals), ord("-"), ord("+"))
     b[..., 2] = s // 10_000_000 + 48
     b[..., 3] = ord(".")
-    for k in range(7):
-        b[..., 4 + k] = (s // 10 ** (6 - k)) % 10 + 48
-    w = vals.shape[1] * 11
-    blk = b.reshape(len(t), w)
-    rows = np.empty((len(t), w + 1), np.uint8)
-    rows[:, :w] = blk
-    rows[:, w] = ord("\n")
-    body = rows.tobytes().decode("ascii")
-    ts = ("%.6f\n" * len(t) % tuple(t.tolist())).split("\n")
-    w += 1
-    return "".join([ts[i] + body[i * w:(i + 1) * w] for i in range(len(t))])
+    _digits(b[..., 4:], s % 10_000_000, 7)
+    body = b.reshape(n, -1)
+    us = np.rint(t * 1e6).astype(np.int64)
+    ip, fp = us // 1_000_000, us % 1_000_000
+    width = np.maximum(1, np.floor(np.log10(np.maximum(ip, 1))).astype(int) + 1)
+    width[ip >= 10 ** width] += 1           # log10 rounding at exact powers of ten
+    parts = []
+    cuts = np.flatnonzero(np.diff(width)) + 1
+    for a, z in zip(np.r_[0, cuts], np.r_[cuts, n]):
+        w = int(width[a])
+        rows = np.empty((z - a, w + 7 + body.shape[1] + 1), np.uint8)
+        _digits(rows[:, :w], ip[a:z].copy(), w)
+        rows[:, w] = ord(".")
+        _digits(rows[:, w + 1:w + 7], fp[a:z].copy(), 6)
+        rows[:, w + 7:-1] = body[a:z]
+        rows[:, -1] = ord("\n")
+        parts.append(rows.tobytes())
+    return b"".join(parts).decode("ascii")
+
+
+def _median(x: np.ndarray) -> float:
+    """np.median without its import of numpy.ma (~50 ms of CPU at start-up)."""
+    n = len(x)
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    p = np.partition(x, [k - 1, k])
+    return float(0.5 * (p[k - 1] + p[k]))
 
 
 class StepStats:
@@ -409,7 +436,7 @@ def _replay(rd: LogReader, config, estimator, baseline, sink, keep, settings) ->
     n, t_prev, last = 0, None, None
     for ch in rd:
         if filt is None:
-            dt = float(np.median(np.diff(ch.t)))
+            dt = _median(np.diff(ch.t))
             if dt > 1.0:
                 raise UserError(f"{rd.path}: median sample time {dt:g} s is longer than 1 s: "
                                 "is t_s in seconds?")
