@@ -271,3 +271,18 @@ def test_plot_thinning_keeps_extremes_steps_and_gaps():
     assert np.array_equal(envelope_index([y[:5000]]), np.arange(5000))   # short: whole
     mask = np.arange(n) % 5 == 0
     assert np.all(mask[thin(mask, [y])])
+
+
+def test_replay_and_calibrate_load_only_what_they_use(tmp_path):
+    """Issue 14: replay and calibrate --csv never import python-control, scipy.signal or
+    matplotlib (1.4 s of CPU before), and the outputs are still written."""
+    f = write(tmp_path / "log.csv")
+    code = ("import sys; from host.__main__ import main; rc = main(sys.argv[1:]); "
+            "bad = [m for m in ('control', 'scipy.signal', 'matplotlib') if m in sys.modules]; "
+            "print(rc, bad)")
+    for args in (["replay", str(f), "--out", str(tmp_path / "e.csv")],
+                 ["calibrate", "gyro", "--csv", str(f)]):
+        r = subprocess.run([sys.executable, "-c", code, *args], cwd=ROOT, capture_output=True,
+                           text=True, timeout=300)
+        assert r.stdout.strip().splitlines()[-1] == "0 []", (args, r.stdout, r.stderr)
+    assert (tmp_path / "e.csv").stat().st_size > 0
