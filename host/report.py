@@ -151,7 +151,9 @@ def evaluation_md(path: Path | None = None) -> list[str]:
              f"estimator and baseline on the logs in {', '.join(f'`{f}`' for f in res['folders'])} "
              f"({len(res['trials'])} logs; `python -m host evaluate`, {res['wall_s']:g} s). "
              f"Scoring: {res['scoring']}. Frames: {res['frames']}. Baseline settings: "
-             + ", ".join(f"{m} {v if isinstance(v, str) else v}" for m, v in res["settings"].items())
+             + ", ".join(f"{m} " + (v if isinstance(v, str) else
+                                   " ".join(f"{k} {x:g}" for k, x in v.items()))
+                         for m, v in res["settings"].items())
              + ".\n")
     if stale:
         L.append("**These results are from another build of the C core** (source hash "
