@@ -200,3 +200,70 @@ def run_figures(res, out_dir) -> list[Path]:
             fig_xy({res.feedback: res}, out / f"{stem}_xy.png", res.feedback),
             fig_velocities(res, out / f"{stem}_velocities.png"),
             fig_errors(res, out / f"{stem}_errors.png")]
+
+
+# a plotted telemetry value beyond this is no robot's (poses in m, angles in rad, rates):
+# the axes would be scaled to it and every real curve flattened to a line
+LOG_VALUE_LIMIT = 1e6
+
+
+def check_log_values(d: dict, columns, path) -> list[str]:
+    """Warnings (one line each) for plotted columns that are NaN on every row or hold
+    infinite or out-of-range (|x| > LOG_VALUE_LIMIT) values; UserError when no column has a
+    single finite in-range value (nothing to draw)."""
+    from host.errors import UserError
+
+    warn, usable = [], 0
+    nan_cols, wild = [], []
+    for c in columns:
+        v = np.asarray(d[c], float)
+        fin = np.isfinite(v)
+        ok = fin & (np.abs(np.where(fin, v, 0.0)) <= LOG_VALUE_LIMIT)
+        if ok.any():
+            usable += 1
+        if not fin.any():
+            nan_cols.append(c)
+        elif not ok.all() and (fin.any()):
+            bad = ~ok & ~np.isnan(v)
+            if bad.any():
+                wild.append(f"{c} ({int(bad.sum())} rows, e.g. {v[bad][0]:.3g})")
+    if not usable:
+        raise UserError(f"{path}: nothing to plot: every plotted column is NaN, infinite or "
+                        f"beyond +-{LOG_VALUE_LIMIT:g} on every row")
+    if nan_cols:
+        warn.append(f"warning: {path}: column(s) {', '.join(nan_cols)} are NaN on every row: "
+                    "their curves are empty")
+    if wild:
+        warn.append(f"warning: {path}: infinite or out-of-range values (|x| > "
+                    f"{LOG_VALUE_LIMIT:g}) left out of the plots: {'; '.join(wild)}")
+    return warn
+
+
+def envelope_index(series, bins: int = 1500) -> np.ndarray:
+    """Indices to draw long series with: in each of `bins` equal bins, the first sample and
+    every series' minimum, maximum and first NaN (so spikes, steps and gaps survive), plus the
+    last sample. A 1,000-pixel-wide figure cannot show more; drawing 100,000 points per curve
+    costs matplotlib most of a second per figure. Short series are returned whole."""
+    series = [np.asarray(s, float) for s in series]
+    n = len(series[0]) if series else 0
+    if n <= 4 * bins:
+        return np.arange(n)
+    k = -(-n // bins)
+    m = (n // k) * k
+    base = np.arange(0, m, k)
+    idx = [base, np.arange(m, n), np.array([n - 1])]
+    for y in series:
+        Y = y[:m].reshape(-1, k)
+        nan = np.isnan(Y)
+        idx.append(base + np.argmin(np.where(nan, np.inf, Y), axis=1))
+        idx.append(base + np.argmax(np.where(nan, -np.inf, Y), axis=1))
+        if nan.any():
+            rows = np.flatnonzero(nan.any(axis=1))
+            idx.append(base[rows] + np.argmax(nan[rows], axis=1))
+    return np.unique(np.concatenate(idx))
+
+
+def thin(mask, series, bins: int = 1500) -> np.ndarray:
+    """envelope_index over the rows selected by mask (bool array), as indices of all rows."""
+    rows = np.flatnonzero(mask)
+    return rows[envelope_index([np.asarray(s)[rows] for s in series], bins)]
