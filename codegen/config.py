@@ -597,7 +597,7 @@ def _firmware(data: Mapping, trajectories: Sequence[TrajectoryCfg]) -> FirmwareC
 
 
 OWNED_TABLES = ("robot", "rates", "limits", "lqr", "klancar", "yaw_kf", "tilt_kf", "accel_kf",
-                "calibration", "trajectories", "firmware")
+                "fusion", "calibration", "trajectories", "firmware")
 
 
 def parse_config(data: Mapping, *, source_name: str = "robot.toml", raw: bytes = b"") -> Config:

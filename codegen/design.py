@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__, kalman, klancar, lqr
+from . import __version__, attitude, kalman, klancar, lqr
 from .config import Config, check_soft_iron
 from .errors import ConfigError
 from .trajectories import Trajectory, normalise
@@ -70,6 +70,7 @@ def validate_design(d: Design) -> None:
             if not np.all(np.abs(e) < 1.0):
                 raise ConfigError(f"{name}.q", "steady-state filter error dynamics unstable")
     check_soft_iron(d.config.calibration.mag_soft_iron_inv, "calibration.mag_soft_iron_inv")
+    attitude.design_from_config(d.config)       # [fusion]: raises ConfigError on a bad key
     arrays = [d.lqr.K, d.yaw_kf.K, d.tilt_kf.K]
     if not all(np.all(np.isfinite(a)) for a in arrays):
         raise ConfigError("lqr", "a designed gain is not finite")

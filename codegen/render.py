@@ -28,6 +28,7 @@ import jinja2
 import numpy as np
 
 from .config import CONTROLLERS, FEEDBACKS
+from . import attitude
 from .design import Design
 from .kalman import KfDesign
 
@@ -194,6 +195,7 @@ RENDERERS: tuple[Renderer, ...] = (
     from_template("calibration.h", "calibration.h.j2", calibration_context),
     from_template("trajectories.h", "trajectories.h.j2", trajectories_context),
     from_template("design_info.h", "design_info.h.j2", design_info_context),
+    from_template("qkf_params.h", "qkf_params.h.j2", attitude.qkf_context),
     _protocol,
 )
 

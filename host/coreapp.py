@@ -86,6 +86,10 @@ def fill_app_params(prm_c, ps: P.ParamSet) -> None:
     prm_c.tilt_reject_m_s2 = ps.tilt_reject_m_s2
     prm_c.imu_dt_s = ps.imu_dt_s
     prm_c.decimation = ps.decimation
+    prm_c.estimator = P.ESTIMATORS.index(ps.estimator)
+    if ps.qkf is not None:
+        for k, v in ps.qkf.items():
+            setattr(prm_c.qkf, k, v)
 
 
 class CoreApp:

@@ -25,6 +25,7 @@ def _enum_names(enum: str, prefix: str) -> tuple[str, ...]:
 
 CONTROLLERS = _enum_names("controller_kind_t", "CONTROLLER_")     # index = controller_kind_t
 FEEDBACKS = _enum_names("feedback_mode_t", "FEEDBACK_")           # index = feedback_mode_t
+ESTIMATORS = _enum_names("estimator_kind_t", "ESTIMATOR_")        # index = estimator_kind_t
 APP_IDLE, APP_RUNNING, APP_DONE, APP_FAULT = (
     _enum_names("app_state_t", "APP_").index(s) for s in ("idle", "running", "done", "fault"))
 _FAULT = {name: bit for bit, name in _names.fault_bits().items()}
@@ -37,7 +38,7 @@ FAULT_ENCODER, FAULT_MOTOR, FAULT_LINK, FAULT_INPUT = (
 OUTPUT_FIELDS = (
     ("tick", "u4", ()), ("t_s", "f", ()), ("control_ran", "u1", ()), ("state", "u1", ()),
     ("feedback", "u1", ()), ("controller", "u1", ()), ("faults", "u4", ()),
-    ("roll_rad", "f", ()), ("pitch_rad", "f", ()), ("yaw_rad", "f", ()),
+    ("roll_rad", "f", ()), ("pitch_rad", "f", ()), ("yaw_rad", "f", ()), ("quat", "f", (4,)),
     ("gyro_bias_rad_s", "f", ()), ("mag_yaw_rad", "f", ()), ("gyro_yaw_rad", "f", ()),
     ("gyro_cal_rad_s", "f", (3,)), ("accel_cal_m_s2", "f", (3,)), ("mag_cal", "f", (3,)),
     ("accel_nav_m_s2", "f", (2,)), ("accel_disp_m", "f", (2,)),
@@ -97,6 +98,8 @@ class ParamSet:
     trajectory: str
     trajectory_start: np.ndarray
     trajectory_segments: np.ndarray  # N x 4: turn_rad, duration_s, v_m_s, w_rad_s
+    estimator: str = "qkf"          # "thesis" | "qkf" (ESTIMATORS)
+    qkf: dict | None = None         # qkf_params_t fields at imu_dt_s (codegen.attitude)
 
     def with_(self, **kw) -> "ParamSet":
         return replace(self, **kw)
@@ -111,15 +114,16 @@ def _choice(value, options, what):
 def load(config_path: str | Path | None = None, *, controller: str | None = None,
          feedback: str | None = None, trajectory: str | None = None,
          yaw_mode: str | None = None, tilt_mode: str | None = None,
-         imu_dt_s: float | None = None) -> ParamSet:
+         imu_dt_s: float | None = None, estimator: str | None = None) -> ParamSet:
     """ParamSet from a config file (default: the shipped codegen/robot.toml).
 
     Overrides: controller, feedback ('truth' allowed), trajectory name, yaw/tilt KF mode
-    ('steady' | 'recursive'), and the IMU sample time (filter matrices re-derived for it).
+    ('steady' | 'recursive'), the IMU sample time (filter matrices and the qkf gains
+    re-derived for it) and the attitude estimator ('thesis' | 'qkf'; None: [fusion]).
     Config mistakes raise UserError with the dotted key."""
     from codegen.config import load_config
     from codegen.errors import CodegenError
-    from codegen import kalman, lqr
+    from codegen import attitude, kalman, lqr
     from codegen.trajectories import normalise
 
     dt = None if imu_dt_s is None else float(imu_dt_s)
@@ -130,6 +134,8 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
         yaw_d = kalman.design_yaw(cfg.yaw_kf, dt)
         tilt_d = kalman.design_tilt(cfg.tilt_kf, dt)
         accel_d = kalman.design_accel(cfg.accel_kf, dt)
+        fusion = attitude.fusion_config(cfg)
+        qkf_d = attitude.design_qkf(fusion, dt, cfg.robot.gravity_m_s2)
     except CodegenError as exc:
         raise UserError(str(exc)) from None
     except OSError as exc:
@@ -169,4 +175,6 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
         mag_heading_offset_rad=cal.mag_heading_offset_rad,
         trajectory=traj, trajectory_start=np.asarray(tr.start, float),
         trajectory_segments=np.asarray(tr.segments, float).reshape(-1, 4),
+        estimator=_choice(estimator or fusion.estimator, ESTIMATORS, "estimator"),
+        qkf=qkf_d.c_params(),
     )

@@ -2,7 +2,12 @@
 
 Tolerance: the core runs in float32, the reference in float64; over a 65 s run the pose
 estimates agree to 1e-4 m and the commands to 1e-4 (measured ~5e-6: float32 rounding of
-~1 m quantities accumulated over 650 odometry steps)."""
+~1 m quantities accumulated over 650 odometry steps).
+
+Both estimators. The plant's 0.5 rad heading kick is not seen by the gyro (only the
+magnetometer jumps): the thesis filter follows the magnetometer in 0.2 s, qkf trusts its gyro
+for tens of seconds (a heading change without a rotation rate is not physical), so the qkf runs
+have no kick and check tracking only."""
 import numpy as np
 import pytest
 
@@ -15,22 +20,29 @@ CASES = [("lqr", fb, "l-curves") for fb in ("odometry", "gm", "agm", "truth")] +
     ("klancar", "agm", "square"), ("lqr", "gm", "s-curve"), ("klancar", "truth", "s-curve")]
 
 
-@pytest.mark.parametrize("controller,feedback,trajectory", CASES)
-def test_core_matches_reference_step_by_step(controller, feedback, trajectory):
-    ps = P.load(controller=controller, feedback=feedback, trajectory=trajectory)
+QKF_CASES = [("lqr", fb, "l-curves") for fb in ("gm", "agm")] + [("klancar", "agm", "square")]
+
+
+@pytest.mark.parametrize("controller,feedback,trajectory,estimator",
+                         [c + ("thesis",) for c in CASES] + [c + ("qkf",) for c in QKF_CASES])
+def test_core_matches_reference_step_by_step(controller, feedback, trajectory, estimator):
+    ps = P.load(controller=controller, feedback=feedback, trajectory=trajectory,
+                estimator=estimator)
     apps = [CoreApp(ps), RefApp(ps)]
     for a in apps:
         a.start()
     n = int(ps.trajectory_segments[:, 1].sum() / ps.imu_dt_s) + 100
-    (c, r), truth = closed_loop(apps, n)
+    (c, r), truth = closed_loop(apps, n, yaw_kick_at=500 if estimator == "thesis" else None)
     for f in ("tick", "control_ran", "state", "faults", "saturated"):
         np.testing.assert_array_equal(c[f], r[f], err_msg=f)
     for f, tol in (("yaw_rad", 2e-5), ("roll_rad", 1e-6), ("pitch_rad", 1e-6),
                    ("gyro_bias_rad_s", 1e-5), ("accel_disp_m", 1e-5), ("pose_odo", 1e-4),
                    ("pose_gm", 1e-4), ("pose_agm", 1e-4), ("pose_fb", 1e-4),
                    ("pose_ref", 1e-5), ("e", 1e-4), ("v_m_s", 1e-4), ("w_rad_s", 1e-4),
-                   ("wheel_rad_s", 2e-3)):
+                   ("wheel_rad_s", 2e-3), ("quat", 2e-5)):
         d = c[f].astype(float) - r[f].astype(float)
+        if f == "quat":     # q and -q are the same rotation
+            d = np.minimum(np.abs(d), np.abs(c[f].astype(float) + r[f].astype(float)))
         if f.endswith("yaw_rad") or f == "e":
             d = (d + np.pi) % (2 * np.pi) - np.pi
         assert np.max(np.abs(d)) < tol, (f, np.max(np.abs(d)))

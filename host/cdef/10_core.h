@@ -51,6 +51,29 @@ arm_status tilt_fusion_init(tilt_fusion_t *tf, const kf_model_t *model, float gr
 void tilt_fusion_step(tilt_fusion_t *tf, const float gyro_rad_s[3], const float accel_m_s2[3],
                       float *roll_rad, float *pitch_rad);
 
+typedef struct {
+    float dt_s; float gravity_m_s2; float q_angle; float rate_gain_sq; float q_bias;
+    float r_acc, r_acc_rest; float r_mag; float p0_bias; float acc_lp_alpha;
+    float acc_gate_m_s2; uint32_t acc_recover_samples; float rest_gyro_rad_s;
+    float rest_accel_m_s2; float rest_lp_alpha; uint32_t rest_samples; float k_rest_bias;
+    float bias_max_rad_s; float mag_lp_alpha; float mag_norm_tol; float mag_dip_tol_rad;
+    float mag_ref_alpha; uint32_t mag_new_samples; float heading_offset_rad;
+} qkf_params_t;
+typedef struct {
+    qkf_params_t prm; float q[4]; float bias[3]; float P_acc[3]; float P_mag[3];
+    float acc_lp[3]; float rest_gyr_lp[3], rest_acc_lp[3]; float mag_norm_lp, mag_dip_lp_rad;
+    float mag_ref_norm, mag_ref_dip_rad; float mag_cand_norm, mag_cand_dip_rad;
+    float north[2]; float mag_heading_err_rad;
+    uint32_t acc_rejected; uint32_t rest_count; uint32_t mag_cand_count; uint32_t mag_ref_count;
+    uint8_t initialised; uint8_t moving; uint8_t rest; uint8_t mag_disturbed; uint8_t acc_gated;
+} qkf_t;
+void qkf_default_params(qkf_params_t *prm);
+void qkf_init(qkf_t *f, const qkf_params_t *prm);
+void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], const float mag[3]);
+void qkf_euler(const float q[4], float *roll_rad, float *pitch_rad, float *yaw_rad);
+void qkf_from_euler(float roll_rad, float pitch_rad, float yaw_rad, float q[4]);
+void qkf_rotation(const float q[4], float R[9]);
+
 typedef struct { float discriminator_m_s2; uint16_t zvu_buffer; } accel_conditioner_t;
 typedef struct { kf_t kf; accel_conditioner_t cond; uint16_t zero_run; uint8_t structured; } accel_axis_t;
 typedef struct { accel_axis_t axis[2]; } accel_integrator_t;
@@ -97,6 +120,7 @@ int trajectory_load_builtin(trajectory_t *tr, uint16_t id);
 void trajectory_eval(const trajectory_t *tr, float t_s, traj_point_t *pt);
 
 typedef enum { FEEDBACK_ODOMETRY = 0, FEEDBACK_GM = 1, FEEDBACK_AGM = 2, FEEDBACK_TRUTH = 3 } feedback_mode_t;
+typedef enum { ESTIMATOR_THESIS = 0, ESTIMATOR_QKF = 1 } estimator_kind_t;
 typedef enum { APP_IDLE = 0, APP_RUNNING = 1, APP_DONE = 2, APP_FAULT = 3 } app_state_t;
 #define APP_FAULT_NONFINITE ...
 #define APP_FAULT_KF ...
@@ -113,13 +137,14 @@ typedef struct {
     accel_conditioner_t accel_cond; imu_calib_t calib; odometry_params_t odo;
     control_params_t ctrl;
     float mag_heading_offset_rad; float gravity_m_s2; float tilt_reject_m_s2; float imu_dt_s;
-    uint16_t decimation;
+    uint16_t decimation; estimator_kind_t estimator; qkf_params_t qkf;
 } app_params_t;
 
 typedef struct {
     uint32_t tick; float t_s; uint8_t control_ran; uint8_t state; uint8_t feedback;
     uint8_t controller; uint32_t faults;
-    float roll_rad; float pitch_rad; float yaw_rad; float gyro_bias_rad_s; float mag_yaw_rad;
+    float roll_rad; float pitch_rad; float yaw_rad; float quat[4]; float gyro_bias_rad_s;
+    float mag_yaw_rad;
     float gyro_yaw_rad; float gyro_cal_rad_s[3]; float accel_cal_m_s2[3]; float mag_cal[3];
     float accel_nav_m_s2[2]; float accel_disp_m[2];
     float pose_odo[3]; float pose_gm[3]; float pose_agm[3]; float pose_fb[3]; float pose_ref[3];
@@ -129,7 +154,8 @@ typedef struct {
 
 typedef struct {
     app_params_t prm; trajectory_t traj; yaw_fusion_t yaw; tilt_fusion_t tilt;
-    accel_integrator_t accel; odometry_t odo; odometry_t odo_gm; float truth_pose[3];
+    accel_integrator_t accel; qkf_t qkf; float fused_yaw_rad; odometry_t odo; odometry_t odo_gm;
+    float truth_pose[3];
     uint32_t tick; uint32_t start_tick; uint32_t faults; app_state_t state;
     control_output_t cmd; ...;
 } app_t;

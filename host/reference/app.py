@@ -8,6 +8,7 @@ from ..params import ParamSet, APP_IDLE, APP_RUNNING, APP_DONE, APP_FAULT, FAULT
     FAULT_INPUT, FEEDBACKS, CONTROLLERS, output_dtype
 from .fusion import (AccelAxis, TiltFusion, YawFusion, calibrate, level_accel, mag_yaw, wrap_pi)
 from .motion import Odometry, Trajectory, control
+from . import attitude as qref
 
 
 class RefApp:
@@ -20,6 +21,9 @@ class RefApp:
         p0 = self.traj.start if pose0 is None else np.asarray(pose0, float)
         self.yaw = YawFusion(params.yaw_model, p0[2])
         self.tilt = TiltFusion(params.tilt_model, params.gravity_m_s2, params.tilt_reject_m_s2)
+        self.qkf = qref.Qkf(params.qkf, params.mag_heading_offset_rad) \
+            if params.estimator == "qkf" else None
+        self.fused_yaw = float(p0[2])
         self.accel = [AccelAxis(params.accel_model, params.discriminator_m_s2, params.zvu_buffer)
                       for _ in range(2)]
         od = (params.wheel_base_m, params.wheel_radius_m, params.counts_per_rev)
@@ -67,7 +71,7 @@ class RefApp:
         prm = self.params
         dt = prm.imu_dt_s * prm.decimation
         self.odo.step(enc, dt)
-        self.odo_gm.step(enc, dt, heading_end=float(self.yaw.kf.x[0]))
+        self.odo_gm.step(enc, dt, heading_end=self.fused_yaw)
         fb = FEEDBACKS[self.feedback]
         if fb == "odometry":
             self.pose_fb = self.odo.pose.copy()
@@ -101,16 +105,29 @@ class RefApp:
         else:
             g, a, m = calibrate(prm, imu[0:3], imu[3:6], imu[6:9])
             out["gyro_cal_rad_s"], out["accel_cal_m_s2"], out["mag_cal"] = g, a, m
-            roll, pitch = self.tilt.step(g, a)
-            my = float(wrap_pi(mag_yaw(m, roll, pitch) - prm.mag_heading_offset_rad))
-            yaw = self.yaw.step(g[2], my)
-            lv = level_accel(a, roll, pitch, prm.gravity_m_s2)
-            c, s = np.cos(yaw), np.sin(yaw)
-            a_nav = np.array([c * lv[0] - s * lv[1], s * lv[0] + c * lv[1]])
+            if self.qkf is not None:
+                self.qkf.moving = self.odo.v != 0.0 or self.odo.w != 0.0
+                q = self.qkf.step(g, a, m)
+                roll, pitch, yaw = qref.to_euler(q)
+                my = float(wrap_pi(yaw + self.qkf.mag_heading_err))
+                self.yaw.gyro_only = float(wrap_pi(self.yaw.gyro_only + prm.imu_dt_s * g[2]))
+                a_nav = np.array(qref.rotate(q, a)[:2])
+                bias = self.qkf.bias[2]
+            else:
+                roll, pitch = self.tilt.step(g, a)
+                my = float(wrap_pi(mag_yaw(m, roll, pitch) - prm.mag_heading_offset_rad))
+                yaw = self.yaw.step(g[2], my)
+                q = qref.from_euler(roll, pitch, yaw)
+                lv = level_accel(a, roll, pitch, prm.gravity_m_s2)
+                c, s = np.cos(yaw), np.sin(yaw)
+                a_nav = np.array([c * lv[0] - s * lv[1], s * lv[0] + c * lv[1]])
+                bias = self.yaw.kf.x[1]
+            self.fused_yaw = float(yaw)
             disp = [self.accel[i].step(a_nav[i]) for i in range(2)]
             out["roll_rad"], out["pitch_rad"], out["yaw_rad"] = roll, pitch, yaw
+            out["quat"] = q
             out["mag_yaw_rad"], out["gyro_yaw_rad"] = my, self.yaw.gyro_only
-            out["gyro_bias_rad_s"] = self.yaw.kf.x[1]
+            out["gyro_bias_rad_s"] = bias
             out["accel_nav_m_s2"], out["accel_disp_m"] = a_nav, disp
             if not np.all(np.isfinite([yaw, roll, pitch, *disp])):
                 self.report_fault(FAULT_NONFINITE)

@@ -11,6 +11,7 @@
 #include "yaw_fusion.h"
 #include "tilt_fusion.h"
 #include "accel_integrator.h"
+#include "qkf.h"
 #include "odometry.h"
 #include "control.h"
 #include "trajectory.h"
@@ -21,6 +22,12 @@ typedef enum {
     FEEDBACK_AGM = 2,           /* GM plus the accelerometer displacement estimate */
     FEEDBACK_TRUTH = 3          /* pose supplied by app_set_truth (simulation only) */
 } feedback_mode_t;
+
+/* Attitude estimator of the fusion step ([fusion] estimator). */
+typedef enum {
+    ESTIMATOR_THESIS = 0,       /* tilt (5.21) + yaw (5.19) steady-state filters */
+    ESTIMATOR_QKF = 1           /* 3-D quaternion estimator (qkf.c) */
+} estimator_kind_t;
 
 typedef enum { APP_IDLE = 0, APP_RUNNING = 1, APP_DONE = 2, APP_FAULT = 3 } app_state_t;
 
@@ -48,6 +55,8 @@ typedef struct {
     float tilt_reject_m_s2;         /* tilt_fusion_init's reject_m_s2 */
     float imu_dt_s;
     uint16_t decimation;            /* control every decimation-th IMU sample */
+    estimator_kind_t estimator;
+    qkf_params_t qkf;               /* heading_offset_rad: set from mag_heading_offset_rad */
 } app_params_t;
 
 typedef struct {
@@ -58,9 +67,10 @@ typedef struct {
     uint8_t feedback;           /* feedback_mode_t in use */
     uint8_t controller;         /* controller_kind_t in use */
     uint32_t faults;            /* APP_FAULT_* bits */
-    float roll_rad, pitch_rad;  /* tilt KF */
+    float roll_rad, pitch_rad;  /* Z-Y-X roll and pitch of the selected estimator */
     float yaw_rad;              /* fused yaw, [-pi, pi) */
-    float gyro_bias_rad_s;      /* yaw KF bias state */
+    float quat[4];              /* body -> navigation (NWU, z up) quaternion [w, x, y, z] */
+    float gyro_bias_rad_s;      /* z gyro bias estimate (yaw KF state; qkf: body z) */
     float mag_yaw_rad;          /* magnetometer-only yaw (tilt-compensated, offset removed) */
     float gyro_yaw_rad;         /* gyro-only integrated yaw */
     float gyro_cal_rad_s[3];    /* calibrated sensor values (4.24, 4.25, 4.30) */
@@ -83,6 +93,8 @@ typedef struct {
     yaw_fusion_t yaw;
     tilt_fusion_t tilt;
     accel_integrator_t accel;
+    qkf_t qkf;
+    float fused_yaw_rad;        /* the selected estimator's yaw (odometry GM heading) */
     odometry_t odo;             /* own heading */
     odometry_t odo_gm;          /* fused heading */
     float truth_pose[3];

@@ -9,6 +9,7 @@
 #include "calibration.h"
 #include "kalman_gains.h"
 #include "trajectories.h"
+#include "qkf_params.h"
 
 void app_default_params(app_params_t *prm)
 {
@@ -25,6 +26,8 @@ void app_default_params(app_params_t *prm)
     prm->tilt_reject_m_s2 = TILT_KF_ACCEL_REJECT_M_S2;
     prm->imu_dt_s = RATE_IMU_DT_S;
     prm->decimation = RATE_CONTROL_DECIMATION;
+    prm->estimator = (estimator_kind_t)FUSION_DEFAULT_ESTIMATOR;
+    qkf_default_params(&prm->qkf);
 }
 
 static void zero_command(control_output_t *c)
@@ -39,12 +42,17 @@ static void zero_command(control_output_t *c)
 static int reset_estimators(app_t *app, const float pose0[3])
 {
     const app_params_t *prm = &app->prm;
+    qkf_params_t prm_qkf;
     if (yaw_fusion_init(&app->yaw, &prm->yaw_model, pose0[2]) != ARM_MATH_SUCCESS ||
         tilt_fusion_init(&app->tilt, &prm->tilt_model, prm->gravity_m_s2, prm->tilt_reject_m_s2) !=
             ARM_MATH_SUCCESS ||
         accel_integrator_init(&app->accel, &prm->accel_model, &prm->accel_cond) != ARM_MATH_SUCCESS) {
         return -1;
     }
+    prm_qkf = prm->qkf;
+    prm_qkf.heading_offset_rad = prm->mag_heading_offset_rad;
+    qkf_init(&app->qkf, &prm_qkf);
+    app->fused_yaw_rad = pose0[2];
     odometry_init(&app->odo, &prm->odo, pose0);
     odometry_init(&app->odo_gm, &prm->odo, pose0);
     memcpy(app->truth_pose, pose0, sizeof(app->truth_pose));
@@ -179,31 +187,66 @@ static void agm_pose(const app_t *app, float pose[3])
     pose[2] = app->odo_gm.pose[2];
 }
 
+/* qkf: attitude, fused yaw and the navigation-frame acceleration from one quaternion. */
+static void qkf_fusion(app_t *app, const imu_sample_t *cal, app_output_t *out)
+{
+    const app_params_t *prm = &app->prm;
+    float R[9];
+    /* wheels turning (last odometry step): not at rest, whatever the IMU says */
+    app->qkf.moving = (uint8_t)(app->odo.v_m_s != 0.0f || app->odo.w_rad_s != 0.0f);
+    qkf_step(&app->qkf, cal->gyro_rad_s, cal->accel_m_s2, cal->mag_uT);
+    memcpy(out->quat, app->qkf.q, sizeof(out->quat));
+    qkf_euler(app->qkf.q, &out->roll_rad, &out->pitch_rad, &out->yaw_rad);
+    out->mag_yaw_rad = fw_wrap_pi(out->yaw_rad + app->qkf.mag_heading_err_rad);
+    out->gyro_bias_rad_s = app->qkf.bias[2];
+    app->yaw.gyro_only_rad = fw_wrap_pi(app->yaw.gyro_only_rad + prm->imu_dt_s * cal->gyro_rad_s[2]);
+    out->gyro_yaw_rad = app->yaw.gyro_only_rad;
+    qkf_rotation(app->qkf.q, R);
+    out->accel_nav_m_s2[0] = R[0] * cal->accel_m_s2[0] + R[1] * cal->accel_m_s2[1] +
+                             R[2] * cal->accel_m_s2[2];
+    out->accel_nav_m_s2[1] = R[3] * cal->accel_m_s2[0] + R[4] * cal->accel_m_s2[1] +
+                             R[5] * cal->accel_m_s2[2];
+}
+
+/* The thesis filters: tilt KF, tilt-compensated magnetometer yaw, yaw KF (Fig. 18). */
+static void thesis_fusion(app_t *app, const imu_sample_t *cal, app_output_t *out)
+{
+    const app_params_t *prm = &app->prm;
+    attitude_trig_t trig;
+    float level[3], s, c;
+
+    tilt_fusion_step(&app->tilt, cal->gyro_rad_s, cal->accel_m_s2, &out->roll_rad, &out->pitch_rad);
+    attitude_trig(out->roll_rad, out->pitch_rad, &trig);
+    out->mag_yaw_rad = fw_wrap_pi(attitude_mag_yaw_trig(cal->mag_uT, &trig) -
+                                  prm->mag_heading_offset_rad);
+    out->yaw_rad = yaw_fusion_step(&app->yaw, cal->gyro_rad_s[2], out->mag_yaw_rad);
+    out->gyro_bias_rad_s = app->yaw.kf.x[1];
+    out->gyro_yaw_rad = app->yaw.gyro_only_rad;
+    qkf_from_euler(out->roll_rad, out->pitch_rad, out->yaw_rad, out->quat);
+
+    /* Gravity-free acceleration, level frame -> navigation frame with the fused yaw (Fig. 18). */
+    attitude_level_accel_trig(cal->accel_m_s2, &trig, prm->gravity_m_s2, level);
+    fw_sincosf(out->yaw_rad, &s, &c);
+    out->accel_nav_m_s2[0] = c * level[0] - s * level[1];
+    out->accel_nav_m_s2[1] = s * level[0] + c * level[1];
+}
+
 static void fusion_step(app_t *app, const imu_sample_t *raw, app_output_t *out)
 {
     const app_params_t *prm = &app->prm;
     imu_sample_t cal;
-    attitude_trig_t trig;
-    float level[3], s, c;
 
     imu_calib_apply(&prm->calib, raw, &cal);
     memcpy(out->gyro_cal_rad_s, cal.gyro_rad_s, sizeof(out->gyro_cal_rad_s));
     memcpy(out->accel_cal_m_s2, cal.accel_m_s2, sizeof(out->accel_cal_m_s2));
     memcpy(out->mag_cal, cal.mag_uT, sizeof(out->mag_cal));
 
-    tilt_fusion_step(&app->tilt, cal.gyro_rad_s, cal.accel_m_s2, &out->roll_rad, &out->pitch_rad);
-    attitude_trig(out->roll_rad, out->pitch_rad, &trig);
-    out->mag_yaw_rad = fw_wrap_pi(attitude_mag_yaw_trig(cal.mag_uT, &trig) -
-                                  prm->mag_heading_offset_rad);
-    out->yaw_rad = yaw_fusion_step(&app->yaw, cal.gyro_rad_s[2], out->mag_yaw_rad);
-    out->gyro_bias_rad_s = app->yaw.kf.x[1];
-    out->gyro_yaw_rad = app->yaw.gyro_only_rad;
-
-    /* Gravity-free acceleration, level frame -> navigation frame with the fused yaw (Fig. 18). */
-    attitude_level_accel_trig(cal.accel_m_s2, &trig, prm->gravity_m_s2, level);
-    fw_sincosf(out->yaw_rad, &s, &c);
-    out->accel_nav_m_s2[0] = c * level[0] - s * level[1];
-    out->accel_nav_m_s2[1] = s * level[0] + c * level[1];
+    if (prm->estimator == ESTIMATOR_QKF) {
+        qkf_fusion(app, &cal, out);
+    } else {
+        thesis_fusion(app, &cal, out);
+    }
+    app->fused_yaw_rad = out->yaw_rad;
     accel_integrator_step(&app->accel, out->accel_nav_m_s2, out->accel_disp_m);
 
     if (app->yaw.kf.status != ARM_MATH_SUCCESS || app->tilt.kf.status != ARM_MATH_SUCCESS ||
@@ -217,7 +260,7 @@ static void control_tick(app_t *app, const encoder_sample_t *enc, uint32_t tick)
 {
     const app_params_t *prm = &app->prm;
     const float dt_s = prm->imu_dt_s * (float)prm->decimation;
-    const float yaw = app->yaw.kf.x[0];
+    const float yaw = app->fused_yaw_rad;
     traj_point_t pt;
 
     odometry_step(&app->odo, enc, dt_s, NULL);

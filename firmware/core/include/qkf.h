@@ -1,0 +1,74 @@
+/* qkf.h - 3-D attitude and heading estimator ("qkf"): the thesis's steady-state Kalman filters
+ * (5.19, 5.21) carried as a quaternion. Design and reasoning: qkf.c; gains: codegen/attitude.py
+ * rendered into firmware/generated/qkf_params.h. */
+#ifndef QKF_H
+#define QKF_H
+
+#include <stdint.h>
+
+typedef struct {
+    float dt_s;
+    float gravity_m_s2;
+    /* Per navigation axis x = [angle error, gyro bias], A = [[1, -dt], [0, 1]] (codegen). */
+    float q_angle;                     /* angle process noise per sample at zero rate, rad^2 */
+    float rate_gain_sq;                /* q_angle grows by (1 + rate_gain_sq |w|^2) */
+    float q_bias;                      /* bias process noise per sample, (rad/s)^2 */
+    float r_acc, r_acc_rest;           /* inclination measurement variance (moving, at rest) */
+    float r_mag;                       /* heading measurement variance, rad^2 */
+    float p0_bias;                     /* initial bias variance, (rad/s)^2 */
+    float acc_lp_alpha;                /* 1st-order low-pass coefficient of R(q) a per sample */
+    float acc_gate_m_s2;               /* skip the accel update while | |lp| - g | > this */
+    uint32_t acc_recover_samples;      /* ... but not for longer than this many samples */
+    float rest_gyro_rad_s;             /* rest: |w - lp(w)| and |lp(w)| below this */
+    float rest_accel_m_s2;             /* rest: |a - lp(a)| below this */
+    float rest_lp_alpha;               /* low-pass of the rest detector */
+    uint32_t rest_samples;             /* rest declared after this many quiet samples */
+    float k_rest_bias;                 /* bias <- bias + k (w - bias) per sample at rest */
+    float bias_max_rad_s;              /* |bias| clamp per axis */
+    float mag_lp_alpha;                /* low-pass of the field norm and dip */
+    float mag_norm_tol;                /* field accepted while | |m| / ref - 1 | <= this */
+    float mag_dip_tol_rad;             /* and | dip - ref | <= this */
+    float mag_ref_alpha;               /* reference low-pass while the field is accepted */
+    uint32_t mag_new_samples;          /* a steady new field is adopted after this many samples */
+    float heading_offset_rad;          /* magnetic north relative to the navigation X axis */
+} qkf_params_t;
+
+typedef struct {
+    qkf_params_t prm;
+    float q[4];                 /* body -> navigation (NWU, z up), [w, x, y, z] */
+    float bias[3];              /* gyro bias, body frame, rad/s */
+    float P_acc[3];             /* covariance [P00, P01, P11] of a horizontal axis */
+    float P_mag[3];             /* covariance of the vertical (heading) axis */
+    float acc_lp[3];            /* low-pass of R(q) a, navigation frame */
+    float rest_gyr_lp[3], rest_acc_lp[3];
+    float mag_norm_lp, mag_dip_lp_rad;      /* low-passed field shape */
+    float mag_ref_norm, mag_ref_dip_rad;    /* learned field reference */
+    float mag_cand_norm, mag_cand_dip_rad;  /* candidate new field while disturbed */
+    float north[2];             /* cos, sin of -heading_offset: the field's nav heading */
+    float mag_heading_err_rad;  /* last heading innovation (also while rejected) */
+    uint32_t acc_rejected;      /* consecutive gated accel samples */
+    uint32_t rest_count;        /* consecutive quiet samples */
+    uint32_t mag_cand_count;    /* consecutive samples matching the candidate */
+    uint32_t mag_ref_count;     /* accepted samples in the reference (start-up: their mean) */
+    uint8_t initialised;
+    uint8_t moving;             /* set by the caller (e.g. wheel encoders): no rest while 1 */
+    uint8_t rest;               /* 1 while at rest */
+    uint8_t mag_disturbed;      /* 1 while the magnetometer is rejected */
+    uint8_t acc_gated;          /* 1 when the last accel sample was gated */
+} qkf_t;
+
+/* Parameters from the generated header (the config's design at RATE_IMU_DT_S). */
+void qkf_default_params(qkf_params_t *prm);
+/* Resets the state; the first qkf_step initialises the attitude from its accel and mag. */
+void qkf_init(qkf_t *f, const qkf_params_t *prm);
+/* One sample: calibrated gyro (rad/s), specific force (m/s^2), field (any unit). */
+void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3],
+              const float mag[3]);
+/* Z-Y-X roll, pitch, yaw (rad) of q. */
+void qkf_euler(const float q[4], float *roll_rad, float *pitch_rad, float *yaw_rad);
+/* q = q_z(yaw) (x) q_y(pitch) (x) q_x(roll). */
+void qkf_from_euler(float roll_rad, float pitch_rad, float yaw_rad, float q[4]);
+/* Rotation matrix of q, row-major: v_nav = R v_body. */
+void qkf_rotation(const float q[4], float R[9]);
+
+#endif

@@ -1,0 +1,367 @@
+/* qkf.c - 3-D attitude and heading estimator: the thesis's [angle, gyro bias] Kalman filters
+ * carried as a quaternion ("qkf", [fusion] estimator = "qkf").
+ *
+ * Why this structure. The thesis fuses with Kalman filters of [angle, gyro bias] per axis
+ * (5.19, 5.21). Kept here: per navigation axis the same two-state model and the same KF
+ * recursion, applied to innovations formed about the navigation axes (codegen/attitude.py
+ * designs its noise figures from the sensor noise densities, the bias instability and the
+ * sample rate; its steady-state gains are the DARE's). Changed: the attitude is a quaternion
+ * propagated with the full bias-corrected body rate (no small-angle or Euler-rate model), the
+ * bias is a 3-vector in the body frame (the bias rows of the per-axis gains act through R^T),
+ * and the bias has its own process noise (the bias instability) instead of
+ * Q = q diag(Ts^2/2, Ts). The per-axis covariance is propagated (3 numbers per loop, two loops:
+ * the horizontal axes share one, the vertical has one), so the filter starts with the right
+ * transient (heading from the first field samples, bias from its initial uncertainty), opens its
+ * gain while the gyro turns fast (scale-factor noise), while the field was rejected, and at
+ * rest (accelerometer noise only), and settles on the DARE gains otherwise. A full recursive
+ * 6-state error-state KF with the same measurements scores the same on the real recordings at
+ * 4-5x the cost (shared notes); this keeps the cost of the steady-state filter.
+ *
+ * One sample:
+ *  0. rest detection: gyro near zero and steady, accelerometer steady, for rest_samples, and
+ *     the caller's motion flag clear (the robot's encoders).
+ *  1. q <- q (x) exp(dt (w - b) / 2)  (2nd-order series of the exponential, then normalised).
+ *  2. Inclination: a_n = R(q) a, low-passed (lp); innovation e = lp/|lp| x z (a rotation about
+ *     a horizontal axis only, so the accelerometer cannot move the heading). The gate is on
+ *     | |lp| - g |, which does not involve the estimate, and it gives up after
+ *     acc_recover_samples consecutive rejections, so it always recovers.
+ *  3. Heading: m_n = R(q) m; innovation = the angle about the vertical between the horizontal
+ *     part of m_n and magnetic north (a rotation about z only, so the magnetometer can never
+ *     tilt the estimate). The field is accepted while its low-passed norm and dip agree with a
+ *     reference learned from the first sample and low-passed while accepted; otherwise heading
+ *     and bias ride on the gyro. A disturbed field that stays steady (within the same
+ *     tolerances of a candidate) for mag_new_samples becomes the new reference.
+ *  4. At rest the gyro reading is the bias: it is low-passed into the bias (k_rest_bias).
+ *  5. Corrections: q <- exp(d / 2) (x) q with d = [K_a e_x, K_a e_y, K_m e_z] (nav frame),
+ *     b <- b + R^T [K_ab e_x, K_ab e_y, K_mb e_z]; lp is rotated with q.
+ * Initialisation: roll/pitch from the first accelerometer sample (4.11, 4.13), yaw from the
+ * tilt-compensated magnetometer (4.23), bias zero (the calibration removed the known part) with
+ * variance p0_bias, angle variances those of one measurement. */
+#include <string.h>
+#include "qkf.h"
+#include "attitude.h"
+#include "fw_math.h"
+#include "qkf_params.h"
+
+void qkf_default_params(qkf_params_t *prm)
+{
+    memset(prm, 0, sizeof(*prm));
+    prm->dt_s = QKF_DT_S;
+    prm->gravity_m_s2 = QKF_GRAVITY_M_S2;
+    prm->q_angle = QKF_Q_ANGLE;
+    prm->rate_gain_sq = QKF_RATE_GAIN_SQ;
+    prm->q_bias = QKF_Q_BIAS;
+    prm->r_acc = QKF_R_ACC;
+    prm->r_acc_rest = QKF_R_ACC_REST;
+    prm->r_mag = QKF_R_MAG;
+    prm->p0_bias = QKF_P0_BIAS;
+    prm->acc_lp_alpha = QKF_ACC_LP_ALPHA;
+    prm->acc_gate_m_s2 = QKF_ACC_GATE_M_S2;
+    prm->acc_recover_samples = QKF_ACC_RECOVER_SAMPLES;
+    prm->rest_gyro_rad_s = QKF_REST_GYRO_RAD_S;
+    prm->rest_accel_m_s2 = QKF_REST_ACCEL_M_S2;
+    prm->rest_lp_alpha = QKF_REST_LP_ALPHA;
+    prm->rest_samples = QKF_REST_SAMPLES;
+    prm->k_rest_bias = QKF_K_REST_BIAS;
+    prm->bias_max_rad_s = QKF_BIAS_MAX_RAD_S;
+    prm->mag_lp_alpha = QKF_MAG_LP_ALPHA;
+    prm->mag_norm_tol = QKF_MAG_NORM_TOL;
+    prm->mag_dip_tol_rad = QKF_MAG_DIP_TOL_RAD;
+    prm->mag_ref_alpha = QKF_MAG_REF_ALPHA;
+    prm->mag_new_samples = QKF_MAG_NEW_SAMPLES;
+    prm->heading_offset_rad = 0.0f;
+}
+
+void qkf_init(qkf_t *f, const qkf_params_t *prm)
+{
+    memset(f, 0, sizeof(*f));
+    f->prm = *prm;
+    f->q[0] = 1.0f;
+    fw_sincosf(-prm->heading_offset_rad, &f->north[1], &f->north[0]);
+}
+
+void qkf_rotation(const float q[4], float R[9])
+{
+    const float w = q[0], x = q[1], y = q[2], z = q[3];
+    const float xx = x * x, yy = y * y, zz = z * z;
+    const float xy = x * y, xz = x * z, yz = y * z, wx = w * x, wy = w * y, wz = w * z;
+    R[0] = 1.0f - 2.0f * (yy + zz);
+    R[1] = 2.0f * (xy - wz);
+    R[2] = 2.0f * (xz + wy);
+    R[3] = 2.0f * (xy + wz);
+    R[4] = 1.0f - 2.0f * (xx + zz);
+    R[5] = 2.0f * (yz - wx);
+    R[6] = 2.0f * (xz - wy);
+    R[7] = 2.0f * (yz + wx);
+    R[8] = 1.0f - 2.0f * (xx + yy);
+}
+
+void qkf_euler(const float q[4], float *roll_rad, float *pitch_rad, float *yaw_rad)
+{
+    const float w = q[0], x = q[1], y = q[2], z = q[3];
+    float s = 2.0f * (w * y - z * x);
+    s = fw_clampf(s, -1.0f, 1.0f);
+    *roll_rad = fw_atan2f(2.0f * (w * x + y * z), 1.0f - 2.0f * (x * x + y * y));
+    *pitch_rad = fw_atan2f(s, fw_sqrtf(1.0f - s * s));
+    *yaw_rad = fw_atan2f(2.0f * (w * z + x * y), 1.0f - 2.0f * (y * y + z * z));
+}
+
+static void rot_vec(const float R[9], const float v[3], float o[3])
+{
+    o[0] = R[0] * v[0] + R[1] * v[1] + R[2] * v[2];
+    o[1] = R[3] * v[0] + R[4] * v[1] + R[5] * v[2];
+    o[2] = R[6] * v[0] + R[7] * v[1] + R[8] * v[2];
+}
+
+static void normalise4(float q[4])
+{
+    const float n2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3];
+    const float inv = 1.0f / fw_sqrtf(n2);
+    q[0] *= inv;
+    q[1] *= inv;
+    q[2] *= inv;
+    q[3] *= inv;
+}
+
+/* Field norm and dip (rad, positive up) of a navigation-frame vector; returns the horizontal
+ * norm. */
+static float field_shape(const float mn[3], float *norm, float *dip_rad)
+{
+    const float h2 = mn[0] * mn[0] + mn[1] * mn[1];
+    const float h = fw_sqrtf(h2);
+    *norm = fw_sqrtf(h2 + mn[2] * mn[2]);
+    *dip_rad = fw_atan2f(mn[2], h);
+    return h;
+}
+
+void qkf_from_euler(float roll_rad, float pitch_rad, float yaw_rad, float q[4])
+{
+    float sr, cr, sp, cp, sy, cy;
+    fw_sincosf(0.5f * roll_rad, &sr, &cr);
+    fw_sincosf(0.5f * pitch_rad, &sp, &cp);
+    fw_sincosf(0.5f * yaw_rad, &sy, &cy);
+    q[0] = cy * cp * cr + sy * sp * sr;
+    q[1] = cy * cp * sr - sy * sp * cr;
+    q[2] = cy * sp * cr + sy * cp * sr;
+    q[3] = sy * cp * cr - cy * sp * sr;
+}
+
+static void initialise(qkf_t *f, const float a[3], const float m[3])
+{
+    float roll, pitch, yaw, R[9], mn[3];
+    int i;
+    attitude_from_accel(a, &roll, &pitch);
+    yaw = fw_wrap_pi(attitude_mag_yaw(m, roll, pitch) - f->prm.heading_offset_rad);
+    qkf_from_euler(roll, pitch, yaw, f->q);
+    normalise4(f->q);
+    qkf_rotation(f->q, R);
+    rot_vec(R, a, f->acc_lp);
+    rot_vec(R, m, mn);
+    (void)field_shape(mn, &f->mag_ref_norm, &f->mag_ref_dip_rad);
+    f->mag_norm_lp = f->mag_ref_norm;
+    f->mag_dip_lp_rad = f->mag_ref_dip_rad;
+    f->mag_cand_norm = f->mag_ref_norm;
+    f->mag_cand_dip_rad = f->mag_ref_dip_rad;
+    for (i = 0; i < 3; i++) {
+        f->rest_gyr_lp[i] = 0.0f;
+        f->rest_acc_lp[i] = a[i];
+    }
+    /* the angles are one measurement each; the bias is the calibration's residual */
+    f->P_acc[0] = f->prm.r_acc;
+    f->P_acc[1] = 0.0f;
+    f->P_acc[2] = f->prm.p0_bias;
+    f->P_mag[0] = f->prm.r_mag;
+    f->P_mag[1] = 0.0f;
+    f->P_mag[2] = f->prm.p0_bias;
+    f->initialised = 1u;
+}
+
+/* 1 when (norm, dip) matches (ref_norm, ref_dip) within the tolerances. */
+static int field_matches(const qkf_params_t *p, float norm, float dip, float ref_norm,
+                         float ref_dip)
+{
+    return norm > 0.0f && fw_fabsf(norm - ref_norm) <= p->mag_norm_tol * ref_norm &&
+           fw_fabsf(dip - ref_dip) <= p->mag_dip_tol_rad;
+}
+
+/* Heading innovation (rad): rotation about nav z taking the horizontal field to north. */
+static float mag_innovation(qkf_t *f, const float mn[3])
+{
+    const qkf_params_t *p = &f->prm;
+    float norm, dip, a;
+    (void)field_shape(mn, &norm, &dip);
+    f->mag_norm_lp += p->mag_lp_alpha * (norm - f->mag_norm_lp);
+    f->mag_dip_lp_rad += p->mag_lp_alpha * (dip - f->mag_dip_lp_rad);
+    norm = f->mag_norm_lp;
+    dip = f->mag_dip_lp_rad;
+    f->mag_heading_err_rad = fw_atan2f(f->north[1] * mn[0] - f->north[0] * mn[1],
+                                       f->north[0] * mn[0] + f->north[1] * mn[1]);
+    if (field_matches(p, norm, dip, f->mag_ref_norm, f->mag_ref_dip_rad)) {
+        f->mag_disturbed = 0u;
+        f->mag_cand_count = 0u;
+        /* the reference is the mean of the accepted field until that is slower than its
+         * low-pass: one noisy first sample does not lock the gate */
+        a = p->mag_ref_alpha;
+        if (f->mag_ref_count * a < 1.0f) {
+            f->mag_ref_count++;
+            a = fw_clampf(1.0f / (float)f->mag_ref_count, a, 1.0f);
+        }
+        f->mag_ref_norm += a * (norm - f->mag_ref_norm);
+        f->mag_ref_dip_rad += a * (dip - f->mag_ref_dip_rad);
+        return f->mag_heading_err_rad;
+    }
+    f->mag_disturbed = 1u;
+    if (field_matches(p, norm, dip, f->mag_cand_norm, f->mag_cand_dip_rad)) {
+        f->mag_cand_norm += p->mag_ref_alpha * (norm - f->mag_cand_norm);
+        f->mag_cand_dip_rad += p->mag_ref_alpha * (dip - f->mag_cand_dip_rad);
+        if (++f->mag_cand_count >= p->mag_new_samples) {
+            /* A steady new field: adopt it (corrects from the next sample on). */
+            f->mag_ref_norm = f->mag_cand_norm;
+            f->mag_ref_dip_rad = f->mag_cand_dip_rad;
+        }
+    } else {
+        f->mag_cand_norm = norm;
+        f->mag_cand_dip_rad = dip;
+        f->mag_cand_count = 0u;
+    }
+    return 0.0f;
+}
+
+static void rest_update(qkf_t *f, const float g[3], const float a[3])
+{
+    const qkf_params_t *p = &f->prm;
+    float dg2 = 0.0f, dl2 = 0.0f, da2 = 0.0f, d;
+    int i;
+    for (i = 0; i < 3; i++) {
+        f->rest_gyr_lp[i] += p->rest_lp_alpha * (g[i] - f->rest_gyr_lp[i]);
+        f->rest_acc_lp[i] += p->rest_lp_alpha * (a[i] - f->rest_acc_lp[i]);
+        d = g[i] - f->rest_gyr_lp[i];
+        dg2 += d * d;
+        dl2 += f->rest_gyr_lp[i] * f->rest_gyr_lp[i];
+        d = a[i] - f->rest_acc_lp[i];
+        da2 += d * d;
+    }
+    if (!f->moving && dg2 < p->rest_gyro_rad_s * p->rest_gyro_rad_s &&
+        dl2 < p->rest_gyro_rad_s * p->rest_gyro_rad_s &&
+        da2 < p->rest_accel_m_s2 * p->rest_accel_m_s2) {
+        if (f->rest_count < p->rest_samples) {
+            f->rest_count++;
+        }
+    } else {
+        f->rest_count = 0u;
+    }
+    f->rest = (uint8_t)(f->rest_count >= p->rest_samples);
+}
+
+/* One sample of the per-axis KF covariance: predict with angle noise qa, then (when
+ * measured) update with variance r; the update gains [K0, K1] go to k (zero if not measured). */
+static void axis_kf(float P[3], float dt, float qa, float qb, int measured, float r, float k[2])
+{
+    float s;
+    P[0] += dt * (dt * P[2] - 2.0f * P[1]) + qa;
+    P[1] -= dt * P[2];
+    P[2] += qb;
+    k[0] = 0.0f;
+    k[1] = 0.0f;
+    if (measured) {
+        s = 1.0f / (P[0] + r);
+        k[0] = P[0] * s;
+        k[1] = P[1] * s;
+        P[2] -= k[1] * P[1];
+        P[0] -= k[0] * P[0];
+        P[1] -= k[0] * P[1];
+    }
+}
+
+void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], const float mag[3])
+{
+    const qkf_params_t *p = &f->prm;
+    float w[3], R[9], an[3], mn[3], d[3], bn[3], q0[4];
+    float th2, c, s, lp_norm, ex = 0.0f, ey = 0.0f, ez, t, qa, ka[2], km[2];
+    int i;
+
+    if (!f->initialised) {
+        initialise(f, accel_m_s2, mag);
+        return;
+    }
+
+    /* rest detection (raw calibrated samples; used by steps 2 and 5) */
+    rest_update(f, gyro_rad_s, accel_m_s2);
+
+    /* 1. propagation with the bias-corrected rate */
+    w[0] = gyro_rad_s[0] - f->bias[0];
+    w[1] = gyro_rad_s[1] - f->bias[1];
+    w[2] = gyro_rad_s[2] - f->bias[2];
+    th2 = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * p->dt_s * p->dt_s;
+    c = 1.0f - th2 * (1.0f / 8.0f);
+    s = 0.5f * p->dt_s * (1.0f - th2 * (1.0f / 24.0f));
+    memcpy(q0, f->q, sizeof(q0));
+    f->q[0] = c * q0[0] - s * (q0[1] * w[0] + q0[2] * w[1] + q0[3] * w[2]);
+    f->q[1] = c * q0[1] + s * (q0[0] * w[0] + q0[2] * w[2] - q0[3] * w[1]);
+    f->q[2] = c * q0[2] + s * (q0[0] * w[1] + q0[3] * w[0] - q0[1] * w[2]);
+    f->q[3] = c * q0[3] + s * (q0[0] * w[2] + q0[1] * w[1] - q0[2] * w[0]);
+    qkf_rotation(f->q, R);
+
+    /* 2. inclination from the low-passed accelerometer; the gate looks at |lp| - g only */
+    rot_vec(R, accel_m_s2, an);
+    for (i = 0; i < 3; i++) {
+        f->acc_lp[i] += p->acc_lp_alpha * (an[i] - f->acc_lp[i]);
+    }
+    lp_norm = fw_sqrtf(f->acc_lp[0] * f->acc_lp[0] + f->acc_lp[1] * f->acc_lp[1] +
+                       f->acc_lp[2] * f->acc_lp[2]);
+    f->acc_gated = (uint8_t)(fw_fabsf(lp_norm - p->gravity_m_s2) > p->acc_gate_m_s2 &&
+                             f->acc_rejected < p->acc_recover_samples);
+    if (f->acc_gated) {
+        f->acc_rejected++;
+    } else {
+        if (fw_fabsf(lp_norm - p->gravity_m_s2) <= p->acc_gate_m_s2) {
+            f->acc_rejected = 0u;   /* a recovery pass keeps the count until the gate clears */
+        }
+        if (lp_norm > 0.0f) {
+            t = 1.0f / lp_norm;
+            ex = f->acc_lp[1] * t;      /* (lp / |lp|) x [0, 0, 1] */
+            ey = -f->acc_lp[0] * t;
+        }
+    }
+
+    /* 3. heading from the magnetometer, norm/dip disturbance gate */
+    rot_vec(R, mag, mn);
+    ez = mag_innovation(f, mn);
+
+    /* 5. corrections: angle rows rotate q about the nav axes, bias rows act through R^T */
+    /* per-axis KF: the gyro's scale-factor error adds angle noise in proportion to the rate */
+    qa = p->q_angle * (1.0f + p->rate_gain_sq * th2 / (p->dt_s * p->dt_s));
+    axis_kf(f->P_acc, p->dt_s, qa, p->q_bias, !f->acc_gated,
+            f->rest ? p->r_acc_rest : p->r_acc, ka);
+    axis_kf(f->P_mag, p->dt_s, qa, p->q_bias, !f->mag_disturbed, p->r_mag, km);
+    d[0] = ka[0] * ex;
+    d[1] = ka[0] * ey;
+    d[2] = km[0] * ez;
+    bn[0] = ka[1] * ex;
+    bn[1] = ka[1] * ey;
+    bn[2] = km[1] * ez;
+    for (i = 0; i < 3; i++) {
+        f->bias[i] += R[i] * bn[0] + R[3 + i] * bn[1] + R[6 + i] * bn[2];
+        if (f->rest) {
+            f->bias[i] += p->k_rest_bias * (gyro_rad_s[i] - f->bias[i]);
+        }
+        f->bias[i] = fw_clampf(f->bias[i], -p->bias_max_rad_s, p->bias_max_rad_s);
+    }
+    /* exp(d / 2) (x) q, the exponential by the same series as in step 1 */
+    th2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    c = 1.0f - th2 * (1.0f / 8.0f);
+    s = 0.5f * (1.0f - th2 * (1.0f / 24.0f));
+    memcpy(q0, f->q, sizeof(q0));
+    f->q[0] = c * q0[0] - s * (d[0] * q0[1] + d[1] * q0[2] + d[2] * q0[3]);
+    f->q[1] = c * q0[1] + s * (d[0] * q0[0] + d[1] * q0[3] - d[2] * q0[2]);
+    f->q[2] = c * q0[2] + s * (d[1] * q0[0] + d[2] * q0[1] - d[0] * q0[3]);
+    f->q[3] = c * q0[3] + s * (d[2] * q0[0] + d[0] * q0[2] - d[1] * q0[1]);
+    normalise4(f->q);
+    /* lp <- lp + d x lp: the filtered gravity turns with the correction */
+    an[0] = d[1] * f->acc_lp[2] - d[2] * f->acc_lp[1];
+    an[1] = d[2] * f->acc_lp[0] - d[0] * f->acc_lp[2];
+    an[2] = d[0] * f->acc_lp[1] - d[1] * f->acc_lp[0];
+    f->acc_lp[0] += an[0];
+    f->acc_lp[1] += an[1];
+    f->acc_lp[2] += an[2];
+}

@@ -1,0 +1,234 @@
+"""Float64 reference of the 3-D attitude estimator "qkf", written from its definition (codegen/
+attitude.py and the header comment of firmware/core/src/qkf.c), not from the C code:
+
+* quaternions in Hamilton convention [w, x, y, z], q rotates body vectors into the navigation
+  frame (NWU, z up): v_n = q v_b q*;
+* propagation by the exact exponential map q <- q (x) Exp((w - b) T_s);
+* corrections as exact rotations about navigation axes, q <- Exp(d) (x) q, and the same
+  rotation applied to the low-passed navigation-frame accelerometer;
+* vectors are rotated by the quaternion sandwich, angles are atan2 of exact quantities;
+* each loop's gains from the covariance recursion of its two-state [angle error, bias] model
+  written as matrices (P <- A P A' + Q, K = P C' / (C P C' + R), P <- (I - K C) P).
+
+The C estimator uses second-order series and first-order corrections with a renormalisation;
+both agree to well below the sensors' resolution, which is what tests/test_qkf.py checks over
+whole recordings. Plain Python floats (math), so a 30 s recording at 286 Hz takes about a
+second.
+"""
+from __future__ import annotations
+
+import math
+
+
+def qmul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw)
+
+
+def qexp(v):
+    """Unit quaternion of the rotation vector v (rad)."""
+    th = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    if th < 1e-12:
+        return (1.0, 0.5 * v[0], 0.5 * v[1], 0.5 * v[2])
+    s = math.sin(0.5 * th) / th
+    return (math.cos(0.5 * th), s * v[0], s * v[1], s * v[2])
+
+
+def qnorm(q):
+    n = math.sqrt(sum(c * c for c in q))
+    return tuple(c / n for c in q)
+
+
+def rotate(q, v):
+    """q v q* for a 3-vector v."""
+    p = qmul(qmul(q, (0.0, v[0], v[1], v[2])), (q[0], -q[1], -q[2], -q[3]))
+    return p[1:]
+
+
+def rotate_inv(q, v):
+    return rotate((q[0], -q[1], -q[2], -q[3]), v)
+
+
+def from_euler(roll, pitch, yaw):
+    """Z-Y-X: q_z(yaw) (x) q_y(pitch) (x) q_x(roll)."""
+    qz = (math.cos(0.5 * yaw), 0.0, 0.0, math.sin(0.5 * yaw))
+    qy = (math.cos(0.5 * pitch), 0.0, math.sin(0.5 * pitch), 0.0)
+    qx = (math.cos(0.5 * roll), math.sin(0.5 * roll), 0.0, 0.0)
+    return qmul(qz, qmul(qy, qx))
+
+
+def to_euler(q):
+    """Z-Y-X roll, pitch, yaw of q (rad), from the rotated axes."""
+    xb = rotate(q, (1.0, 0.0, 0.0))
+    yb = rotate(q, (0.0, 1.0, 0.0))
+    zb = rotate(q, (0.0, 0.0, 1.0))
+    yaw = math.atan2(xb[1], xb[0])
+    pitch = math.asin(max(-1.0, min(1.0, -xb[2])))
+    roll = math.atan2(yb[2], zb[2])
+    return roll, pitch, yaw
+
+
+class AxisKF:
+    """Covariance of one [angle error, bias] axis: A = [[1, -dt], [0, 1]], C = [1, 0]."""
+
+    def __init__(self, dt, p0_angle, p0_bias):
+        self.A = ((1.0, -dt), (0.0, 1.0))
+        self.P = [[p0_angle, 0.0], [0.0, p0_bias]]
+
+    def gains(self, q_angle, q_bias, r, measured):
+        A, P = self.A, self.P
+        AP = [[sum(A[i][k] * P[k][j] for k in range(2)) for j in range(2)] for i in range(2)]
+        P = [[sum(AP[i][k] * A[j][k] for k in range(2)) for j in range(2)] for i in range(2)]
+        P[0][0] += q_angle
+        P[1][1] += q_bias
+        K = (0.0, 0.0)
+        if measured:
+            S = P[0][0] + r
+            K = (P[0][0] / S, P[1][0] / S)
+            P = [[P[i][j] - K[i] * P[0][j] for j in range(2)] for i in range(2)]
+        self.P = P
+        return K
+
+
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class Qkf:
+    """One estimator; p: the qkf_params_t fields (host.params.ParamSet.qkf)."""
+
+    def __init__(self, p: dict, heading_offset_rad: float = 0.0):
+        self.p = dict(p)
+        self.offset = heading_offset_rad
+        self.q = (1.0, 0.0, 0.0, 0.0)
+        self.bias = [0.0, 0.0, 0.0]
+        self.started = False
+        self.rest = False
+        self.mag_disturbed = False
+        self.acc_gated = False
+        self.mag_heading_err = 0.0
+        self.moving = False      # the caller's motion flag (wheel encoders): no rest while set
+
+    # -- pieces -------------------------------------------------------------------------------
+    def _field(self, mn):
+        h = math.hypot(mn[0], mn[1])
+        return math.sqrt(h * h + mn[2] * mn[2]), math.atan2(mn[2], h)
+
+    def _start(self, a, m):
+        roll = math.atan2(a[1], a[2])
+        pitch = math.atan2(-a[0], math.hypot(a[1], a[2]))
+        level = rotate(from_euler(roll, pitch, 0.0), m)      # tilt-compensated field
+        yaw = _wrap(math.atan2(-level[1], level[0]) - self.offset)
+        self.q = from_euler(roll, pitch, yaw)
+        self.lp = list(rotate(self.q, a))
+        self.ref = self._field(rotate(self.q, m))
+        self.field_lp = self.ref
+        self.ref_n = 0
+        self.cand = self.ref
+        self.cand_n = 0
+        self.gyr_lp = [0.0, 0.0, 0.0]
+        self.acc_lp = list(a)
+        self.rest_n = 0
+        self.rejected = 0
+        p = self.p
+        self.kf_acc = AxisKF(p["dt_s"], p["r_acc"], p["p0_bias"])
+        self.kf_mag = AxisKF(p["dt_s"], p["r_mag"], p["p0_bias"])
+        self.started = True
+
+    def _rest(self, g, a):
+        p = self.p
+        al = p["rest_lp_alpha"]
+        self.gyr_lp = [l + al * (x - l) for l, x in zip(self.gyr_lp, g)]
+        self.acc_lp = [l + al * (x - l) for l, x in zip(self.acc_lp, a)]
+        dg = math.dist(g, self.gyr_lp)
+        lg = math.hypot(*self.gyr_lp)
+        da = math.dist(a, self.acc_lp)
+        quiet = not self.moving and dg < p["rest_gyro_rad_s"] and lg < p["rest_gyro_rad_s"] and da < p["rest_accel_m_s2"]
+        self.rest_n = min(self.rest_n + 1, p["rest_samples"]) if quiet else 0
+        self.rest = self.rest_n >= p["rest_samples"]
+
+    def _matches(self, shape, ref):
+        p = self.p
+        return (shape[0] > 0.0 and abs(shape[0] - ref[0]) <= p["mag_norm_tol"] * ref[0]
+                and abs(shape[1] - ref[1]) <= p["mag_dip_tol_rad"])
+
+    def _heading(self, mn):
+        """Heading innovation: the angle about z from the horizontal field to north."""
+        p = self.p
+        north = -self.offset                    # the field's heading in the navigation frame
+        self.mag_heading_err = _wrap(north - math.atan2(mn[1], mn[0]))
+        lpa = p["mag_lp_alpha"]
+        shape = self.field_lp = tuple(l + lpa * (x - l) for l, x in zip(self.field_lp,
+                                                                       self._field(mn)))
+        al = p["mag_ref_alpha"]
+        if self._matches(shape, self.ref):
+            self.mag_disturbed = False
+            self.cand_n = 0
+            # start-up: the mean of the accepted field until that is slower than the low-pass
+            if self.ref_n * al < 1.0:
+                self.ref_n += 1
+                a = min(1.0, max(al, 1.0 / self.ref_n))
+            else:
+                a = al
+            self.ref = tuple(r + a * (s - r) for r, s in zip(self.ref, shape))
+            return self.mag_heading_err
+        self.mag_disturbed = True
+        if self._matches(shape, self.cand):
+            self.cand = tuple(r + al * (s - r) for r, s in zip(self.cand, shape))
+            self.cand_n += 1
+            if self.cand_n >= p["mag_new_samples"]:
+                self.ref = self.cand
+        else:
+            self.cand, self.cand_n = shape, 0
+        return 0.0
+
+    # -- one sample ---------------------------------------------------------------------------
+    def step(self, gyro, accel, mag):
+        g, a, m = [float(x) for x in gyro], [float(x) for x in accel], [float(x) for x in mag]
+        if not self.started:
+            self._start(a, m)
+            return self.q
+        p = self.p
+        dt = p["dt_s"]
+        self._rest(g, a)
+        w = [gi - bi for gi, bi in zip(g, self.bias)]
+        self.q = qmul(self.q, qexp([wi * dt for wi in w]))
+
+        # inclination: low-pass of the navigation-frame specific force
+        an = rotate(self.q, a)
+        al = p["acc_lp_alpha"]
+        self.lp = [l + al * (x - l) for l, x in zip(self.lp, an)]
+        n = math.hypot(*self.lp)
+        off = abs(n - p["gravity_m_s2"]) > p["acc_gate_m_s2"]
+        self.acc_gated = off and self.rejected < p["acc_recover_samples"]
+        ex = ey = 0.0
+        if self.acc_gated:
+            self.rejected += 1
+        else:
+            if not off:
+                self.rejected = 0
+            # rotation taking lp/|lp| to z: axis lp x z, sin of the angle = |lp x z| / |lp|
+            ex, ey = self.lp[1] / n, -self.lp[0] / n
+        ez = self._heading(rotate(self.q, m))
+
+        # per-axis Kalman gains; the gyro scale-factor term grows the angle noise with the rate
+        qa = p["q_angle"] * (1.0 + p["rate_gain_sq"] * (w[0] ** 2 + w[1] ** 2 + w[2] ** 2))
+        ra = p["r_acc_rest"] if self.rest else p["r_acc"]
+        ka = self.kf_acc.gains(qa, p["q_bias"], ra, not self.acc_gated)
+        km = self.kf_mag.gains(qa, p["q_bias"], p["r_mag"], not self.mag_disturbed)
+        d = (ka[0] * ex, ka[0] * ey, km[0] * ez)
+        db = rotate_inv(self.q, (ka[1] * ex, ka[1] * ey, km[1] * ez))
+        bmax = p["bias_max_rad_s"]
+        for i in range(3):
+            b = self.bias[i] + db[i]
+            if self.rest:
+                b += p["k_rest_bias"] * (g[i] - b)
+            self.bias[i] = max(-bmax, min(bmax, b))
+        dq = qexp(d)
+        self.q = qnorm(qmul(dq, self.q))
+        self.lp = list(rotate(dq, self.lp))
+        return self.q
