@@ -43,7 +43,7 @@ _NUMBERS = (
     "gyro_bias_init_rad_s",
     "accel_noise_density_m_s2_sqrt_hz", "motion_accel_density_m_s2_sqrt_hz", "accel_lowpass_s",
     "accel_gate_m_s2", "accel_recover_s", "mag_noise_density_uT_sqrt_hz", "mag_horizontal_uT",
-    "mag_lowpass_s", "mag_norm_tol", "mag_dip_tol_rad", "mag_ref_tau_s", "mag_new_field_s", "rest_gyro_rad_s",
+    "mag_lowpass_s", "mag_norm_tol", "mag_dip_tol_rad", "mag_sample_tol", "mag_ref_tau_s", "mag_new_field_s", "rest_gyro_rad_s",
     "rest_accel_m_s2", "rest_lowpass_s", "rest_time_s", "rest_bias_tau_s", "bias_max_rad_s",
 )
 _POSITIVE = {"gyro_noise_density_rad_s_sqrt_hz", "gyro_bias_walk_rad_s_sqrt_s",
@@ -68,6 +68,7 @@ class FusionCfg:
     mag_lowpass_s: float
     mag_norm_tol: float
     mag_dip_tol_rad: float
+    mag_sample_tol: float
     mag_ref_tau_s: float
     mag_new_field_s: float
     rest_gyro_rad_s: float
@@ -130,6 +131,7 @@ class QkfDesign:
     mag_lp_alpha: float
     mag_norm_tol: float
     mag_dip_tol_rad: float
+    mag_sample_tol: float
     mag_ref_alpha: float
     mag_new_samples: int
     # documentation only: steady-state [angle, bias] gains and loop time constants
@@ -179,6 +181,7 @@ def design_qkf(f: FusionCfg, dt_s: float, gravity_m_s2: float) -> QkfDesign:
         k_rest_bias=_alpha(dt_s, f.rest_bias_tau_s), bias_max_rad_s=f.bias_max_rad_s,
         mag_lp_alpha=_alpha(dt_s, f.mag_lowpass_s),
         mag_norm_tol=f.mag_norm_tol, mag_dip_tol_rad=f.mag_dip_tol_rad,
+        mag_sample_tol=f.mag_sample_tol,
         mag_ref_alpha=_alpha(dt_s, f.mag_ref_tau_s), mag_new_samples=n(f.mag_new_field_s),
         K_acc=(ka, kab), K_acc_rest=(kar, kar_b), K_mag=(km, kmb),
         tau_acc_s=dt_s / ka, tau_mag_s=dt_s / km,

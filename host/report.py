@@ -116,8 +116,10 @@ def build(config_path=None, out_dir: str | Path = "build/report", seed: int | No
     prog = Progress(len(combos) + 1 + len(C.SCENARIOS) + 1, stream)
     runs: dict[tuple[str, str, str], R.SimResult] = {}
     mets: dict[tuple[str, str, str], dict] = {}
+    # the chapter-6 reproduction runs the thesis filters whatever [fusion] estimator says
+    thesis = {"estimator": "thesis"}
     for key in combos:
-        res = R.simulate(cfg, *key, engine=engine, seed=seed)
+        res = R.simulate(cfg, *key, engine=engine, seed=seed, app_overrides=thesis)
         runs[key] = res
         mets[key] = M.compute(res)
         m = mets[key]
@@ -125,7 +127,7 @@ def build(config_path=None, out_dir: str | Path = "build/report", seed: int | No
              f"rms {m['rms_tracking_error_m']:.3f} m, {m['realtime_factor']:.0f}x real time")
     rec_key = ("l-curves", "lqr", "agm")
     recursive = R.simulate(cfg, *rec_key, engine=engine, seed=seed,
-                           app_overrides={"yaw_mode": "recursive"})
+                           app_overrides={"yaw_mode": "recursive", **thesis})
     rec_m = M.compute(recursive)
     prog("l-curves lqr agm (recursive yaw KF)")
 

@@ -38,6 +38,7 @@ def test_whole_scenario_is_bit_identical(elfs, scenario, controller, feedback):
     rep = qc.run_scenario(elfs[0], scenario, controller, feedback, seed=3, log=lambda *_: None)
     print(rep)
     assert rep["bit_exact"], rep
+    assert rep["estimator"] == "qkf"        # the firmware's default estimator is the one compared
     assert rep["final_state"] == 2 and rep["final_faults"] == 0      # DONE, no fault
     assert rep["control_steps"] == (rep["steps"] + 4) // 5
 

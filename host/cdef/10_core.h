@@ -57,7 +57,7 @@ typedef struct {
     float acc_gate_m_s2; uint32_t acc_recover_samples; float rest_gyro_rad_s;
     float rest_accel_m_s2; float rest_lp_alpha; uint32_t rest_samples; float k_rest_bias;
     float bias_max_rad_s; float mag_lp_alpha; float mag_norm_tol; float mag_dip_tol_rad;
-    float mag_ref_alpha; uint32_t mag_new_samples; float heading_offset_rad;
+    float mag_sample_tol;    float mag_ref_alpha; uint32_t mag_new_samples; float heading_offset_rad;
 } qkf_params_t;
 typedef struct {
     qkf_params_t prm; float q[4]; float bias[3]; float P_acc[3]; float P_mag[3];

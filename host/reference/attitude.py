@@ -151,10 +151,10 @@ class Qkf:
         self.rest_n = min(self.rest_n + 1, p["rest_samples"]) if quiet else 0
         self.rest = self.rest_n >= p["rest_samples"]
 
-    def _matches(self, shape, ref):
+    def _matches(self, shape, ref, scale=1.0):
         p = self.p
-        return (shape[0] > 0.0 and abs(shape[0] - ref[0]) <= p["mag_norm_tol"] * ref[0]
-                and abs(shape[1] - ref[1]) <= p["mag_dip_tol_rad"])
+        return (shape[0] > 0.0 and abs(shape[0] - ref[0]) <= scale * p["mag_norm_tol"] * ref[0]
+                and abs(shape[1] - ref[1]) <= scale * p["mag_dip_tol_rad"])
 
     def _heading(self, mn):
         """Heading innovation: the angle about z from the horizontal field to north."""
@@ -162,10 +162,11 @@ class Qkf:
         north = -self.offset                    # the field's heading in the navigation frame
         self.mag_heading_err = _wrap(north - math.atan2(mn[1], mn[0]))
         lpa = p["mag_lp_alpha"]
-        shape = self.field_lp = tuple(l + lpa * (x - l) for l, x in zip(self.field_lp,
-                                                                       self._field(mn)))
+        raw = self._field(mn)
+        raw_ok = self._matches(raw, self.ref, p["mag_sample_tol"])
+        shape = self.field_lp = tuple(l + lpa * (x - l) for l, x in zip(self.field_lp, raw))
         al = p["mag_ref_alpha"]
-        if self._matches(shape, self.ref):
+        if raw_ok and self._matches(shape, self.ref):
             self.mag_disturbed = False
             self.cand_n = 0
             # start-up: the mean of the accepted field until that is slower than the low-pass

@@ -235,6 +235,15 @@ def compare(fw: bytes, host: bytes, n: int) -> dict:
     return report
 
 
+def default_estimator() -> str:
+    """The attitude estimator both builds run (app_default_params: [fusion] estimator)."""
+    from host.core import ffi, lib
+    from host.params import ESTIMATORS
+    prm = ffi.new("app_params_t *")
+    lib.app_default_params(prm)
+    return ESTIMATORS[int(prm.estimator)]
+
+
 def run_scenario(elf: Path, scenario: str = "l-curves", controller: str = "lqr",
                  feedback: str = "agm", seed: int = 1, qemu: str = "qemu-system-arm",
                  workdir: Path | None = None, log=print) -> dict:
@@ -265,6 +274,7 @@ def run_scenario(elf: Path, scenario: str = "l-curves", controller: str = "lqr",
         rep["final_state"] = int(final["state"])
         rep["final_faults"] = int(final["faults"])
         rep["control_steps"] = int(np.frombuffer(fw, OUTPUT_DTYPE)["control_ran"].sum())
+        rep["estimator"] = default_estimator()
         return rep
     finally:
         if workdir is None:

@@ -28,6 +28,7 @@ typedef struct {
     float mag_lp_alpha;                /* low-pass of the field norm and dip */
     float mag_norm_tol;                /* field accepted while | |m| / ref - 1 | <= this */
     float mag_dip_tol_rad;             /* and | dip - ref | <= this */
+    float mag_sample_tol;              /* and the raw sample within this x both tolerances */
     float mag_ref_alpha;               /* reference low-pass while the field is accepted */
     uint32_t mag_new_samples;          /* a steady new field is adopted after this many samples */
     float heading_offset_rad;          /* magnetic north relative to the navigation X axis */

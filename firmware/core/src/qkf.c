@@ -67,6 +67,7 @@ void qkf_default_params(qkf_params_t *prm)
     prm->mag_lp_alpha = QKF_MAG_LP_ALPHA;
     prm->mag_norm_tol = QKF_MAG_NORM_TOL;
     prm->mag_dip_tol_rad = QKF_MAG_DIP_TOL_RAD;
+    prm->mag_sample_tol = QKF_MAG_SAMPLE_TOL;
     prm->mag_ref_alpha = QKF_MAG_REF_ALPHA;
     prm->mag_new_samples = QKF_MAG_NEW_SAMPLES;
     prm->heading_offset_rad = 0.0f;
@@ -178,10 +179,10 @@ static void initialise(qkf_t *f, const float a[3], const float m[3])
 
 /* 1 when (norm, dip) matches (ref_norm, ref_dip) within the tolerances. */
 static int field_matches(const qkf_params_t *p, float norm, float dip, float ref_norm,
-                         float ref_dip)
+                         float ref_dip, float scale)
 {
-    return norm > 0.0f && fw_fabsf(norm - ref_norm) <= p->mag_norm_tol * ref_norm &&
-           fw_fabsf(dip - ref_dip) <= p->mag_dip_tol_rad;
+    return norm > 0.0f && fw_fabsf(norm - ref_norm) <= scale * p->mag_norm_tol * ref_norm &&
+           fw_fabsf(dip - ref_dip) <= scale * p->mag_dip_tol_rad;
 }
 
 /* Heading innovation (rad): rotation about nav z taking the horizontal field to north. */
@@ -189,14 +190,18 @@ static float mag_innovation(qkf_t *f, const float mn[3])
 {
     const qkf_params_t *p = &f->prm;
     float norm, dip, a;
+    int raw_ok;
     (void)field_shape(mn, &norm, &dip);
+    /* the sample itself within mag_sample_tol x the tolerances (catches a step at once), and
+     * its low-pass within the tolerances */
+    raw_ok = field_matches(p, norm, dip, f->mag_ref_norm, f->mag_ref_dip_rad, p->mag_sample_tol);
     f->mag_norm_lp += p->mag_lp_alpha * (norm - f->mag_norm_lp);
     f->mag_dip_lp_rad += p->mag_lp_alpha * (dip - f->mag_dip_lp_rad);
     norm = f->mag_norm_lp;
     dip = f->mag_dip_lp_rad;
     f->mag_heading_err_rad = fw_atan2f(f->north[1] * mn[0] - f->north[0] * mn[1],
                                        f->north[0] * mn[0] + f->north[1] * mn[1]);
-    if (field_matches(p, norm, dip, f->mag_ref_norm, f->mag_ref_dip_rad)) {
+    if (raw_ok && field_matches(p, norm, dip, f->mag_ref_norm, f->mag_ref_dip_rad, 1.0f)) {
         f->mag_disturbed = 0u;
         f->mag_cand_count = 0u;
         /* the reference is the mean of the accepted field until that is slower than its
@@ -211,7 +216,7 @@ static float mag_innovation(qkf_t *f, const float mn[3])
         return f->mag_heading_err_rad;
     }
     f->mag_disturbed = 1u;
-    if (field_matches(p, norm, dip, f->mag_cand_norm, f->mag_cand_dip_rad)) {
+    if (field_matches(p, norm, dip, f->mag_cand_norm, f->mag_cand_dip_rad, 1.0f)) {
         f->mag_cand_norm += p->mag_ref_alpha * (norm - f->mag_cand_norm);
         f->mag_cand_dip_rad += p->mag_ref_alpha * (dip - f->mag_cand_dip_rad);
         if (++f->mag_cand_count >= p->mag_new_samples) {

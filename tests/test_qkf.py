@@ -1,0 +1,339 @@
+"""The 3-D attitude estimator qkf (firmware/core/src/qkf.c, designed by codegen/attitude.py).
+
+Behaviour on synthetic streams (still IMU on a ramp, a tumble, magnetic disturbances, rest-time
+bias, the accelerometer gate), the design against scipy's DARE, and the C estimator against its
+independent float64 reference (host/reference/attitude.py) and the optical truth over whole
+real recordings (BROAD excerpts in tests/data/broad, CC BY 4.0, Laidig et al. 2021)."""
+from __future__ import annotations
+
+import gzip
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.spatial.transform import Rotation
+
+from codegen import attitude as design
+from host import params as P
+from host.core import ffi, lib
+from host.coreapp import CoreApp
+from host.reference import attitude as ref
+from host.scoring import orientation_errors, quat_conj, quat_mul
+
+DATA = Path(__file__).resolve().parent / "data" / "broad"
+EXCERPTS = sorted(DATA.glob("*_excerpt.csv.gz"))
+G = 9.8
+FIELD = 50.0 * np.array([math.cos(-1.0), 0.0, math.sin(-1.0)])   # NWU, dip 57 deg down
+
+
+class CQkf:
+    """The C estimator through cffi, one sample at a time."""
+
+    def __init__(self, prm: dict, heading_offset_rad: float = 0.0):
+        self.prm = ffi.new("qkf_params_t *")
+        lib.qkf_default_params(self.prm)
+        for k, v in prm.items():
+            setattr(self.prm, k, v)
+        self.prm.heading_offset_rad = heading_offset_rad
+        self.f = ffi.new("qkf_t *")
+        lib.qkf_init(self.f, self.prm)
+        self._v = [ffi.new("float[3]") for _ in range(3)]
+
+    def step(self, g, a, m):
+        for buf, v in zip(self._v, (g, a, m)):
+            buf[0:3] = [float(x) for x in v]
+        lib.qkf_step(self.f, *self._v)
+        return np.array(list(self.f.q), float)
+
+    @property
+    def bias(self):
+        return np.array(list(self.f.bias), float)
+
+
+def angle_deg(q1, q2):
+    """Rotation angle between two quaternions (arrays of shape (..., 4)), well conditioned at
+    small angles: 2 atan2(|vector part|, |scalar part|) of q1 * conj(q2)."""
+    e = quat_mul(np.asarray(q1, float), quat_conj(np.asarray(q2, float)))
+    return np.degrees(2.0 * np.arctan2(np.linalg.norm(e[..., 1:], axis=-1), np.abs(e[..., 0])))
+
+
+def tilt_deg(q_est, q_true):
+    """Inclination error: angle between the estimated and the true up axis."""
+    z = np.array([0.0, 0.0, 1.0])
+    up_e = Rotation.from_quat(np.roll(q_est, -1, axis=-1)).inv().apply(z)
+    up_t = Rotation.from_quat(np.roll(q_true, -1, axis=-1)).inv().apply(z)
+    return np.degrees(np.arccos(np.clip(np.sum(up_e * up_t, axis=-1), -1.0, 1.0)))
+
+
+def heading_deg(q_est, q_true):
+    """Signed heading error (twist about nav z) of q_est against q_true, deg."""
+    e = quat_mul(np.asarray(q_est, float), quat_conj(np.asarray(q_true, float)))
+    return np.degrees(((2.0 * np.arctan2(e[..., 3], e[..., 0])) + np.pi) % (2 * np.pi) - np.pi)
+
+
+def synth(rot: Rotation, dt: float, rng, gyro_bias=(0.0, 0.0, 0.0), field=None, accel_nav=None,
+          noise=(0.0025, 0.01, 0.3)):
+    """Gyro/accel/mag of a body following rotations rot (body -> nav, one per sample):
+    body rate from consecutive rotations, specific force R^T (g z + accel_nav), field R^T B."""
+    n = len(rot)
+    rel = rot[:-1].inv() * rot[1:]
+    w = np.vstack([rel.as_rotvec() / dt, [0.0, 0.0, 0.0]])
+    f_nav = np.tile([0.0, 0.0, G], (n, 1)) + (0.0 if accel_nav is None else accel_nav)
+    b_nav = np.tile(FIELD, (n, 1)) if field is None else field
+    gyr = w + np.asarray(gyro_bias) + rng.normal(0.0, noise[0], (n, 3))
+    acc = rot.inv().apply(f_nav) + rng.normal(0.0, noise[1], (n, 3))
+    mag = rot.inv().apply(b_nav) + rng.normal(0.0, noise[2], (n, 3))
+    return gyr, acc, mag
+
+
+def run(est, gyr, acc, mag):
+    return np.array([est.step(g, a, m) for g, a, m in zip(gyr, acc, mag)])
+
+
+def wxyz(rot: Rotation) -> np.ndarray:
+    return np.roll(rot.as_quat(), 1, axis=-1)
+
+
+@pytest.fixture(scope="module")
+def ps50():
+    return P.load(estimator="qkf")
+
+
+# ---------------------------------------------------------------------------- interfaces
+def test_estimator_names_are_the_c_enum():
+    assert P.ESTIMATORS == design.ESTIMATORS == ("thesis", "qkf")
+    assert P.load().estimator == "qkf"          # the firmware default ([fusion] estimator)
+    assert P.load(estimator="thesis").estimator == "thesis"
+
+
+def test_design_settles_on_the_dare_gain(ps50):
+    """The C covariance recursion (moving, so no rest gain) converges to scipy's DARE gain."""
+    p = ps50.qkf
+    est = CQkf(p)
+    est.f.moving = 1
+    rng = np.random.default_rng(0)
+    n = 60000                                   # 1200 s at 50 Hz: many bias time constants
+    gyr, acc, mag = synth(Rotation.identity(n), p["dt_s"], rng, noise=(0.0, 0.0, 0.0))
+    run(est, gyr, acc, mag)
+    for P_post, r in ((est.f.P_mag, p["r_mag"]), (est.f.P_acc, p["r_acc"])):
+        A = np.array([[1.0, -p["dt_s"]], [0.0, 1.0]])
+        Pp = np.array([[P_post[0], P_post[1]], [P_post[1], P_post[2]]])
+        Pm = A @ Pp @ A.T + np.diag([p["q_angle"], p["q_bias"]])
+        k_c = np.array([Pm[0, 0], Pm[1, 0]]) / (Pm[0, 0] + r)
+        X = scipy.linalg.solve_discrete_are(A.T, np.array([[1.0], [0.0]]),
+                                            np.diag([p["q_angle"], p["q_bias"]]), np.array([[r]]))
+        k_dare = X[:, 0] / (X[0, 0] + r)
+        np.testing.assert_allclose(k_c, k_dare, rtol=2e-2)
+
+
+def test_time_constants_do_not_depend_on_the_rate():
+    cfg = __import__("codegen.config", fromlist=["load_config"]).load_config()
+    d50 = design.design_from_config(cfg, 0.02)
+    d286 = design.design_from_config(cfg, 1 / 285.714)
+    assert d286.dt_s == pytest.approx(1 / 285.714)
+    assert P.load(imu_dt_s=1 / 285.714).qkf["dt_s"] == pytest.approx(1 / 285.714)
+    assert d50.tau_mag_s == pytest.approx(d286.tau_mag_s, rel=0.02)
+    assert d50.tau_acc_s == pytest.approx(d286.tau_acc_s, rel=0.02)
+
+
+def test_app_outputs_the_selected_estimators_quaternion():
+    """app_output_t.quat is the estimator's attitude, consistent with roll/pitch/yaw (Z-Y-X),
+    in both modes; the two modes differ (qkf is not the thesis filter)."""
+    rng = np.random.default_rng(1)
+    rot = Rotation.from_euler("ZYX", [0.4, 0.1, -0.2]) * Rotation.identity(200)
+    gyr, acc, mag = synth(rot, 0.02, rng)
+    imu = np.hstack([gyr, acc, mag])
+    outs = {}
+    for est in ("thesis", "qkf"):
+        out = CoreApp(P.load(estimator=est)).run(imu, np.zeros((len(imu), 2)))
+        q_e = np.array([ref.from_euler(r, p, y) for r, p, y in
+                        zip(out["roll_rad"], out["pitch_rad"], out["yaw_rad"])])
+        assert np.max(angle_deg(out["quat"], q_e)) < 1e-3
+        outs[est] = out
+    assert np.max(angle_deg(outs["qkf"]["quat"][-1], wxyz(rot[-1]))) < 1.0
+    assert np.max(np.abs(outs["qkf"]["yaw_rad"] - outs["thesis"]["yaw_rad"])) > 1e-4
+
+
+# ---------------------------------------------------------------------------- behaviour
+@pytest.mark.parametrize("roll_deg,pitch_deg", [(5, 0), (30, 0), (60, 0), (0, 5), (0, 30),
+                                                (0, 60), (5, 5), (30, 30), (60, 60)])
+def test_still_on_a_ramp_converges_in_2_s(ps50, roll_deg, pitch_deg):
+    rng = np.random.default_rng(roll_deg * 100 + pitch_deg)
+    q_true = Rotation.from_euler("ZYX", [0.7, math.radians(pitch_deg), math.radians(roll_deg)])
+    n = 500
+    gyr, acc, mag = synth(q_true * Rotation.identity(n), 0.02, rng)
+    q = run(CQkf(ps50.qkf), gyr, acc, mag)
+    after = np.arange(n) * 0.02 >= 2.0
+    assert np.max(tilt_deg(q[after], wxyz(q_true))) < 0.5
+    assert np.max(np.abs(heading_deg(q[after], wxyz(q_true)))) < 2.0
+
+
+def test_tumble_and_back_recovers_in_2_s(ps50):
+    """180 deg about the body x axis in 1 s and back, with a gyro bias the filter does not know:
+    within 2 s of the end the attitude is back within 0.5 deg (tilt) of the truth."""
+    dt, rng = 0.02, np.random.default_rng(5)
+    t = np.arange(0.0, 12.0, dt)
+    ang = np.where(t < 4.0, 0.0, np.where(t < 5.0, np.pi * (1 - np.cos(np.pi * (t - 4.0))) / 2,
+                   np.where(t < 6.0, np.pi * (1 + np.cos(np.pi * (t - 5.0))) / 2, 0.0)))
+    rot = Rotation.from_euler("z", 0.3) * Rotation.from_rotvec(np.outer(ang, [1.0, 0.0, 0.0]))
+    gyr, acc, mag = synth(rot, dt, rng, gyro_bias=(0.005, -0.005, 0.003))
+    q = run(CQkf(ps50.qkf), gyr, acc, mag)
+    q_t = wxyz(rot)
+    assert np.max(angle_deg(q[t < 4.0][-1], q_t[t < 4.0][-1])) < 1.0
+    late = t >= 8.0
+    assert np.max(tilt_deg(q[late], q_t[late])) < 0.5
+    assert np.max(np.abs(heading_deg(q[late], q_t[late]))) < 1.0
+
+
+def _disturbed_field(t, t_on, t_off, kind):
+    """The Earth field with a disturbance between t_on and t_off that, if believed, would turn
+    the heading by 30 deg: 'norm' scales the field by 1.5, 'dip' turns it 20 deg down."""
+    B = np.tile(FIELD, (len(t), 1))
+    on = (t >= t_on) & (t < t_off)
+    turn = Rotation.from_euler("z", math.radians(30.0))
+    if kind == "norm":
+        B[on] = 1.5 * turn.apply(FIELD)
+    else:
+        h, z = math.hypot(FIELD[0], FIELD[1]), FIELD[2]
+        dip = math.atan2(z, h) - math.radians(20.0)
+        B[on] = turn.apply(np.linalg.norm(FIELD) * np.array([math.cos(dip), 0.0, math.sin(dip)]))
+    return B
+
+
+@pytest.mark.parametrize("kind", ["norm", "dip"])
+def test_magnetic_disturbance_rejected_and_recovered(ps50, kind):
+    """A field step (+50 % norm, or a 20 deg dip change) that would turn the heading by 30 deg:
+    the heading moves < 1 deg while disturbed (it rides on the gyro, slowly turning), and when
+    the field comes back it is accepted again at once."""
+    dt, rng = 0.02, np.random.default_rng(7)
+    t = np.arange(0.0, 40.0, dt)
+    rot = Rotation.from_euler("z", 0.05 * t[:, None]) * Rotation.from_euler("x", 0.1)
+    B = _disturbed_field(t, 15.0, 30.0, kind)
+    gyr, acc, mag = synth(rot, dt, rng, field=B)
+    est = CQkf(ps50.qkf)
+    est.f.moving = 1            # turning robot: no rest-time help
+    q, flags = [], []
+    for g, a, m in zip(gyr, acc, mag):
+        q.append(est.step(g, a, m))
+        flags.append(est.f.mag_disturbed)
+    q, flags = np.array(q), np.array(flags)
+    h = heading_deg(q, wxyz(rot))
+    on = (t >= 15.5) & (t < 30.0)
+    assert flags[on].all()
+    assert np.max(np.abs(h[(t >= 14.0) & (t < 30.0)] - h[np.searchsorted(t, 14.0)])) < 1.0
+    assert not flags[t >= 31.0].any()           # accepted again within 1 s
+    assert np.max(np.abs(h[t >= 30.0])) < 1.5
+    # the magnetometer never tilts the estimate
+    assert np.max(tilt_deg(q[t >= 5.0], wxyz(rot)[t >= 5.0])) < 0.3
+
+
+def test_persistent_new_field_is_adopted(ps50):
+    """A disturbance that stays (a new constant field: +50 % norm, same direction) is rejected
+    first and becomes the reference after mag_new_field_s (20 s) of staying steady."""
+    dt, rng = 0.02, np.random.default_rng(8)
+    t = np.arange(0.0, 50.0, dt)
+    rot = Rotation.from_euler("z", 0.02 * t[:, None])
+    B = np.tile(FIELD, (len(t), 1))
+    B[t >= 10.0] *= 1.5
+    gyr, acc, mag = synth(rot, dt, rng, field=B)
+    est = CQkf(ps50.qkf)
+    est.f.moving = 1
+    flags = []
+    for g, a, m in zip(gyr, acc, mag):
+        est.step(g, a, m)
+        flags.append(est.f.mag_disturbed)
+    flags = np.array(flags)
+    new_s = ps50.qkf["mag_new_samples"] * dt
+    assert flags[(t >= 11.0) & (t < 10.0 + new_s)].all()
+    assert not flags[t >= 10.0 + new_s + 2.0].any()
+
+
+def test_bias_converges_at_rest_from_a_wrong_start(ps50):
+    dt, rng = 0.02, np.random.default_rng(9)
+    bias = np.array([0.01, -0.02, 0.015])            # rad/s, unknown to the filter (starts 0)
+    n = int(10.0 / dt)
+    rot = Rotation.from_euler("ZYX", [1.0, 0.2, -0.1]) * Rotation.identity(n)
+    gyr, acc, mag = synth(rot, dt, rng, gyro_bias=bias)
+    est = CQkf(ps50.qkf)
+    q = run(est, gyr, acc, mag)
+    assert est.f.rest == 1
+    assert np.max(np.abs(est.bias - bias)) < 1e-3
+    assert np.max(angle_deg(q[-50:], wxyz(rot[-50:]))) < 1.0
+
+
+def test_bias_is_not_learned_at_rest_while_the_wheels_turn(ps50):
+    """The app's motion flag vetoes rest: a slow, steady turn is not taken for bias."""
+    dt, rng = 0.02, np.random.default_rng(10)
+    t = np.arange(0.0, 10.0, dt)
+    rot = Rotation.from_euler("z", 0.02 * t[:, None])          # 1.1 deg/s, below the rest threshold
+    gyr, acc, mag = synth(rot, dt, rng)
+    for moving, expect_rest in ((0, True), (1, False)):
+        est = CQkf(ps50.qkf)
+        est.f.moving = moving
+        run(est, gyr, acc, mag)
+        assert bool(est.f.rest) == expect_rest
+        if not expect_rest:
+            assert abs(est.bias[2]) < 0.005
+
+
+def test_accelerometer_gate_recovers_after_10_s_of_acceleration(ps50):
+    """10 s of a large sustained horizontal acceleration (6 m/s^2: gated, then the gate gives up
+    after accel_recover_s and the estimate leans), then still: inclination back < 0.5 deg within
+    5 s. The gate never compares with the estimate, so it cannot lock out."""
+    dt, rng = 0.02, np.random.default_rng(11)
+    t = np.arange(0.0, 30.0, dt)
+    rot = Rotation.from_euler("ZYX", [0.3, 0.05, 0.1]) * Rotation.identity(len(t))
+    acc_nav = np.zeros((len(t), 3))
+    acc_nav[(t >= 5.0) & (t < 15.0), 0] = 6.0
+    gyr, acc, mag = synth(rot, dt, rng, accel_nav=acc_nav)
+    est = CQkf(ps50.qkf)
+    q, gated = [], []
+    for g, a, m in zip(gyr, acc, mag):
+        q.append(est.step(g, a, m))
+        gated.append(est.f.acc_gated)
+    q, gated = np.array(q), np.array(gated)
+    tilt = tilt_deg(q, wxyz(rot))
+    assert np.array(gated)[(t >= 6.5) & (t < 9.5)].all()        # rejected first ...
+    assert not np.array(gated)[(t >= 11.5) & (t < 15.0)].any()  # ... then it recovers
+    assert np.max(tilt[(t >= 5.0) & (t < 10.0)]) < 2.0          # a/g would say 31 deg
+    assert np.max(tilt[t >= 20.0]) < 0.5
+
+
+# ---------------------------------------------------------------------------- real data
+def _load(path: Path) -> dict:
+    with gzip.open(path, "rt") as fh:
+        d = np.genfromtxt(fh, delimiter=",", names=True)
+    col = lambda *n: np.column_stack([d[c] for c in n])  # noqa: E731
+    return {"gyr": col("gx", "gy", "gz"), "acc": col("ax", "ay", "az"), "mag": col("mx", "my", "mz"),
+            "ref": col("qw", "qx", "qy", "qz"), "movement": d["movement"],
+            "dt": float(np.median(np.diff(d["t_s"])))}
+
+
+def test_excerpts_are_there():
+    assert len(EXCERPTS) == 3, "tests/data/broad excerpts missing"
+
+
+@pytest.mark.parametrize("path", EXCERPTS, ids=lambda p: p.name[:2])
+def test_c_agrees_with_float64_reference_on_real_data(path):
+    """Every sample of a whole 35 s recording: C (float32) vs the float64 reference, and both
+    against the optical truth (the agreement is not vacuous)."""
+    tr = _load(path)
+    ps = P.load(imu_dt_s=tr["dt"], estimator="qkf")
+    c_est, r_est = CQkf(ps.qkf), ref.Qkf(ps.qkf)
+    qc, qr, bc, br = [], [], [], []
+    for g, a, m in zip(tr["gyr"], tr["acc"], tr["mag"]):
+        qc.append(c_est.step(g, a, m))
+        qr.append(r_est.step(g, a, m))
+        bc.append(c_est.bias)
+        br.append(list(r_est.bias))
+    qc, qr = np.array(qc), np.array(qr)
+    diff = angle_deg(qc, qr)
+    assert np.max(diff) < 0.01, np.max(diff)   # measured <= 8.4e-4 deg
+    assert np.max(np.abs(np.array(bc) - np.array(br))) < 2e-4
+    # through the app (CoreApp): the same numbers as the module alone
+    out = CoreApp(ps).run(np.hstack([tr["gyr"], tr["acc"], tr["mag"]]), np.zeros((len(qc), 2)))
+    assert np.max(angle_deg(out["quat"], qc)) < 1e-4
+    err = orientation_errors(qc, tr["ref"], tr["movement"])
+    assert err["total_deg"] < 5.0, err
