@@ -97,7 +97,7 @@ def run_method(name: str, tr: dict) -> np.ndarray:
         g, a = np.degrees(tr["gyr"]), tr["acc"] / 9.80665
         for i in range(len(out)):
             ahrs.update(g[i], a[i], tr["mag"][i])
-            out[i] = ahrs.quaternion.wxyz
+            out[i] = ahrs.get_quaternion()
         return out
     raise ValueError(name)
 

@@ -180,6 +180,20 @@ def trace_run(elf, tmp, qemu, steps):
             "breakdown_control_part": control_part[:25]}
 
 
+# ------------------------------------------------------------------------------- estimator
+ESTIMATOR_CALLS = {"estimator": ("qkf_step", "tilt_fusion_step", "yaw_fusion_step"),
+                   "output conversion": ("qkf_euler", "qkf_rotation", "qkf_from_euler")}
+
+
+def estimator_share(tr: dict) -> dict:
+    """The attitude estimator's own share of the fusion tick: the inclusive instructions of
+    its calls from app_step (qkf_step; or the thesis filters), and of the quaternion/Euler
+    conversions the app does with its output."""
+    calls = {d["function"]: d["instructions_per_step"] for d in tr["calls_fusion_tick"]}
+    return {part: {f: calls[f] for f in names if f in calls}
+            for part, names in ESTIMATOR_CALLS.items()}
+
+
 # ------------------------------------------------------------------------------- stack
 NODE = re.compile(r'node: \{ title: "([^"]+)" label: "([^"]*)"')
 EDGE = re.compile(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"')
@@ -296,6 +310,7 @@ def main(argv: list[str] | None = None) -> int:
     res["breakdown_control_part"] = tr["breakdown_control_part"]
     res["calls_fusion_tick"] = tr["calls_fusion_tick"]
     res["calls_control_tick"] = tr["calls_control_tick"]
+    res["estimator_share"] = estimator_share(tr)
     img = fw_size.usage(args.image)
     res["image"] = {"elf": args.image, "flash_bytes": img["flash_bytes"],
                     "ram_bytes": img["ram_bytes"],
@@ -324,6 +339,10 @@ def main(argv: list[str] | None = None) -> int:
         f"{d['function']} {d['instructions_per_step']:.0f}" for d in tr["breakdown_fusion_tick"][:8]))
     log("  fusion tick by call from app_step (inclusive): " + ", ".join(
         f"{d['function']} {d['instructions_per_step']:.0f}" for d in tr["calls_fusion_tick"][:8]))
+    est = res["estimator_share"]
+    log("  estimator's own share (inclusive, per fusion tick): " + ", ".join(
+        f"{f} {v:.0f}" for part in est.values() for f, v in part.items())
+        + f"; estimator total {sum(est['estimator'].values()):.0f} (aim <= 850)")
     log("  control part, top functions: " + ", ".join(
         f"{d['function']} {d['instructions_per_step']:.0f}" for d in tr["breakdown_control_part"][:8]))
     log(f"image: flash {img['flash_bytes']} B (< 49152: {ok('flash')}), RAM {img['ram_bytes']} B "

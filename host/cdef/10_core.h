@@ -61,9 +61,9 @@ typedef struct {
 } qkf_params_t;
 typedef struct {
     qkf_params_t prm; float q[4]; float bias[3]; float P_acc[3]; float P_mag[3];
-    float acc_lp[3]; float rest_gyr_lp[3], rest_acc_lp[3]; float mag_norm_lp, mag_dip_lp_rad;
-    float mag_ref_norm, mag_ref_dip_rad; float mag_cand_norm, mag_cand_dip_rad;
-    float north[2]; float mag_heading_err_rad;
+    float acc_lp[3]; float rest_gyr_lp[3], rest_acc_lp[3]; float mag_norm_lp, mag_sdip_lp;
+    float mag_ref_norm, mag_ref_sdip; float mag_cand_norm, mag_cand_sdip;
+    float north[2]; float mag_north[2];
     uint32_t acc_rejected; uint32_t rest_count; uint32_t mag_cand_count; uint32_t mag_ref_count;
     uint8_t initialised; uint8_t moving; uint8_t rest; uint8_t mag_disturbed; uint8_t acc_gated;
 } qkf_t;

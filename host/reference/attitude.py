@@ -115,8 +115,9 @@ class Qkf:
 
     # -- pieces -------------------------------------------------------------------------------
     def _field(self, mn):
-        h = math.hypot(mn[0], mn[1])
-        return math.sqrt(h * h + mn[2] * mn[2]), math.atan2(mn[2], h)
+        """(norm, sine of the dip) of a navigation-frame field."""
+        n = math.sqrt(mn[0] ** 2 + mn[1] ** 2 + mn[2] ** 2)
+        return n, (mn[2] / n if n > 0.0 else 0.0)
 
     def _start(self, a, m):
         roll = math.atan2(a[1], a[2])
@@ -152,18 +153,23 @@ class Qkf:
         self.rest = self.rest_n >= p["rest_samples"]
 
     def _matches(self, shape, ref, scale=1.0):
+        """Norm within the relative tolerance; dip within its tolerance, in the sine of the dip
+        by the midpoint rule: |d sin(dip)| <= tol cos(mean dip)."""
         p = self.p
+        cos_ref = math.sqrt(max(0.0, 1.0 - (0.5 * (shape[1] + ref[1])) ** 2))
         return (shape[0] > 0.0 and abs(shape[0] - ref[0]) <= scale * p["mag_norm_tol"] * ref[0]
-                and abs(shape[1] - ref[1]) <= scale * p["mag_dip_tol_rad"])
+                and abs(shape[1] - ref[1]) <= scale * p["mag_dip_tol_rad"] * cos_ref)
 
     def _heading(self, mn):
         """Heading innovation: the angle about z from the horizontal field to north."""
         p = self.p
         north = -self.offset                    # the field's heading in the navigation frame
-        self.mag_heading_err = _wrap(north - math.atan2(mn[1], mn[0]))
+        self.mag_heading_err = err = _wrap(north - math.atan2(mn[1], mn[0]))
+        # innovation: sin of the error up to 90 deg, 2 - sin beyond (monotonic, no atan2 in C)
+        e = math.sin(err) if abs(err) <= math.pi / 2 else math.copysign(2.0 - math.sin(abs(err)), err)
         lpa = p["mag_lp_alpha"]
         raw = self._field(mn)
-        raw_ok = self._matches(raw, self.ref, p["mag_sample_tol"])
+        raw_ok = abs(raw[0] - self.ref[0]) <= p["mag_sample_tol"] * p["mag_norm_tol"] * self.ref[0]
         shape = self.field_lp = tuple(l + lpa * (x - l) for l, x in zip(self.field_lp, raw))
         al = p["mag_ref_alpha"]
         if raw_ok and self._matches(shape, self.ref):
@@ -176,7 +182,7 @@ class Qkf:
             else:
                 a = al
             self.ref = tuple(r + a * (s - r) for r, s in zip(self.ref, shape))
-            return self.mag_heading_err
+            return e
         self.mag_disturbed = True
         if self._matches(shape, self.cand):
             self.cand = tuple(r + al * (s - r) for r, s in zip(self.cand, shape))

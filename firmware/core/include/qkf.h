@@ -28,7 +28,7 @@ typedef struct {
     float mag_lp_alpha;                /* low-pass of the field norm and dip */
     float mag_norm_tol;                /* field accepted while | |m| / ref - 1 | <= this */
     float mag_dip_tol_rad;             /* and | dip - ref | <= this */
-    float mag_sample_tol;              /* and the raw sample within this x both tolerances */
+    float mag_sample_tol;              /* and the raw sample's norm within this x its tolerance */
     float mag_ref_alpha;               /* reference low-pass while the field is accepted */
     uint32_t mag_new_samples;          /* a steady new field is adopted after this many samples */
     float heading_offset_rad;          /* magnetic north relative to the navigation X axis */
@@ -42,11 +42,12 @@ typedef struct {
     float P_mag[3];             /* covariance of the vertical (heading) axis */
     float acc_lp[3];            /* low-pass of R(q) a, navigation frame */
     float rest_gyr_lp[3], rest_acc_lp[3];
-    float mag_norm_lp, mag_dip_lp_rad;      /* low-passed field shape */
-    float mag_ref_norm, mag_ref_dip_rad;    /* learned field reference */
-    float mag_cand_norm, mag_cand_dip_rad;  /* candidate new field while disturbed */
+    float mag_norm_lp, mag_sdip_lp;         /* low-passed field shape: norm, sine of the dip */
+    float mag_ref_norm, mag_ref_sdip;       /* learned field reference */
+    float mag_cand_norm, mag_cand_sdip;     /* candidate new field while disturbed */
     float north[2];             /* cos, sin of -heading_offset: the field's nav heading */
-    float mag_heading_err_rad;  /* last heading innovation (also while rejected) */
+    float mag_north[2];         /* last horizontal field in north's frame: |h| [cos, sin] of the
+                                 * heading correction it asks for (also while rejected) */
     uint32_t acc_rejected;      /* consecutive gated accel samples */
     uint32_t rest_count;        /* consecutive quiet samples */
     uint32_t mag_cand_count;    /* consecutive samples matching the candidate */

@@ -197,7 +197,8 @@ static void qkf_fusion(app_t *app, const imu_sample_t *cal, app_output_t *out)
     qkf_step(&app->qkf, cal->gyro_rad_s, cal->accel_m_s2, cal->mag_uT);
     memcpy(out->quat, app->qkf.q, sizeof(out->quat));
     qkf_euler(app->qkf.q, &out->roll_rad, &out->pitch_rad, &out->yaw_rad);
-    out->mag_yaw_rad = fw_wrap_pi(out->yaw_rad + app->qkf.mag_heading_err_rad);
+    out->mag_yaw_rad = fw_wrap_pi(out->yaw_rad + fw_atan2f(app->qkf.mag_north[1],
+                                                           app->qkf.mag_north[0]));
     out->gyro_bias_rad_s = app->qkf.bias[2];
     app->yaw.gyro_only_rad = fw_wrap_pi(app->yaw.gyro_only_rad + prm->imu_dt_s * cal->gyro_rad_s[2]);
     out->gyro_yaw_rad = app->yaw.gyro_only_rad;

@@ -25,8 +25,8 @@
  *     a horizontal axis only, so the accelerometer cannot move the heading). The gate is on
  *     | |lp| - g |, which does not involve the estimate, and it gives up after
  *     acc_recover_samples consecutive rejections, so it always recovers.
- *  3. Heading: m_n = R(q) m; innovation = the angle about the vertical between the horizontal
- *     part of m_n and magnetic north (a rotation about z only, so the magnetometer can never
+ *  3. Heading: m_n = R(q) m; innovation = the sine of the angle about the vertical between the
+ *     horizontal part of m_n and magnetic north (2 - sine beyond 90 deg) (a rotation about z only, so the magnetometer can never
  *     tilt the estimate). The field is accepted while its low-passed norm and dip agree with a
  *     reference learned from the first sample and low-passed while accepted; otherwise heading
  *     and bias ride on the gyro. A disturbed field that stays steady (within the same
@@ -124,15 +124,11 @@ static void normalise4(float q[4])
     q[3] *= inv;
 }
 
-/* Field norm and dip (rad, positive up) of a navigation-frame vector; returns the horizontal
- * norm. */
-static float field_shape(const float mn[3], float *norm, float *dip_rad)
+/* Field norm and sine of the dip (positive up) of a navigation-frame vector. */
+static void field_shape(const float mn[3], float *norm, float *sdip)
 {
-    const float h2 = mn[0] * mn[0] + mn[1] * mn[1];
-    const float h = fw_sqrtf(h2);
-    *norm = fw_sqrtf(h2 + mn[2] * mn[2]);
-    *dip_rad = fw_atan2f(mn[2], h);
-    return h;
+    *norm = fw_sqrtf(mn[0] * mn[0] + mn[1] * mn[1] + mn[2] * mn[2]);
+    *sdip = (*norm > 0.0f) ? mn[2] / *norm : 0.0f;
 }
 
 void qkf_from_euler(float roll_rad, float pitch_rad, float yaw_rad, float q[4])
@@ -158,11 +154,11 @@ static void initialise(qkf_t *f, const float a[3], const float m[3])
     qkf_rotation(f->q, R);
     rot_vec(R, a, f->acc_lp);
     rot_vec(R, m, mn);
-    (void)field_shape(mn, &f->mag_ref_norm, &f->mag_ref_dip_rad);
+    field_shape(mn, &f->mag_ref_norm, &f->mag_ref_sdip);
     f->mag_norm_lp = f->mag_ref_norm;
-    f->mag_dip_lp_rad = f->mag_ref_dip_rad;
+    f->mag_sdip_lp = f->mag_ref_sdip;
     f->mag_cand_norm = f->mag_ref_norm;
-    f->mag_cand_dip_rad = f->mag_ref_dip_rad;
+    f->mag_cand_sdip = f->mag_ref_sdip;
     for (i = 0; i < 3; i++) {
         f->rest_gyr_lp[i] = 0.0f;
         f->rest_acc_lp[i] = a[i];
@@ -177,31 +173,48 @@ static void initialise(qkf_t *f, const float a[3], const float m[3])
     f->initialised = 1u;
 }
 
-/* 1 when (norm, dip) matches (ref_norm, ref_dip) within the tolerances. */
-static int field_matches(const qkf_params_t *p, float norm, float dip, float ref_norm,
-                         float ref_dip, float scale)
+/* 1 when (norm, dip) matches the reference within scale x the tolerances; dips as sines, their
+ * difference against the dip tolerance by the midpoint rule, d sin = cos(mean dip) d dip. */
+static int field_matches(const qkf_params_t *p, float norm, float sdip, float ref_norm,
+                         float ref_sdip, float scale)
 {
-    return norm > 0.0f && fw_fabsf(norm - ref_norm) <= scale * p->mag_norm_tol * ref_norm &&
-           fw_fabsf(dip - ref_dip) <= scale * p->mag_dip_tol_rad;
+    const float mid = 0.5f * (sdip + ref_sdip);
+    const float dn = norm - ref_norm, ds = sdip - ref_sdip;
+    const float tn = scale * p->mag_norm_tol * ref_norm;
+    float ts;
+    if (!(norm > 0.0f) || dn > tn || dn < -tn) {
+        return 0;
+    }
+    ts = scale * p->mag_dip_tol_rad * fw_sqrtf(1.0f - mid * mid);
+    return ds <= ts && ds >= -ts;
 }
 
-/* Heading innovation (rad): rotation about nav z taking the horizontal field to north. */
+/* Heading innovation: the rotation about nav z that takes the horizontal field to north, as
+ * its sine up to 90 deg and 2 - sine beyond (monotonic over the whole circle, no atan2). */
 static float mag_innovation(qkf_t *f, const float mn[3])
 {
     const qkf_params_t *p = &f->prm;
-    float norm, dip, a;
+    float norm, sdip, a, h, e;
     int raw_ok;
-    (void)field_shape(mn, &norm, &dip);
-    /* the sample itself within mag_sample_tol x the tolerances (catches a step at once), and
-     * its low-pass within the tolerances */
-    raw_ok = field_matches(p, norm, dip, f->mag_ref_norm, f->mag_ref_dip_rad, p->mag_sample_tol);
+    field_shape(mn, &norm, &sdip);
+    /* the sample's norm within mag_sample_tol x its tolerance (catches a step at once), and
+     * the low-passed norm and dip within the tolerances */
+    h = norm - f->mag_ref_norm;
+    e = p->mag_sample_tol * p->mag_norm_tol * f->mag_ref_norm;
+    raw_ok = h <= e && h >= -e;
     f->mag_norm_lp += p->mag_lp_alpha * (norm - f->mag_norm_lp);
-    f->mag_dip_lp_rad += p->mag_lp_alpha * (dip - f->mag_dip_lp_rad);
+    f->mag_sdip_lp += p->mag_lp_alpha * (sdip - f->mag_sdip_lp);
     norm = f->mag_norm_lp;
-    dip = f->mag_dip_lp_rad;
-    f->mag_heading_err_rad = fw_atan2f(f->north[1] * mn[0] - f->north[0] * mn[1],
-                                       f->north[0] * mn[0] + f->north[1] * mn[1]);
-    if (raw_ok && field_matches(p, norm, dip, f->mag_ref_norm, f->mag_ref_dip_rad, 1.0f)) {
+    sdip = f->mag_sdip_lp;
+    /* horizontal field in the frame of north: [cos, sin] x |h| of the heading error */
+    f->mag_north[0] = f->north[0] * mn[0] + f->north[1] * mn[1];
+    f->mag_north[1] = f->north[1] * mn[0] - f->north[0] * mn[1];
+    h = fw_sqrtf(f->mag_north[0] * f->mag_north[0] + f->mag_north[1] * f->mag_north[1]);
+    e = (h > 0.0f) ? f->mag_north[1] / h : 0.0f;
+    if (f->mag_north[0] < 0.0f) {
+        e = (e >= 0.0f) ? 2.0f - e : -2.0f - e;
+    }
+    if (raw_ok && field_matches(p, norm, sdip, f->mag_ref_norm, f->mag_ref_sdip, 1.0f)) {
         f->mag_disturbed = 0u;
         f->mag_cand_count = 0u;
         /* the reference is the mean of the accepted field until that is slower than its
@@ -212,21 +225,21 @@ static float mag_innovation(qkf_t *f, const float mn[3])
             a = fw_clampf(1.0f / (float)f->mag_ref_count, a, 1.0f);
         }
         f->mag_ref_norm += a * (norm - f->mag_ref_norm);
-        f->mag_ref_dip_rad += a * (dip - f->mag_ref_dip_rad);
-        return f->mag_heading_err_rad;
+        f->mag_ref_sdip += a * (sdip - f->mag_ref_sdip);
+        return e;
     }
     f->mag_disturbed = 1u;
-    if (field_matches(p, norm, dip, f->mag_cand_norm, f->mag_cand_dip_rad, 1.0f)) {
+    if (field_matches(p, norm, sdip, f->mag_cand_norm, f->mag_cand_sdip, 1.0f)) {
         f->mag_cand_norm += p->mag_ref_alpha * (norm - f->mag_cand_norm);
-        f->mag_cand_dip_rad += p->mag_ref_alpha * (dip - f->mag_cand_dip_rad);
+        f->mag_cand_sdip += p->mag_ref_alpha * (sdip - f->mag_cand_sdip);
         if (++f->mag_cand_count >= p->mag_new_samples) {
             /* A steady new field: adopt it (corrects from the next sample on). */
             f->mag_ref_norm = f->mag_cand_norm;
-            f->mag_ref_dip_rad = f->mag_cand_dip_rad;
+            f->mag_ref_sdip = f->mag_cand_sdip;
         }
     } else {
         f->mag_cand_norm = norm;
-        f->mag_cand_dip_rad = dip;
+        f->mag_cand_sdip = sdip;
         f->mag_cand_count = 0u;
     }
     return 0.0f;
@@ -283,6 +296,7 @@ void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], co
     const qkf_params_t *p = &f->prm;
     float w[3], R[9], an[3], mn[3], d[3], bn[3], q0[4];
     float th2, c, s, lp_norm, ex = 0.0f, ey = 0.0f, ez, t, qa, ka[2], km[2];
+    uint8_t off;
     int i;
 
     if (!f->initialised) {
@@ -314,12 +328,13 @@ void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], co
     }
     lp_norm = fw_sqrtf(f->acc_lp[0] * f->acc_lp[0] + f->acc_lp[1] * f->acc_lp[1] +
                        f->acc_lp[2] * f->acc_lp[2]);
-    f->acc_gated = (uint8_t)(fw_fabsf(lp_norm - p->gravity_m_s2) > p->acc_gate_m_s2 &&
-                             f->acc_rejected < p->acc_recover_samples);
+    t = lp_norm - p->gravity_m_s2;
+    off = (uint8_t)(t > p->acc_gate_m_s2 || t < -p->acc_gate_m_s2);
+    f->acc_gated = (uint8_t)(off && f->acc_rejected < p->acc_recover_samples);
     if (f->acc_gated) {
         f->acc_rejected++;
     } else {
-        if (fw_fabsf(lp_norm - p->gravity_m_s2) <= p->acc_gate_m_s2) {
+        if (!off) {
             f->acc_rejected = 0u;   /* a recovery pass keeps the count until the gate clears */
         }
         if (lp_norm > 0.0f) {
@@ -350,7 +365,11 @@ void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], co
         if (f->rest) {
             f->bias[i] += p->k_rest_bias * (gyro_rad_s[i] - f->bias[i]);
         }
-        f->bias[i] = fw_clampf(f->bias[i], -p->bias_max_rad_s, p->bias_max_rad_s);
+        if (f->bias[i] > p->bias_max_rad_s) {
+            f->bias[i] = p->bias_max_rad_s;
+        } else if (f->bias[i] < -p->bias_max_rad_s) {
+            f->bias[i] = -p->bias_max_rad_s;
+        }
     }
     /* exp(d / 2) (x) q, the exponential by the same series as in step 1 */
     th2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
