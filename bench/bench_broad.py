@@ -130,7 +130,8 @@ def main(argv=None) -> int:
             table[m][f.name[:2]] = {k: r[k] for k in ("total_deg", "heading_deg",
                                                       "inclination_deg")}
             table[m][f.name[:2]]["wall_s"] = time.perf_counter() - t0
-            cells.append(f"{r['total_deg']:6.2f}/{r['heading_deg']:5.2f}/{r['inclination_deg']:5.2f}")
+            cells.append(f"{r['total_deg']:6.2f}/{r['heading_deg']:5.2f}/"
+                         f"{r['inclination_deg']:5.2f}")
         print(f"{f.name[:2]:5} " + "".join(f"{c:>20}" for c in cells), flush=True)
     means = {m: {k: float(np.mean([v[k] for v in table[m].values()]))
                  for k in ("total_deg", "heading_deg", "inclination_deg")} for m in methods}

@@ -43,12 +43,14 @@ _NUMBERS = (
     "gyro_bias_init_rad_s",
     "accel_noise_density_m_s2_sqrt_hz", "motion_accel_density_m_s2_sqrt_hz", "accel_lowpass_s",
     "accel_gate_m_s2", "accel_recover_s", "mag_noise_density_uT_sqrt_hz", "mag_horizontal_uT",
-    "mag_lowpass_s", "mag_norm_tol", "mag_dip_tol_rad", "mag_sample_tol", "mag_ref_tau_s", "mag_new_field_s", "rest_gyro_rad_s",
-    "rest_accel_m_s2", "rest_lowpass_s", "rest_time_s", "rest_bias_tau_s", "bias_max_rad_s",
+    "mag_lowpass_s", "mag_norm_tol", "mag_dip_tol_rad", "mag_sample_tol", "mag_ref_tau_s",
+    "mag_new_field_s", "rest_gyro_rad_s", "rest_accel_m_s2", "rest_lowpass_s", "rest_time_s",
+    "rest_bias_tau_s", "bias_max_rad_s",
 )
 _POSITIVE = {"gyro_noise_density_rad_s_sqrt_hz", "gyro_bias_walk_rad_s_sqrt_s",
              "accel_lowpass_s", "mag_noise_density_uT_sqrt_hz", "mag_horizontal_uT",
-             "mag_ref_tau_s", "rest_lowpass_s", "mag_lowpass_s", "gyro_bias_init_rad_s", "rest_bias_tau_s", "accel_noise_density_m_s2_sqrt_hz"}
+             "mag_ref_tau_s", "rest_lowpass_s", "mag_lowpass_s", "gyro_bias_init_rad_s",
+             "rest_bias_tau_s", "accel_noise_density_m_s2_sqrt_hz"}
 
 
 @dataclass(frozen=True)

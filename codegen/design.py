@@ -164,4 +164,12 @@ def design_json(d: Design) -> dict[str, Any]:
         "firmware": {"default_trajectory": cfg.firmware.default_trajectory,
                      "default_controller": cfg.firmware.default_controller,
                      "default_feedback": cfg.firmware.default_feedback},
+        "fusion": _fusion_json(cfg),
     }
+
+
+def _fusion_json(cfg: Config) -> dict[str, Any]:
+    """[fusion]: the estimator and qkf's design at the IMU rate (codegen/attitude.py)."""
+    from dataclasses import asdict
+    q = attitude.design_from_config(cfg)
+    return {"estimator": attitude.fusion_config(cfg).estimator, "qkf": asdict(q)}

@@ -306,7 +306,8 @@ def _load(path: Path) -> dict:
     with gzip.open(path, "rt") as fh:
         d = np.genfromtxt(fh, delimiter=",", names=True)
     col = lambda *n: np.column_stack([d[c] for c in n])  # noqa: E731
-    return {"gyr": col("gx", "gy", "gz"), "acc": col("ax", "ay", "az"), "mag": col("mx", "my", "mz"),
+    return {"gyr": col("gx", "gy", "gz"), "acc": col("ax", "ay", "az"),
+            "mag": col("mx", "my", "mz"),
             "ref": col("qw", "qx", "qy", "qz"), "movement": d["movement"],
             "dt": float(np.median(np.diff(d["t_s"])))}
 
@@ -337,3 +338,25 @@ def test_c_agrees_with_float64_reference_on_real_data(path):
     assert np.max(angle_deg(out["quat"], qc)) < 1e-4
     err = orientation_errors(qc, tr["ref"], tr["movement"])
     assert err["total_deg"] < 5.0, err
+
+
+@pytest.mark.parametrize("old,new,key", [
+    ('estimator = "qkf"', 'estimator = "ekf"', "fusion.estimator"),
+    ("mag_horizontal_uT = 20.0", "mag_horizontal_uT = 0.0", "fusion.mag_horizontal_uT"),
+    ("accel_lowpass_s = 1.0", "accel_lowpass_s = -1.0", "fusion.accel_lowpass_s"),
+])
+def test_fusion_config_mistakes_name_the_key(tmp_path, old, new, key):
+    from codegen.config import DEFAULT_CONFIG, load_config
+    from codegen.errors import ConfigError
+    from host.errors import UserError
+    text = Path(DEFAULT_CONFIG).read_text()
+    assert old in text
+    cfg_path = tmp_path / "robot.toml"
+    cfg_path.write_text(text.replace(old, new))
+    with pytest.raises(ConfigError) as exc:
+        design.design_from_config(load_config(cfg_path))
+    assert key in str(exc.value)
+    with pytest.raises(UserError, match=key.replace(".", r"\.")):
+        P.load(cfg_path)
+    with pytest.raises(UserError, match="estimator"):
+        P.load(estimator="ekf")

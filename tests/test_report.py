@@ -1,6 +1,7 @@
 """`report`: the main job end to end (every run through the C core, figures, report.md and
 metrics.json), its progress output, and its failure paths."""
 import json
+import re
 import subprocess
 import sys
 
@@ -49,13 +50,19 @@ def test_report_writes_figures_metrics_and_markdown(report):
 
 
 @pytest.mark.slow
-def test_report_numbers_are_those_of_simulate(report):
+def test_report_numbers_are_those_of_simulate(report, tmp_path):
     out, _ = report
     m = json.loads((out / "metrics.json").read_text())
     one = next(x for x in m["runs"] if (x["scenario"], x["controller"], x["feedback"]) ==
                ("square", "klancar", "agm"))
+    # the report reproduces the thesis: its runs use the thesis estimator whatever the config says
+    cfg = tmp_path / "robot.toml"
+    text = (ROOT / "codegen" / "robot.toml").read_text()
+    cfg.write_text(re.sub(r'^estimator = "\w+"', 'estimator = "thesis"', text, count=1,
+                          flags=re.M))
     r = subprocess.run([sys.executable, "-m", "host", "simulate", "--scenario", "square",
-                        "--controller", "klancar", "--feedback", "agm", "--seed", "2", "--json"],
+                        "--controller", "klancar", "--feedback", "agm", "--seed", "2", "--json",
+                        "--config", str(cfg)],
                        cwd=ROOT, capture_output=True, text=True, timeout=300)
     s = json.loads(r.stdout)
     for k in ("rms_tracking_error_m", "final_error_m", "yaw_rmse_rad", "saturated_fraction"):

@@ -148,7 +148,8 @@ class Qkf:
         dg = math.dist(g, self.gyr_lp)
         lg = math.hypot(*self.gyr_lp)
         da = math.dist(a, self.acc_lp)
-        quiet = not self.moving and dg < p["rest_gyro_rad_s"] and lg < p["rest_gyro_rad_s"] and da < p["rest_accel_m_s2"]
+        quiet = (not self.moving and dg < p["rest_gyro_rad_s"] and lg < p["rest_gyro_rad_s"]
+                 and da < p["rest_accel_m_s2"])
         self.rest_n = min(self.rest_n + 1, p["rest_samples"]) if quiet else 0
         self.rest = self.rest_n >= p["rest_samples"]
 
@@ -166,7 +167,8 @@ class Qkf:
         north = -self.offset                    # the field's heading in the navigation frame
         self.mag_heading_err = err = _wrap(north - math.atan2(mn[1], mn[0]))
         # innovation: sin of the error up to 90 deg, 2 - sin beyond (monotonic, no atan2 in C)
-        e = math.sin(err) if abs(err) <= math.pi / 2 else math.copysign(2.0 - math.sin(abs(err)), err)
+        e = (math.sin(err) if abs(err) <= math.pi / 2
+             else math.copysign(2.0 - math.sin(abs(err)), err))
         lpa = p["mag_lp_alpha"]
         raw = self._field(mn)
         raw_ok = abs(raw[0] - self.ref[0]) <= p["mag_sample_tol"] * p["mag_norm_tol"] * self.ref[0]

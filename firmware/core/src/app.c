@@ -200,7 +200,8 @@ static void qkf_fusion(app_t *app, const imu_sample_t *cal, app_output_t *out)
     out->mag_yaw_rad = fw_wrap_pi(out->yaw_rad + fw_atan2f(app->qkf.mag_north[1],
                                                            app->qkf.mag_north[0]));
     out->gyro_bias_rad_s = app->qkf.bias[2];
-    app->yaw.gyro_only_rad = fw_wrap_pi(app->yaw.gyro_only_rad + prm->imu_dt_s * cal->gyro_rad_s[2]);
+    app->yaw.gyro_only_rad =
+        fw_wrap_pi(app->yaw.gyro_only_rad + prm->imu_dt_s * cal->gyro_rad_s[2]);
     out->gyro_yaw_rad = app->yaw.gyro_only_rad;
     qkf_rotation(app->qkf.q, R);
     out->accel_nav_m_s2[0] = R[0] * cal->accel_m_s2[0] + R[1] * cal->accel_m_s2[1] +

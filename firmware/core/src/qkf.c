@@ -15,7 +15,9 @@
  * gain while the gyro turns fast (scale-factor noise), while the field was rejected, and at
  * rest (accelerometer noise only), and settles on the DARE gains otherwise. A full recursive
  * 6-state error-state KF with the same measurements scores the same on the real recordings at
- * 4-5x the cost (shared notes); this keeps the cost of the steady-state filter.
+ * 4-5x the cost (shared notes); this keeps the cost of the steady-state filter. Measured
+ * (bench/bench_broad.py, 12 BROAD trials with optical truth, one parameter set): 1.58 deg mean
+ * total orientation error, VQF 2.05, Madgwick 4.54; ~860 instructions per sample on the M4.
  *
  * One sample:
  *  0. rest detection: gyro near zero and steady, accelerometer steady, for rest_samples, and
@@ -26,11 +28,12 @@
  *     | |lp| - g |, which does not involve the estimate, and it gives up after
  *     acc_recover_samples consecutive rejections, so it always recovers.
  *  3. Heading: m_n = R(q) m; innovation = the sine of the angle about the vertical between the
- *     horizontal part of m_n and magnetic north (2 - sine beyond 90 deg) (a rotation about z only, so the magnetometer can never
- *     tilt the estimate). The field is accepted while its low-passed norm and dip agree with a
- *     reference learned from the first sample and low-passed while accepted; otherwise heading
- *     and bias ride on the gyro. A disturbed field that stays steady (within the same
- *     tolerances of a candidate) for mag_new_samples becomes the new reference.
+ *     horizontal part of m_n and magnetic north (2 - sine beyond 90 deg), a rotation about z
+ *     only, so the magnetometer can never tilt the estimate. The field is accepted while the
+ *     sample's norm is within mag_sample_tol x its tolerance and the low-passed norm and dip
+ *     agree with a reference learned from the first samples and low-passed while accepted;
+ *     otherwise heading and bias ride on the gyro. A disturbed field that stays steady (within
+ *     the same tolerances of a candidate) for mag_new_samples becomes the new reference.
  *  4. At rest the gyro reading is the bias: it is low-passed into the bias (k_rest_bias).
  *  5. Corrections: q <- exp(d / 2) (x) q with d = [K_a e_x, K_a e_y, K_m e_z] (nav frame),
  *     b <- b + R^T [K_ab e_x, K_ab e_y, K_mb e_z]; lp is rotated with q.
