@@ -251,15 +251,18 @@ static float mag_innovation(qkf_t *f, const float mn[3])
 static void rest_update(qkf_t *f, const float g[3], const float a[3])
 {
     const qkf_params_t *p = &f->prm;
-    float dg2 = 0.0f, dl2 = 0.0f, da2 = 0.0f, d;
+    const float al = p->rest_lp_alpha;     /* locals: the stores below may alias f->prm */
+    float dg2 = 0.0f, dl2 = 0.0f, da2 = 0.0f, d, lg, la;
     int i;
     for (i = 0; i < 3; i++) {
-        f->rest_gyr_lp[i] += p->rest_lp_alpha * (g[i] - f->rest_gyr_lp[i]);
-        f->rest_acc_lp[i] += p->rest_lp_alpha * (a[i] - f->rest_acc_lp[i]);
-        d = g[i] - f->rest_gyr_lp[i];
+        lg = f->rest_gyr_lp[i] + al * (g[i] - f->rest_gyr_lp[i]);
+        la = f->rest_acc_lp[i] + al * (a[i] - f->rest_acc_lp[i]);
+        f->rest_gyr_lp[i] = lg;
+        f->rest_acc_lp[i] = la;
+        d = g[i] - lg;
         dg2 += d * d;
-        dl2 += f->rest_gyr_lp[i] * f->rest_gyr_lp[i];
-        d = a[i] - f->rest_acc_lp[i];
+        dl2 += lg * lg;
+        d = a[i] - la;
         da2 += d * d;
     }
     if (!f->moving && dg2 < p->rest_gyro_rad_s * p->rest_gyro_rad_s &&
@@ -326,8 +329,9 @@ void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], co
 
     /* 2. inclination from the low-passed accelerometer; the gate looks at |lp| - g only */
     rot_vec(R, accel_m_s2, an);
+    t = p->acc_lp_alpha;
     for (i = 0; i < 3; i++) {
-        f->acc_lp[i] += p->acc_lp_alpha * (an[i] - f->acc_lp[i]);
+        f->acc_lp[i] += t * (an[i] - f->acc_lp[i]);
     }
     lp_norm = fw_sqrtf(f->acc_lp[0] * f->acc_lp[0] + f->acc_lp[1] * f->acc_lp[1] +
                        f->acc_lp[2] * f->acc_lp[2]);
@@ -363,16 +367,14 @@ void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], co
     bn[0] = ka[1] * ex;
     bn[1] = ka[1] * ey;
     bn[2] = km[1] * ez;
+    c = f->rest ? p->k_rest_bias : 0.0f;
+    t = p->bias_max_rad_s;
     for (i = 0; i < 3; i++) {
-        f->bias[i] += R[i] * bn[0] + R[3 + i] * bn[1] + R[6 + i] * bn[2];
+        s = f->bias[i] + (R[i] * bn[0] + R[3 + i] * bn[1] + R[6 + i] * bn[2]);
         if (f->rest) {
-            f->bias[i] += p->k_rest_bias * (gyro_rad_s[i] - f->bias[i]);
+            s += c * (gyro_rad_s[i] - s);
         }
-        if (f->bias[i] > p->bias_max_rad_s) {
-            f->bias[i] = p->bias_max_rad_s;
-        } else if (f->bias[i] < -p->bias_max_rad_s) {
-            f->bias[i] = -p->bias_max_rad_s;
-        }
+        f->bias[i] = (s > t) ? t : ((s < -t) ? -t : s);
     }
     /* exp(d / 2) (x) q, the exponential by the same series as in step 1 */
     th2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
