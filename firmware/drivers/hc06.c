@@ -124,7 +124,9 @@ int hc06_setup(const hc06_port_t *port, uint32_t target_baud, const char *name)
             return rc;
         result = HC06_CONFIGURED;
     }
-    if (name != NULL && name[0] != '\0') {
+    /* The name goes into the module's flash: write it only together with a baud change (a
+     * module found at the target rate was configured before), not at every boot. */
+    if (result == HC06_CONFIGURED && name != NULL && name[0] != '\0') {
         if (hc06_format_name(name, cmd, sizeof cmd) == 0u)
             return HC06_ERR_REPLY;
         rc = hc06_command(port, cmd, "OKsetname", HC06_REPLY_TIMEOUT_MS);

@@ -15,7 +15,7 @@ typedef struct {
     void (*delay_ms)(void *ctx, uint32_t ms);
 } hc06_port_t;
 
-#define HC06_REPLY_TIMEOUT_MS 1500u  /* the module collects a command for about 1 s */
+#define HC06_REPLY_TIMEOUT_MS 1200u  /* the module collects a command for about 1 s */
 
 #define HC06_ALREADY      1     /* answered at the target baud: nothing to change */
 #define HC06_CONFIGURED   2     /* found at 9600, reprogrammed to the target baud */
@@ -32,7 +32,8 @@ size_t hc06_format_name(const char *name, char *buf, size_t cap);
  * 0 on a match, HC06_NO_ANSWER on silence, HC06_ERR_REPLY on other bytes. */
 int hc06_command(const hc06_port_t *port, const char *cmd, const char *expect, uint32_t timeout_ms);
 /* Probe at target_baud ("AT" -> "OK"); else at 9600 and send AT+BAUDn, switch the UART, check;
- * then set the name if one is given. The UART is left at target_baud in every outcome. */
+ * then set the name if one is given (only after a baud change: a module already at target_baud
+ * keeps its name, no flash write at every boot). The UART is left at target_baud in every outcome. */
 int hc06_setup(const hc06_port_t *port, uint32_t target_baud, const char *name);
 
 #endif

@@ -35,6 +35,10 @@ int ringbuf_put(ringbuf_t *r, uint8_t byte)
         return -1;
     }
     r->buf[h] = byte;
+    /* Compiler barrier: buf[] is not volatile, so without it the byte store may be moved after
+     * the head store and the consumer (main loop) could read a slot not yet written. A single
+     * core needs no DMB for this ISR -> thread hand-over. */
+    __asm__ volatile ("" ::: "memory");
     r->head = next;     /* publish after the byte is stored */
     return 0;
 }

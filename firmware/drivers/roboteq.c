@@ -179,3 +179,50 @@ int roboteq_parser_feed(roboteq_parser_t *p, uint8_t byte)
     p->overflow = 0u;
     return ev;
 }
+
+int roboteq_parse_values(const char *line, const char *name, int32_t *v, int max)
+{
+    size_t i = 0u;
+    int n = 0;
+    while (name[i] != '\0') {
+        char c = line[i];
+        if (c >= 'a' && c <= 'z')
+            c = (char)(c - 'a' + 'A');
+        if (c != name[i])
+            return -1;
+        ++i;
+    }
+    if (line[i] != '=')
+        return -1;
+    ++i;
+    while (n < max) {
+        int32_t x = 0;
+        int neg = 0, digits = 0;
+        if (line[i] == '-') {
+            neg = 1;
+            ++i;
+        }
+        while (line[i] >= '0' && line[i] <= '9' && digits < 9) {
+            x = x * 10 + (line[i] - '0');
+            ++i;
+            ++digits;
+        }
+        if (digits == 0)
+            return -1;
+        v[n++] = neg ? -x : x;
+        if (line[i] != ':')
+            break;
+        ++i;
+    }
+    return n;
+}
+
+int roboteq_has_feedback(const int32_t *emod, int n, int ch)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        if ((emod[i] & 2) != 0 && (emod[i] >> 4) == ch)
+            return 1;
+    }
+    return 0;
+}

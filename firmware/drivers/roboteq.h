@@ -46,6 +46,14 @@ typedef struct {
     uint32_t acks, naks, values, echoes, garbage;
 } roboteq_parser_t;
 
+/* A query answer "NAME=v1:v2..." in line: the values (up to max) into v; returns how many, or
+ * -1 when line is not an answer for name. */
+int roboteq_parse_values(const char *line, const char *name, int32_t *v, int max);
+/* Closed-loop speed (^MMOD ch 1) needs an encoder configured as that motor's feedback: EMOD of
+ * an encoder = usage (bit 1: feedback) + 16 x motor number. 1 when motor ch has one among the
+ * n EMOD values. */
+int roboteq_has_feedback(const int32_t *emod, int n, int ch);
+
 void roboteq_parser_init(roboteq_parser_t *p);
 /* One received byte; returns ROBOTEQ_EV_* when a line ended with CR (LF and NUL are ignored). */
 int roboteq_parser_feed(roboteq_parser_t *p, uint8_t byte);

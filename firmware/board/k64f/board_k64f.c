@@ -24,6 +24,14 @@ static uint8_t g_imu_ok;
 static uint32_t g_imu_retry;
 static imu_sample_t g_last;
 static fw_app_t g_app;
+/* Which I2C bus the AGM01 answered on at boot: 1, 0, or -1 (neither). Read by a debugger or
+ * the board twin; the LED shows red at boot when neither did. */
+volatile int32_t k64f_imu_bus = -1;
+/* Roboteq configuration read back after set-up: fault flags, encoder usage (EMOD) per
+ * encoder; k64f_motor_check = 1 ok, 0 closed-loop speed cannot work, -1 no answer. */
+volatile int32_t k64f_motor_ff = -1;
+volatile int32_t k64f_motor_emod[2] = {-1, -1};
+volatile int32_t k64f_motor_check = -1;
 
 void UART3_RX_TX_IRQHandler(void);
 void UART3_RX_TX_IRQHandler(void)
@@ -80,6 +88,19 @@ static void irq_enable(int irq, uint8_t prio)
 {
     REG8(NVIC_IPR(irq)) = prio;
     REG32(NVIC_ISER(irq / 32)) = 1u << (irq % 32);
+}
+
+/* The AGM01 reaches I2C1 (PTC10/PTC11, A5/A4) with pins 2-3 of J6 and J7 on the shield, I2C0
+ * (PTE24/PTE25, D15/D14) with pins 1-2 (README). */
+static void imu_bus_init(int which)
+{
+    if (which == 1)
+        k64f_i2c_init(&g_i2c, I2C1_BASE, k64f_bus_hz, BOARD_I2C_HZ, BOARD_I2C_TIMEOUT_US,
+                      PORT_C, 10u, 11u, 2u);
+    else
+        k64f_i2c_init(&g_i2c, I2C0_BASE, k64f_bus_hz, BOARD_I2C_HZ, BOARD_I2C_TIMEOUT_US,
+                      PORT_E, 24u, 25u, 5u);
+    k64f_i2c_bus(&g_i2c, &g_bus);
 }
 
 static int imu_init(void)
@@ -203,6 +224,47 @@ static void hc_delay(void *ctx, uint32_t ms)
     k64f_delay_ms(ms);
 }
 
+/* After fw_app_init has sent ^ECHOF/^RWD/^MMOD: ask the driver for its fault flags and encoder
+ * usage and check that closed-loop speed (MOTOR_MODE 1) has an encoder feedback on both motors.
+ * Returns 1 ok, 0 it cannot work, -1 no answer within 200 ms. */
+static int motor_check(void)
+{
+    static const char q[] = "?FF\r~EMOD\r";
+    roboteq_parser_t p;
+    int got_ff = 0, got_emod = 0;
+    uint32_t t0;
+    uint8_t b;
+    int32_t v[2];
+    roboteq_parser_init(&p);
+    while (k64f_uart_send(&g_motor_uart, (const uint8_t *)q, sizeof q - 1u) == 0u) {
+    }
+    t0 = k64f_time_us();
+    while ((uint32_t)(k64f_time_us() - t0) < 200000u && !(got_ff && got_emod)) {
+        if (!ringbuf_get(&g_motor_uart.rx, &b))
+            continue;
+        if (roboteq_parser_feed(&p, b) != ROBOTEQ_EV_VALUE)
+            continue;
+        if (roboteq_parse_values(p.line, "FF", v, 1) == 1) {
+            k64f_motor_ff = v[0];
+            got_ff = 1;
+        } else if (roboteq_parse_values(p.line, "EMOD", v, 2) == 2) {
+            k64f_motor_emod[0] = v[0];
+            k64f_motor_emod[1] = v[1];
+            got_emod = 1;
+        }
+    }
+    v[0] = k64f_motor_emod[0];
+    v[1] = k64f_motor_emod[1];
+    if (!(got_ff && got_emod))
+        k64f_motor_check = -1;
+    else if (k64f_motor_ff != 0 ||
+             (MOTOR_MODE == 1 && !(roboteq_has_feedback(v, 2, 1) && roboteq_has_feedback(v, 2, 2))))
+        k64f_motor_check = 0;
+    else
+        k64f_motor_check = 1;
+    return (int)k64f_motor_check;
+}
+
 int main(void)
 {
     fw_app_cfg_t cfg;
@@ -216,9 +278,7 @@ int main(void)
                    sizeof g_link_rx, g_link_tx, sizeof g_link_tx);
     irq_enable(IRQ_UART3_RX_TX, 0x20u);
     irq_enable(IRQ_UART4_RX_TX, 0x20u);
-    k64f_i2c_init(&g_i2c, BOARD_IMU_I2C == 1 ? I2C1_BASE : I2C0_BASE, k64f_bus_hz, BOARD_I2C_HZ,
-                  BOARD_I2C_TIMEOUT_US);
-    k64f_i2c_bus(&g_i2c, &g_bus);
+    imu_bus_init(BOARD_IMU_I2C);
     k64f_encoders_init();
     __asm volatile ("cpsie i" ::: "memory");
 
@@ -227,13 +287,25 @@ int main(void)
         static const hc06_port_t port = {0, hc_set_baud, hc_write, hc_read, hc_delay};
         (void)hc06_setup(&port, BOARD_HC06_BAUD, BOARD_HC06_NAME);
     }
-    (void)imu_init();
+    /* The AGM01 on the configured bus; if it is silent there, the other bus (the shield's
+     * J6/J7 jumpers in the other position), and say which one answered (k64f_imu_bus). */
+    if (imu_init() == 0) {
+        k64f_imu_bus = BOARD_IMU_I2C;
+    } else {
+        imu_bus_init(BOARD_IMU_I2C == 1 ? 0 : 1);
+        if (imu_init() == 0)
+            k64f_imu_bus = BOARD_IMU_I2C == 1 ? 0 : 1;
+        else
+            imu_bus_init(BOARD_IMU_I2C);
+    }
     k64f_delay_ms(100u);        /* FXAS21002C standby -> active: 1/ODR + 60 ms */
 
     fw_app_default_cfg(&cfg);
     (void)fw_app_init(&g_app, &g_hal, &cfg);
     if (!g_imu_ok)
         fw_app_fault(&g_app, APP_FAULT_IMU);
+    if (motor_check() != 1)
+        fw_app_fault(&g_app, APP_FAULT_MOTOR);
     if (!clock_ok)
         k64f_led(1u, 0u, 1u);   /* magenta: not at 120 MHz; UART rates follow k64f_bus_hz */
 

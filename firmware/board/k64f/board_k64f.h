@@ -37,9 +37,14 @@ typedef struct {
     uint32_t base;
     uint32_t timeout_us;
     uint32_t errors;
+    uint32_t recoveries;            /* bus recoveries (9 SCL clocks + STOP by GPIO) done */
+    uint8_t port, scl_pin, sda_pin, mux;    /* the pins, for the GPIO bus recovery */
 } k64f_i2c_t;
+/* Recovers the bus (a slave may hold SDA low after a reset mid-transfer), then enables the
+ * module. port/scl_pin/sda_pin/mux: the SCL and SDA pins and their I2C mux (ALTn). */
 void k64f_i2c_init(k64f_i2c_t *i2c, uint32_t base, uint32_t bus_hz, uint32_t scl_hz,
-                   uint32_t timeout_us);
+                   uint32_t timeout_us, uint8_t port, uint8_t scl_pin, uint8_t sda_pin,
+                   uint8_t mux);
 void k64f_i2c_bus(k64f_i2c_t *i2c, i2c_bus_t *bus);
 
 /* Right encoder: FTM2 quadrature decoder; left encoder: PTB2/PTB3 edge interrupts. */

@@ -23,8 +23,10 @@ void k64f_encoders_init(void)
     uint32_t pdir;
     REG32(SIM_SCGC5) |= 1u << 10;                  /* PORTB */
     REG32(SIM_SCGC6) |= 1u << 26;                  /* FTM2 */
-    REG32(PORT_PCR(PORT_B, 18)) = PCR_MUX(6);      /* FTM2_QD_PHA */
-    REG32(PORT_PCR(PORT_B, 19)) = PCR_MUX(6);      /* FTM2_QD_PHB */
+    /* Open-collector encoder outputs, as on the left wheel: the pull-ups are needed or FTM2's
+     * inputs float (K64 RM 11.5.1 PCR PE/PS). */
+    REG32(PORT_PCR(PORT_B, 18)) = PCR_MUX(6) | PCR_PE | PCR_PS;    /* FTM2_QD_PHA */
+    REG32(PORT_PCR(PORT_B, 19)) = PCR_MUX(6) | PCR_PE | PCR_PS;    /* FTM2_QD_PHB */
     REG32(FTM_MODE(FTM2_BASE)) = 0x05u;            /* WPDIS | FTMEN */
     REG32(FTM_CNTIN(FTM2_BASE)) = 0u;
     REG32(FTM_MOD(FTM2_BASE)) = 0xFFFFu;

@@ -26,6 +26,7 @@
 #define MCG_BASE  0x40064000u
 #define MCG_C1    (MCG_BASE + 0x0u)
 #define MCG_C2    (MCG_BASE + 0x1u)
+#define MCG_C4    (MCG_BASE + 0x3u)
 #define MCG_C5    (MCG_BASE + 0x4u)
 #define MCG_C6    (MCG_BASE + 0x5u)
 #define MCG_S     (MCG_BASE + 0x6u)
@@ -35,6 +36,12 @@
 #define MCG_S_IREFST  0x10u
 #define MCG_S_PLLST   0x20u
 #define MCG_S_LOCK0   0x40u
+#define MCG_C1_IREFS  0x04u
+#define MCG_C2_RANGE0_MASK 0x30u
+#define MCG_C2_HGO0   0x08u
+#define MCG_C2_EREFS0 0x04u
+#define MCG_C4_DRST_DRS_LSB 0x20u
+#define MCG_C6_PLLS   0x40u
 
 /* PORT pin control and GPIO. */
 #define PORTA_BASE 0x40049000u

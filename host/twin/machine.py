@@ -1,0 +1,381 @@
+"""The emulated Cortex-M4F of the board twin: unicorn runs the Thumb-2 and FPU instructions of the
+unchanged image; this module adds what unicorn does not have: the memory map of the part, MMIO
+dispatch to the peripheral models, a time base, and exception entry/return (the NVIC's job).
+
+Time: one executed instruction is one core clock (the twin counts instructions, it does not model
+flash wait states or pipeline stalls), so simulated time = (instructions + skipped cycles) / core
+clock. Skipped cycles come from polling loops: when the image re-reads the same status register
+with no register write in between, nothing can change until the next peripheral event, so the
+twin jumps ahead (at most POLL_SKIP_US at a time) instead of executing the idle iterations. With
+``skip_polls=False`` every iteration runs (exact instruction counts for the bench).
+
+Exceptions (ARMv7-M ARM B1.5.6 "Exception entry behavior", B1.5.8 "Exception return behavior"):
+the twin stacks the extended 26-word frame (R0-R3, R12, LR, PC, xPSR, S0-S15, FPSCR, reserved)
+on every entry - the image's main loop uses the FPU, so with FPCCR.ASPEN/LSPEN at their reset
+value of 1 the chip reserves the same space (lazy stacking is not modelled: the registers are
+always saved) - sets LR to EXC_RETURN 0xFFFFFFE9 (thread mode, MSP, FP frame) and jumps to the
+vector. A branch to 0xFFFFFFxx is caught as the exception return and unstacks the frame. Nesting
+follows the NVIC priorities (lower value first, IPR high nibble only: K64 has 4 priority bits,
+K64 RM 3.2.2.1); PRIMASK (CPSID/CPSIE) masks all configurable interrupts.
+"""
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass, field
+
+from unicorn import (UC_ARCH_ARM, UC_HOOK_BLOCK, UC_HOOK_CODE, UC_HOOK_MEM_INVALID,
+                     UC_MODE_MCLASS, UC_MODE_THUMB, Uc, UcError)
+from unicorn import arm_const as A
+
+FLASH = (0x00000000, 0x00100000)       # program flash 1 MB (K64 RM 4.2 system memory map)
+SRAM_L = (0x1FFF0000, 0x00010000)      # SRAM_L 64 KB
+SRAM_U = (0x20000000, 0x00030000)      # SRAM_U 192 KB
+PERIPH = (0x40000000, 0x00100000)      # AIPS0/AIPS1 peripheral slots (4 KB each) + GPIO
+SCS = (0xE000E000, 0x00001000)         # System Control Space: SysTick, NVIC, SCB
+EXC_PAGE = 0xFFFFF000                  # EXC_RETURN values land here
+POLL_SKIP_US = 100.0
+POLL_WINDOW = 64                       # instructions between two reads for it to be a poll
+
+
+class TwinFault(Exception):
+    """The image did something the chip would refuse (ungated access, illegal clock...)."""
+
+
+@dataclass
+class Stats:
+    instructions: int = 0
+    skipped_cycles: int = 0
+    exceptions: int = 0
+    wfi: int = 0
+    by_irq: dict = field(default_factory=dict)
+
+
+class Machine:
+    def __init__(self, elf_path, *, skip_polls: bool = True, strict: bool = True):
+        from elftools.elf.elffile import ELFFile
+
+        self.skip_polls = skip_polls
+        self.strict = strict
+        self.violations: list[str] = []
+        self.uc = uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB | UC_MODE_MCLASS)
+        uc.ctl_set_cpu_model(A.UC_CPU_ARM_CORTEX_M4)
+        for base, size in (FLASH, SRAM_L, SRAM_U):
+            uc.mem_map(base, size)
+        uc.mem_map(EXC_PAGE, 0x1000)
+        uc.mem_write(EXC_PAGE, b"\x00\xbf" * 0x800)          # NOPs: fetched only to be caught
+        with open(elf_path, "rb") as fh:
+            elf = ELFFile(fh)
+            for seg in elf.iter_segments():
+                if seg["p_type"] == "PT_LOAD" and seg["p_filesz"]:
+                    uc.mem_write(seg["p_paddr"], seg.data())
+            self.symbols = {}
+            symtab = elf.get_section_by_name(".symtab")
+            for s in symtab.iter_symbols():
+                if s.name and s["st_info"]["type"] in ("STT_FUNC", "STT_OBJECT", "STT_NOTYPE"):
+                    self.symbols.setdefault(s.name, (s["st_value"], s["st_size"]))
+            self.elf_path = str(elf_path)
+        self.pages: dict[int, object] = {}        # 4 KB page -> peripheral model
+        self.periphs: list = []
+        self.core_hz = 20971520.0                 # the model of the MCG/SIM updates these
+        self.bus_hz = 20971520.0
+        self.cycles_skipped = 0
+        self.icount = 0
+        self.stop_at = 0
+        self.stats = Stats()
+        self._ninstr: dict[tuple[int, int], int] = {}
+        self._last_read: dict[int, int] = {}
+        self._stop_reason = None
+        self.exc_stack: list[int] = []            # active exception numbers, innermost last
+        self.nvic = None                          # set by the NVIC model
+        self.wfi_addrs = self._find_wfi()
+        uc.mmio_map(PERIPH[0], PERIPH[1], self._mmio_read, PERIPH[0], self._mmio_write, PERIPH[0])
+        uc.mmio_map(SCS[0], SCS[1], self._mmio_read, SCS[0], self._mmio_write, SCS[0])
+        uc.hook_add(UC_HOOK_BLOCK, self._on_block)
+        uc.hook_add(UC_HOOK_CODE, self._on_excret, begin=EXC_PAGE, end=EXC_PAGE + 0xFFF)
+        for a in self.wfi_addrs:
+            uc.hook_add(UC_HOOK_CODE, self._on_wfi, begin=a, end=a)
+        uc.hook_add(UC_HOOK_MEM_INVALID, self._on_invalid)
+        sp, pc = struct.unpack("<II", bytes(uc.mem_read(0, 8)))
+        uc.reg_write(A.UC_ARM_REG_MSP, sp)
+        uc.reg_write(A.UC_ARM_REG_SP, sp)
+        self.pc = pc
+        self.halted = False
+
+    # -- image helpers ----------------------------------------------------------------------
+    def _find_wfi(self) -> list[int]:
+        """Addresses of the WFI instructions in the functions main and Reset_Handler."""
+        out = []
+        for name in ("main", "Reset_Handler"):
+            if name not in self.symbols:
+                continue
+            addr, size = self.symbols[name]
+            addr &= ~1
+            code = bytes(self.uc.mem_read(addr, size))
+            i = 0
+            while i + 1 < len(code):
+                hw = code[i] | (code[i + 1] << 8)
+                if hw == 0xBF30:
+                    out.append(addr + i)
+                i += 4 if (hw >> 11) in (0x1D, 0x1E, 0x1F) else 2
+        return out
+
+    def sym(self, name: str) -> int:
+        return self.symbols[name][0]
+
+    def read(self, addr: int, n: int) -> bytes:
+        return bytes(self.uc.mem_read(addr, n))
+
+    def read_u32(self, addr: int) -> int:
+        return struct.unpack("<I", self.read(addr, 4))[0]
+
+    # -- peripherals ------------------------------------------------------------------------
+    def attach(self, periph) -> None:
+        for page in range(periph.base & ~0xFFF, periph.base + periph.size, 0x1000):
+            self.pages[page] = periph
+        self.periphs.append(periph)
+        periph.machine = self
+
+    def violation(self, text: str) -> None:
+        self.violations.append(f"t={self.now_s() * 1e3:.3f} ms: {text}")
+        if self.strict:
+            raise TwinFault(text)
+
+    def _dispatch(self, addr: int):
+        p = self.pages.get(addr & ~0xFFF)
+        if p is None:
+            self.violation(f"access to 0x{addr:08X}: no peripheral modelled there (a bus fault "
+                           "on the chip if nothing is mapped)")
+        if not p.clock_on():
+            self.violation(f"access to {p.name} at 0x{addr:08X} with its clock gate off "
+                           f"({p.gate_text}): a bus fault on the chip (K64 RM 12.2.x SIM_SCGCn)")
+        return p
+
+    def _mmio_read(self, uc, off, size, base):
+        addr = base + off
+        p = self._dispatch(addr)
+        if self.skip_polls:
+            ic = self.icount
+            last = self._last_read.get(addr)
+            if last is not None and ic - last < POLL_WINDOW:
+                self._skip_idle()
+            self._last_read[addr] = self.icount
+        return p.read(addr - p.base, size) & ((1 << (8 * size)) - 1)
+
+    def _mmio_write(self, uc, off, size, value, base):
+        addr = base + off
+        p = self._dispatch(addr)
+        self._last_read.clear()
+        p.write(addr - p.base, size, value)
+        self.stop_at = 0            # re-evaluate events and interrupts after this block
+
+    def _skip_idle(self) -> None:
+        """A polling re-read: jump to the next event (or POLL_SKIP_US) instead of spinning."""
+        now = self.now()
+        nxt = self.next_event()
+        cap = now + int(POLL_SKIP_US * 1e-6 * self.core_hz)
+        target = cap if nxt is None else min(nxt, cap)
+        if target > now:
+            self.cycles_skipped += target - now
+            self.stats.skipped_cycles += target - now
+            self._run_events()
+            self.stop_at = 0
+
+    # -- time -------------------------------------------------------------------------------
+    def now(self) -> int:
+        """Core clock cycles since reset."""
+        return self.icount + self.cycles_skipped
+
+    def now_s(self) -> float:
+        return self.time_base_s + (self.now() - self.time_base_cycles) / self.core_hz
+
+    time_base_s = 0.0
+    time_base_cycles = 0
+
+    def set_core_hz(self, hz: float, bus_hz: float) -> None:
+        """The MCG/SIM models call this when the clock tree changes."""
+        t = self.now_s()
+        self.time_base_s = t
+        self.time_base_cycles = self.now()
+        self.core_hz = float(hz)
+        self.bus_hz = float(bus_hz)
+        for p in self.periphs:
+            p.clock_changed()
+
+    def s_to_cycles(self, s: float) -> int:
+        return self.time_base_cycles + int(math.ceil((s - self.time_base_s) * self.core_hz - 1e-6))
+
+    def next_event(self):
+        best = None
+        for p in self.periphs:
+            t = p.next_event_s()
+            if t is not None:
+                c = self.s_to_cycles(t)
+                if best is None or c < best:
+                    best = c
+        return best
+
+    def _run_events(self) -> None:
+        t = self.now_s()
+        for p in self.periphs:
+            p.advance(t)
+
+    # -- hooks ------------------------------------------------------------------------------
+    def _count(self, address: int, size: int) -> int:
+        key = (address, size)
+        n = self._ninstr.get(key)
+        if n is None:
+            code = bytes(self.uc.mem_read(address, size))
+            n, i = 0, 0
+            while i + 1 < len(code):
+                hw = code[i] | (code[i + 1] << 8)
+                i += 4 if (hw >> 11) in (0x1D, 0x1E, 0x1F) else 2
+                n += 1
+            self._ninstr[key] = n
+        return n
+
+    def _on_block(self, uc, address, size, data):
+        self.icount += self._count(address, size)
+        self.stats.instructions = self.icount
+        if self.now() >= self.stop_at:
+            uc.emu_stop()
+
+    def _on_wfi(self, uc, address, size, data):
+        self._stop_reason = ("wfi", address)
+        uc.emu_stop()
+
+    def _on_excret(self, uc, address, size, data):
+        self._stop_reason = ("excret", address | 1)
+        uc.emu_stop()
+
+    def _on_invalid(self, uc, access, address, size, value, data):
+        self._stop_reason = ("fault", address)
+        return False
+
+    # -- exceptions -------------------------------------------------------------------------
+    def current_priority(self) -> int:
+        if not self.exc_stack:
+            return 256
+        return min(self.nvic.exc_priority(e) for e in self.exc_stack)
+
+    def _primask(self) -> int:
+        return self.uc.reg_read(A.UC_ARM_REG_PRIMASK) & 1
+
+    def _enter(self, exc: int) -> None:
+        uc = self.uc
+        sp = uc.reg_read(A.UC_ARM_REG_SP)
+        frame_words = 26
+        align = (sp - 4 * frame_words) & 4       # 8-byte stack alignment (CCR.STKALIGN = 1)
+        sp_new = (sp - 4 * frame_words) & ~7
+        regs = [uc.reg_read(r) for r in (A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2,
+                                          A.UC_ARM_REG_R3, A.UC_ARM_REG_R12, A.UC_ARM_REG_LR)]
+        xpsr = uc.reg_read(A.UC_ARM_REG_XPSR)
+        if align or (sp & 4):
+            xpsr |= 1 << 9
+        else:
+            xpsr &= ~(1 << 9)
+        fregs = [uc.reg_read(getattr(A, f"UC_ARM_REG_S{i}")) for i in range(16)]
+        fpscr = uc.reg_read(A.UC_ARM_REG_FPSCR)
+        words = regs + [self.pc & ~1, xpsr | (1 << 24)] + fregs + [fpscr, 0]
+        uc.mem_write(sp_new, struct.pack("<26I", *[w & 0xFFFFFFFF for w in words]))
+        self._frames = getattr(self, "_frames", [])
+        self._frames.append((sp, sp_new))
+        uc.reg_write(A.UC_ARM_REG_SP, sp_new)
+        uc.reg_write(A.UC_ARM_REG_LR, 0xFFFFFFE9)
+        self.exc_stack.append(exc)
+        vec = self.read_u32(4 * exc)
+        self.pc = vec
+        self.stats.exceptions += 1
+        self.stats.by_irq[exc - 16] = self.stats.by_irq.get(exc - 16, 0) + 1
+        self.nvic.activate(exc)
+        self.icount += 12                          # exception entry latency (12 cycles)
+
+    def _return(self) -> None:
+        uc = self.uc
+        if not self.exc_stack:
+            self.violation("exception return with no active exception")
+            return
+        exc = self.exc_stack.pop()
+        self.nvic.deactivate(exc)
+        sp_old, sp_frame = self._frames.pop()
+        w = struct.unpack("<26I", self.read(sp_frame, 104))
+        for r, v in zip((A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2, A.UC_ARM_REG_R3,
+                         A.UC_ARM_REG_R12, A.UC_ARM_REG_LR), w[0:6]):
+            uc.reg_write(r, v)
+        for i in range(16):
+            uc.reg_write(getattr(A, f"UC_ARM_REG_S{i}"), w[8 + i])
+        uc.reg_write(A.UC_ARM_REG_FPSCR, w[24])
+        uc.reg_write(A.UC_ARM_REG_SP, sp_old)
+        xpsr = w[7]
+        uc.reg_write(A.UC_ARM_REG_APSR, xpsr & 0xF80F0000)
+        self.pc = w[6] | 1
+        self.icount += 10
+
+    def _take_interrupt(self) -> bool:
+        """Enter the highest-priority pending, enabled exception that may preempt."""
+        if self.nvic is None:
+            return False
+        exc = self.nvic.pending_exception(self.current_priority(), self._primask())
+        if exc is None:
+            return False
+        self._enter(exc)
+        return True
+
+    # -- running ----------------------------------------------------------------------------
+    def run_for(self, seconds: float) -> None:
+        self.run_until(lambda: False, self.now_s() + seconds)
+
+    def run_until(self, predicate, t_end_s: float) -> bool:
+        """Runs until predicate() is true (checked after every stop) or t_end_s. Returns
+        whether the predicate became true."""
+        uc = self.uc
+        while True:
+            if predicate():
+                return True
+            end = self.s_to_cycles(t_end_s)
+            now = self.now()
+            if now >= end:
+                return False
+            self._run_events()
+            while self._take_interrupt():
+                pass
+            nxt = self.next_event()
+            stop = end if nxt is None else min(nxt, end)
+            if self.nvic is not None and self.nvic.any_pending_enabled():
+                stop = min(stop, now + 64)       # masked by PRIMASK: look again soon
+            self.stop_at = max(stop, now + 1)
+            self._stop_reason = None
+            try:
+                uc.emu_start(self.pc | 1, 0xFFFFFFFF)
+            except UcError as exc:
+                pc = uc.reg_read(A.UC_ARM_REG_PC)
+                if pc >= 0xFFFFFF00:
+                    self._stop_reason = ("excret", pc)
+                elif self._stop_reason and self._stop_reason[0] == "excret":
+                    pass
+                else:
+                    raise TwinFault(f"CPU fault at pc=0x{pc:08X}: {exc} "
+                                    f"({self._stop_reason})") from None
+            self.pc = uc.reg_read(A.UC_ARM_REG_PC)
+            reason = self._stop_reason
+            if reason is None:
+                continue
+            if reason[0] == "excret":
+                self._return()
+            elif reason[0] == "wfi":
+                self.stats.wfi += 1
+                self.pc = reason[1] + 2
+                # sleep until an interrupt is pending (WFI wakes even with PRIMASK set)
+                while not (self.nvic.any_pending_enabled()):
+                    nxt = self.next_event()
+                    if nxt is None or nxt >= end:
+                        self.cycles_skipped += max(0, end - self.now())
+                        self._run_events()
+                        break
+                    self.cycles_skipped += max(1, nxt - self.now())
+                    self._run_events()
+                    if predicate():
+                        break
+            elif reason[0] == "fault":
+                raise TwinFault(f"invalid memory access at 0x{reason[1]:08X} "
+                                f"(pc=0x{self.pc:08X})")
