@@ -33,6 +33,8 @@ from .devices.roboteq import Roboteq
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_ELF = ROOT / "build" / "k64f" / "firmware.elf"
 README = ROOT / "firmware" / "board" / "k64f" / "README.md"
+# A robot at rest, level, heading 0: gyro (rad/s), accel (m/s^2), mag (uT) as host.sim orders them
+REST_IMU = (0.0, 0.0, 0.0, 0.0, 0.0, 9.80665, 20.0, 0.0, -40.0)
 
 
 def wiring_table(path=README) -> dict:
@@ -85,7 +87,7 @@ class Stimulus:
         self.events.append((t, kind, payload))
         self.events.sort(key=lambda e: e[0])
         if self.board.m is not None:
-            self.board.m.stop_at = 0
+            self.board.m.wake(self.events[0][0])
 
     def next_event_s(self):
         return self.events[0][0] if self.events else None
@@ -99,7 +101,8 @@ class Stimulus:
 class Board:
     def __init__(self, elf=None, *, ext_ref_hz=50e6, imu_bus: int = 1, hc06_baud: int = 115200,
                  hc06_present: bool = True, hc06_name: str = "NWMR", skip_polls: bool = True,
-                 strict: bool = True, config=None, sda_stuck: bool = False):
+                 strict: bool = True, config=None, sda_stuck: bool = False,
+                 pll_locks: bool = True):
         elf = Path(elf) if elf else DEFAULT_ELF
         if not elf.exists():
             raise FileNotFoundError(f"{elf} not found: build it with `make flash-ready`")
@@ -108,7 +111,7 @@ class Board:
         m = self.m = Machine(elf, skip_polls=skip_polls, strict=strict)
         self.sim = Sim()
         self.wdog = Wdog()
-        self.mcg = Mcg(ext_ref_hz)
+        self.mcg = Mcg(ext_ref_hz, pll_locks)
         self.osc = Osc()
         self.mcg.sim = self.sim
         self.sim.mcg = self.mcg
@@ -254,7 +257,8 @@ class Board:
                     self.stim.events.append((t0 + (t1 - t0) * (i + 1) / (n + 1), "enc", (wheel, step)))
             self.enc_raw[wheel] = target
         self.stim.events.sort(key=lambda e: e[0])
-        self.m.stop_at = 0
+        if self.stim.events:
+            self.m.wake(self.stim.events[0][0])
 
     def next_tick_s(self) -> float:
         t = self.pit.next_event_s()
@@ -272,6 +276,11 @@ class Board:
         self.move_encoders(int(enc[0]) * rs, int(enc[1]) * ls, now, max(now, t_tick - 600e-6))
         self.stim.add(t_imu, "imu", (list(imu9[0:3]), list(imu9[3:6]), list(imu9[6:9])))
         return t_tick
+
+    def global_i32(self, name: str) -> int:
+        """A 32-bit global of the image (e.g. k64f_imu_bus), signed."""
+        v = self.m.read_u32(self.m.sym(name))
+        return v - (1 << 32) if v & 0x80000000 else v
 
     # -- running ------------------------------------------------------------------------------
     def run_for(self, s: float) -> None:

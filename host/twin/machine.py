@@ -158,7 +158,7 @@ class Machine:
             ic = self.icount
             last = self._last_read.get(addr)
             if last is not None and ic - last < POLL_WINDOW:
-                self._skip_idle()
+                self._skip_idle(getattr(p, "time_source", False))
             self._last_read[addr] = self.icount
         return p.read(addr - p.base, size) & ((1 << (8 * size)) - 1)
 
@@ -167,14 +167,27 @@ class Machine:
         p = self._dispatch(addr)
         self._last_read.clear()
         p.write(addr - p.base, size, value)
-        self.stop_at = 0            # re-evaluate events and interrupts after this block
 
-    def _skip_idle(self) -> None:
-        """A polling re-read: jump to the next event (or POLL_SKIP_US) instead of spinning."""
+    def wake(self, t_s: float | None = None) -> None:
+        """A model has a new event at t_s (None: an interrupt may be due now): stop there."""
+        c = 0 if t_s is None else self.s_to_cycles(t_s)
+        if c < self.stop_at:
+            self.stop_at = c
+
+    def _skip_idle(self, time_source: bool) -> None:
+        """A polling re-read: jump to the next event instead of spinning. Re-reading a timer
+        (a time-bounded wait) jumps at most POLL_SKIP_US; re-reading a status register jumps
+        only when an event is due within POLL_SKIP_US (a loop bounded by an iteration count
+        must run its iterations)."""
         now = self.now()
         nxt = self.next_event()
         cap = now + int(POLL_SKIP_US * 1e-6 * self.core_hz)
-        target = cap if nxt is None else min(nxt, cap)
+        if time_source:
+            target = cap if nxt is None else min(nxt, cap)
+        elif nxt is not None and nxt <= cap:
+            target = nxt
+        else:
+            return
         if target > now:
             self.cycles_skipped += target - now
             self.stats.skipped_cycles += target - now
@@ -341,7 +354,8 @@ class Machine:
                 pass
             nxt = self.next_event()
             stop = end if nxt is None else min(nxt, end)
-            if self.nvic is not None and self.nvic.any_pending_enabled():
+            if self.nvic is not None and self._primask() and \
+                    self.nvic.pending_exception(self.current_priority(), 0) is not None:
                 stop = min(stop, now + 64)       # masked by PRIMASK: look again soon
             self.stop_at = max(stop, now + 1)
             self._stop_reason = None

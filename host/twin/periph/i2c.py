@@ -148,7 +148,7 @@ class I2c(Periph):
         self.s &= ~0x80                     # TCF = 0 while transferring
         self.pending = what
         self.busy_until = self.now_s() + 9.0 / self.scl_hz()
-        self.machine.stop_at = 0
+        self.machine.wake(self.busy_until)
 
     def _abort(self) -> None:
         self.pending = None

@@ -57,9 +57,10 @@ class Osc(Periph):
 class Mcg(Periph):
     name = "MCG"
 
-    def __init__(self, ext_ref_hz: float | None = 50e6):
+    def __init__(self, ext_ref_hz: float | None = 50e6, pll_locks: bool = True):
         super().__init__(0x40064000)
         self.ext_ref_hz = ext_ref_hz       # None: no clock on EXTAL0 (PHY not running)
+        self.pll_locks = pll_locks         # False: fault injection, LOCK0 never sets
         self.r = {0x0: 0x04, 0x1: 0x80, 0x2: 0x00, 0x3: 0x00, 0x4: 0x00, 0x5: 0x00, 0x6: 0x10,
                   0x8: 0x02, 0xC: 0x00, 0xD: 0x80}
         self.mode = "FEI"
@@ -170,6 +171,7 @@ class Mcg(Periph):
             self.pending.append((t + SWITCH_S, "PLLST", plls))
         clks = c1 >> 6
         self.pending.append((t + SWITCH_S, "CLKST", clks))
+        self.machine.wake(t + SWITCH_S)
 
     def _apply(self, field: str, v: int, t: float) -> None:
         s = self.r[0x6]
@@ -186,9 +188,10 @@ class Mcg(Periph):
             if v:
                 ref = self.ext_ref_hz / ((self.r[0x4] & 0x1F) + 1)
                 vco = self.pll_hz()
-                if 2e6 <= ref <= 4e6 and 90e6 <= vco <= 180e6:
+                if 2e6 <= ref <= 4e6 and 90e6 <= vco <= 180e6 and self.pll_locks:
                     self.pending.append((t + 150e-6 + 1075.0 / ref, "LOCK0", 1))
-                else:
+                    self.machine.wake(t + 150e-6 + 1075.0 / ref)
+                elif self.pll_locks:
                     self.machine.violations.append(
                         f"MCG: PLL reference {ref / 1e6:.3f} MHz / VCO {vco / 1e6:.1f} MHz out "
                         "of range (2-4 MHz, 90-180 MHz): no lock")

@@ -74,7 +74,7 @@ class Nvic(Periph):
             self.level |= 1 << irq
         else:
             self.level &= ~(1 << irq)
-        if on and self.machine is not None:
+        if on and self.machine is not None and self.enabled >> irq & 1:
             self.machine.stop_at = 0
 
     # registers
@@ -100,10 +100,12 @@ class Nvic(Periph):
     def write(self, off, size, value):
         if 0x100 <= off < 0x120:
             self.enabled |= value << (32 * ((off - 0x100) // 4))
+            self.machine.stop_at = 0
         elif 0x180 <= off < 0x1A0:
             self.enabled &= ~(value << (32 * ((off - 0x180) // 4)))
         elif 0x200 <= off < 0x220:
             self.pending |= value << (32 * ((off - 0x200) // 4))
+            self.machine.stop_at = 0
         elif 0x280 <= off < 0x2A0:
             self.pending &= ~(value << (32 * ((off - 0x280) // 4)))
         elif 0x400 <= off < 0x400 + N_IRQ:

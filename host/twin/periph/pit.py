@@ -17,6 +17,7 @@ IRQ_PIT0 = 48
 
 class Pit(Periph):
     name = "PIT"
+    time_source = True              # re-reading CVAL is a time-bounded wait: the twin skips it
 
     def __init__(self, sim):
         super().__init__(0x40037000, (sim, "SCGC6", 23), "SIM_SCGC6[PIT] bit 23")
@@ -93,6 +94,8 @@ class Pit(Periph):
                     self.expiries_seen[n] = 0
                     if value & 4 and n > 0:
                         self.chain_base[n] = self._expiries(n - 1, t)
+                    if n == 0:
+                        self.machine.wake(t + self._period_s(0))
             elif r == 0xC and value & 1:
                 self.advance(t)
                 self.tif[n] = 0

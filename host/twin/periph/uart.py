@@ -99,6 +99,7 @@ class Uart(Periph):
             self.tx_buf = None
             self.tx_shift_end = t + 10.0 / b
             self.s1 |= 0x80                  # TDRE: D empty again, TC stays 0
+            self.machine.wake(self.tx_shift_end)
 
     def inject(self, data: bytes, baud: float, t0: float | None = None) -> None:
         """The device sends data at its rate, starting at t0 (default: now, or after the
@@ -109,8 +110,8 @@ class Uart(Periph):
         for b in data:
             t += 10.0 / baud
             self.rx_queue.append((t, b, baud))
-        if self.machine is not None:
-            self.machine.stop_at = 0
+        if self.machine is not None and self.rx_queue:
+            self.machine.wake(self.rx_queue[0][0])
 
     def next_event_s(self):
         ts = []
