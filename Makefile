@@ -17,7 +17,7 @@ CORE_FP     := $(shell cat firmware/core/core.flags)
 CORE_INC    := -Ifirmware/core/include -I$(GEN)
 CORE_SRCS   := $(wildcard firmware/core/src/*.c)
 
-.PHONY: all main venv generate core-check core test report fuzz clean help
+.PHONY: all main venv generate core-check core test twin-test report fuzz clean help
 
 all: main
 
@@ -33,6 +33,7 @@ help:
 	@echo "make            main job: codegen, firmware image, closed-loop demo and report"
 	@echo "make report     only the closed-loop simulation report (build/report/)"
 	@echo "make test       all tests (pytest)"
+	@echo "make twin-test  the K64F image on the board twin (python -m host twin)"
 	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
 	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"
 	@echo "make flash-ready / flash / mps2 / qemu-test / bench   firmware targets"
@@ -69,6 +70,11 @@ HAVE_ARM_GCC := $(shell command -v arm-none-eabi-gcc 2>/dev/null)
 
 test: $(GEN_STAMP) $(if $(HAVE_ARM_GCC),flash-ready mps2)
 	$(PY) -m pytest
+
+# The board twin: build/k64f/firmware.elf run unchanged on the emulated FRDM-K64F (host/twin;
+# needs unicorn, in the dev extras). `make test` runs the same tests (they skip without unicorn).
+twin-test: $(GEN_STAMP) flash-ready
+	$(PY) -m pytest tests/test_twin.py
 
 # libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang).
 FUZZ_SECONDS ?= 60

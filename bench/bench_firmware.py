@@ -257,6 +257,17 @@ def stack_depth(objdir: Path) -> dict:
             "indirect_targets": sorted(p.split(":")[-1] for p in indirect)}
 
 
+def twin_section(image: str) -> dict:
+    """The K64F image itself on the board twin (host/twin): instructions per 50 Hz tick and per
+    control tick with the drivers and I2C waits, and the boot time to the first tick."""
+    try:
+        import unicorn  # noqa: F401
+        from host.twin.bench import measure
+    except ImportError as exc:
+        return {"skipped": f"board twin unavailable: {exc}"}
+    return measure(image)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--elf", default="build/mps2/firmware-replay.elf")
@@ -302,6 +313,8 @@ def main(argv: list[str] | None = None) -> int:
                     "sections": {k: v["size"] for k, v in img["sections"].items()}}
     res["stack"] = stack_depth(Path(args.objdir))
     res["stack"]["reserved_bytes"] = img["sections"].get(".stack", {}).get("size")
+    log("bench: the K64F image on the board twin (drivers and I2C waits included)")
+    res["k64f_twin"] = twin_section(args.image)
     res["targets"] = TARGETS
     res["pass"] = {"fusion_step": fusion < TARGETS["fusion_step_instructions"],
                    "control_step": control < TARGETS["control_step_instructions"],
@@ -332,6 +345,16 @@ def main(argv: list[str] | None = None) -> int:
     log(f"stack: main {s['main_worst_bytes']} B ({' > '.join(s['main_worst_path'][:6])}...), "
         f"loop {s['loop_worst_bytes']} B, nested ISRs {s['nested_isr_bytes']} B, "
         f"worst {s['total_worst_bytes']} B of {s['reserved_bytes']} reserved: {ok('stack')}")
+    tw = res["k64f_twin"]
+    if "skipped" in tw:
+        log(f"K64F twin: {tw['skipped']}")
+    else:
+        log(f"K64F image on the twin: fw_app_tick {tw['fusion_tick_instructions']['mean']:.0f} "
+            f"instructions per fusion tick, {tw['control_tick_instructions']['mean']:.0f} per "
+            f"control tick (I2C waits included; whole tick incl. UART ISRs "
+            f"{tw['whole_fusion_tick_instructions']:.0f} / "
+            f"{tw['whole_control_tick_instructions']:.0f}); boot to first tick "
+            f"{tw['boot_to_first_tick_s']:.3f} s")
     log(f"bench: wrote {out}")
     return 0
 

@@ -38,6 +38,14 @@ POLL_SKIP_US = 100.0
 POLL_WINDOW = 64                       # instructions between two reads for it to be a poll
 
 
+_FRAME_REGS = [A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2, A.UC_ARM_REG_R3,
+               A.UC_ARM_REG_R12, A.UC_ARM_REG_LR, A.UC_ARM_REG_XPSR] + \
+    [getattr(A, f"UC_ARM_REG_S{i}") for i in range(16)] + [A.UC_ARM_REG_FPSCR]
+_RET_REGS = [A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2, A.UC_ARM_REG_R3,
+             A.UC_ARM_REG_R12, A.UC_ARM_REG_LR] + \
+    [getattr(A, f"UC_ARM_REG_S{i}") for i in range(16)] + [A.UC_ARM_REG_FPSCR, A.UC_ARM_REG_SP]
+
+
 class TwinFault(Exception):
     """The image did something the chip would refuse (ungated access, illegal clock...)."""
 
@@ -218,19 +226,28 @@ class Machine:
     def s_to_cycles(self, s: float) -> int:
         return self.time_base_cycles + int(math.ceil((s - self.time_base_s) * self.core_hz - 1e-6))
 
+    def _timed(self) -> list:
+        """The models that have events of their own (override next_event_s)."""
+        from .periph.base import Periph
+        if getattr(self, "_timed_cache", None) is None or len(self._timed_n) != len(self.periphs):
+            self._timed_cache = [p for p in self.periphs
+                                 if type(p).next_event_s is not Periph.next_event_s or
+                                 type(p).advance is not Periph.advance or
+                                 hasattr(p, "_n")]
+            self._timed_n = list(self.periphs)
+        return self._timed_cache
+
     def next_event(self):
         best = None
-        for p in self.periphs:
+        for p in self._timed():
             t = p.next_event_s()
-            if t is not None:
-                c = self.s_to_cycles(t)
-                if best is None or c < best:
-                    best = c
-        return best
+            if t is not None and (best is None or t < best):
+                best = t
+        return None if best is None else self.s_to_cycles(best)
 
     def _run_events(self) -> None:
         t = self.now_s()
-        for p in self.periphs:
+        for p in self._timed():
             p.advance(t)
 
     # -- hooks ------------------------------------------------------------------------------
@@ -280,15 +297,15 @@ class Machine:
         frame_words = 26
         align = (sp - 4 * frame_words) & 4       # 8-byte stack alignment (CCR.STKALIGN = 1)
         sp_new = (sp - 4 * frame_words) & ~7
-        regs = [uc.reg_read(r) for r in (A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2,
-                                          A.UC_ARM_REG_R3, A.UC_ARM_REG_R12, A.UC_ARM_REG_LR)]
-        xpsr = uc.reg_read(A.UC_ARM_REG_XPSR)
+        vals = uc.reg_read_batch(_FRAME_REGS)
+        regs = list(vals[0:6])
+        xpsr = vals[6]
         if align or (sp & 4):
             xpsr |= 1 << 9
         else:
             xpsr &= ~(1 << 9)
-        fregs = [uc.reg_read(getattr(A, f"UC_ARM_REG_S{i}")) for i in range(16)]
-        fpscr = uc.reg_read(A.UC_ARM_REG_FPSCR)
+        fregs = list(vals[7:23])
+        fpscr = vals[23]
         words = regs + [self.pc & ~1, xpsr | (1 << 24)] + fregs + [fpscr, 0]
         uc.mem_write(sp_new, struct.pack("<26I", *[w & 0xFFFFFFFF for w in words]))
         self._frames = getattr(self, "_frames", [])
@@ -312,13 +329,7 @@ class Machine:
         self.nvic.deactivate(exc)
         sp_old, sp_frame = self._frames.pop()
         w = struct.unpack("<26I", self.read(sp_frame, 104))
-        for r, v in zip((A.UC_ARM_REG_R0, A.UC_ARM_REG_R1, A.UC_ARM_REG_R2, A.UC_ARM_REG_R3,
-                         A.UC_ARM_REG_R12, A.UC_ARM_REG_LR), w[0:6]):
-            uc.reg_write(r, v)
-        for i in range(16):
-            uc.reg_write(getattr(A, f"UC_ARM_REG_S{i}"), w[8 + i])
-        uc.reg_write(A.UC_ARM_REG_FPSCR, w[24])
-        uc.reg_write(A.UC_ARM_REG_SP, sp_old)
+        uc.reg_write_batch(list(zip(_RET_REGS, list(w[0:6]) + list(w[8:24]) + [w[24], sp_old])))
         xpsr = w[7]
         uc.reg_write(A.UC_ARM_REG_APSR, xpsr & 0xF80F0000)
         self.pc = w[6] | 1
