@@ -426,3 +426,38 @@ def test_pit_overrun_latches_a_deadline_fault():
     b.m.uc.ctl_flush_tb()           # hooks apply to code translated from now on
     _ends_stopped_with(app, F_DEADLINE, ticks=10)
     assert b.fa.app_faults() & F_IMU == 0
+
+
+# ------------------------------------------------------------------------ the models refuse
+def test_access_to_an_ungated_peripheral_faults():
+    from host.twin.machine import TwinFault
+    b = new_board()
+    b.boot()
+    b.sim.regs["SCGC4"] &= ~(1 << 13)              # UART3 clock gate off under the image
+    with pytest.raises(TwinFault, match="UART3.*clock gate off"):
+        run_ticks(b, 3)
+
+
+def test_illegal_mcg_transition_is_refused():
+    b = new_board(strict=False)
+    b.boot()
+    assert b.mcg.mode == "PEE"
+    c6 = b.mcg.r[0x5]
+    b.mcg.write(0x5, 1, c6 & ~0x40)                # PLLS = 0 in PEE: PEE -> FEE, not in RM 25.4.1.1
+    assert b.mcg.r[0x5] == c6 and b.mcg.mode == "PEE"
+    assert any("illegal mode transition PEE -> FEE" in v for v in b.m.violations)
+
+
+def test_a_wrong_uart_divider_garbles_the_bytes():
+    """SBR 32 -> 33 at 60 MHz (3 % slow): the Roboteq cannot read the commands."""
+    b = new_board()
+    b.boot()
+    b.uart3.r[0x1] = (b.uart3.r[0x1] + 1) & 0xFF  # SBR 32 -> 33 (BRFA kept): ~3 % slow
+    ratio = b.uart3.baud() / 115200
+    assert abs(ratio - 1) > 0.03
+    n0 = b.roboteq.motion_lines
+    t0 = b.m.now_s()
+    run_ticks(b, 3)
+    assert b.roboteq.motion_lines == n0
+    sent = bytes(x for t, x in b.uart3.tx_log if t > t0)
+    assert len(sent) >= 3 * 14 and b"!G 1 0" not in sent

@@ -147,21 +147,33 @@ class Machine:
     def violation(self, text: str) -> None:
         self.violations.append(f"t={self.now_s() * 1e3:.3f} ms: {text}")
         if self.strict:
-            raise TwinFault(text)
+            if self._in_emu:
+                # raising inside a unicorn callback would be swallowed: stop, raise after
+                self._pending_fault = text
+                self.uc.emu_stop()
+            else:
+                raise TwinFault(text)
+
+    _in_emu = False
+    _pending_fault = None
 
     def _dispatch(self, addr: int):
         p = self.pages.get(addr & ~0xFFF)
         if p is None:
             self.violation(f"access to 0x{addr:08X}: no peripheral modelled there (a bus fault "
                            "on the chip if nothing is mapped)")
+            return None
         if not p.clock_on():
             self.violation(f"access to {p.name} at 0x{addr:08X} with its clock gate off "
-                           f"({p.gate_text}): a bus fault on the chip (K64 RM 12.2.x SIM_SCGCn)")
+                           f"({p.gate_text}): a bus fault on the chip (RM 12.2.8-12.2.13)")
+            return None
         return p
 
     def _mmio_read(self, uc, off, size, base):
         addr = base + off
         p = self._dispatch(addr)
+        if p is None:
+            return 0
         if self.skip_polls:
             ic = self.icount
             last = self._last_read.get(addr)
@@ -173,6 +185,8 @@ class Machine:
     def _mmio_write(self, uc, off, size, value, base):
         addr = base + off
         p = self._dispatch(addr)
+        if p is None:
+            return
         self._last_read.clear()
         p.write(addr - p.base, size, value)
 
@@ -371,6 +385,7 @@ class Machine:
             self.stop_at = max(stop, now + 1)
             self._stop_reason = None
             try:
+                self._in_emu = True
                 uc.emu_start(self.pc | 1, 0xFFFFFFFF)
             except UcError as exc:
                 pc = uc.reg_read(A.UC_ARM_REG_PC)
@@ -381,6 +396,11 @@ class Machine:
                 else:
                     raise TwinFault(f"CPU fault at pc=0x{pc:08X}: {exc} "
                                     f"({self._stop_reason})") from None
+            finally:
+                self._in_emu = False
+            if self._pending_fault is not None:
+                text, self._pending_fault = self._pending_fault, None
+                raise TwinFault(text)
             self.pc = uc.reg_read(A.UC_ARM_REG_PC)
             reason = self._stop_reason
             if reason is None:
