@@ -461,3 +461,20 @@ def test_a_wrong_uart_divider_garbles_the_bytes():
     assert b.roboteq.motion_lines == n0
     sent = bytes(x for t, x in b.uart3.tx_log if t > t0)
     assert len(sent) >= 3 * 14 and b"!G 1 0" not in sent
+
+
+def test_host_link_drop_latches_a_link_fault():
+    """The default build has [board].link_timeout_ms = 0 (off); set it to 1 s in the image's
+    RAM (as a debugger would) and let the host go silent while running."""
+    import struct
+    from host.twin.layout import struct_layout
+    F_LINK = 1 << 6
+    app = running_app()
+    b = app.board
+    _, cm = struct_layout(b.m.elf_path, "fw_app_cfg_t")
+    addr = b.fa.base + b.fa.mem["cfg"] + cm["link_timeout_ms"]
+    b.m.uc.mem_write(addr, struct.pack("<I", 1000))
+    for _ in range(10):                     # 0.3 s since the last frame: still fine
+        app.step(rest(), (0, 0))
+    assert b.fa.app_faults() & F_LINK == 0
+    _ends_stopped_with(app, F_LINK, ticks=45)

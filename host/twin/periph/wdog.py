@@ -1,9 +1,9 @@
 """WDOG (RM chapter 23, Watchdog Timer): enabled out of reset (STCTRLH reset 0x01D3, WDOGEN = 1),
 refresh/unlock words at WDOG_UNLOCK (0x0E). Checks: the two unlock words 0xC520, 0xD928 with the
-second within 20 bus clocks of the first (RM 23.3.6 "Unlocking and updating the watchdog"), the
-register update within the WCT window of 256 bus clocks after the unlock (RM 23.3.6; WCT reset
-value 0x0100, RM 23.3.1), and no write to a protected register outside such a window (the chip
-resets). A watchdog left enabled resets the part after TOVAL (reset 0x004C4B4C) LPO (1 kHz)
+second within 20 bus clocks of the first (RM 23.3.1 "Unlocking and updating the watchdog"), the
+first unlock word within the WCT of 256 bus clocks after reset and the register update within
+256 bus clocks after the unlock (RM 23.3.2 "The watchdog configuration time (WCT)"), and no
+write to a protected register outside such a window (the chip resets). A watchdog left enabled resets the part after TOVAL (reset 0x004C4B4C) LPO (1 kHz)
 cycles.
 """
 from __future__ import annotations
@@ -40,13 +40,16 @@ class Wdog(Periph):
         now = self.machine.now()
         if off == 0x0E and size == 2:
             if value == UNLOCK_1:
+                if self.window_end is None and self._bus_clocks(now) > 256:
+                    self.violation(f"first unlock word {self._bus_clocks(now):.0f} bus clocks "
+                                   "after reset (> WCT 256): the chip resets (RM 23.3.2)")
                 self.unlock_first_cycle = now
                 return
             if value == UNLOCK_2 and self.unlock_first_cycle is not None:
                 gap = self._bus_clocks(now - self.unlock_first_cycle)
                 if gap > 20:
                     self.violation(f"second unlock word {gap:.0f} bus clocks after the first "
-                                   "(> 20): the chip resets (RM 23.3.6)")
+                                   "(> 20): the chip resets (RM 23.3.1)")
                 self.window_end = now + int(256 * self.machine.core_hz / self.machine.bus_hz)
                 self.unlock_first_cycle = None
                 return
@@ -54,7 +57,7 @@ class Wdog(Periph):
             return
         if self.window_end is None or now > self.window_end:
             self.violation(f"write to WDOG offset 0x{off:02X} outside the unlock window "
-                           "(256 bus clocks after the unlock, RM 23.3.6): the chip resets")
+                           "(256 bus clocks after the unlock, RM 23.3.2): the chip resets")
             return
         if off == 0x00:
             self.stctrlh = value & 0xFFFF
