@@ -353,7 +353,11 @@ def main(argv: list[str] | None = None) -> int:
             f"instructions per fusion tick, {tw['control_tick_instructions']['mean']:.0f} per "
             f"control tick (I2C waits included; whole tick incl. UART ISRs "
             f"{tw['whole_fusion_tick_instructions']:.0f} / "
-            f"{tw['whole_control_tick_instructions']:.0f}); boot to first tick "
+            f"{tw['whole_control_tick_instructions']:.0f}; telemetry tick "
+            f"{tw['telemetry_tick_instructions']['mean']:.0f}; I2C bus time "
+            f"{tw['i2c_bus_cycles_per_tick']:.0f} cycles/tick; app_step alone "
+            f"{tw['app_step_fusion_instructions']:.0f} / {tw['app_step_control_instructions']:.0f}); "
+            f"boot to first tick "
             f"{tw['boot_to_first_tick_s']:.3f} s")
     log(f"bench: wrote {out}")
     return 0
