@@ -478,3 +478,33 @@ def test_host_link_drop_latches_a_link_fault():
         app.step(rest(), (0, 0))
     assert b.fa.app_faults() & F_LINK == 0
     _ends_stopped_with(app, F_LINK, ticks=45)
+
+
+def test_serve_puts_the_hc06_on_a_socket_for_the_host_tools():
+    """`twin --serve PORT`: host/link talks to the image over socket:// as to the robot."""
+    import sys
+    import time
+    from host.link.link import Link
+    from host.link.pil import free_port
+    port = free_port()
+    p = subprocess.Popen([sys.executable, "-m", "host", "twin", "--serve", str(port),
+                          "--seconds", "30", "--elf", str(ELF)], cwd=ROOT,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        line = p.stderr.readline()
+        assert f"socket://127.0.0.1:{port}" in line, line
+        deadline = time.monotonic() + 20
+        link = None
+        while link is None and time.monotonic() < deadline:
+            try:
+                link = Link(f"socket://127.0.0.1:{port}", hello_timeout_s=10.0)
+            except Exception:        # noqa: BLE001 - not listening yet
+                time.sleep(0.2)
+        assert link is not None
+        h = link.hello(timeout_s=10.0)
+        assert h.name == "HELLO"
+        assert link.command("STOP")["status"] == 0
+        link.close()
+    finally:
+        p.terminate()
+        p.wait(timeout=10)
