@@ -70,6 +70,16 @@ def _board(args, **kw):
 
 def run_twin(args) -> int:
     _need_unicorn()
+    from host.twin.machine import TwinFault
+    try:
+        return _run(args)
+    except TwinFault as exc:
+        # the image misbehaved on the twin (not a usage error): one line, status 1
+        print(f"twin: {exc}", file=sys.stderr)
+        return 1
+
+
+def _run(args) -> int:
     if args.serve is not None:
         if not 0 < args.serve < 65536:
             raise UserError(f"--serve needs a TCP port 1..65535, got {args.serve}")

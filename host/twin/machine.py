@@ -214,7 +214,8 @@ class Machine:
             self.cycles_skipped += target - now
             self.stats.skipped_cycles += target - now
             self._run_events()
-            self.stop_at = 0
+            if self.nvic is not None and self.nvic.any_pending_enabled():
+                self.stop_at = 0            # an interrupt may be due: look at it now
 
     # -- time -------------------------------------------------------------------------------
     def now(self) -> int:
@@ -243,13 +244,16 @@ class Machine:
     def _timed(self) -> list:
         """The models that have events of their own (override next_event_s)."""
         from .periph.base import Periph
-        if getattr(self, "_timed_cache", None) is None or len(self._timed_n) != len(self.periphs):
+        n = len(self.periphs)
+        if self._timed_n != n:
             self._timed_cache = [p for p in self.periphs
                                  if type(p).next_event_s is not Periph.next_event_s or
-                                 type(p).advance is not Periph.advance or
-                                 hasattr(p, "_n")]
-            self._timed_n = list(self.periphs)
+                                 type(p).advance is not Periph.advance]
+            self._timed_n = n
         return self._timed_cache
+
+    _timed_n = -1
+    _timed_cache: list = []
 
     def next_event(self):
         best = None
