@@ -6,7 +6,8 @@ OUT_X_MSB..OUT_Z_LSB 0x01-0x06: 16-bit two's complement; CTRL_REG0 0x0D FS[1:0]:
 1 +-1000, 2 +-500, 3 +-250 dps (62.5, 31.25, 15.625, 7.8125 mdps/LSB), writable only in standby
 or ready mode. CTRL_REG1 0x13: MODE[1:0] (0 standby, 1 ready, 2/3 active), DR[4:2] -> 800, 400,
 200, 100, 50, 25, 12.5, 12.5 Hz. Standby -> active takes 1/ODR + 60 ms before the first sample.
-A burst read auto-increments 0x00..0x06 and wraps back to 0x01 (CTRL_REG3 WRAPTOONE = 0: to 0x00).
+A burst read auto-increments 0x00..0x06, then wraps to 0x00 (CTRL_REG3 WRAPTOONE = 0, the
+reset value; WRAPTOONE = 1 would wrap to 0x01 - not modelled).
 Not modelled: FIFO, interrupts, temperature, self-test, the LPF/HPF.
 """
 from __future__ import annotations
