@@ -17,7 +17,7 @@ CORE_FP     := $(shell cat firmware/core/core.flags)
 CORE_INC    := -Ifirmware/core/include -I$(GEN)
 CORE_SRCS   := $(wildcard firmware/core/src/*.c)
 
-.PHONY: all main venv generate core-check core test report evaluate fuzz clean help firmware-skipped arm-toolchain
+.PHONY: all main venv generate core-check core test twin-test report evaluate fuzz clean help firmware-skipped arm-toolchain
 
 all: main
 
@@ -57,6 +57,7 @@ help:
 	@echo "make report     only the closed-loop simulation report (build/report/)"
 	@echo "make evaluate   score every estimator and baseline on EVAL_DATA (default ../shared/data/broad-dev)"
 	@echo "make test       all tests (pytest)"
+	@echo "make twin-test  the K64F image on the board twin (python -m host twin)"
 	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
 	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"
 	@echo "make flash-ready / flash / mps2 / qemu-test / bench   firmware targets"
@@ -92,6 +93,11 @@ core: $(GEN_STAMP)
 # whenever the ARM toolchain is there, so a C change never meets a stale image.
 test: $(GEN_STAMP) $(if $(HAVE_ARM_GCC),flash-ready mps2,firmware-skipped)
 	$(PY) -m pytest
+
+# The board twin: build/k64f/firmware.elf run unchanged on the emulated FRDM-K64F (host/twin;
+# needs unicorn, in the dev extras). `make test` runs the same tests (they skip without unicorn).
+twin-test: $(GEN_STAMP) flash-ready
+	$(PY) -m pytest tests/test_twin.py
 
 # libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang): two
 # harnesses (whole streams; fuzzed payloads in valid frames), branch coverage of protocol.c,
