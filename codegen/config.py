@@ -19,7 +19,6 @@ from __future__ import annotations
 import hashlib
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -27,6 +26,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .errors import ConfigError
+from .tomlcompat import tomllib
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "robot.toml"
 

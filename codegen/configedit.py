@@ -12,7 +12,7 @@ from __future__ import annotations
 import errno
 import os
 import tempfile
-import tomllib
+from codegen.tomlcompat import tomllib
 from pathlib import Path
 from typing import Any, Sequence
 

@@ -335,7 +335,7 @@ def link_settings(config_path: str | Path | None = None) -> dict:
     Unknown keys and bad values raise :class:`LinkConfigError` naming ``link.<key>``.
     A config without a [link] table gives the defaults.
     """
-    import tomllib
+    from codegen.tomlcompat import tomllib
 
     path = Path(config_path) if config_path else DEFAULT_CONFIG
     try:
@@ -377,7 +377,7 @@ def link_settings(config_path: str | Path | None = None) -> dict:
 
 def board_link_timeout_ms(config_path: str | Path | None = None) -> int | None:
     """board.link_timeout_ms of the config (the firmware's link watchdog), None when absent."""
-    import tomllib
+    from codegen.tomlcompat import tomllib
 
     try:
         data = tomllib.loads(Path(config_path or DEFAULT_CONFIG).read_text())
@@ -447,7 +447,7 @@ def generator_version() -> str:
             return str(version)
     except ImportError:
         pass
-    import tomllib
+    from codegen.tomlcompat import tomllib
 
     return tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
 

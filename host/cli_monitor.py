@@ -334,7 +334,7 @@ PLOT_COLUMNS = ("tick", "state", "faults", "pose_fb_x_m", "pose_fb_y_m", "pose_f
 
 
 def imu_dt_s(config) -> float:
-    import tomllib
+    from codegen.tomlcompat import tomllib
 
     try:
         return float(tomllib.loads(Path(config).read_text())["rates"]["imu_dt_s"])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
-import tomllib
+from codegen.tomlcompat import tomllib
 from pathlib import Path
 
 from host.__main__ import main

@@ -9,7 +9,7 @@ import re
 import shutil
 import struct
 import subprocess
-import tomllib
+from codegen.tomlcompat import tomllib
 from pathlib import Path
 
 import numpy as np

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 import tomlkit
-import tomllib
+from codegen.tomlcompat import tomllib
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import re
 import shutil
-import tomllib
+from codegen.tomlcompat import tomllib
 from contextlib import contextmanager
 from pathlib import Path
 

@@ -15,7 +15,7 @@ import subprocess
 import sys
 import threading
 import time
-import tomllib
+from codegen.tomlcompat import tomllib
 from pathlib import Path
 
 import pytest

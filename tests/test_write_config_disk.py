@@ -20,7 +20,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import tomllib
+from codegen.tomlcompat import tomllib
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 

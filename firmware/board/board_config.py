@@ -15,10 +15,7 @@ import struct
 import sys
 from pathlib import Path
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python < 3.11
-    import tomli as tomllib  # type: ignore[no-redef]
+from codegen.tomlcompat import tomllib  # the project's one TOML reader (tomli on 3.10)
 
 HC06_BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200)
 

@@ -52,7 +52,7 @@ def load_settings(config=None) -> dict:
 
 def board_baud(config=None) -> int | None:
     """[board].hc06_baud of the config, when present (the firmware's side of the radio link)."""
-    import tomllib
+    from codegen.tomlcompat import tomllib
     from pathlib import Path
 
     try:
