@@ -17,6 +17,7 @@ board) report errors in the same style::
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -496,12 +497,12 @@ class Config:
     trajectories: tuple[TrajectoryCfg, ...]
     firmware: FirmwareCfg
     source_name: str = "robot.toml"     # file name only: the banner must not depend on the path
-    sha256: str = ""                    # of the config bytes, full hex
+    sha256: str = ""                    # of the canonical design tables (design_hash), full hex
     tables: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def input_hash(self) -> str:
-        """First 16 hex digits of the sha256 of the config bytes (DESIGN_INPUT_HASH)."""
+        """First 16 hex digits of :func:`design_hash` (DESIGN_INPUT_HASH, the boot hash)."""
         return self.sha256[:16]
 
     def trajectory(self, name: str) -> TrajectoryCfg:
@@ -787,8 +788,31 @@ OWNED_TABLES = ("robot", "rates", "limits", "lqr", "klancar", "yaw_kf", "tilt_kf
                 "calibration", "trajectories", "firmware")
 
 
+#: Top-level tables only the host reads (simulation, the host side of the link): not part of the
+#: design hash, so a new seed or a host timeout neither marks the headers stale nor changes the
+#: firmware's boot hash.
+HOST_ONLY_TABLES = ("sim", "link")
+
+
+def design_hash(data: Mapping) -> str:
+    """sha256 (hex) of the canonical form of the tables the firmware is built from: every
+    top-level table except :data:`HOST_ONLY_TABLES`, as compact JSON with sorted keys. Comments,
+    key order, whitespace and number spelling (``1e3`` / ``1000.0``) do not change it; every
+    value the firmware's headers come from does (an integer and a float are kept apart)."""
+    def plain(v: Any) -> Any:
+        if hasattr(v, "isoformat"):                 # TOML dates and times
+            return {"toml-datetime": v.isoformat()}
+        raise TypeError(f"cannot hash a {type(v).__name__}")
+
+    tables = {k: v for k, v in data.items() if k not in HOST_ONLY_TABLES}
+    blob = json.dumps(tables, sort_keys=True, separators=(",", ":"), ensure_ascii=False,
+                      default=plain)
+    return hashlib.sha256(blob.encode("utf-8")).hexdigest()
+
+
 def parse_config(data: Mapping, *, source_name: str = "robot.toml", raw: bytes = b"") -> Config:
-    """Validate a parsed TOML document; ``raw`` are the file bytes the input hash is taken of.
+    """Validate a parsed TOML document (``raw``, the file bytes, is accepted for the callers that
+    have them; the input hash is :func:`design_hash` of ``data``).
 
     Raises
     ------
@@ -802,7 +826,7 @@ def parse_config(data: Mapping, *, source_name: str = "robot.toml", raw: bytes =
         klancar=_klancar(data), yaw_kf=_yaw_kf(data), tilt_kf=_tilt_kf(data),
         accel_kf=_accel_kf(data), calibration=_calibration(data), trajectories=trajectories,
         firmware=_firmware(data, trajectories), source_name=source_name,
-        sha256=hashlib.sha256(raw).hexdigest(), tables=dict(data))
+        sha256=design_hash(data), tables=dict(data))
 
 
 def load_config(path: str | Path | None = None) -> Config:

@@ -226,11 +226,13 @@ def test_shipped_config_loads_with_thesis_defaults():
     assert [t.name for t in cfg.trajectories] == ["l-curves", "square", "s-curve"]
     assert [t.ident for t in cfg.trajectories] == ["L_CURVES", "SQUARE", "S_CURVE"]
     assert len(cfg.input_hash) == 16 and int(cfg.input_hash, 16) >= 0
-    # The hash is of the file bytes: one changed byte changes it.
+    # The hash is of the canonical design tables (tests/test_design_hash.py), not the bytes: a
+    # trailing newline keeps it, a changed firmware value changes it.
     raw = DEFAULT.read_bytes()
     data, _ = C.load_toml(DEFAULT)
-    other = C.parse_config(data, raw=raw + b"\n")
-    assert other.input_hash != cfg.input_hash
+    assert C.parse_config(data, raw=raw + b"\n").input_hash == cfg.input_hash
+    data["lqr"] = dict(data["lqr"], v_r_m_s=0.2)
+    assert C.parse_config(data, raw=raw).input_hash != cfg.input_hash
 
 
 def test_trajectory_name_clash_in_c(tmp_path):
