@@ -258,9 +258,9 @@ def _add_still_force(p: argparse.ArgumentParser) -> None:
                         "codegen.calibration) instead of refusing it; a warning is printed")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(prog: str = "python -m codegen") -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m codegen",
+        prog=prog,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Design pipeline of the robot: reads the one config file (default "
         "codegen/robot.toml), designs the LQR gain (3.5)-(3.9), the Klancar tuning (3.12)-(3.20) "
@@ -329,8 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+def main(argv: list[str] | None = None, prog: str = "python -m codegen") -> int:
+    parser = build_parser(prog)  # prog: the console script `nwmr` passes its own name
     args = parser.parse_args(argv)
     if args.command and (args.check or args.out):
         parser.error("--check and --out apply to rendering, not to calibrate-* commands")

@@ -24,9 +24,9 @@ COMMAND_MODULES = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(prog: str = "python -m host") -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m host",
+        prog=prog,
         description="Host tools for the NWMR trajectory-tracking firmware: closed-loop simulation "
         "through the C core, replay of IMU logs, the serial link to the robot (monitor, "
         "calibration) and processor-in-the-loop runs against the emulated firmware.",
@@ -38,8 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+def main(argv: list[str] | None = None, prog: str = "python -m host") -> int:
+    parser = build_parser(prog)  # prog: the console script `nwmr` passes its own name
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

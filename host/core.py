@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import importlib
 import sys
+import time
 
 from . import corebuild
+from .errors import UserError
 
-_STAMP = corebuild.BUILD_DIR / (corebuild.MODULE + ".hash")
+# One stamp per interpreter: build/cffi/ of a checkout may hold extensions of several Pythons.
+_STAMP = corebuild.BUILD_DIR / f"{corebuild.MODULE}.{sys.implementation.cache_tag}.hash"
 
 
 def _load():
@@ -19,8 +22,20 @@ def _load():
     if corebuild.MODULE not in sys.modules:
         have = _STAMP.read_text().strip() if _STAMP.exists() else ""
         if have != want:
-            corebuild.build()
+            loud = not corebuild.IN_CHECKOUT     # an installed package says what it does once
+            if loud:
+                print(f"nwmr-fusion: building the C core for this Python into "
+                      f"{corebuild.BUILD_DIR} (once per install, about 10-30 s)...",
+                      file=sys.stderr, flush=True)
+            t0 = time.monotonic()
+            try:
+                corebuild.build()
+            except corebuild.CoreBuildError as exc:
+                raise UserError(str(exc)) from None
             _STAMP.write_text(want + "\n")
+            if loud:
+                print(f"nwmr-fusion: C core built in {time.monotonic() - t0:.0f} s",
+                      file=sys.stderr, flush=True)
     path = str(corebuild.BUILD_DIR)
     if path not in sys.path:
         sys.path.insert(0, path)

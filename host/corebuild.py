@@ -1,7 +1,9 @@
 """Build the portable C core (firmware/core + firmware/generated) for the host with cffi.
 
 API mode, out of line: the very C sources the firmware links are compiled into one extension
-module, ``_fwcore``, under ``build/cffi/``. The cdef is the concatenation of the curated
+module, ``_fwcore``, under ``build/cffi/`` of a source checkout, or, for an installed package
+(``pip install .``: the C sources, headers and cdefs are package data), on first use into a
+per-user cache (:func:`cache_dir`; ``NWMR_CACHE_DIR`` overrides it) with a message on stderr. The cdef is the concatenation of the curated
 headers in ``host/cdef/*.h`` (one per core module), so Python never retypes a constant.
 
 Floating point: the core is compiled with ``-ffp-contract=off`` and uses its own polynomial
@@ -11,6 +13,7 @@ float32 results (see README, "Host and target numbers").
 from __future__ import annotations
 
 import hashlib
+import os
 import sys
 from pathlib import Path
 
@@ -19,8 +22,27 @@ CORE_SRC = ROOT / "firmware" / "core" / "src"
 CORE_INC = ROOT / "firmware" / "core" / "include"
 GEN_INC = ROOT / "firmware" / "generated"
 CDEF_DIR = Path(__file__).resolve().parent / "cdef"
-BUILD_DIR = ROOT / "build" / "cffi"
 MODULE = "_fwcore"
+#: A source checkout (pyproject.toml beside the packages) builds into build/cffi/ as before; an
+#: installed package (site-packages is neither writable nor per user) into the user's cache.
+IN_CHECKOUT = (ROOT / "pyproject.toml").is_file()
+
+
+def cache_dir() -> Path:
+    """Where an installed package builds the C core: ``$NWMR_CACHE_DIR``, else the user's cache
+    directory (``$XDG_CACHE_HOME`` or ``~/.cache``; ``%LOCALAPPDATA%`` on Windows) /
+    ``nwmr-fusion/cffi-<python tag>`` (one extension per interpreter)."""
+    env = os.environ.get("NWMR_CACHE_DIR")
+    if env:
+        base = Path(env)
+    elif os.name == "nt":
+        base = Path(os.environ.get("LOCALAPPDATA") or Path.home() / "AppData" / "Local") / "nwmr-fusion"
+    else:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nwmr-fusion"
+    return base / f"cffi-{sys.implementation.cache_tag}"
+
+
+BUILD_DIR = ROOT / "build" / "cffi" if IN_CHECKOUT else cache_dir()
 
 # The same numeric flags as the firmware builds (the Makefile's CORE_FP reads the same file).
 CORE_FLAGS_FILE = ROOT / "firmware" / "core" / "core.flags"
@@ -69,12 +91,24 @@ def make_ffi():
     return ffi
 
 
+class CoreBuildError(RuntimeError):
+    """The C core could not be compiled for the host (no C compiler, unwritable cache...)."""
+
+
 def build(verbose: bool = False) -> Path:
-    BUILD_DIR.mkdir(parents=True, exist_ok=True)
-    ffi = make_ffi()
-    return Path(ffi.compile(tmpdir=str(BUILD_DIR), verbose=verbose))
+    """Compile the extension into BUILD_DIR. Raises CoreBuildError naming what to do."""
+    try:
+        BUILD_DIR.mkdir(parents=True, exist_ok=True)
+        ffi = make_ffi()
+        return Path(ffi.compile(tmpdir=str(BUILD_DIR), verbose=verbose))
+    except Exception as exc:  # cffi/distutils raise several unrelated types for a failed build
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise CoreBuildError(
+            f"cannot build the C core for the host in {BUILD_DIR} ({type(exc).__name__}: "
+            f"{first}); it needs a C compiler once (Debian: sudo apt-get install gcc; Windows: "
+            f"the Microsoft C++ Build Tools) and a writable cache (set NWMR_CACHE_DIR)") from None
 
 
 if __name__ == "__main__":
     out = build(verbose="-v" in sys.argv)
-    print(f"built {out.relative_to(ROOT)}")
+    print(f"built {out}")

@@ -1,0 +1,29 @@
+"""The installed package works, not only the editable checkout (issue 12 item 1): .ci/wheel-smoke
+builds the wheel, installs it into a fresh venv and runs `simulate` (C core, built on first use
+into a per-user cache, and the reference engine), `replay` and `codegen --json` from a folder
+outside the tree, through `python -m` and the `nwmr` console script. Skipped only when the
+dependencies cannot be installed at all (no package index: exit status 75).
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / ".ci" / "wheel-smoke"
+
+
+@pytest.mark.slow
+def test_installed_wheel_simulates_replays_and_designs():
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    r = subprocess.run(["bash", str(SCRIPT), sys.executable], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=1800)
+    out = r.stdout + r.stderr
+    if r.returncode == 75:
+        pytest.skip("offline: the wheel's dependencies cannot be installed (no package index)")
+    assert r.returncode == 0, out[-4000:]
+    assert "wheel-smoke: ok:" in out
