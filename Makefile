@@ -17,7 +17,7 @@ CORE_FP     := $(shell cat firmware/core/core.flags)
 CORE_INC    := -Ifirmware/core/include -I$(GEN)
 CORE_SRCS   := $(wildcard firmware/core/src/*.c)
 
-.PHONY: all main venv generate core-check core test report fuzz clean help firmware-skipped arm-toolchain
+.PHONY: all main venv generate check-generated core-check core test test-fast report fuzz clean help firmware-skipped arm-toolchain
 
 all: main
 
@@ -43,13 +43,23 @@ endif
 # Before firmware.mk's own prerequisites, so the check runs first.
 flash-ready flash mps2 qemu-test bench: arm-toolchain
 
-report: $(GEN_STAMP)
+# The report is a file with real prerequisites: `make` reruns the ~27 s simulation only when the
+# headers, the config, the C core or the host code changed.
+REPORT     := build/report/report.md
+REPORT_IN  := $(GEN_STAMP) $(CONFIG) $(CORE_SRCS) $(wildcard firmware/core/include/*.h) \
+              $(wildcard $(GEN)/*.h) firmware/core/core.flags $(wildcard host/cdef/*.h) \
+              $(shell find host codegen -name '*.py' -not -path '*/__pycache__/*' 2>/dev/null)
+
+$(REPORT): $(REPORT_IN)
 	$(PY) -m host report --out build/report
+
+report: $(REPORT)
 
 help:
 	@echo "make            main job: codegen, firmware image, closed-loop demo and report"
 	@echo "make report     only the closed-loop simulation report (build/report/)"
-	@echo "make test       all tests (pytest)"
+	@echo "make test       all tests (pytest; first checks firmware/generated/ is what the config renders)"
+	@echo "make test-fast  the quick subset: no slow, QEMU or socket tests (under a minute)"
 	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
 	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"
 	@echo "make flash-ready / flash / mps2 / qemu-test / bench   firmware targets"
@@ -65,11 +75,18 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # Regenerate the headers when the config or the generator changed.
-$(GEN_STAMP): $(STAMP) $(CONFIG) $(wildcard codegen/*.py) $(wildcard codegen/templates/*.j2)
+$(GEN_STAMP): $(STAMP) $(CONFIG) $(wildcard codegen/*.py) $(wildcard codegen/templates/*.j2) $(wildcard $(GEN)/*.h)
 	$(PY) -m codegen --config $(CONFIG) --out $(GEN)
 	touch $@
 
 generate: $(GEN_STAMP)
+
+# Fails when firmware/generated/ is not byte for byte what the config renders (a hand edit, or a
+# config change without `make generate`), and overwrites nothing: `make test` and CI run it
+# before anything could regenerate (when it passes, a later regeneration rewrites no file).
+check-generated: $(STAMP)
+	@$(PY) -m codegen --config $(CONFIG) --out $(GEN) --check || { \
+	  echo "make: $(GEN)/ is not what $(CONFIG) renders (hand-edited or stale headers; nothing was overwritten): run 'make generate' (python -m codegen) to regenerate them, then commit" >&2; exit 1; }
 
 core-check: $(GEN_STAMP)
 	@mkdir -p build/core-check
@@ -83,8 +100,12 @@ core: $(GEN_STAMP)
 
 # The emulated-target tests (QEMU replay, PIL) run against build/mps2/*.elf: build them first
 # whenever the ARM toolchain is there, so a C change never meets a stale image.
-test: $(GEN_STAMP) $(if $(HAVE_ARM_GCC),flash-ready mps2,firmware-skipped)
+test: check-generated $(if $(HAVE_ARM_GCC),flash-ready mps2,firmware-skipped)
 	$(PY) -m pytest
+
+# The quick subset (pytest markers in tests/conftest.py): no slow, QEMU or socket tests.
+test-fast: check-generated
+	$(PY) -m pytest -m "not slow and not qemu and not socket"
 
 # libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang): two
 # harnesses (whole streams; fuzzed payloads in valid frames), branch coverage of protocol.c,

@@ -1,0 +1,89 @@
+"""Skips cannot pass silently (issue 12 item 20): pytest lists every skip with its reason (-rs),
+under CI=true a skip for a missing toolchain or image fails (tests/conftest.py), and the quick
+subset (`make test-fast`) deselects the slow, QEMU and socket tests."""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from codegen.tomlcompat import tomllib
+
+ROOT = Path(__file__).resolve().parent.parent
+FAST = "not slow and not qemu and not socket"
+
+SAMPLE = '''
+import pytest
+
+@pytest.mark.skipif(True, reason="arm-none-eabi-gcc or qemu-system-arm not installed")
+def test_needs_toolchain():
+    pass
+
+def test_needs_image():
+    pytest.skip("build/mps2/firmware-pil.elf missing")
+
+@pytest.mark.skipif(True, reason="needs unshare -rm and tmpfs mounts")
+def test_needs_a_kernel_feature():
+    pass
+
+def test_plain():
+    pass
+'''
+
+
+def _run_sample(tmp_path: Path, ci: str | None):
+    d = tmp_path / "suite"
+    d.mkdir(exist_ok=True)
+    shutil.copy(ROOT / "tests" / "conftest.py", d / "conftest.py")
+    (d / "test_sample.py").write_text(SAMPLE)
+    env = {k: v for k, v in os.environ.items() if k != "CI"}
+    if ci is not None:
+        env["CI"] = ci
+    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-rs", "-p", "no:cacheprovider",
+                           "--rootdir", str(d), str(d)], cwd=d, env=env, capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_pyproject_reports_skips():
+    opts = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]
+    assert "-rs" in opts["addopts"].split()
+    names = {m.split(":")[0] for m in opts["markers"]}
+    assert {"slow", "qemu", "socket"} <= names
+
+
+def test_skips_are_listed_with_their_reason(tmp_path):
+    r = _run_sample(tmp_path, ci=None)
+    assert r.returncode == 0, r.stdout
+    assert "1 passed, 3 skipped" in r.stdout
+    assert "arm-none-eabi-gcc or qemu-system-arm not installed" in r.stdout
+    assert "firmware-pil.elf missing" in r.stdout
+
+
+@pytest.mark.parametrize("ci", ["true", "1"])
+def test_under_ci_a_missing_toolchain_or_image_fails(tmp_path, ci):
+    r = _run_sample(tmp_path, ci=ci)
+    assert r.returncode == 1, r.stdout
+    # the skipif in setup reports as an error, the pytest.skip() in the body as a failure
+    assert "1 failed, 1 passed, 1 skipped, 1 error" in r.stdout
+    assert "CI=true: skipped for a missing toolchain or image" in r.stdout
+    assert "needs unshare" in r.stdout                   # not a toolchain: still a (listed) skip
+
+
+@pytest.mark.slow      # collects the whole suite
+def test_fast_subset_leaves_out_slow_qemu_and_socket_modules():
+    r = subprocess.run([sys.executable, "-m", "pytest", "-o", "addopts=", "--collect-only", "-q",
+                        "-m", FAST],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    ids = [line for line in r.stdout.splitlines() if "::" in line]
+    assert len(ids) > 300, len(ids)
+    for module in ("test_qemu.py", "test_qemu_link.py", "test_pil.py", "test_link.py",
+                   "test_packaging.py", "test_make_targets.py"):
+        assert not any(i.startswith(f"tests/{module}::") for i in ids), module
+    assert any(i.startswith("tests/test_codegen_render.py::") for i in ids)
+    assert not any(i.startswith("tests/test_core_modules.py::test_control_law_matches_reference")
+                   for i in ids)
