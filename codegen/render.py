@@ -2,7 +2,8 @@
 
 Rules the headers follow (see STYLE.md):
 
-* a banner first: generator version, config file name, sha256 of the config bytes (16 hex),
+* a banner first: generator version, config file name, the design hash (16 hex of the sha256 of
+  the canonical firmware tables, codegen.config.design_hash),
   template name, "do not edit"; no timestamp, so rendering twice gives identical bytes;
 * floats as float32 literals that round-trip exactly (:func:`fmt_f32`): the shortest
   ``%.<p>g`` (p <= 9) of the float32 value that a C compiler reads back to the same float32,
