@@ -32,12 +32,14 @@ COMMAND_MODULES = [
 COMMAND_OF = {"simulate": "host.cli_simulate", "report": "host.cli_simulate",
               "replay": "host.cli_replay", "evaluate": "host.cli_evaluate",
               "monitor": "host.cli_monitor", "plot": "host.cli_monitor",
-              "calibrate": "host.cli_calibrate", "pil": "host.cli_pil"}
+              "calibrate": "host.cli_calibrate", "pil": "host.cli_pil",
+              "twin": "host.cli_twin"}
 
 
-def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+def build_parser(command: str | None = None,
+                 prog: str = "python -m host") -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="python -m host",
+        prog=prog,
         description="Host tools for the NWMR trajectory-tracking firmware: closed-loop simulation "
         "through the C core, replay of IMU logs, the serial link to the robot (monitor, "
         "calibration) and processor-in-the-loop runs against the emulated firmware.",
@@ -50,9 +52,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, prog: str = "python -m host") -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser(argv[0] if argv and not argv[0].startswith("-") else None)
+    # prog: the console script `nwmr` passes its own name
+    parser = build_parser(argv[0] if argv and not argv[0].startswith("-") else None, prog)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
