@@ -39,7 +39,7 @@ def image():
 
 
 def toml():
-    import tomllib
+    from codegen.tomlcompat import tomllib
     with open(ROOT / "codegen" / "robot.toml", "rb") as fh:
         return tomllib.load(fh)
 
@@ -464,8 +464,8 @@ def test_a_wrong_uart_divider_garbles_the_bytes():
 
 
 def test_host_link_drop_latches_a_link_fault():
-    """The default build has [board].link_timeout_ms = 0 (off); set it to 1 s in the image's
-    RAM (as a debugger would) and let the host go silent while running."""
+    """Set the link time-out to 1 s in the image's RAM (as a debugger would; the default is
+    board.link_timeout_ms) and let the host go silent while running (no HEARTBEAT)."""
     import struct
     from host.twin.layout import struct_layout
     F_LINK = 1 << 6
@@ -474,6 +474,7 @@ def test_host_link_drop_latches_a_link_fault():
     _, cm = struct_layout(b.m.elf_path, "fw_app_cfg_t")
     addr = b.fa.base + b.fa.mem["cfg"] + cm["link_timeout_ms"]
     b.m.uc.mem_write(addr, struct.pack("<I", 1000))
+    app.keepalive = False
     for _ in range(10):                     # 0.3 s since the last frame: still fine
         app.step(rest(), (0, 0))
     assert b.fa.app_faults() & F_LINK == 0

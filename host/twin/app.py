@@ -105,6 +105,8 @@ class TwinApp:
         lk.queue.clear()
         self.started = False
         self.start_pending = False
+        self._heartbeat_s = 0.0             # twin time of the last HEARTBEAT sent
+        self.keepalive = True               # False: the host goes silent (link-drop tests)
         self.log_imu, self.log_enc, self.log_state, self.core_rec = [], [], [], []
 
     # -- runner interface -------------------------------------------------------------------
@@ -154,6 +156,12 @@ class TwinApp:
             raise ValueError("the board twin has no truth feedback (a robot does not either)")
         if self.start_pending:
             self._do_start(imu, enc)
+            self._heartbeat_s = self.board.m.now_s()
+        elif self.keepalive and self.started and self.board.m.now_s() - self._heartbeat_s >= self.link.heartbeat_s:
+            # as a host tool that started motion does: the image's link watchdog
+            # (board.link_timeout_ms) stops a run that hears nothing from the host
+            self.link.heartbeat()
+            self._heartbeat_s = self.board.m.now_s()
         rec = self._tick(imu, enc)
         self._motor_settle()
         rec["wheel_rad_s"] = np.asarray(self.board.wheel_rad_s(), np.float32)

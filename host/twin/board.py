@@ -192,7 +192,7 @@ class Board:
 
     # -- config -------------------------------------------------------------------------------
     def _raw_toml(self) -> dict:
-        import tomllib
+        from codegen.tomlcompat import tomllib
         with open(self.config_path, "rb") as fh:
             return tomllib.load(fh)
 
