@@ -20,6 +20,9 @@ CORE_INC = ROOT / "firmware" / "core" / "include"
 GEN_INC = ROOT / "firmware" / "generated"
 CDEF_DIR = Path(__file__).resolve().parent / "cdef"
 BUILD_DIR = ROOT / "build" / "cffi"
+# Host-only closed-loop plant and sensors (host/sim/fast.py), compiled into the same extension
+# next to the core but not part of the firmware core sources.
+SIM_DIR = Path(__file__).resolve().parent / "simc"
 MODULE = "_fwcore"
 
 # The same numeric flags as the firmware builds (the Makefile's CORE_FP reads the same file).
@@ -35,6 +38,7 @@ def inputs() -> list[Path]:
     """Every file whose change requires a rebuild."""
     files = sources() + sorted(CORE_INC.glob("*.h")) + sorted(GEN_INC.glob("*.h"))
     files += sorted(CDEF_DIR.glob("*.h")) + [CORE_FLAGS_FILE, Path(__file__).resolve()]
+    files += sorted(SIM_DIR.glob("*.[ch]")) + sorted(SIM_DIR.glob("*.cdef"))
     return files
 
 
@@ -57,12 +61,14 @@ def make_ffi():
     ffi = FFI()
     ffi.cdef(cdef_text())
     ffi.cdef("static const char FWCORE_SOURCE_HASH[];")
+    ffi.cdef((SIM_DIR / "sim_plant.cdef").read_text())
     headers = "".join(f'#include "{p.name}"\n' for p in sorted(CORE_INC.glob("*.h")))
+    headers += '#include "sim_plant.h"\n'
     ffi.set_source(
         MODULE,
         headers + f'static const char FWCORE_SOURCE_HASH[] = "{digest}";\n',
-        sources=[str(p) for p in sources()],
-        include_dirs=[str(CORE_INC), str(GEN_INC)],
+        sources=[str(p) for p in sources() + sorted(SIM_DIR.glob("*.c"))],
+        include_dirs=[str(CORE_INC), str(GEN_INC), str(SIM_DIR)],
         extra_compile_args=CORE_CFLAGS,
         libraries=["m"],
     )

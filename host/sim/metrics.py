@@ -33,6 +33,18 @@ def _finite(x) -> float | None:
     return x if math.isfinite(x) else None
 
 
+_PEAK: dict[tuple, float] = {}
+
+
+def _peak_accel(p) -> float:
+    """dist.peak_accel(p), cached by the pulse (a sweep meets the same kicks every run)."""
+    key = (p.t_s, p.duration_s, p.profile, tuple(np.asarray(p.amount, float).tolist()))
+    v = _PEAK.get(key)
+    if v is None:
+        v = _PEAK[key] = round(dist.peak_accel(p), 6)
+    return v
+
+
 def compute(res) -> dict:
     """Metrics of a host.sim.runner.SimResult as a JSON-ready dict."""
     cfg = res.cfg
@@ -87,7 +99,7 @@ def compute(res) -> dict:
         kicks.append({"t": p.t_s, "true_m": true_m,
                       "detected_m": None if diverged else _finite(d @ u),
                       "detected_xy_m": None if diverged else [_finite(d[0]), _finite(d[1])],
-                      "peak_accel_m_s2": round(dist.peak_accel(p), 6)})
+                      "peak_accel_m_s2": _peak_accel(p)})
     out["kicks"] = kicks
 
     ang = None

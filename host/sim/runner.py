@@ -24,6 +24,7 @@ from .plant import Plant
 from .sensors import SensorSet
 
 ENGINES = ("core", "reference")
+PLANTS = ("c", "python")        # the engine "core" closed loop: C plant (fast.py) or NumPy
 
 
 @dataclass
@@ -93,14 +94,22 @@ def n_samples_for(cfg: C.SimConfig, scenario: str) -> int:
 def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
              engine: str = "core", seed: int | None = None, app=None,
              app_overrides: dict | None = None, estimator: str | None = None,
-             progress: Callable[[float], None] | None = None) -> SimResult:
+             progress: Callable[[float], None] | None = None, plant: str = "c",
+             params=None) -> SimResult:
     """One closed-loop run. `app` replaces the core (any object with start/step/run and
     .params.decimation), for tests. estimator: the core's attitude estimator by name
-    (estimator_names(); None: the config's)."""
+    (estimator_names(); None: the config's).
+
+    plant: "c" (default) runs engine "core" with the plant and sensors in C next to the core
+    (host/sim/fast.py, designs cached by their inputs); "python" with the NumPy plant and
+    sensors of plant.py / sensors.py, the reference the C plant is checked against. The
+    reference engine and a given `app` always use the NumPy plant. params: a host.params
+    ParamSet to use instead of designing one from the config (the C plant only)."""
     check_choice(scenario, C.SCENARIOS, "scenario")
     check_choice(controller, C.CONTROLLERS, "controller")
     check_choice(feedback, C.FEEDBACKS, "feedback")
     check_choice(engine, ENGINES, "engine")
+    check_choice(plant, PLANTS, "plant")
     overrides = {**estimator_overrides(estimator), **(app_overrides or {})}
     seed = cfg.seed if seed is None else int(seed)
     if seed < 0:
@@ -108,6 +117,14 @@ def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
     n = n_samples_for(cfg, scenario)
     dt = cfg.imu_dt_s
     D = cfg.decimation
+    if engine == "core" and app is None and plant == "c":
+        from . import fast
+        ps = params if params is not None else fast.design(cfg, scenario, controller,
+                                                             feedback, overrides)
+        if int(ps.decimation) != D:
+            raise UserError("the core's decimation differs from rates.control_dt_s / imu_dt_s")
+        return fast.simulate_fast(cfg, scenario, controller, feedback, seed=seed, n=n,
+                                  params=ps, estimator=estimator)
     traj = cfg.trajectory(scenario)
     ref0 = np.asarray(traj.start, float)
     pose0 = ref0 + cfg.start_pose_error

@@ -1,0 +1,216 @@
+"""The fast closed loop: plant and sensors in C (host/simc/sim_plant.c) next to the C core in
+the one cffi extension, so a run crosses the Python/C boundary once instead of twice per control
+period.
+
+What stays in NumPy, drawn up front exactly as the reference path does (same generator, same
+order, host/sim/sensors.SensorSet): the sensor noise, the gyro bias walk and the disturbance
+increments (host/sim/disturbances.DisturbanceTable, cached: it does not depend on the seed). The
+C plant follows host/sim/plant.Plant.advance and SensorSet.imu operation for operation, slope
+and motor field included (its general path reduces to the level one by exact zeros and ones),
+so the truth and sensor streams equal the Python plant's to libm rounding and the core sees the
+same float32 samples. host/sim/runner.simulate(..., plant="python") keeps the Python plant as
+the reference this path is checked against (tests/test_sim_fast.py).
+
+Designs are cached by their inputs (config text, controller, feedback, trajectory, overrides):
+a sweep over seeds designs the LQR and the Kalman filters once per setting.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import config as C
+from .disturbances import DisturbanceTable
+from .plant import Plant
+from .sensors import SensorSet
+
+_DESIGNS: dict[tuple, object] = {}
+_DESIGN_CACHE_MAX = 256
+
+
+_DIGESTS: dict[tuple, str] = {}
+
+
+def _config_digest(path: Path) -> str:
+    """sha256 of the config file, re-read only when its size or mtime changed."""
+    st = Path(path).stat()
+    key = (str(path), st.st_mtime_ns, st.st_size)
+    d = _DIGESTS.get(key)
+    if d is None:
+        d = _DIGESTS[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return d
+
+
+_PREPARED: dict[int, tuple] = {}
+
+
+def _prepared(params):
+    """app_params_t and trajectory segments of a ParamSet, filled once (cached by identity;
+    the ParamSet is kept alive with them)."""
+    from host.coreapp import fill_app_params
+    from host.core import ffi
+
+    hit = _PREPARED.get(id(params))
+    if hit is not None and hit[0] is params:
+        return hit
+    prm = ffi.new("app_params_t *")
+    fill_app_params(prm, params)
+    segs = params.trajectory_segments
+    cseg = ffi.new("traj_segment_t[]", max(len(segs), 1))
+    for i, (turn, dur, v, w) in enumerate(segs):
+        cseg[i].turn_rad, cseg[i].duration_s, cseg[i].v_m_s, cseg[i].w_rad_s = turn, dur, v, w
+    start = ffi.new("float[3]", [float(v) for v in params.trajectory_start])
+    if len(_PREPARED) >= _DESIGN_CACHE_MAX:
+        _PREPARED.pop(next(iter(_PREPARED)))
+    hit = _PREPARED[id(params)] = (params, prm, cseg, len(segs), start)
+    return hit
+
+
+def design(cfg: C.SimConfig, scenario: str, controller: str, feedback: str,
+           overrides: dict | None = None):
+    """host.params.load for the run, cached by (config text, controller, feedback, scenario,
+    overrides)."""
+    from host import params as P
+
+    ov = dict(overrides or {})
+    key = (_config_digest(cfg.path), controller, feedback, scenario, tuple(sorted(ov.items())))
+    ps = _DESIGNS.get(key)
+    if ps is None:
+        ps = P.load(cfg.path, controller=controller, feedback=feedback, trajectory=scenario,
+                    **ov)
+        if len(_DESIGNS) >= _DESIGN_CACHE_MAX:
+            _DESIGNS.pop(next(iter(_DESIGNS)))
+        _DESIGNS[key] = ps
+    return ps
+
+
+def _pulse_key(p):
+    return None if p is None else (p.t_s, p.duration_s, p.profile, tuple(p.amount.tolist()))
+
+
+_DIST: dict[tuple, DisturbanceTable] = {}
+
+
+def disturbances(cfg: C.SimConfig, n: int) -> DisturbanceTable:
+    """The run's DisturbanceTable, shared by every run with the same pulses and length."""
+    key = (_pulse_key(cfg.turn), tuple(_pulse_key(k) for k in cfg.kicks), n, cfg.substeps,
+           cfg.imu_dt_s)
+    tb = _DIST.get(key)
+    if tb is None:
+        if len(_DIST) >= 64:
+            _DIST.pop(next(iter(_DIST)))
+        tb = _DIST[key] = DisturbanceTable(cfg.turn, cfg.kicks, n, cfg.substeps, cfg.imu_dt_s)
+    return tb
+
+
+_CONST: dict[int, tuple] = {}
+
+
+def _plant_constants(cfg: C.SimConfig, plant: Plant, sens: SensorSet):
+    """The run-independent fields of sim_plant_t for a config (cached by identity)."""
+    from host.core import ffi
+
+    hit = _CONST.get(id(cfg))
+    if hit is not None and hit[0] is cfg:
+        return hit[1]
+    p = ffi.new("sim_plant_t *")
+    p.substeps, p.decimation = plant.S, cfg.decimation
+    p.dt, p.h, p.h_over_L = cfg.imu_dt_s, plant.h, plant.h / plant.L
+    p.half_r = 0.5 * plant.r
+    _copy(p.grip, plant.grip)
+    _copy(p.rgrip, plant.rgrip)
+    p.cpr_scale = sens.cpr / (2.0 * math.pi)
+    _copy(p.mount, sens.mount)
+    _copy(p.mag_lin, sens.mag_lin)
+    if cfg.sloped:
+        _copy(p.g_plane, sens.g_plane)
+        _copy(p.B_plane, sens.B_plane)
+    else:                                       # the level path's own constants
+        _copy(p.g_plane, (0.0, 0.0, sens.g))
+        _copy(p.B_plane, (sens.B_h, 0.0, sens.B_z))
+    _copy(p.motor_k, sens.motor_k)
+    if len(_CONST) >= 64:
+        _CONST.pop(next(iter(_CONST)))
+    _CONST[id(cfg)] = (cfg, p)
+    return p
+
+
+def _dbl(ffi, arr):
+    return ffi.cast("const double *", ffi.from_buffer(arr))
+
+
+def _copy(dst, src) -> None:
+    for i, v in enumerate(np.asarray(src, float).ravel()):
+        dst[i] = float(v)
+
+
+def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
+                  seed: int, n: int, params, estimator: str | None = None):
+    """One closed-loop run through the C core with the C plant. Arguments already checked by
+    host.sim.runner.simulate (which calls this); returns a runner.SimResult (engine "core")."""
+    from host.coreapp import OUTPUT_DTYPE
+    from host.core import ffi, lib
+
+    from .runner import SimResult
+
+    dt = cfg.imu_dt_s
+    D = cfg.decimation
+    ref0 = np.asarray(cfg.trajectory(scenario).start, float)
+    pose0 = ref0 + cfg.start_pose_error
+    dist = disturbances(cfg, n)
+    plant = Plant(cfg, n, pose0, dist)          # its truth arrays are the C loop's buffers
+    sens = SensorSet(cfg, n, seed)
+    mean_fac, t_smp, e_smp, ang_fac = plant._table(D)
+    gyro_err = np.ascontiguousarray(sens.gyro_bias + sens.gyro_noise)
+    accel_err = np.ascontiguousarray(cfg.accel_bias_m_s2 + sens.accel_noise)
+    mag_err = np.ascontiguousarray(sens.hard + sens.mag_noise)
+    kick_vel = np.ascontiguousarray(dist.kick_vel)
+    turn_inc = np.ascontiguousarray(dist.turn_inc)
+    kick_inc = np.ascontiguousarray(dist.kick_inc)
+
+    _, prm, cseg, nseg, start = _prepared(params)
+    app = ffi.new("app_t *")
+    if lib.app_init(app, prm, ffi.new("float[3]", [float(v) for v in ref0])) != 0:
+        raise ValueError("app_init rejected the parameters")
+    if lib.app_load_trajectory(app, start, cseg, nseg) != 0:
+        raise ValueError("app_load_trajectory rejected the trajectory")
+    p = ffi.new("sim_plant_t *")
+    ffi.memmove(p, _plant_constants(cfg, plant, sens), ffi.sizeof("sim_plant_t"))
+    p.n = n
+    p.use_truth = 1 if feedback == "truth" else 0
+    p.any_turn, p.any_kick = int(dist.any_turn), int(dist.any_kick)
+    keep = (mean_fac, t_smp, e_smp, ang_fac, turn_inc, kick_inc, kick_vel, gyro_err,
+            accel_err, mag_err)
+    p.mean_fac, p.t_smp, p.e_smp, p.ang_fac = (_dbl(ffi, a) for a in keep[:4])
+    p.turn_inc = _dbl(ffi, turn_inc) if dist.any_turn else ffi.NULL
+    p.kick_inc = _dbl(ffi, kick_inc) if dist.any_kick else ffi.NULL
+    p.kick_vel = _dbl(ffi, kick_vel)
+    p.gyro_err, p.accel_err, p.mag_err = (_dbl(ffi, a) for a in keep[7:])
+
+    imu = np.zeros((n, 9))
+    enc = np.zeros((n, 2), dtype=np.int64)
+    rec = np.zeros(n, dtype=OUTPUT_DTYPE)
+    b = ffi.new("sim_buffers_t *")
+    b.pose = ffi.cast("double *", ffi.from_buffer(plant.pose))
+    b.wheel_angle = ffi.cast("double *", ffi.from_buffer(plant.wheel_angle_rad))
+    b.wheel_rad_s = ffi.cast("double *", ffi.from_buffer(plant.wheel_rad_s))
+    b.vel_nav = ffi.cast("double *", ffi.from_buffer(plant.vel_nav))
+    b.imu = ffi.cast("double *", ffi.from_buffer(imu))
+    trig = np.empty((n, 2))
+    b.trig = ffi.cast("double *", ffi.from_buffer(trig))
+    b.enc = ffi.cast("int64_t *", ffi.from_buffer(enc))
+    b.out = ffi.cast("app_output_t *", ffi.from_buffer(rec))
+    t0 = time.perf_counter()
+    lib.app_start(app)
+    lib.sim_closed_loop(app, p, b)
+    wall = time.perf_counter() - t0
+    del keep
+    return SimResult(cfg=cfg, scenario=scenario, controller=controller, feedback=feedback,
+                     engine="core", seed=seed, t=np.arange(n) * dt, truth=plant.pose,
+                     imu=imu, enc=enc, rec=rec, wheel_rad_s=plant.wheel_rad_s,
+                     vel_nav=plant.vel_nav, wall_s=wall,
+                     extra={"estimator": estimator} if estimator is not None else {})

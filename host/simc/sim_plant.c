@@ -1,0 +1,172 @@
+/* Host-only closed-loop plant and sensors: see sim_plant.h. Every expression follows the order
+ * of operations of host/sim/plant.py and host/sim/sensors.py (the float64 reference), so with
+ * the same inputs the two agree to the last bits of libm's cos/sin. */
+#include "sim_plant.h"
+
+#include <math.h>
+#include <string.h>
+
+/* IMU sample i from the truth: wz, mean nav acceleration (plane coordinates) and headings.
+ * Follows SensorSet.imu's general path (mount, slope, motor field, soft iron): with identity
+ * matrices and zero slope/field every extra term is an exact zero or one. */
+static void sensor_sample(const sim_plant_t *p, const sim_buffers_t *b, uint32_t i, double c,
+                          double s, double wz, double anx, double any, double mid)
+{
+    const double cm = cos(mid), sm = sin(mid);
+    const double *M = p->mount, *W = p->mag_lin;
+    double ax = anx * cm + any * sm;
+    double ay = -anx * sm + any * cm;
+    double lvl[3], bx, by, bz, d[3];
+    double *o = &b->imu[9u * i];
+    const double *w = &b->wheel_rad_s[2u * i];
+    int j;
+
+    ax = ax + (p->g_plane[0] * cm + p->g_plane[1] * sm);
+    ay = ay + (-p->g_plane[0] * sm + p->g_plane[1] * cm);
+    lvl[0] = ax;
+    lvl[1] = ay;
+    lvl[2] = p->g_plane[2];
+    for (j = 0; j < 3; j++) {
+        o[j] = wz * M[3 * j + 2];
+        o[3 + j] = lvl[0] * M[3 * j] + lvl[1] * M[3 * j + 1] + lvl[2] * M[3 * j + 2];
+    }
+    for (j = 0; j < 3; j++) {
+        o[j] += p->gyro_err[3u * i + (uint32_t)j];
+        o[3 + j] += p->accel_err[3u * i + (uint32_t)j];
+    }
+    bx = p->B_plane[0] * c + p->B_plane[1] * s;
+    by = -p->B_plane[0] * s + p->B_plane[1] * c;
+    bz = p->B_plane[2];
+    for (j = 0; j < 3; j++) {
+        d[j] = w[0] * p->motor_k[2 * j] + w[1] * p->motor_k[2 * j + 1];
+    }
+    bx = bx + d[0];
+    by = by + d[1];
+    bz = bz + d[2];
+    for (j = 0; j < 3; j++) {
+        o[6 + j] = bx * W[3 * j] + by * W[3 * j + 1] + bz * W[3 * j + 2];
+        o[6 + j] += p->mag_err[3u * i + (uint32_t)j];
+    }
+    b->enc[2u * i] = (int64_t)floor(b->wheel_angle[2u * i] * p->cpr_scale);
+    b->enc[2u * i + 1u] = (int64_t)floor(b->wheel_angle[2u * i + 1u] * p->cpr_scale);
+}
+
+static void sensors_from_truth(const sim_plant_t *p, const sim_buffers_t *b, uint32_t i)
+{
+    const double phi = b->pose[3u * i + 2u], prev = b->pose[3u * (i - 1u) + 2u];
+    const double *v1 = &b->vel_nav[2u * i], *v0 = &b->vel_nav[2u * (i - 1u)];
+    sensor_sample(p, b, i, b->trig[2u * i], b->trig[2u * i + 1u], (phi - prev) / p->dt,
+                  (v1[0] - v0[0]) / p->dt,
+                  (v1[1] - v0[1]) / p->dt, 0.5 * (phi + prev));
+}
+
+/* Plant.advance: the held command c for m samples after sample i0 (closed-form wheel lag,
+ * exact mean wheel speed per sub-step, arc chord by its series). */
+static void plant_advance(const sim_plant_t *p, const sim_buffers_t *b, const double c[2],
+                          uint32_t i0, uint32_t m)
+{
+    const uint32_t S = p->substeps, M = m * S, j0 = i0 * S;
+    const double *w0 = &b->wheel_rad_s[2u * i0];
+    const double dw[2] = { w0[0] - c[0], w0[1] - c[1] };
+    const double x0 = b->pose[3u * i0], y0 = b->pose[3u * i0 + 1u], phi0 = b->pose[3u * i0 + 2u];
+    const double *wa0 = &b->wheel_angle[2u * i0];
+    double cs_phi = 0.0, cs_x = 0.0, cs_y = 0.0;
+    uint32_t j, q;
+
+    for (j = 0; j < M; j++) {
+        const double rim0 = (c[0] + p->mean_fac[j] * dw[0]) * p->rgrip[0];
+        const double rim1 = (c[1] + p->mean_fac[j] * dw[1]) * p->rgrip[1];
+        const double v = 0.5 * (rim0 + rim1);
+        double dphi = (rim0 - rim1) * p->h_over_L;
+        double phi_end, phi_mid, chord, dx, dy;
+        if (p->any_turn) {
+            dphi = dphi + p->turn_inc[j0 + j];
+        }
+        cs_phi += dphi;
+        phi_end = phi0 + cs_phi;
+        phi_mid = phi_end - 0.5 * dphi;
+        chord = v * p->h * (1.0 - dphi * dphi * (1.0 / 24.0));
+        dx = chord * cos(phi_mid);
+        dy = chord * sin(phi_mid);
+        if (p->any_kick) {
+            dx = dx + p->kick_inc[2u * (j0 + j)];
+            dy = dy + p->kick_inc[2u * (j0 + j) + 1u];
+        }
+        cs_x += dx;
+        cs_y += dy;
+        if (j % S == S - 1u) {
+            double *ps = &b->pose[3u * (i0 + 1u + j / S)];
+            ps[0] = x0 + cs_x;
+            ps[1] = y0 + cs_y;
+            ps[2] = phi_end;
+        }
+    }
+    for (q = 0; q < m; q++) {
+        const uint32_t i = i0 + 1u + q;
+        double *wa = &b->wheel_angle[2u * i], *ws = &b->wheel_rad_s[2u * i];
+        double *vn = &b->vel_nav[2u * i];
+        const double phi = b->pose[3u * i + 2u];
+        double gv;
+        wa[0] = wa0[0] + p->t_smp[q] * c[0] + p->ang_fac[q] * dw[0];
+        wa[1] = wa0[1] + p->t_smp[q] * c[1] + p->ang_fac[q] * dw[1];
+        ws[0] = c[0] + p->e_smp[q] * dw[0];
+        ws[1] = c[1] + p->e_smp[q] * dw[1];
+        gv = p->half_r * (ws[0] * p->grip[0] + ws[1] * p->grip[1]);
+        b->trig[2u * i] = cos(phi);          /* kept for the sensors of sample i */
+        b->trig[2u * i + 1u] = sin(phi);
+        vn[0] = gv * b->trig[2u * i];
+        vn[1] = gv * b->trig[2u * i + 1u];
+        if (p->any_kick) {
+            vn[0] += p->kick_vel[2u * i];
+            vn[1] += p->kick_vel[2u * i + 1u];
+        }
+    }
+}
+
+static void core_step(app_t *app, const sim_plant_t *p, const sim_buffers_t *b, uint32_t i)
+{
+    imu_sample_t s;
+    encoder_sample_t e;
+    const double *o = &b->imu[9u * i];
+    int j;
+    for (j = 0; j < 3; j++) {
+        s.gyro_rad_s[j] = (float)o[j];
+        s.accel_m_s2[j] = (float)o[3 + j];
+        s.mag_uT[j] = (float)o[6 + j];
+    }
+    e.right_counts = (int32_t)b->enc[2u * i];
+    e.left_counts = (int32_t)b->enc[2u * i + 1u];
+    if (p->use_truth) {
+        const float t[3] = { (float)b->pose[3u * i], (float)b->pose[3u * i + 1u],
+                             (float)b->pose[3u * i + 2u] };
+        app_set_truth(app, t);
+    }
+    app_step(app, &s, &e, &b->out[i]);
+}
+
+uint32_t sim_closed_loop(app_t *app, const sim_plant_t *p, const sim_buffers_t *b)
+{
+    const uint32_t n = p->n, D = p->decimation;
+    uint32_t k = 0, i;
+    double cmd[2];
+
+    if (n == 0u) {
+        return 0u;
+    }
+    sensor_sample(p, b, 0u, cos(b->pose[2]), sin(b->pose[2]), 0.0, 0.0, 0.0, b->pose[2]);
+    core_step(app, p, b, 0u);
+    cmd[0] = (double)b->out[0].ctrl.wheel_rad_s[0];
+    cmd[1] = (double)b->out[0].ctrl.wheel_rad_s[1];
+    while (k < n - 1u) {
+        const uint32_t m = (D < n - 1u - k) ? D : n - 1u - k;
+        plant_advance(p, b, cmd, k, m);
+        for (i = k + 1u; i <= k + m; i++) {
+            sensors_from_truth(p, b, i);
+            core_step(app, p, b, i);
+        }
+        k += m;
+        cmd[0] = (double)b->out[k].ctrl.wheel_rad_s[0];
+        cmd[1] = (double)b->out[k].ctrl.wheel_rad_s[1];
+    }
+    return n;
+}

@@ -1,0 +1,56 @@
+/* Closed-loop simulation plant and sensors for the host build only (host/sim/fast.py).
+ *
+ * NOT part of the portable firmware core (firmware/core): this file uses double precision and
+ * libm and is compiled only into the host cffi extension (host/corebuild.py). It is the C twin
+ * of host/sim/plant.py (Plant.advance) and host/sim/sensors.py (SensorSet.imu, encoders),
+ * operation for operation, so its truth and sensor streams equal the float64 Python reference
+ * to rounding; the noise, bias walk and disturbance increments are drawn in NumPy up front and
+ * passed in, so a seed means the same noise on both paths. */
+#ifndef SIM_PLANT_H
+#define SIM_PLANT_H
+
+#include <stdint.h>
+#include "app.h"
+
+typedef struct {
+    uint32_t n;                 /* samples of the run */
+    uint32_t substeps;          /* plant sub-steps per IMU sample */
+    uint32_t decimation;        /* IMU samples per control period */
+    uint8_t use_truth;          /* feedback "truth": app_set_truth before each step */
+    uint8_t any_turn, any_kick;
+    double dt, h, h_over_L;     /* s, s, s/m */
+    double half_r;              /* 0.5 * wheel radius, m */
+    double grip[2], rgrip[2];   /* 1 - slip, r (1 - slip): right, left */
+    double cpr_scale;           /* counts per rad: counts_per_rev / (2 pi) */
+    double mount[9];            /* M_f (4.7), row-major */
+    double mag_lin[9];          /* W M_f, row-major */
+    double g_plane[3];          /* gravity (specific force at rest) in plane coordinates */
+    double B_plane[3];          /* Earth field in plane coordinates, uT */
+    double motor_k[6];          /* 3 x 2 row-major, uT per rad/s: rows body x, y, z; cols right, left */
+    /* tables of one full control period (a shorter last period uses their prefix) */
+    const double *mean_fac;     /* decimation * substeps */
+    const double *t_smp, *e_smp, *ang_fac;  /* decimation */
+    const double *turn_inc;     /* (n - 1) * substeps, rad (NULL if !any_turn) */
+    const double *kick_inc;     /* (n - 1) * substeps x 2, m (NULL if !any_kick) */
+    const double *kick_vel;     /* n x 2, m/s */
+    const double *gyro_err;     /* n x 3: bias (with walk) + noise, rad/s */
+    const double *accel_err;    /* n x 3: bias + noise, m/s^2 */
+    const double *mag_err;      /* n x 3: hard iron + noise, uT */
+} sim_plant_t;
+
+typedef struct {
+    double *pose;               /* n x 3: x_m, y_m, phi_rad (pose[0] set by the caller) */
+    double *wheel_angle;        /* n x 2 (row 0 set by the caller) */
+    double *wheel_rad_s;        /* n x 2 (row 0 set by the caller) */
+    double *vel_nav;            /* n x 2 (row 0 set by the caller) */
+    double *imu;                /* n x 9 */
+    double *trig;               /* n x 2: cos, sin of the true heading (scratch) */
+    int64_t *enc;               /* n x 2 */
+    app_output_t *out;          /* n */
+} sim_buffers_t;
+
+/* The whole closed loop of host/sim/runner.simulate: app must be initialised, loaded and
+ * started. Returns the number of samples written (n). */
+uint32_t sim_closed_loop(app_t *app, const sim_plant_t *p, const sim_buffers_t *b);
+
+#endif
