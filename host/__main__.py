@@ -20,6 +20,7 @@ COMMAND_MODULES = [
     "host.cli_monitor",     # monitor, plot
     "host.cli_calibrate",   # calibrate
     "host.cli_pil",         # pil
+    "host.cli_sweep",       # sweep
 ]
 
 

@@ -1,0 +1,101 @@
+"""`python -m host sweep`: closed-loop runs over a grid or random sample of config keys times
+seeds, on all local cores or a Dask cluster; DIR/runs.parquet, a summary and figures."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from host.errors import UserError
+
+EPILOG = """\
+examples:
+  python -m host sweep --scenario square --grid yaw_kf.q=0.005,0.01,0.02 --seeds 1-3 \\
+      --workers 2 --out build/sweep-q
+  python -m host sweep --grid 'lqr.q_diag[1]=10,50,100' --grid 'lqr.q_diag[0]=0.5,1,2' \\
+      --seeds 1-20 --out build/sweep-lqr
+  python -m host sweep --random sim.gyro.noise_std_rad_s=0.001:0.01 --samples 50 --seeds 1-5 \\
+      --out build/sweep-gyro
+  python -m host sweep --grid yaw_kf.q=0.005,0.01 --seeds 1-100 --dask tcp://HOST:8786 --out D
+
+Keys: any key of the config by its dotted name (yaw_kf.q, lqr.r_diag, sim.kicks.duration_s,
+accel_kf.discriminator_m_s2, sim.gyro.bias_rad_s ...); one entry of a list as KEY[i]
+(lqr.q_diag[1]); a whole list as a value [1.0, 50.0, 0.0]. Values are checked with the config's
+own rules before any run (a bad key or value: one line, exit status 2).
+
+Output in DIR: runs.parquet (one row per run: setting, a column per swept key, seed, status
+ok | diverged | failed, error, and the keys of `simulate --json`; nested ones, kicks,
+angular_disturbance and yaw_rmse_by_source_rad, as JSON text; control_effort_rad_s, the RMS
+feedback part of the wheel commands), summary.csv and summary.md (median, p95 and worst case
+per setting), fig4_error_vs_effort.png, pareto.png, robustness_map.png, and shards/ (one JSON
+file per finished run). Run the same command again after an interruption: finished runs are
+kept and only the rest is run. Every column but wall_s and realtime_factor is the same for any
+--workers and on a cluster."""
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "sweep", help="closed-loop runs over config keys x seeds: table, summary, figures",
+        description="Design exploration at scale: the closed loop of `simulate` (C core and C "
+        "plant) over a grid or random sample of config keys times noise seeds, in parallel.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenario", default="l-curves", metavar="NAME",
+                   help="trajectory of the config (default l-curves)")
+    p.add_argument("--controller", default="lqr", metavar="NAME", help="lqr | klancar")
+    p.add_argument("--feedback", default="agm", metavar="NAME",
+                   help="odometry | gm | agm | truth (default agm)")
+    p.add_argument("--grid", action="append", default=[], metavar="KEY=v1,v2,...",
+                   help="values of one config key; repeat for more keys (cartesian product)")
+    p.add_argument("--random", action="append", default=[], metavar="KEY=lo:hi",
+                   help="uniform random values of a numeric key (with --samples)")
+    p.add_argument("--samples", type=int, default=None, metavar="N",
+                   help="number of random settings drawn for the --random keys")
+    p.add_argument("--sample-seed", type=int, default=0, metavar="N",
+                   help="seed of the random settings (default 0; not the noise seed)")
+    p.add_argument("--seeds", default="1", metavar="LIST",
+                   help="noise seeds: 1-3, 1,4,7 or 1-3,10 (default 1)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: all cores)")
+    p.add_argument("--dask", metavar="ADDRESS", default=None,
+                   help="run on the Dask cluster whose scheduler is at ADDRESS "
+                   "(tcp://host:8786) instead of local workers")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="base config (default codegen/robot.toml)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from host import sweep as S
+
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers must be >= 1, got {args.workers}")
+    if args.dask and args.workers is not None:
+        raise UserError("--workers and --dask exclude each other (the cluster has its own)")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    if not out.parent.exists():
+        raise UserError(f"--out {out}: folder {out.parent} does not exist")
+    sw = S.build(args.config, args.scenario, args.controller, args.feedback, args.grid,
+                 args.random, args.samples, args.sample_seed, args.seeds)
+    path = S.execute(sw, out, workers=args.workers, dask=args.dask, quiet=args.quiet)
+    from host import sweep_summary as SS
+
+    table = S.read_table(out)
+    written = [path, *SS.write_summary(table, out)]
+    if not args.no_plots:
+        written += SS.write_plots(table, out)
+    status = table.column("status").to_pylist()
+    print(f"{len(status)} runs: {status.count('ok')} ok, {status.count('diverged')} diverged, "
+          f"{status.count('failed')} failed")
+    for p in written:
+        print(f"  wrote {p}")
+    return 0
+
+
+if __name__ == "__main__":
+    from host.__main__ import main
+    sys.exit(main(["sweep", *sys.argv[1:]]))
