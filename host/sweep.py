@@ -510,7 +510,8 @@ def execute(sw: Sweep, out: Path, workers: int | None = None, dask: str | None =
         _run_dask(sw, todo, shards, dask, chunk, tick)
     else:
         n = workers or os.cpu_count() or 1
-        tasks = list(_tasks(sw, todo, str(shards), chunk))
+        # in this process one run at a time (progress and interruption per run)
+        tasks = list(_tasks(sw, todo, str(shards), 1 if n == 1 else chunk))
         if n == 1 or len(tasks) <= 1:
             for t in tasks:
                 tick(len(run_chunk(t)))

@@ -1,0 +1,207 @@
+"""`python -m host sweep`: the table against `simulate --json`, identical tables for 1 and 2
+local workers and a test-started 2-worker Dask cluster, resume after an interruption, bad keys
+and values refused before any run, diverged and failed runs as rows, summary statistics against
+numpy on the table, and the argument parsers."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from host import sweep as S
+from host.__main__ import main
+from host.errors import UserError
+from sim_helpers import ROOT
+
+pq = pytest.importorskip("pyarrow.parquet")
+
+GRID = ["--scenario", "square", "--grid", "yaw_kf.q=0.005,0.02", "--seeds", "1-2", "--quiet",
+        "--no-plots"]
+
+
+def _table(out):
+    t = S.read_table(out).to_pydict()
+    for k in S.TIMING_KEYS:
+        assert all(v is None or v > 0 for v in t.pop(k))
+    return t
+
+
+def _sweep(out, *args, env=None):
+    return subprocess.run([sys.executable, "-m", "host", "sweep", *args, "--out", str(out)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=600,
+                          env={**os.environ, **(env or {})})
+
+
+def test_default_setting_seed_1_is_exactly_simulate_seed_1(tmp_path):
+    sim = subprocess.run([sys.executable, "-m", "host", "simulate", "--seed", "1", "--json"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert sim.returncode == 0, sim.stderr
+    want = json.loads(sim.stdout)
+    assert main(["sweep", "--seeds", "1", "--workers", "1", "--quiet", "--no-plots",
+                 "--out", str(tmp_path / "d")]) == 0
+    t = S.read_table(tmp_path / "d").to_pylist()
+    assert len(t) == 1
+    row = t[0]
+    assert row["status"] == "ok" and row["seed"] == 1
+    for k, v in want.items():
+        if k in S.TIMING_KEYS:
+            continue
+        got = json.loads(row[k]) if k in S.NESTED_KEYS else row[k]
+        assert got == v, k                     # exactly, not approximately
+
+
+def test_workers_1_and_2_give_the_same_table_and_columns(tmp_path):
+    assert main(["sweep", *GRID, "--workers", "1", "--out", str(tmp_path / "w1")]) == 0
+    assert main(["sweep", *GRID, "--workers", "2", "--out", str(tmp_path / "w2")]) == 0
+    a, b = _table(tmp_path / "w1"), _table(tmp_path / "w2")
+    assert a == b
+    assert a["yaw_kf.q"] == [0.005, 0.005, 0.02, 0.02]
+    assert a["seed"] == [1, 2, 1, 2]
+    assert set(a["status"]) == {"ok"}
+    # the swept key reached the design: a different yaw KF gives a different fused yaw
+    assert a["yaw_rmse_rad"][0] != a["yaw_rmse_rad"][2]
+
+
+def test_interrupted_sweep_resumes_without_losing_finished_runs(tmp_path):
+    out = tmp_path / "r"
+    args = ["--scenario", "square", "--grid", "yaw_kf.q=0.005,0.01,0.02", "--seeds", "1-2",
+            "--workers", "1", "--no-plots"]
+    first = _sweep(out, *args, env={"NWMR_SWEEP_INTERRUPT_AFTER": "3"})
+    assert first.returncode == 130, first.stderr
+    shards = sorted((out / "shards").glob("*.json"))
+    assert len(shards) == 3 and not (out / "runs.parquet").exists()
+    before = {p.name: (p.stat().st_mtime_ns, p.read_text()) for p in shards}
+    second = _sweep(out, *args)
+    assert second.returncode == 0, second.stderr
+    assert "3 already done" in second.stderr
+    for p in shards:                    # the finished runs were kept, not run again
+        assert (p.stat().st_mtime_ns, p.read_text()) == before[p.name]
+    whole = _sweep(tmp_path / "w", *args)
+    assert whole.returncode == 0, whole.stderr
+    assert _table(out) == _table(tmp_path / "w")
+    # a different sweep into the same folder is refused
+    other = _sweep(out, *args[:-3], "--seeds", "1-3", "--no-plots")
+    assert other.returncode == 2 and "different sweep" in other.stderr
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--grid", "yaw_kf.nope=1,2"], "unknown config key 'yaw_kf.nope'"),
+    (["--grid", "yaw_kf.q=-1"], "yaw_kf.q"),
+    (["--grid", "yaw_kf.q=abc,0.1"], "expected a number"),
+    (["--grid", "lqr.q_diag[7]=1"], "out of range"),
+    (["--grid", "lqr.q_diag=[1,2]"], "list of 3"),
+    (["--grid", "yaw_kf.q"], "KEY=v1,v2"),
+    (["--random", "yaw_kf.q=0.1:0.01", "--samples", "3"], "lo must be <= hi"),
+    (["--random", "yaw_kf.q=0.01:0.1"], "--samples"),
+    (["--seeds", "3-1"], "backwards"),
+    (["--scenario", "circle"], "unknown scenario"),
+    (["--workers", "0"], "--workers"),
+])
+def test_bad_input_is_one_line_exit_2_before_any_run(tmp_path, args, needle):
+    out = tmp_path / "bad"
+    r = _sweep(out, *args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], r.stderr
+    assert not (out / "shards").exists()
+
+
+def test_diverged_and_failed_runs_are_rows(tmp_path, monkeypatch):
+    from host.sim import runner as R
+
+    real = R.simulate
+
+    def flaky(cfg, scenario, controller, feedback, *, seed=None, **kw):
+        if seed == 2:
+            raise FloatingPointError("plant blew up")
+        return real(cfg, scenario, controller, feedback, seed=seed, **kw)
+
+    monkeypatch.setattr(R, "simulate", flaky)
+    assert main(["sweep", "--scenario", "square", "--grid",
+                 "sim.metrics.divergence_m=0.05,5.0", "--seeds", "1-2", "--workers", "1",
+                 "--quiet", "--no-plots", "--out", str(tmp_path / "d")]) == 0
+    t = S.read_table(tmp_path / "d").to_pydict()
+    assert t["status"] == ["diverged", "failed", "ok", "failed"]
+    assert t["rms_tracking_error_m"][0] is None and t["rms_tracking_error_m"][2] > 0
+    assert "FloatingPointError: plant blew up" in t["error"][1]
+
+
+def test_summary_statistics_and_plots(tmp_path):
+    from host import sweep_summary as SS
+
+    assert main(["sweep", "--scenario", "square", "--grid", "lqr.q_diag[1]=10,50",
+                 "--grid", "lqr.q_diag[0]=0.5,1", "--seeds", "1-3", "--workers", "2",
+                 "--quiet", "--out", str(tmp_path)]) == 0
+    t = S.read_table(tmp_path)
+    d = t.to_pydict()
+    keys, rows = SS.summarise(t)
+    assert keys == ["lqr.q_diag[1]", "lqr.q_diag[0]"] and len(rows) == 4
+    for r in rows:
+        x = np.array([v for s, v in zip(d["setting"], d["rms_tracking_error_m"])
+                      if s == r["setting"]])
+        assert r["rms_tracking_error_m.median"] == pytest.approx(np.median(x))
+        assert r["rms_tracking_error_m.p95"] == pytest.approx(np.percentile(x, 95))
+        assert r["rms_tracking_error_m.worst"] == pytest.approx(np.max(x))
+    for name in ("summary.csv", "summary.md", "fig4_error_vs_effort.png", "pareto.png",
+                 "robustness_map.png"):
+        assert (tmp_path / name).stat().st_size > 100, name
+    # more weight on e_y: more effort (thesis 3.2.2: higher alpha, higher control effort)
+    eff = {(r["lqr.q_diag[1]"], r["lqr.q_diag[0]"]): r["control_effort_rad_s.median"]
+           for r in rows}
+    assert eff[(50.0, 1.0)] > eff[(10.0, 1.0)]
+
+
+def test_pareto_front_against_brute_force():
+    from host.sweep_summary import pareto
+
+    rng = np.random.default_rng(0)
+    pts = rng.random((40, 2))
+    front = set(pareto(pts).tolist())
+    for i, p in enumerate(pts):
+        dominated = any(np.all(q <= p) and np.any(q < p) for q in pts)
+        assert (i in front) == (not dominated)
+
+
+def test_dask_cluster_gives_the_same_table(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    args = ["--scenario", "square", "--grid", "yaw_kf.q=0.005,0.02", "--seeds", "1-2",
+            "--no-plots"]
+    local = _sweep(tmp_path / "local", *args, "--workers", "2")
+    assert local.returncode == 0, local.stderr
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        r = _sweep(tmp_path / "dask", *args, "--dask", cluster.scheduler_address)
+        assert r.returncode == 0, r.stderr
+        with distributed.Client(cluster) as c:
+            assert len(c.scheduler_info()["workers"]) == 2
+    assert _table(tmp_path / "dask") == _table(tmp_path / "local")
+    bad = _sweep(tmp_path / "nowhere", *args, "--dask", "tcp://127.0.0.1:9")
+    assert bad.returncode == 2 and "cannot reach" in bad.stderr
+
+
+def test_parsers():
+    assert S.parse_seeds("1-3") == [1, 2, 3]
+    assert S.parse_seeds("1,4,7") == [1, 4, 7]
+    assert S.parse_seeds("1-3,10,2") == [1, 2, 3, 10]
+    assert S.parse_grid("yaw_kf.q=0.005,0.01") == ("yaw_kf.q", [0.005, 0.01])
+    assert S.parse_grid("lqr.q_diag=[1,50,0],[1,100,0]") == (
+        "lqr.q_diag", [[1, 50, 0], [1, 100, 0]])
+    assert S.parse_grid("yaw_kf.mode=steady,recursive") == ("yaw_kf.mode",
+                                                             ["steady", "recursive"])
+    assert S.parse_random("yaw_kf.q=0.001:0.1") == ("yaw_kf.q", 0.001, 0.1)
+    with pytest.raises(UserError):
+        S.parse_seeds("a-b")
+
+
+def test_random_settings_are_seeded_and_in_range():
+    a = S.build(None, "square", "lqr", "agm", [], ["yaw_kf.q=0.001:0.1",
+                "accel_kf.zvu_buffer=2:8"], 6, 3, "1")
+    b = S.build(None, "square", "lqr", "agm", [], ["yaw_kf.q=0.001:0.1",
+                "accel_kf.zvu_buffer=2:8"], 6, 3, "1")
+    assert a.settings == b.settings and len(a.settings) == 6
+    for q, z in a.settings:
+        assert 0.001 <= q <= 0.1 and isinstance(z, int) and 2 <= z <= 8
+    c = S.build(None, "square", "lqr", "agm", [], ["yaw_kf.q=0.001:0.1"], 6, 4, "1")
+    assert [s[0] for s in c.settings] != [s[0] for s in a.settings]
