@@ -418,8 +418,9 @@ def run_chunk(task: dict) -> list[dict]:
 # ------------------------------------------------------------------------------------- driver
 def _tasks(sw: Sweep, todo: dict[int, list[int]], shard_dir: str | None, chunk: int):
     for s, seeds in todo.items():
+        text = setting_text(sw.config_text, sw.keys, sw.settings[s])
         for i in range(0, len(seeds), chunk):
-            yield {"config_text": setting_text(sw.config_text, sw.keys, sw.settings[s]),
+            yield {"config_text": text,
                    "config_name": sw.config_name, "scenario": sw.scenario,
                    "controller": sw.controller, "feedback": sw.feedback, "setting": s,
                    "keys": sw.keys, "values": sw.settings[s], "seeds": seeds[i:i + chunk],
