@@ -248,6 +248,11 @@ class LqrCfg:
     v_r_m_s: float
     w_r_rad_s: float
     discrete: bool
+    # gain scheduling over (v_r, w_r) (codegen/lqr.design_schedule); optional keys, off by default
+    schedule: bool = False
+    schedule_v_min_m_s: float = 0.02
+    schedule_v_points: int = 5
+    schedule_w_points: int = 9
 
 
 @dataclass(frozen=True)
@@ -391,7 +396,8 @@ def _limits(data: Mapping) -> LimitsCfg:
 
 def _lqr(data: Mapping) -> LqrCfg:
     t = require_table(data, "lqr")
-    reject_unknown(t, ("q_diag", "r_diag", "v_r_m_s", "w_r_rad_s", "discrete"), "lqr")
+    reject_unknown(t, ("q_diag", "r_diag", "v_r_m_s", "w_r_rad_s", "discrete", "schedule",
+                       "schedule_v_min_m_s", "schedule_v_points", "schedule_w_points"), "lqr")
     q = require_number_list(t, "q_diag", "lqr", length=3)
     for i, v in enumerate(q):
         if v < 0.0:
@@ -405,7 +411,17 @@ def _lqr(data: Mapping) -> LqrCfg:
     return LqrCfg(q_diag=q, r_diag=r,  # type: ignore[arg-type]
                   v_r_m_s=require_number(t, "v_r_m_s", "lqr"),
                   w_r_rad_s=require_number(t, "w_r_rad_s", "lqr"),
-                  discrete=require_bool(t, "discrete", "lqr"))
+                  discrete=require_bool(t, "discrete", "lqr"),
+                  schedule=require_bool(t, "schedule", "lqr") if "schedule" in t else False,
+                  schedule_v_min_m_s=(require_number(t, "schedule_v_min_m_s", "lqr",
+                                                     exclusive_minimum=0.0, maximum=10.0)
+                                      if "schedule_v_min_m_s" in t else 0.02),
+                  schedule_v_points=(require_int(t, "schedule_v_points", "lqr", minimum=2,
+                                                 maximum=16)
+                                     if "schedule_v_points" in t else 5),
+                  schedule_w_points=(require_int(t, "schedule_w_points", "lqr", minimum=2,
+                                                 maximum=32)
+                                     if "schedule_w_points" in t else 9))
 
 
 def _klancar(data: Mapping) -> KlancarCfg:

@@ -24,6 +24,7 @@ class Design:
     accel_kf: kalman.KfDesign
     trajectories: tuple[Trajectory, ...]
     generator_version: str = __version__
+    lqr_schedule: lqr.LqrSchedule | None = None   # gain table over (v_r, w_r), lqr.schedule
 
     @property
     def input_hash(self) -> str:
@@ -50,6 +51,7 @@ def build_design(cfg: Config) -> Design:
         tilt_kf=kalman.design_tilt(cfg.tilt_kf, dt),
         accel_kf=kalman.design_accel(cfg.accel_kf, dt),
         trajectories=tuple(normalise(t, i) for i, t in enumerate(cfg.trajectories)),
+        lqr_schedule=lqr.schedule_from_config(cfg),
     )
     validate_design(d)
     return d

@@ -170,3 +170,82 @@ def design_from_config(cfg: LqrCfg, control_dt_s: float) -> LqrDesign:
     """:func:`design_lqr` with the [lqr] section and the control period."""
     return design_lqr(cfg.v_r_m_s, cfg.w_r_rad_s, cfg.q_diag, cfg.r_diag,
                       discrete=cfg.discrete, dt_s=control_dt_s)
+
+
+# ------------------------------------------------------------------------------ gain schedule
+@dataclass(frozen=True)
+class LqrSchedule:
+    """LQR gains over a uniform grid of operating points (the core interpolates bilinearly).
+
+    v_m_s (nv,), w_rad_s (nw,): the grid, v from schedule_v_min_m_s to limits.v_max_m_s, w from
+    -limits.w_max_rad_s to +limits.w_max_rad_s; K (nv, nw, 2, 3): the gain at each point, u =
+    u_r + K e as for the fixed gain. enabled: lqr.schedule.
+
+    Loss of controllability: at v_r = w_r = 0 the error model (3.5) has rank 2 (the lateral
+    error cannot be corrected by a standing reference), so no LQR gain exists there. The grid
+    therefore starts at v_r = schedule_v_min_m_s > 0, where (A, B) is controllable for every
+    w_r, and the core clamps (v_r, w_r) into the grid: below v_min (standing, turning on the
+    spot, reversing) it uses the gains of v_min, i.e. it keeps the lateral-error gain of a slow
+    forward motion instead of letting it go to zero. The lookup multiplies by the stored
+    reciprocal grid steps, so the core never divides.
+    """
+    enabled: bool
+    v_m_s: np.ndarray
+    w_rad_s: np.ndarray
+    K: np.ndarray
+    discrete: bool
+
+    @property
+    def inv_dv(self) -> float:
+        return 1.0 / float(self.v_m_s[1] - self.v_m_s[0])
+
+    @property
+    def inv_dw(self) -> float:
+        return 1.0 / float(self.w_rad_s[1] - self.w_rad_s[0])
+
+
+def _fast_gain(v_r: float, w_r: float, Q: np.ndarray, R: np.ndarray, discrete: bool,
+               dt_s: float | None) -> np.ndarray:
+    """K of design_lqr by SciPy's Riccati solvers directly (the same equations as control.lqr /
+    control.dlqr, without their per-call overhead: a schedule needs nv * nw of them)."""
+    import scipy.linalg as sl
+
+    A, B = error_model(v_r, w_r)
+    if discrete:
+        A, B = discretize(A, B, dt_s)
+        P = sl.solve_discrete_are(A, B, Q, R)
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+        E = np.linalg.eigvals(A - B @ K)
+    else:
+        P = sl.solve_continuous_are(A, B, Q, R)
+        K = np.linalg.solve(R, B.T @ P)
+        E = np.linalg.eigvals(A - B @ K)
+    if not (np.all(np.isfinite(K)) and is_stable(E, discrete)):
+        raise ConfigError("lqr.q_diag", f"no stabilizing scheduled gain at (v_r, w_r) = "
+                          f"({v_r:g}, {w_r:g})")
+    return clean_roundoff(K)
+
+
+def design_schedule(cfg: LqrCfg, v_max_m_s: float, w_max_rad_s: float,
+                    control_dt_s: float) -> LqrSchedule:
+    """The gain table of [lqr] schedule_* over the [limits] (see LqrSchedule)."""
+    if not cfg.schedule_v_min_m_s < v_max_m_s:
+        raise ConfigError("lqr.schedule_v_min_m_s", f"must be < limits.v_max_m_s = "
+                          f"{v_max_m_s:g}")
+    v = np.linspace(cfg.schedule_v_min_m_s, v_max_m_s, cfg.schedule_v_points)
+    w = np.linspace(-w_max_rad_s, w_max_rad_s, cfg.schedule_w_points)
+    Q = np.diag(np.asarray(cfg.q_diag, float))
+    R = np.diag(np.asarray(cfg.r_diag, float))
+    K = np.zeros((len(v), len(w), 2, 3))
+    for i, vr in enumerate(v):
+        for j, wr in enumerate(w):
+            K[i, j] = _fast_gain(float(vr), float(wr), Q, R, cfg.discrete,
+                                 control_dt_s if cfg.discrete else None)
+    return LqrSchedule(enabled=bool(cfg.schedule), v_m_s=v, w_rad_s=w, K=K,
+                       discrete=bool(cfg.discrete))
+
+
+def schedule_from_config(cfg, control_dt_s: float | None = None) -> LqrSchedule:
+    """design_schedule with a whole codegen Config."""
+    return design_schedule(cfg.lqr, cfg.limits.v_max_m_s, cfg.limits.w_max_rad_s,
+                           cfg.rates.control_dt_s if control_dt_s is None else control_dt_s)

@@ -117,7 +117,7 @@ def robot_context(d: Design) -> dict[str, Any]:
 
 
 def lqr_context(d: Design) -> dict[str, Any]:
-    return {"lqr": d.lqr, "cfg": d.config}
+    return {"lqr": d.lqr, "cfg": d.config, "sched": d.lqr_schedule}
 
 
 def klancar_context(d: Design) -> dict[str, Any]:

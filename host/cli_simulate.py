@@ -53,7 +53,8 @@ def register(sub) -> None:
         "sensor models and disturbances around the C core (or its float64 reference).",
         epilog=SIM_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenario", default="l-curves", metavar="NAME",
-                   help="l-curves | square | s-curve (default l-curves)")
+                   help="a trajectory of the config: l-curves | square | s-curve (the "
+                   "thesis's) | figure-eight | s-curve-fast (default l-curves)")
     p.add_argument("--controller", default="lqr", metavar="NAME",
                    help="lqr | klancar (default lqr)")
     p.add_argument("--feedback", default="agm", metavar="NAME",
@@ -105,12 +106,12 @@ def check_run_args(args):
     from host.sim import config as C
     from host.sim import runner as R
 
-    R.check_choice(args.scenario, C.SCENARIOS, "scenario")
     R.check_choice(args.controller, C.CONTROLLERS, "controller")
     R.check_choice(args.feedback, C.FEEDBACKS, "feedback")
     if args.seed is not None and args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
     cfg = C.load(args.config)
+    R.check_choice(args.scenario, C.scenario_names(cfg), "scenario")
     plot_dir = None
     if args.plot is not None:
         from host.report import ensure_dir

@@ -77,8 +77,6 @@ def run(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
-    if not out.parent.exists():
-        raise UserError(f"--out {out}: folder {out.parent} does not exist")
     sw = S.build(args.config, args.scenario, args.controller, args.feedback, args.grid,
                  args.random, args.samples, args.sample_seed, args.seeds)
     path = S.execute(sw, out, workers=args.workers, dask=args.dask, quiet=args.quiet)

@@ -78,6 +78,8 @@ def fill_app_params(prm_c, ps: P.ParamSet) -> None:
     c.kind = P.CONTROLLERS.index(ps.controller)
     for i, v in enumerate(np.asarray(ps.K).ravel()):
         c.K[i] = v
+    from . import schedule
+    schedule.fill(c.sched, getattr(ps, "lqr_schedule", None))
     c.zeta, c.g = ps.klancar_zeta, ps.klancar_g
     c.v_max_m_s, c.w_max_rad_s = ps.v_max_m_s, ps.w_max_rad_s
     c.wheel_base_m, c.wheel_radius_m = ps.wheel_base_m, ps.wheel_radius_m

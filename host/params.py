@@ -97,6 +97,7 @@ class ParamSet:
     trajectory: str
     trajectory_start: np.ndarray
     trajectory_segments: np.ndarray  # N x 4: turn_rad, duration_s, v_m_s, w_rad_s
+    lqr_schedule: object | None = None   # codegen.lqr.LqrSchedule when lqr.schedule, else None
 
     def with_(self, **kw) -> "ParamSet":
         return replace(self, **kw)
@@ -127,6 +128,7 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
         cfg = load_config(config_path)
         dt = cfg.rates.imu_dt_s if dt is None else dt
         lqr_design = lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s)
+        lqr_sched = lqr.schedule_from_config(cfg) if cfg.lqr.schedule else None
         yaw_d = kalman.design_yaw(cfg.yaw_kf, dt)
         tilt_d = kalman.design_tilt(cfg.tilt_kf, dt)
         accel_d = kalman.design_accel(cfg.accel_kf, dt)
@@ -169,4 +171,5 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
         mag_heading_offset_rad=cal.mag_heading_offset_rad,
         trajectory=traj, trajectory_start=np.asarray(tr.start, float),
         trajectory_segments=np.asarray(tr.segments, float).reshape(-1, 4),
+        lqr_schedule=lqr_sched,
     )

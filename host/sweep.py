@@ -253,7 +253,6 @@ def build(config: str | None, scenario: str, controller: str, feedback: str,
     from host.sim import config as C
     from host.sim import runner as R
 
-    R.check_choice(scenario, C.SCENARIOS + _extra_scenarios(config), "scenario")
     R.check_choice(controller, C.CONTROLLERS, "controller")
     R.check_choice(feedback, C.FEEDBACKS, "feedback")
     path = Path(config) if config else C.DEFAULT_CONFIG
@@ -266,6 +265,7 @@ def build(config: str | None, scenario: str, controller: str, feedback: str,
     except Exception as exc:
         raise UserError(f"config {path.name}: not valid TOML ({str(exc).splitlines()[0]})") from None
     seed_list = parse_seeds(seeds)
+    R.check_choice(scenario, C.scenario_names(C.load(path)), "scenario")
 
     keys: list[str] = []
     axes: list[list] = []
@@ -318,15 +318,6 @@ def build(config: str | None, scenario: str, controller: str, feedback: str,
             except UserError as exc:
                 raise UserError(f"{where}: {exc}" if where else str(exc)) from None
     return sw
-
-
-def _extra_scenarios(config) -> tuple[str, ...]:
-    """Trajectory tables of the config beyond the thesis's three (e.g. a figure-eight)."""
-    try:
-        from codegen.config import load_config
-        return tuple(t.name for t in load_config(config).trajectories)
-    except Exception:
-        return ()
 
 
 # ------------------------------------------------------------------------------------ workers

@@ -71,7 +71,11 @@ void odometry_step(odometry_t *od, const encoder_sample_t *enc, float dt_s,
 
 typedef enum { CONTROLLER_LQR = 0, CONTROLLER_KLANCAR = 1 } controller_kind_t;
 typedef struct {
-    controller_kind_t kind; float K[6]; float zeta; float g;
+    uint8_t enabled; uint8_t nv; uint8_t nw;
+    float v0_m_s; float inv_dv_s_m; float w0_rad_s; float inv_dw_s_rad; float K[...];
+} lqr_schedule_t;
+typedef struct {
+    controller_kind_t kind; float K[6]; lqr_schedule_t sched; float zeta; float g;
     float v_max_m_s; float w_max_rad_s; float wheel_base_m; float wheel_radius_m;
 } control_params_t;
 typedef struct {
@@ -79,6 +83,8 @@ typedef struct {
     float wheel_rad_s[2]; uint8_t saturated;
 } control_output_t;
 void control_default_params(control_params_t *prm);
+void control_scheduled_gain(const lqr_schedule_t *s, float v_r_m_s, float w_r_rad_s,
+                            float K[6]);
 void control_error(const float pose_ref[3], const float pose[3], float e[3]);
 void control_step(const control_params_t *prm, const float pose_ref[3], float v_r_m_s,
                   float w_r_rad_s, const float pose[3], control_output_t *out);

@@ -92,7 +92,12 @@ def control(prm, p_ref, v_r, w_r, p):
         v = v_ff + k * e[0]
         w = w_ff + prm.klancar_g * v_r * e[1] + k * np.sin(e[2])
     else:
-        fb = np.asarray(prm.K, float) @ e
+        sched = getattr(prm, "lqr_schedule", None)
+        if sched is not None and sched.enabled:
+            from host.schedule import gain
+            fb = gain(sched, v_r, w_r) @ e
+        else:
+            fb = np.asarray(prm.K, float) @ e
         v, w = v_ff + fb[0], w_ff + fb[1]
     vs = float(np.clip(v, -prm.v_max_m_s, prm.v_max_m_s))
     ws = float(np.clip(w, -prm.w_max_rad_s, prm.w_max_rad_s))

@@ -20,7 +20,14 @@ from host.errors import UserError
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = ROOT / "codegen" / "robot.toml"
 
-SCENARIOS = ("l-curves", "square", "s-curve")
+SCENARIOS = ("l-curves", "square", "s-curve")      # the thesis's (chapter 6; the report's)
+
+
+def scenario_names(cfg: "SimConfig") -> tuple[str, ...]:
+    """Every trajectory of the config (the thesis's three first, then e.g. figure-eight)."""
+    names = tuple(t.name for t in cfg.base.trajectories)
+    return tuple(n for n in SCENARIOS if n in names) + tuple(n for n in names
+                                                             if n not in SCENARIOS)
 CONTROLLERS = P.CONTROLLERS
 FEEDBACKS = P.FEEDBACKS
 KICK_PROFILES = ("sine", "bang-bang")

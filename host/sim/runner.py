@@ -105,7 +105,7 @@ def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
     sensors of plant.py / sensors.py, the reference the C plant is checked against. The
     reference engine and a given `app` always use the NumPy plant. params: a host.params
     ParamSet to use instead of designing one from the config (the C plant only)."""
-    check_choice(scenario, C.SCENARIOS, "scenario")
+    check_choice(scenario, C.scenario_names(cfg), "scenario")
     check_choice(controller, C.CONTROLLERS, "controller")
     check_choice(feedback, C.FEEDBACKS, "feedback")
     check_choice(engine, ENGINES, "engine")

@@ -6,11 +6,26 @@
 
 #include <stdint.h>
 
+#include "lqr_gain.h"
+
 typedef enum { CONTROLLER_LQR = 0, CONTROLLER_KLANCAR = 1 } controller_kind_t;
+
+/* LQR gains over a uniform (v_r, w_r) grid, interpolated bilinearly each control step when
+ * enabled (lqr.schedule; capacity LQR_SCHED_NV x LQR_SCHED_NW from the config). Grid point
+ * (i, j): v_r = v0 + i / inv_dv, w_r = w0 + j / inv_dw; K[(i * nw + j) * 6 + ...] 2x3 row-major.
+ * (v_r, w_r) outside the grid are clamped into it (see codegen/lqr.py LqrSchedule). */
+typedef struct {
+    uint8_t enabled;
+    uint8_t nv, nw;             /* points in use, 2 .. LQR_SCHED_NV / LQR_SCHED_NW */
+    float v0_m_s, inv_dv_s_m;
+    float w0_rad_s, inv_dw_s_rad;
+    float K[LQR_SCHED_NV * LQR_SCHED_NW * 6];
+} lqr_schedule_t;
 
 typedef struct {
     controller_kind_t kind;
     float K[6];                 /* LQR gain, 2x3 row-major: u = u_r + K e */
+    lqr_schedule_t sched;       /* scheduled LQR gains (used instead of K when enabled) */
     float zeta, g;              /* Klancar tuning */
     float v_max_m_s, w_max_rad_s;
     float wheel_base_m, wheel_radius_m;
@@ -30,6 +45,10 @@ void control_error(const float pose_ref[3], const float pose[3], float e[3]);
 /* One control step for reference pose/velocities and feedback pose. */
 void control_step(const control_params_t *prm, const float pose_ref[3], float v_r_m_s,
                   float w_r_rad_s, const float pose[3], control_output_t *out);
+/* The scheduled gain at (v_r, w_r): bilinear in the grid cell, clamped into the grid (a NaN
+ * operating point gives the gains of the grid's first point). */
+void control_scheduled_gain(const lqr_schedule_t *s, float v_r_m_s, float w_r_rad_s,
+                            float K[6]);
 /* Rim speeds v_R = v + w L/2, v_L = v - w L/2 (3.10, 3.11), divided by r. */
 void control_wheel_speeds(float v_m_s, float w_rad_s, float wheel_base_m, float wheel_radius_m,
                           float wheel_rad_s[2]);

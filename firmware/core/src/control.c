@@ -10,10 +10,21 @@
 void control_default_params(control_params_t *prm)
 {
     static const float K[6] = LQR_K_INIT;
+    static const float KS[LQR_SCHED_NV * LQR_SCHED_NW * 6] = LQR_SCHED_K_INIT;
     int i;
     prm->kind = (FIRMWARE_DEFAULT_CONTROLLER == 1) ? CONTROLLER_KLANCAR : CONTROLLER_LQR;
     for (i = 0; i < 6; i++) {
         prm->K[i] = K[i];
+    }
+    prm->sched.enabled = LQR_SCHED_ENABLED;
+    prm->sched.nv = LQR_SCHED_NV;
+    prm->sched.nw = LQR_SCHED_NW;
+    prm->sched.v0_m_s = LQR_SCHED_V0_M_S;
+    prm->sched.inv_dv_s_m = LQR_SCHED_INV_DV_S_M;
+    prm->sched.w0_rad_s = LQR_SCHED_W0_RAD_S;
+    prm->sched.inv_dw_s_rad = LQR_SCHED_INV_DW_S_RAD;
+    for (i = 0; i < LQR_SCHED_NV * LQR_SCHED_NW * 6; i++) {
+        prm->sched.K[i] = KS[i];
     }
     prm->zeta = KLANCAR_ZETA;
     prm->g = KLANCAR_G;
@@ -42,6 +53,44 @@ void control_wheel_speeds(float v_m_s, float w_rad_s, float wheel_base_m, float 
     wheel_rad_s[1] = (v_m_s - half) / wheel_radius_m;   /* left */
 }
 
+/* Grid coordinate of x: clamped to [0, n - 1] (NaN -> 0), split into the cell index
+ * (<= n - 2) and the fraction in [0, 1]. Multiplies by the reciprocal step: no division. */
+static uint32_t sched_cell(float x, float x0, float inv_dx, uint8_t n, float *frac)
+{
+    const float top = (float)(n - 1u);
+    float f = (x - x0) * inv_dx;
+    uint32_t i;
+    if (!(f > 0.0f)) {
+        f = 0.0f;
+    } else if (f > top) {
+        f = top;
+    }
+    i = (uint32_t)f;
+    if (i > (uint32_t)n - 2u) {
+        i = (uint32_t)n - 2u;
+    }
+    *frac = f - (float)i;
+    return i;
+}
+
+void control_scheduled_gain(const lqr_schedule_t *s, float v_r_m_s, float w_r_rad_s,
+                            float K[6])
+{
+    float tv, tw;
+    const uint32_t iv = sched_cell(v_r_m_s, s->v0_m_s, s->inv_dv_s_m, s->nv, &tv);
+    const uint32_t iw = sched_cell(w_r_rad_s, s->w0_rad_s, s->inv_dw_s_rad, s->nw, &tw);
+    const float *k00 = &s->K[(iv * s->nw + iw) * 6u];
+    const float *k01 = k00 + 6;
+    const float *k10 = k00 + 6u * s->nw;
+    const float *k11 = k10 + 6;
+    int j;
+    for (j = 0; j < 6; j++) {
+        const float a = k00[j] + tw * (k01[j] - k00[j]);
+        const float b = k10[j] + tw * (k11[j] - k10[j]);
+        K[j] = a + tv * (b - a);
+    }
+}
+
 void control_step(const control_params_t *prm, const float pose_ref[3], float v_r_m_s,
                   float w_r_rad_s, const float pose[3], control_output_t *out)
 {
@@ -61,9 +110,17 @@ void control_step(const control_params_t *prm, const float pose_ref[3], float v_
         v = out->v_ff_m_s + kx * e[0];
         w = out->w_ff_rad_s + prm->g * v_r_m_s * e[1] + kx * fw_sinf(e[2]);
     } else {
-        /* u = u_r + K e, K = R^-1 B' P from the LQR design of (3.5). */
-        v = out->v_ff_m_s + prm->K[0] * e[0] + prm->K[1] * e[1] + prm->K[2] * e[2];
-        w = out->w_ff_rad_s + prm->K[3] * e[0] + prm->K[4] * e[1] + prm->K[5] * e[2];
+        /* u = u_r + K e, K = R^-1 B' P from the LQR design of (3.5); scheduled: K at the
+         * reference's operating point (v_r, w_r), interpolated in the gain table. */
+        float Ks[6];
+        const float *K = prm->K;
+        if (prm->sched.enabled != 0u && prm->sched.nv >= 2u && prm->sched.nw >= 2u &&
+            prm->sched.nv <= LQR_SCHED_NV && prm->sched.nw <= LQR_SCHED_NW) {
+            control_scheduled_gain(&prm->sched, v_r_m_s, w_r_rad_s, Ks);
+            K = Ks;
+        }
+        v = out->v_ff_m_s + K[0] * e[0] + K[1] * e[1] + K[2] * e[2];
+        w = out->w_ff_rad_s + K[3] * e[0] + K[4] * e[1] + K[5] * e[2];
     }
 
     v_sat = fw_clampf(v, -prm->v_max_m_s, prm->v_max_m_s);
