@@ -26,12 +26,15 @@ all: main
 main: generate core-check flash-ready report
 	@echo "main job done: firmware in build/k64f/, report in build/report/report.md"
 
+# REPORT_SWEEP=full: the report's sweep section on the full grid with 20 seeds (default reduced)
+REPORT_SWEEP ?= reduced
 report: $(GEN_STAMP)
-	$(PY) -m host report --out build/report
+	$(PY) -m host report --out build/report --sweep $(REPORT_SWEEP)
 
 help:
 	@echo "make            main job: codegen, firmware image, closed-loop demo and report"
-	@echo "make report     only the closed-loop simulation report (build/report/)"
+	@echo "make report     only the closed-loop simulation report (build/report/);"
+	@echo "                REPORT_SWEEP=full for the full sweep section (default reduced)"
 	@echo "make test       all tests (pytest)"
 	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
 	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"

@@ -82,6 +82,9 @@ def register(sub) -> None:
         "results.", epilog=REPORT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("--out", metavar="DIR", default="build/report",
                    help="output folder (default build/report)")
+    r.add_argument("--sweep", default="reduced", metavar="LEVEL",
+                   help="sweep section (Fig. 4 Q-tuning, fixed vs scheduled LQR vs Klancar): "
+                   "reduced (default, a few seeds) | full (20 seeds, larger grid) | none")
     _common(r)
     r.set_defaults(func=run_report)
 
@@ -191,5 +194,11 @@ def _check_log_path(path):
 def run_report(args) -> int:
     from host import report
 
+    from host import report_sweep
+
+    if args.sweep not in report_sweep.LEVELS:
+        raise UserError(f"--sweep must be one of {', '.join(report_sweep.LEVELS)}, "
+                        f"got {args.sweep!r}")
     report.build(args.config, args.out, args.seed)
+    report_sweep.append_to_report(args.config, args.out, args.sweep)
     return 0
