@@ -161,7 +161,12 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
 def append_to_report(config, out_dir, level: str = "reduced", workers: int | None = None,
                      stream=None) -> None:
     """section() appended to DIR/report.md (the one call `python -m host report` makes)."""
+    import time
+
+    t0 = time.perf_counter()
     text = section(config, out_dir, level, workers, stream)
     if text:
         p = Path(out_dir) / "report.md"
         p.write_text(p.read_text() + text)
+        print(f"report: {p} (sweep section {level}, {time.perf_counter() - t0:.1f} s)",
+              file=stream or sys.stderr)
