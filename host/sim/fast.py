@@ -110,13 +110,14 @@ def disturbances(cfg: C.SimConfig, n: int) -> DisturbanceTable:
 _CONST: dict[int, tuple] = {}
 
 
-def _plant_constants(cfg: C.SimConfig, plant: Plant, sens: SensorSet):
+def _plant_constants(cfg: C.SimConfig, plant: Plant):
     """The run-independent fields of sim_plant_t for a config (cached by identity)."""
     from host.core import ffi
 
     hit = _CONST.get(id(cfg))
     if hit is not None and hit[0] is cfg:
         return hit[1]
+    sens = SensorSet(cfg, 1, 0)                 # its constants (mount, soft iron, slope)
     p = ffi.new("sim_plant_t *")
     p.substeps, p.decimation = plant.S, cfg.decimation
     p.dt, p.h, p.h_over_L = cfg.imu_dt_s, plant.h, plant.h / plant.L
@@ -163,11 +164,18 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
     pose0 = ref0 + cfg.start_pose_error
     dist = disturbances(cfg, n)
     plant = Plant(cfg, n, pose0, dist)          # its truth arrays are the C loop's buffers
-    sens = SensorSet(cfg, n, seed)
     mean_fac, t_smp, e_smp, ang_fac = plant._table(D)
-    gyro_err = np.ascontiguousarray(sens.gyro_bias + sens.gyro_noise)
-    accel_err = np.ascontiguousarray(cfg.accel_bias_m_s2 + sens.accel_noise)
-    mag_err = np.ascontiguousarray(sens.hard + sens.mag_noise)
+    # the noise of SensorSet(cfg, n, seed): one draw of its four (n, 3) blocks in its order,
+    # scaled and summed in C with its operations
+    z = np.random.default_rng(seed).standard_normal((4, n, 3))
+    gyro_err, accel_err, mag_err = (np.empty((n, 3)) for _ in range(3))
+    gb, ab, hi = (np.ascontiguousarray(v, float) for v in (
+        cfg.gyro_bias_rad_s, cfg.accel_bias_m_s2, cfg.mag_hard_iron_uT))
+    lib.sim_sensor_errors(_dbl(ffi, z), n, cfg.gyro_noise_std_rad_s,
+                          cfg.gyro_bias_walk * math.sqrt(dt), _dbl(ffi, gb),
+                          cfg.accel_noise_std_m_s2, _dbl(ffi, ab), cfg.mag_noise_std_uT,
+                          _dbl(ffi, hi), *(ffi.cast("double *", ffi.from_buffer(a))
+                                           for a in (gyro_err, accel_err, mag_err)))
     kick_vel = np.ascontiguousarray(dist.kick_vel)
     turn_inc = np.ascontiguousarray(dist.turn_inc)
     kick_inc = np.ascontiguousarray(dist.kick_inc)
@@ -179,17 +187,17 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
     if lib.app_load_trajectory(app, start, cseg, nseg) != 0:
         raise ValueError("app_load_trajectory rejected the trajectory")
     p = ffi.new("sim_plant_t *")
-    ffi.memmove(p, _plant_constants(cfg, plant, sens), ffi.sizeof("sim_plant_t"))
+    ffi.memmove(p, _plant_constants(cfg, plant), ffi.sizeof("sim_plant_t"))
     p.n = n
     p.use_truth = 1 if feedback == "truth" else 0
     p.any_turn, p.any_kick = int(dist.any_turn), int(dist.any_kick)
     keep = (mean_fac, t_smp, e_smp, ang_fac, turn_inc, kick_inc, kick_vel, gyro_err,
-            accel_err, mag_err)
+            accel_err, mag_err, z)
     p.mean_fac, p.t_smp, p.e_smp, p.ang_fac = (_dbl(ffi, a) for a in keep[:4])
     p.turn_inc = _dbl(ffi, turn_inc) if dist.any_turn else ffi.NULL
     p.kick_inc = _dbl(ffi, kick_inc) if dist.any_kick else ffi.NULL
     p.kick_vel = _dbl(ffi, kick_vel)
-    p.gyro_err, p.accel_err, p.mag_err = (_dbl(ffi, a) for a in keep[7:])
+    p.gyro_err, p.accel_err, p.mag_err = (_dbl(ffi, a) for a in keep[7:10])
 
     imu = np.zeros((n, 9))
     enc = np.zeros((n, 2), dtype=np.int64)

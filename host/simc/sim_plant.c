@@ -144,6 +144,27 @@ static void core_step(app_t *app, const sim_plant_t *p, const sim_buffers_t *b, 
     app_step(app, &s, &e, &b->out[i]);
 }
 
+void sim_sensor_errors(const double *z, uint32_t n, double gyro_std, double walk_step,
+                       const double gyro_bias[3], double accel_std, const double accel_bias[3],
+                       double mag_std, const double hard_iron[3], double *gyro_err,
+                       double *accel_err, double *mag_err)
+{
+    const double *zg = z, *zw = z + 3u * n, *za = z + 6u * n, *zm = z + 9u * n;
+    double cs[3] = { 0.0, 0.0, 0.0 };
+    uint32_t i, j;
+    for (i = 0; i < n; i++) {
+        for (j = 0; j < 3u; j++) {
+            const uint32_t k = 3u * i + j;
+            if (i > 0u) {
+                cs[j] = cs[j] + zw[k] * walk_step;
+            }
+            gyro_err[k] = (gyro_bias[j] + cs[j]) + zg[k] * gyro_std;
+            accel_err[k] = accel_bias[j] + za[k] * accel_std;
+            mag_err[k] = hard_iron[j] + zm[k] * mag_std;
+        }
+    }
+}
+
 uint32_t sim_closed_loop(app_t *app, const sim_plant_t *p, const sim_buffers_t *b)
 {
     const uint32_t n = p->n, D = p->decimation;

@@ -49,6 +49,15 @@ typedef struct {
     app_output_t *out;          /* n */
 } sim_buffers_t;
 
+/* Sensor error streams from unit normals drawn up front (z: 4 x n x 3 in the draw order of
+ * host/sim/sensors.SensorSet: gyro noise, gyro bias walk, accelerometer noise, magnetometer
+ * noise), with SensorSet's operations: gyro_err = (b_g + cumsum(walk)) + z0 s_g with walk[0] = 0,
+ * accel_err = b_a + z2 s_a, mag_err = hard + z3 s_m. */
+void sim_sensor_errors(const double *z, uint32_t n, double gyro_std, double walk_step,
+                       const double gyro_bias[3], double accel_std, const double accel_bias[3],
+                       double mag_std, const double hard_iron[3], double *gyro_err,
+                       double *accel_err, double *mag_err);
+
 /* The whole closed loop of host/sim/runner.simulate: app must be initialised, loaded and
  * started. Returns the number of samples written (n). */
 uint32_t sim_closed_loop(app_t *app, const sim_plant_t *p, const sim_buffers_t *b);
