@@ -40,8 +40,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=40, help="runs per figure (default 40)")
-    ap.add_argument("--sweep-runs", type=int, default=200,
-                    help="runs of the scaling sweep (default 200: 10 settings x 20 seeds)")
+    ap.add_argument("--sweep-runs", type=int, default=2000,
+                    help="runs of the scaling sweep (default 2000: 10 settings x 200 seeds)")
     ap.add_argument("--workers", default="1,2,4", help="worker counts to time (default 1,2,4)")
     args = ap.parse_args()
     cfg = C.load()
