@@ -27,7 +27,10 @@ VARIANTS = (("fixed LQR", "lqr", "false"), ("scheduled LQR", "lqr", "true"),
 def _run(config, out: Path, scenario, controller, feedback, grid, seeds, workers, stream):
     from host import sweep as S
 
+    import shutil
+
     sw = S.build(config, scenario, controller, feedback, grid, [], None, 0, seeds)
+    shutil.rmtree(out, ignore_errors=True)          # the report always runs its sweeps afresh
     S.execute(sw, out, workers=workers, quiet=True)
     return S.read_table(out)
 

@@ -217,6 +217,7 @@ class Sweep:
 
     def spec(self) -> dict:
         return {"config_sha256": hashlib.sha256(self.config_text.encode()).hexdigest(),
+                "code": code_fingerprint(),
                 "scenario": self.scenario, "controller": self.controller,
                 "feedback": self.feedback, "keys": self.keys, "settings": self.settings,
                 "seeds": self.seeds}
@@ -224,6 +225,22 @@ class Sweep:
     @property
     def n_runs(self) -> int:
         return len(self.settings) * len(self.seeds)
+
+
+def code_fingerprint() -> str:
+    """Hash of what decides a run's numbers: the C core and C plant sources (the cffi build's
+    input hash) and the Python simulation (host/sim, host/params.py, codegen). A resumed sweep
+    must have been started with the same code, or its old shards would mix in."""
+    from host import corebuild
+
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256(corebuild.source_hash().encode())
+    for f in sorted([*(root / "host" / "sim").glob("*.py"), root / "host" / "params.py",
+                     root / "host" / "coreapp.py", root / "host" / "schedule.py",
+                     *(root / "codegen").glob("*.py")]):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def setting_text(base_text: str, keys: list[str], values: list) -> str:
@@ -454,6 +471,11 @@ def prepare_out(sw: Sweep, out: Path) -> tuple[Path, dict[int, list[int]]]:
         except (OSError, ValueError):
             raise UserError(f"--out {out}: {SPEC_FILE} is unreadable; use an empty folder") from None
         if old != json.loads(json.dumps(spec)):
+            if {k: v for k, v in old.items() if k != "code"} == json.loads(json.dumps(
+                    {k: v for k, v in spec.items() if k != "code"})):
+                raise UserError(f"--out {out}: holds this sweep run with other code (the core "
+                                "or the simulation changed since); use another folder or "
+                                "delete it")
             raise UserError(f"--out {out}: holds a different sweep (see {spec_path}); "
                             "use another folder or delete it")
     else:

@@ -205,3 +205,12 @@ def test_random_settings_are_seeded_and_in_range():
         assert 0.001 <= q <= 0.1 and isinstance(z, int) and 2 <= z <= 8
     c = S.build(None, "square", "lqr", "agm", [], ["yaw_kf.q=0.001:0.1"], 6, 4, "1")
     assert [s[0] for s in c.settings] != [s[0] for s in a.settings]
+
+
+def test_resume_refuses_shards_of_other_code(tmp_path, monkeypatch):
+    sw = S.build(None, "square", "lqr", "agm", ["yaw_kf.q=0.01"], [], None, 0, "1")
+    S.prepare_out(sw, tmp_path)
+    S.prepare_out(sw, tmp_path)                      # same sweep, same code: resumes
+    monkeypatch.setattr(S, "code_fingerprint", lambda: "0" * 16)
+    with pytest.raises(UserError, match="other code"):
+        S.prepare_out(sw, tmp_path)
