@@ -36,6 +36,57 @@ def per_run(cfg, scenario: str, plant: str, runs: int) -> tuple[float, float, fl
     return float(res.t[-1]), (c1 - c0) / runs, (w1 - w0) / runs
 
 
+def schedule_instructions(n_inputs: int = 40) -> float | None:
+    """Instructions of one scheduled-gain lookup (control_scheduled_gain) on the emulated
+    Cortex-M4F: the QEMU driver of tests/test_schedule_qemu.py under `-singlestep -d
+    exec,nochain`, executed PCs inside the function's address range, per call. None without
+    the ARM toolchain or QEMU."""
+    import re
+    import shutil as sh
+    import subprocess
+
+    import numpy as np
+
+    if not (sh.which("arm-none-eabi-gcc") and sh.which("qemu-system-arm")):
+        return None
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "tests"))
+    import test_schedule_qemu as T
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-sched-"))
+    try:
+        x = T.inputs(n_inputs)
+        rows = ",\n".join("{" + ", ".join(f"0x{int(v):08x}u" for v in r.view(np.uint32)) + "}"
+                           for r in x)
+        (tmp / "inputs.h").write_text(f"#define N_IN {len(x)}u\nstatic const uint32_t "
+                                      f"IN_BITS[{len(x)}][8] = {{\n{rows}\n}};\n")
+        core, fw, elf = root / "firmware" / "core", root / "tests" / "qemu_fwmath", tmp / "c.elf"
+        subprocess.run(["arm-none-eabi-gcc", *T.ARM_FLAGS, f"-I{core / 'include'}",
+                        f"-I{root / 'firmware' / 'generated'}", f"-I{tmp}", "-nostdlib", "-T",
+                        str(fw / "link.ld"), str(fw / "startup.S"),
+                        str(root / "tests" / "qemu_control" / "driver.c"),
+                        str(core / "src" / "control.c"), str(core / "src" / "fw_math.c"),
+                        "-lgcc", "-o", str(elf)], check=True, capture_output=True)
+        nm = subprocess.run(["arm-none-eabi-nm", "-S", str(elf)], capture_output=True,
+                            text=True).stdout
+        lo = hi = None
+        for line in nm.splitlines():
+            f = line.split()
+            if len(f) == 4 and f[3] == "control_scheduled_gain":
+                lo = int(f[0], 16)
+                hi = lo + int(f[1], 16)
+        subprocess.run(["qemu-system-arm", "-M", "mps2-an386", "-display", "none", "-serial",
+                        "null", "-monitor", "none", "-semihosting-config",
+                        "enable=on,target=native", "-singlestep", "-d", "exec,nochain", "-D",
+                        str(tmp / "log"), "-kernel", str(elf)], capture_output=True, timeout=300)
+        pcs = [int(m.group(1), 16) for m in
+               re.finditer(r"\[[0-9a-f]+/([0-9a-f]+)/", (tmp / "log").read_text())]
+        # the driver calls it twice per input: inside control_step and directly
+        return sum(1 for pc in pcs if lo <= pc < hi) / (2 * len(x))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -56,6 +107,11 @@ def main() -> int:
             print(f"{sc:9s} {label:7s} {sim_s:6.1f} {cpu * 1e3:11.2f} {sim_s / cpu:17.0f} "
                   f"{wall * 1e3:12.2f} {sim_s / wall:8.0f}")
     print("goal: l-curves with the C plant >= 20000x real time per core")
+    ins = schedule_instructions()
+    if ins is not None:
+        print(f"\nscheduled LQR gain lookup on the emulated Cortex-M4F: {ins:.0f} instructions "
+              "per control step (added to the control step's ~770 of `make bench`; budget "
+              "2,000)")
 
     from host import sweep as S
 
