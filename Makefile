@@ -17,29 +17,54 @@ CORE_FP     := $(shell cat firmware/core/core.flags)
 CORE_INC    := -Ifirmware/core/include -I$(GEN)
 CORE_SRCS   := $(wildcard firmware/core/src/*.c)
 
-.PHONY: all main venv generate core-check core test report fuzz clean help
+.PHONY: all main venv generate core-check core test report evaluate fuzz clean help firmware-skipped arm-toolchain
 
 all: main
 
+# The ARM toolchain is checked before anything uses it: without it `make` builds everything
+# else and says what it skipped; the firmware targets stop with the install command.
+ARM_PREFIX   ?= arm-none-eabi-
+ARM_INSTALL  := sudo apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm
+HAVE_ARM_GCC := $(shell command -v $(ARM_PREFIX)gcc 2>/dev/null)
+
 # The main job: design + headers, the K64F image, and the closed-loop demo (all scenarios,
 # both controllers, every feedback, through the C core) with its report.
-main: generate core-check flash-ready report
-	@echo "main job done: firmware in build/k64f/, report in build/report/report.md"
+main: generate core-check $(if $(HAVE_ARM_GCC),flash-ready,firmware-skipped) report
+	@echo "main job done: $(if $(HAVE_ARM_GCC),firmware in build/k64f/,firmware SKIPPED (no $(ARM_PREFIX)gcc)), report in build/report/report.md"
+
+firmware-skipped:
+	@echo "make: $(ARM_PREFIX)gcc not found: skipping the K64F image (build/k64f/); install the ARM toolchain with: $(ARM_INSTALL)"
+
+arm-toolchain:
+ifeq ($(HAVE_ARM_GCC),)
+	@echo "error: $(ARM_PREFIX)gcc not found (the firmware targets need it); install the ARM toolchain with: $(ARM_INSTALL)" >&2; exit 2
+endif
+
+# Before firmware.mk's own prerequisites, so the check runs first.
+flash-ready flash mps2 qemu-test bench: arm-toolchain
 
 # REPORT_SWEEP=full: the report's sweep section on the full grid with 20 seeds (default reduced)
 REPORT_SWEEP ?= reduced
 report: $(GEN_STAMP)
-	$(PY) -m host report --out build/report --sweep $(REPORT_SWEEP)
+	NWMR_EVAL_DATA=$(EVAL_DATA) $(PY) -m host report --out build/report --sweep $(REPORT_SWEEP)
+
+# Every estimator and baseline on the recordings with truth (a few minutes; not part of `make`):
+# writes build/evaluate/evaluate.json, which the next `make report` shows as a table.
+EVAL_DATA ?= ../shared/data/broad-dev
+evaluate: $(GEN_STAMP)
+	$(PY) -m host evaluate $(EVAL_DATA) --out build/evaluate/evaluate.json
 
 help:
 	@echo "make            main job: codegen, firmware image, closed-loop demo and report"
 	@echo "make report     only the closed-loop simulation report (build/report/);"
 	@echo "                REPORT_SWEEP=full for the full sweep section (default reduced)"
+	@echo "make evaluate   score every estimator and baseline on EVAL_DATA (default ../shared/data/broad-dev)"
 	@echo "make test       all tests (pytest)"
 	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
 	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"
 	@echo "make flash-ready / flash / mps2 / qemu-test / bench   firmware targets"
-	@echo "make fuzz       fuzz the C protocol decoder for FUZZ_SECONDS (default 60; needs clang)"
+	@echo "make fuzz       fuzz the C protocol decoder and command handler for FUZZ_SECONDS (default 60;"
+	@echo "                needs clang): both harnesses, protocol.c coverage, C/Python differential"
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -68,12 +93,12 @@ core: $(GEN_STAMP)
 
 # The emulated-target tests (QEMU replay, PIL) run against build/mps2/*.elf: build them first
 # whenever the ARM toolchain is there, so a C change never meets a stale image.
-HAVE_ARM_GCC := $(shell command -v arm-none-eabi-gcc 2>/dev/null)
-
-test: $(GEN_STAMP) $(if $(HAVE_ARM_GCC),flash-ready mps2)
+test: $(GEN_STAMP) $(if $(HAVE_ARM_GCC),flash-ready mps2,firmware-skipped)
 	$(PY) -m pytest
 
-# libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang).
+# libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang): two
+# harnesses (whole streams; fuzzed payloads in valid frames), branch coverage of protocol.c,
+# then the corpora decoded by C and Python and compared (fuzz/run.sh).
 FUZZ_SECONDS ?= 60
 fuzz: $(STAMP)
 	PY=$(PY) fuzz/run.sh $(FUZZ_SECONDS)

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__, kalman, klancar, lqr
+from . import __version__, attitude, kalman, klancar, lqr
 from .config import Config, check_soft_iron
 from .errors import ConfigError
 from .trajectories import Trajectory, normalise
@@ -72,6 +72,7 @@ def validate_design(d: Design) -> None:
             if not np.all(np.abs(e) < 1.0):
                 raise ConfigError(f"{name}.q", "steady-state filter error dynamics unstable")
     check_soft_iron(d.config.calibration.mag_soft_iron_inv, "calibration.mag_soft_iron_inv")
+    attitude.design_from_config(d.config)       # [fusion]: raises ConfigError on a bad key
     arrays = [d.lqr.K, d.yaw_kf.K, d.tilt_kf.K]
     if not all(np.all(np.isfinite(a)) for a in arrays):
         raise ConfigError("lqr", "a designed gain is not finite")
@@ -145,7 +146,8 @@ def design_json(d: Design) -> dict[str, Any]:
                         "poles": _eig(klancar.design_poles(d.klancar, kg.w_n))}},
         "yaw_kf": _kf_json(d.yaw_kf, cfg.yaw_kf.mode),
         "tilt_kf": dict(_kf_json(d.tilt_kf, cfg.tilt_kf.mode),
-                        accel_reject_m_s2=cfg.tilt_kf.accel_reject_m_s2),
+                        accel_reject_m_s2=cfg.tilt_kf.accel_reject_m_s2,
+                        accel_recovery_s=cfg.tilt_kf.accel_recovery_s),
         "accel_kf": dict(_kf_json(d.accel_kf, "recursive"),
                          discriminator_m_s2=cfg.accel_kf.discriminator_m_s2,
                          zvu_buffer=cfg.accel_kf.zvu_buffer),
@@ -165,4 +167,12 @@ def design_json(d: Design) -> dict[str, Any]:
         "firmware": {"default_trajectory": cfg.firmware.default_trajectory,
                      "default_controller": cfg.firmware.default_controller,
                      "default_feedback": cfg.firmware.default_feedback},
+        "fusion": _fusion_json(cfg),
     }
+
+
+def _fusion_json(cfg: Config) -> dict[str, Any]:
+    """[fusion]: the estimator and qkf's design at the IMU rate (codegen/attitude.py)."""
+    from dataclasses import asdict
+    q = attitude.design_from_config(cfg)
+    return {"estimator": attitude.fusion_config(cfg).estimator, "qkf": asdict(q)}

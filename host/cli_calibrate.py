@@ -23,15 +23,17 @@ from pathlib import Path
 
 import numpy as np
 
+# Above these the robot was not still: one definition, in codegen.calibration.
+from codegen.calibration import STILL_ACCEL_STD_M_S2, STILL_GYRO_STD_RAD_S
+
 from .cli_monitor import add_link_args, connect, positive
 from .errors import UserError
 from .link import names
+from .link.safety import MotionGuard, check_faults
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CONFIG = ROOT / "codegen" / "robot.toml"
 MAG_METHODS = ("auto", "ellipsoid", "sphere", "minmax")
-STILL_GYRO_STD_RAD_S = 0.02     # above this the robot was not still (noise is ~0.002 rad/s)
-STILL_ACCEL_STD_M_S2 = 0.3
 
 
 def _codegen_error(exc) -> UserError:
@@ -86,7 +88,12 @@ def _first_telemetry(link):
 
 
 def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, dict]:
-    """Turns the robot in place and returns the raw magnetometer samples taken while it turned."""
+    """Turns the robot in place and returns the raw magnetometer samples taken while it turned.
+
+    The spin runs inside a MotionGuard (host.link.safety): HEARTBEATs keep the firmware's link
+    watchdog fed while the samples come in, and STOP goes out on every exit the host can catch
+    (the end of the spin, Ctrl-C, SIGTERM, SIGHUP, an exception); a LINK fault ends it with a
+    one-line error."""
     first = _first_telemetry(link)
     feedback0 = first["feedback"]
     link.command("STOP")
@@ -95,28 +102,32 @@ def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, di
     pts, started, yaw0, yaw_last, turned = [], False, None, None, 0.0
     prog = Progress(duration_s, "spinning")
     try:
-        link.command("SPIN", w_rad_s=w_rad_s, duration_s=duration_s)
-        deadline = time.monotonic() + duration_s + 5.0 + link.rx_timeout_s
-        while time.monotonic() < deadline:
-            p = link.telemetry()
-            if p["state"] == 1:
-                started = True
-                pts.append(p["imu_raw"][6:9])
-                yaw = p["pose_odo"][2]
-                if yaw_last is not None:
-                    turned += abs(math.remainder(yaw - yaw_last, 2 * math.pi))
-                yaw0 = yaw if yaw0 is None else yaw0
-                yaw_last = yaw
-                prog.update(p["t_s"], f"{len(pts)} samples, {turned / (2 * math.pi):.2f} rev")
-            elif started:
-                break               # DONE (or stopped): the spin is over
-            elif p["state"] == 3:
-                raise UserError("the firmware latched faults during the spin: " +
-                                ",".join(names.fault_names(p["faults"])))
-        prog.done()
+        with MotionGuard(link):
+            link.command("SPIN", w_rad_s=w_rad_s, duration_s=duration_s)
+            deadline = time.monotonic() + duration_s + 5.0 + link.rx_timeout_s
+            while time.monotonic() < deadline:
+                p = link.telemetry()
+                check_faults(p, int(first["faults"]), started=True, where="calibrate mag")
+                if p["state"] == 1:
+                    started = True
+                    pts.append(p["imu_raw"][6:9])
+                    yaw = p["pose_odo"][2]
+                    if yaw_last is not None:
+                        turned += abs(math.remainder(yaw - yaw_last, 2 * math.pi))
+                    yaw0 = yaw if yaw0 is None else yaw0
+                    yaw_last = yaw
+                    prog.update(p["t_s"], f"{len(pts)} samples, {turned / (2 * math.pi):.2f} rev")
+                elif started:
+                    break               # DONE (or stopped): the spin is over
+                elif p["state"] == 3:
+                    raise UserError("the firmware latched faults during the spin: " +
+                                    ",".join(names.fault_names(p["faults"])))
+            prog.done()
     finally:
-        link.command("STOP", check=False)
-        link.command("SET_FEEDBACK", check=False, feedback=feedback0)
+        try:                            # best effort: must not hide what ended the spin
+            link.command("SET_FEEDBACK", check=False, feedback=feedback0)
+        except UserError:
+            print("warning: could not restore the feedback after the spin", file=sys.stderr)
     if not started:
         raise UserError("the robot never started spinning (state stayed "
                         f"{names.state_name(first['state'])})")
@@ -257,7 +268,20 @@ def _source(args):
         raise UserError("give exactly one of --port (record from the robot) and --csv (a log)")
 
 
+def _checked(check):
+    """Run a codegen.calibration check_* (refuses implausible results); its warnings go to
+    stderr, its CalibrationError becomes the one-line UserError."""
+    from codegen.errors import CodegenError
+    try:
+        for line in check() or ():
+            print(f"warning: {line}", file=sys.stderr)
+    except CodegenError as exc:
+        raise _codegen_error(exc) from None
+
+
 def run_mag(args) -> int:
+    from codegen import calibration as cal
+
     _source(args)
     if args.w == 0 or not math.isfinite(args.w):
         raise UserError("--w must be a non-zero turn rate in rad/s")
@@ -275,7 +299,9 @@ def run_mag(args) -> int:
                       "or more gives a better fit (raise --duration or --w)", file=sys.stderr)
         else:
             pts = _csv_points(args.csv, ("mx", "my", "mz"))
-        fit, note = fit_mag_points(pts, args.method, float(cfg.calibration.mag_hard_iron[2]))
+        with np.errstate(all="ignore"):     # huge values: refused by check_mag_fit, not warned
+            fit, note = fit_mag_points(pts, args.method, float(cfg.calibration.mag_hard_iron[2]))
+        _checked(lambda: cal.check_mag_fit(fit))
         if args.plot:
             plot_mag(pts, fit, Path(args.plot))
         written = None
@@ -333,8 +359,13 @@ def run_offset(args, kind: str) -> int:
         except CodegenError as exc:
             raise _codegen_error(exc) from None
         key = "accel_offset_m_s2" if kind == "accel" else "gyro_offset_rad_s"
-        limit = STILL_ACCEL_STD_M_S2 if kind == "accel" else STILL_GYRO_STD_RAD_S
-        moved = float(np.max(fit.std)) > limit
+        moved = float(np.max(fit.std)) > (STILL_ACCEL_STD_M_S2 if kind == "accel"
+                                          else STILL_GYRO_STD_RAD_S)
+        fs_accel, fs_gyro = cal.sensor_full_scales(cfg.tables)
+        _checked(lambda: cal.check_accel_offset(fit, cfg.robot.gravity_m_s2,
+                                                full_scale_m_s2=fs_accel, force=args.force)
+                 if kind == "accel" else
+                 cal.check_gyro_offset(fit, full_scale_rad_s=fs_gyro, force=args.force))
         written = write_config(args.config, **{key: fit.offset}) if args.write_config else None
         if args.apply:
             if link is None:
@@ -354,9 +385,6 @@ def run_offset(args, kind: str) -> int:
               f"({fit.n} samples)")
         print(f"{'mean':18s} [" + ", ".join(f"{x:.6g}" for x in fit.mean) + f"] {unit}")
         print(f"{'std':18s} [" + ", ".join(f"{x:.3g}" for x in fit.std) + f"] {unit}")
-    if moved:
-        print(f"warning: the sensor was not still (std up to {np.max(fit.std):.3g} {unit} > "
-              f"{limit:g}); record again without touching the robot", file=sys.stderr)
     for line in filter(None, [written, "applied to the running firmware (SET_CALIBRATION)"
                               if args.apply else None]):
         print(line, file=sys.stderr if args.json else sys.stdout)
@@ -384,12 +412,20 @@ def register(subparsers):
                        help="also send it to the running firmware (SET_CALIBRATION; lost at reset)")
         q.add_argument("--json", action="store_true", help="print the result as JSON")
 
+    def still(q):
+        q.add_argument("--force", action="store_true",
+                       help="use a recording that was not still instead of refusing it "
+                            "(a warning is printed)")
+
     m = sub.add_parser("mag", help="hard/soft iron from a spin in place (4.26-4.40)",
                        description="Turn the robot in place (SPIN) at --w rad/s for --duration "
                        "s while recording the raw magnetometer, then fit hard iron (and soft "
                        "iron when the data span 3-D). Method auto: ellipsoid for 3-D data, "
                        "otherwise min/max in x, y keeping the config's z (a flat spin does not "
-                       "observe z).")
+                       "observe z). The spin is stopped however the tool ends (Ctrl-C, SIGTERM, "
+                       "SIGHUP, an error); if it is killed, the firmware's link watchdog stops "
+                       "the robot after board.link_timeout_ms (exit status 2 names a LINK "
+                       "fault).")
     common(m, 30.0)
     m.add_argument("--w", type=float, default=0.4, metavar="RAD_S",
                    help="turn rate of the spin (default 0.4 rad/s; 30 s is about 2 turns)")
@@ -400,10 +436,12 @@ def register(subparsers):
                        description="Record the raw gyroscope of the still robot and compute "
                        "w_o = -mean (4.25).")
     common(g, 10.0)
+    still(g)
     g.set_defaults(func=lambda a: run_offset(a, "gyro"))
     a = sub.add_parser("accel", help="accelerometer offset from a still, level recording (4.24)",
                        description="Record the raw accelerometer of the still robot on a level "
                        "floor and compute a_o = [0, 0, g] - mean (4.24), g from robot.gravity_m_s2.")
     common(a, 10.0)
+    still(a)
     a.set_defaults(func=lambda a: run_offset(a, "accel"))
     return p

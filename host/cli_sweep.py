@@ -44,6 +44,9 @@ def register(sub) -> None:
     p.add_argument("--controller", default="lqr", metavar="NAME", help="lqr | klancar")
     p.add_argument("--feedback", default="agm", metavar="NAME",
                    help="odometry | gm | agm | truth (default agm)")
+    p.add_argument("--estimator", metavar="NAME", default=None,
+                   help="the core's attitude estimator (as for simulate; default: the "
+                   "config's). yaw_kf.* and tilt_kf.* act through the thesis filters")
     p.add_argument("--grid", action="append", default=[], metavar="KEY=v1,v2,...",
                    help="values of one config key; repeat for more keys (cartesian product)")
     p.add_argument("--random", action="append", default=[], metavar="KEY=lo:hi",
@@ -78,7 +81,7 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
     sw = S.build(args.config, args.scenario, args.controller, args.feedback, args.grid,
-                 args.random, args.samples, args.sample_seed, args.seeds)
+                 args.random, args.samples, args.sample_seed, args.seeds, args.estimator)
     path = S.execute(sw, out, workers=args.workers, dask=args.dask, quiet=args.quiet)
     from host import sweep_summary as SS
 

@@ -214,13 +214,14 @@ class Sweep:
     keys: list[str]
     settings: list[list]            # one value per key, per setting
     seeds: list[int]
+    estimator: str | None = None    # the core's attitude estimator (None: the config's)
 
     def spec(self) -> dict:
         return {"config_sha256": hashlib.sha256(self.config_text.encode()).hexdigest(),
                 "code": code_fingerprint(),
                 "scenario": self.scenario, "controller": self.controller,
                 "feedback": self.feedback, "keys": self.keys, "settings": self.settings,
-                "seeds": self.seeds}
+                "seeds": self.seeds, "estimator": self.estimator}
 
     @property
     def n_runs(self) -> int:
@@ -263,7 +264,7 @@ def setting_text(base_text: str, keys: list[str], values: list) -> str:
 
 def build(config: str | None, scenario: str, controller: str, feedback: str,
           grid: list[str], random: list[str], samples: int | None, sample_seed: int,
-          seeds: str) -> Sweep:
+          seeds: str, estimator: str | None = None) -> Sweep:
     """The sweep from the command-line pieces, every setting validated (UserError, one line)."""
     import tomlkit
 
@@ -272,6 +273,7 @@ def build(config: str | None, scenario: str, controller: str, feedback: str,
 
     R.check_choice(controller, C.CONTROLLERS, "controller")
     R.check_choice(feedback, C.FEEDBACKS, "feedback")
+    overrides = R.estimator_overrides(estimator)       # unknown name: UserError
     path = Path(config) if config else C.DEFAULT_CONFIG
     try:
         text = path.read_text()
@@ -320,7 +322,8 @@ def build(config: str | None, scenario: str, controller: str, feedback: str,
     elif samples is not None:
         raise UserError("--samples needs at least one --random KEY=lo:hi")
 
-    sw = Sweep(text, path.name, scenario, controller, feedback, keys, settings, seed_list)
+    sw = Sweep(text, path.name, scenario, controller, feedback, keys, settings, seed_list,
+               estimator)
     # validate every setting with the loaders the runs use (one line, before any run)
     with tempfile.TemporaryDirectory() as td:
         for i, vals in enumerate(settings):
@@ -330,7 +333,7 @@ def build(config: str | None, scenario: str, controller: str, feedback: str,
             try:
                 cfg = C.load(p)
                 from host.sim import fast
-                fast.design(cfg, scenario, controller, feedback)
+                fast.design(cfg, scenario, controller, feedback, overrides)
                 cfg.trajectory(scenario)
             except UserError as exc:
                 raise UserError(f"{where}: {exc}" if where else str(exc)) from None
@@ -377,13 +380,14 @@ def control_effort_rad_s(res) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def run_one(cfg, scenario: str, controller: str, feedback: str, seed: int) -> dict:
+def run_one(cfg, scenario: str, controller: str, feedback: str, seed: int,
+            estimator: str | None = None) -> dict:
     """simulate + metrics of one run as a row dict (status ok/diverged/failed, never raises)."""
     from host.sim import metrics as M
     from host.sim import runner as R
 
     try:
-        res = R.simulate(cfg, scenario, controller, feedback, seed=seed)
+        res = R.simulate(cfg, scenario, controller, feedback, seed=seed, estimator=estimator)
         m = M.compute(res)
         m["control_effort_rad_s"] = None if m["diverged"] else control_effort_rad_s(res)
         m["status"] = "diverged" if m["diverged"] else "ok"
@@ -414,7 +418,8 @@ def run_chunk(task: dict) -> list[dict]:
     cfg = _config_for(task["config_text"], task["config_name"])
     rows = []
     for seed in task["seeds"]:
-        m = run_one(cfg, task["scenario"], task["controller"], task["feedback"], seed)
+        m = run_one(cfg, task["scenario"], task["controller"], task["feedback"], seed,
+                    task.get("estimator"))
         row = {"setting": task["setting"], **dict(zip(task["keys"], task["values"])), **m}
         row["seed"] = seed
         if task.get("shard_dir"):
@@ -432,6 +437,7 @@ def _tasks(sw: Sweep, todo: dict[int, list[int]], shard_dir: str | None, chunk: 
                    "config_name": sw.config_name, "scenario": sw.scenario,
                    "controller": sw.controller, "feedback": sw.feedback, "setting": s,
                    "keys": sw.keys, "values": sw.settings[s], "seeds": seeds[i:i + chunk],
+                   "estimator": sw.estimator,
                    "shard_dir": shard_dir}
 
 

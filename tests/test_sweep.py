@@ -17,7 +17,7 @@ from sim_helpers import ROOT
 
 pq = pytest.importorskip("pyarrow.parquet")
 
-GRID = ["--scenario", "square", "--grid", "yaw_kf.q=0.005,0.02", "--seeds", "1-2", "--quiet",
+GRID = ["--scenario", "square", "--grid", "lqr.q_diag[1]=10,50", "--seeds", "1-2", "--quiet",
         "--no-plots"]
 
 
@@ -57,11 +57,11 @@ def test_workers_1_and_2_give_the_same_table_and_columns(tmp_path):
     assert main(["sweep", *GRID, "--workers", "2", "--out", str(tmp_path / "w2")]) == 0
     a, b = _table(tmp_path / "w1"), _table(tmp_path / "w2")
     assert a == b
-    assert a["yaw_kf.q"] == [0.005, 0.005, 0.02, 0.02]
+    assert a["lqr.q_diag[1]"] == [10.0, 10.0, 50.0, 50.0]
     assert a["seed"] == [1, 2, 1, 2]
     assert set(a["status"]) == {"ok"}
-    # the swept key reached the design: a different yaw KF gives a different fused yaw
-    assert a["yaw_rmse_rad"][0] != a["yaw_rmse_rad"][2]
+    # the swept key reached the design: another LQR weight gives another closed loop
+    assert a["rms_tracking_error_m"][0] != a["rms_tracking_error_m"][2]
 
 
 def test_interrupted_sweep_resumes_without_losing_finished_runs(tmp_path):
@@ -214,3 +214,19 @@ def test_resume_refuses_shards_of_other_code(tmp_path, monkeypatch):
     monkeypatch.setattr(S, "code_fingerprint", lambda: "0" * 16)
     with pytest.raises(UserError, match="other code"):
         S.prepare_out(sw, tmp_path)
+
+
+def test_estimator_choice_reaches_the_runs(tmp_path):
+    from host.sim import runner as R
+
+    names = R.estimator_names()
+    if "thesis" not in names:
+        pytest.skip("the core offers one estimator")
+    assert main(["sweep", "--scenario", "square", "--grid", "yaw_kf.q=0.005,0.05",
+                 "--estimator", "thesis", "--seeds", "1", "--workers", "1", "--quiet",
+                 "--no-plots", "--out", str(tmp_path / "d")]) == 0
+    t = S.read_table(tmp_path / "d").to_pydict()
+    # through the thesis yaw KF, its q changes the fused yaw
+    assert t["yaw_rmse_rad"][0] != t["yaw_rmse_rad"][1]
+    r = _sweep(tmp_path / "bad", "--estimator", "nope")
+    assert r.returncode == 2 and "estimator" in r.stderr
