@@ -49,10 +49,12 @@ REPORT     := build/report/report.md
 REPORT_IN  := $(GEN_STAMP) $(CONFIG) $(CORE_SRCS) $(wildcard firmware/core/include/*.h) \
               $(wildcard $(GEN)/*.h) firmware/core/core.flags $(wildcard host/cdef/*.h) \
               $(shell find host codegen -name '*.py' -not -path '*/__pycache__/*' 2>/dev/null) \
-              $(wildcard build/evaluate/evaluate.json)
+              $(wildcard host/simc/*) $(wildcard build/evaluate/evaluate.json)
 
+# REPORT_SWEEP=full: the report's sweep section on the full grid with 20 seeds (default reduced)
+REPORT_SWEEP ?= reduced
 $(REPORT): $(REPORT_IN)
-	NWMR_EVAL_DATA=$(EVAL_DATA) $(PY) -m host report --out build/report
+	NWMR_EVAL_DATA=$(EVAL_DATA) $(PY) -m host report --out build/report --sweep $(REPORT_SWEEP)
 
 # Every estimator and baseline on the recordings with truth (a few minutes; not part of `make`):
 # writes build/evaluate/evaluate.json, which the next `make report` shows as a table.
@@ -64,7 +66,8 @@ report: $(REPORT)
 
 help:
 	@echo "make            main job: codegen, firmware image, closed-loop demo and report"
-	@echo "make report     only the closed-loop simulation report (build/report/)"
+	@echo "make report     only the closed-loop simulation report (build/report/);"
+	@echo "                REPORT_SWEEP=full for the full sweep section (default reduced)"
 	@echo "make evaluate   score every estimator and baseline on EVAL_DATA (default ../shared/data/broad-dev)"
 	@echo "make test       all tests (pytest; first checks firmware/generated/ is what the config renders)"
 	@echo "make test-fast  the quick subset: no slow, QEMU or socket tests (under a minute)"

@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "host.cli_calibrate",   # calibrate
     "host.cli_pil",         # pil
     "host.cli_twin",        # twin (the K64F image on the board twin)
+    "host.cli_sweep",       # sweep
 ]
 
 
@@ -33,7 +34,7 @@ COMMAND_OF = {"simulate": "host.cli_simulate", "report": "host.cli_simulate",
               "replay": "host.cli_replay", "evaluate": "host.cli_evaluate",
               "monitor": "host.cli_monitor", "plot": "host.cli_monitor",
               "calibrate": "host.cli_calibrate", "pil": "host.cli_pil",
-              "twin": "host.cli_twin"}
+              "twin": "host.cli_twin", "sweep": "host.cli_sweep"}
 
 
 def build_parser(command: str | None = None,

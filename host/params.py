@@ -101,6 +101,7 @@ class ParamSet:
     trajectory_segments: np.ndarray  # N x 4: turn_rad, duration_s, v_m_s, w_rad_s
     estimator: str = "qkf"          # "thesis" | "qkf" (ESTIMATORS)
     qkf: dict | None = None         # qkf_params_t fields at imu_dt_s (codegen.attitude)
+    lqr_schedule: object | None = None   # codegen.lqr.LqrSchedule when lqr.schedule, else None
 
     def with_(self, **kw) -> "ParamSet":
         return replace(self, **kw)
@@ -139,8 +140,10 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
             from codegen import lqr
 
             K = np.asarray(lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s).K, float)
+            lqr_sched = lqr.schedule_from_config(cfg) if cfg.lqr.schedule else None
         else:
             K = np.zeros((2, 3))
+            lqr_sched = None
         yaw_d = kalman.design_yaw(cfg.yaw_kf, dt)
         tilt_d = kalman.design_tilt(cfg.tilt_kf, dt)
         accel_d = kalman.design_accel(cfg.accel_kf, dt)
@@ -187,4 +190,5 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
         trajectory_segments=np.asarray(tr.segments, float).reshape(-1, 4),
         estimator=_choice(estimator or fusion.estimator, ESTIMATORS, "estimator"),
         qkf=qkf_d.c_params(),
+        lqr_schedule=lqr_sched,
     )

@@ -1,0 +1,143 @@
+"""Closed-loop speed for sweeps: the fast loop (C core + C plant, what `simulate` and `sweep`
+run) beside today's runner (C core + NumPy plant, `simulate(..., plant="python")`), per core,
+and a sweep's scaling over 1, 2 and 4 local workers. Prints figures only (goals: >= 20,000x
+real time per core on l-curves; a 10,000-run sweep in < 5 min on 8 cores).
+
+"Per core" is CPU time of this process (time.process_time), so other load on the machine does
+not count against it; wall-clock figures are printed beside it.
+
+    .venv/bin/python bench/bench_sweep.py [--runs N] [--sweep-runs N] [--workers 1,2,4]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from host.sim import config as C  # noqa: E402
+from host.sim import metrics as M  # noqa: E402
+from host.sim import runner as R  # noqa: E402
+
+
+def per_run(cfg, scenario: str, plant: str, runs: int) -> tuple[float, float, float]:
+    """(simulated s per run, CPU s per run, wall s per run) for simulate + metrics."""
+    R.simulate(cfg, scenario, "lqr", "agm", plant=plant)          # warm up, design cached
+    c0, w0 = time.process_time(), time.perf_counter()
+    for s in range(runs):
+        res = R.simulate(cfg, scenario, "lqr", "agm", seed=100 + s, plant=plant)
+        M.compute(res)
+    c1, w1 = time.process_time(), time.perf_counter()
+    return float(res.t[-1]), (c1 - c0) / runs, (w1 - w0) / runs
+
+
+def schedule_instructions(n_inputs: int = 40) -> float | None:
+    """Instructions of one scheduled-gain lookup (control_scheduled_gain) on the emulated
+    Cortex-M4F: the QEMU driver of tests/test_schedule_qemu.py under `-singlestep -d
+    exec,nochain`, executed PCs inside the function's address range, per call. None without
+    the ARM toolchain or QEMU."""
+    import re
+    import shutil as sh
+    import subprocess
+
+    import numpy as np
+
+    if not (sh.which("arm-none-eabi-gcc") and sh.which("qemu-system-arm")):
+        return None
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "tests"))
+    import test_schedule_qemu as T
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-sched-"))
+    try:
+        x = T.inputs(n_inputs)
+        rows = ",\n".join("{" + ", ".join(f"0x{int(v):08x}u" for v in r.view(np.uint32)) + "}"
+                           for r in x)
+        (tmp / "inputs.h").write_text(f"#define N_IN {len(x)}u\nstatic const uint32_t "
+                                      f"IN_BITS[{len(x)}][8] = {{\n{rows}\n}};\n")
+        core, fw, elf = root / "firmware" / "core", root / "tests" / "qemu_fwmath", tmp / "c.elf"
+        subprocess.run(["arm-none-eabi-gcc", *T.ARM_FLAGS, f"-I{core / 'include'}",
+                        f"-I{root / 'firmware' / 'generated'}", f"-I{tmp}", "-nostdlib", "-T",
+                        str(fw / "link.ld"), str(fw / "startup.S"),
+                        str(root / "tests" / "qemu_control" / "driver.c"),
+                        str(core / "src" / "control.c"), str(core / "src" / "fw_math.c"),
+                        "-lgcc", "-o", str(elf)], check=True, capture_output=True)
+        nm = subprocess.run(["arm-none-eabi-nm", "-S", str(elf)], capture_output=True,
+                            text=True).stdout
+        lo = hi = None
+        for line in nm.splitlines():
+            f = line.split()
+            if len(f) == 4 and f[3] == "control_scheduled_gain":
+                lo = int(f[0], 16)
+                hi = lo + int(f[1], 16)
+        subprocess.run(["qemu-system-arm", "-M", "mps2-an386", "-display", "none", "-serial",
+                        "null", "-monitor", "none", "-semihosting-config",
+                        "enable=on,target=native", "-singlestep", "-d", "exec,nochain", "-D",
+                        str(tmp / "log"), "-kernel", str(elf)], capture_output=True, timeout=300)
+        pcs = [int(m.group(1), 16) for m in
+               re.finditer(r"\[[0-9a-f]+/([0-9a-f]+)/", (tmp / "log").read_text())]
+        # the driver calls it twice per input: inside control_step and directly
+        return sum(1 for pc in pcs if lo <= pc < hi) / (2 * len(x))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", type=int, default=40, help="runs per figure (default 40)")
+    ap.add_argument("--sweep-runs", type=int, default=2000,
+                    help="runs of the scaling sweep (default 2000: 10 settings x 200 seeds)")
+    ap.add_argument("--workers", default="1,2,4", help="worker counts to time (default 1,2,4)")
+    args = ap.parse_args()
+    cfg = C.load()
+    print(f"closed loop, lqr + agm feedback, simulate + metrics per run ({args.runs} runs), "
+          f"{os.cpu_count()} cores here")
+    print(f"{'scenario':9s} {'plant':7s} {'sim s':>6s} {'CPU ms/run':>11s} "
+          f"{'x real time/core':>17s} {'wall ms/run':>12s} {'x wall':>8s}")
+    for sc in C.SCENARIOS:
+        for plant, label in (("c", "C"), ("python", "NumPy")):
+            n = args.runs if plant == "c" else max(3, args.runs // 8)
+            sim_s, cpu, wall = per_run(cfg, sc, plant, n)
+            print(f"{sc:9s} {label:7s} {sim_s:6.1f} {cpu * 1e3:11.2f} {sim_s / cpu:17.0f} "
+                  f"{wall * 1e3:12.2f} {sim_s / wall:8.0f}")
+    print("goal: l-curves with the C plant >= 20000x real time per core")
+    ins = schedule_instructions()
+    if ins is not None:
+        print(f"\nscheduled LQR gain lookup on the emulated Cortex-M4F: {ins:.0f} instructions "
+              "per control step (added to the control step's ~770 of `make bench`; budget "
+              "2,000)")
+
+    from host import sweep as S
+
+    seeds = max(1, args.sweep_runs // 10)
+    grid = ["yaw_kf.q=" + ",".join(f"{0.002 * (i + 1):g}" for i in range(10))]
+    sw = S.build(None, "l-curves", "lqr", "agm", grid, [], None, 0, f"1-{seeds}")
+    print(f"\nsweep scaling: {sw.n_runs} l-curves runs ({len(sw.settings)} settings x "
+          f"{len(sw.seeds)} seeds), wall clock including process start-up of the pool")
+    print(f"{'workers':>7s} {'wall s':>8s} {'runs/s':>8s} {'speed-up':>9s} "
+          f"{'10,000 runs (min)':>18s}")
+    base = None
+    for w in [int(x) for x in args.workers.split(",")]:
+        tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
+        try:
+            t0 = time.perf_counter()
+            S.execute(sw, tmp / "out", workers=w, quiet=True)
+            dt = time.perf_counter() - t0
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        base = base or dt
+        rate = sw.n_runs / dt
+        print(f"{w:7d} {dt:8.2f} {rate:8.1f} {base / dt:9.2f} {10000 / rate / 60:18.1f}")
+    print("(speed-up beyond the core count of this machine is not expected; goal: 10,000 runs "
+          "< 5 min on 8 cores)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
