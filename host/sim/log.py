@@ -30,23 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import UserError
+from host.scoring import quat_mul
 
 from . import config as C
 
 LOG_COLUMNS = ("t_s", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz",
                "qw", "qx", "qy", "qz", "x_m", "y_m", "z_m", "yaw", "movement")
-
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of [w, x, y, z] quaternion(s), broadcast over leading axes."""
-    a = np.asarray(a, float)
-    b = np.asarray(b, float)
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
 
 
 def _axis_quat(axis: int, angle) -> np.ndarray:
