@@ -29,16 +29,20 @@ def elfs():
     return REPLAY, PIL
 
 
-@pytest.mark.parametrize("scenario,controller,feedback", [
-    ("l-curves", "lqr", "agm"),
-    ("square", "klancar", "gm"),
-    ("s-curve", "lqr", "odometry"),
+@pytest.mark.parametrize("scenario,controller,feedback,estimator", [
+    ("l-curves", "lqr", "agm", None),
+    ("square", "klancar", "gm", None),
+    ("s-curve", "lqr", "odometry", None),
+    ("l-curves", "lqr", "agm", "thesis"),
+    ("square", "klancar", "gm", "qkf"),
 ])
-def test_whole_scenario_is_bit_identical(elfs, scenario, controller, feedback):
-    rep = qc.run_scenario(elfs[0], scenario, controller, feedback, seed=3, log=lambda *_: None)
+def test_whole_scenario_is_bit_identical(elfs, scenario, controller, feedback, estimator):
+    """None: the compiled default ([fusion] estimator, qkf); else selected in the replay input."""
+    rep = qc.run_scenario(elfs[0], scenario, controller, feedback, seed=3, log=lambda *_: None,
+                          estimator=estimator)
     print(rep)
     assert rep["bit_exact"], rep
-    assert rep["estimator"] == "qkf"        # the firmware's default estimator is the one compared
+    assert rep["estimator"] == (estimator or "qkf")
     assert rep["final_state"] == 2 and rep["final_faults"] == 0      # DONE, no fault
     assert rep["control_steps"] == (rep["steps"] + 4) // 5
 
@@ -57,6 +61,26 @@ def test_comparison_detects_a_difference(elfs, tmp_path):
     rep = qc.compare(fw, qc.host_outputs(other, 1, 0, tid), len(recs))
     assert not rep["bit_exact"] and rep["first_difference"]["step"] == 200
     assert "yaw_rad" in rep["first_difference"]["fields"]
+
+
+def test_replay_input_selects_the_estimator(elfs, tmp_path):
+    """The estimator byte reaches the firmware: thesis and qkf outputs differ on the target, and
+    each equals the host run with the same estimator."""
+    recs, _ = qc.simple_closed_loop("l-curves", "lqr", "gm", seed=1, tail_s=0.0)
+    recs = recs[:300]
+    tid = qc.trajectory_ids()["l-curves"]
+    fw = {}
+    for name in ("qkf", "thesis"):
+        est = qc.estimator_id(name)
+        fin, fout = tmp_path / f"{name}.in", tmp_path / f"{name}.out"
+        qc.write_input(fin, recs, qc.FEEDBACK["gm"], qc.CONTROLLER["lqr"], tid, estimator=est)
+        qc.run_replay(elfs[0], fin, fout)
+        fw[name] = qc.read_output(fout, len(recs))
+        host = qc.host_outputs(recs, qc.FEEDBACK["gm"], qc.CONTROLLER["lqr"], tid, estimator=est)
+        assert qc.compare(fw[name], host, len(recs))["bit_exact"], name
+    assert fw["qkf"] != fw["thesis"]
+    with pytest.raises(qc.ReplayError, match="unknown estimator"):
+        qc.estimator_id("kalman")
 
 
 def test_replay_rejects_bad_input_files(elfs, tmp_path):

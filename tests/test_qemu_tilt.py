@@ -45,24 +45,30 @@ def tilt_stream(n=900, seed=12):
     return recs, tilt
 
 
-def test_tilt_start_recovery_and_fault_path_are_bit_identical(tmp_path):
+@pytest.mark.parametrize("estimator", ["thesis", "qkf"])
+def test_tilt_start_recovery_and_fault_path_are_bit_identical(tmp_path, estimator):
+    """thesis: its tilt gate's paths (checked below); qkf: the same stream, bit identity and the
+    start at the tilt."""
     p = subprocess.run(["make", "-s", "build/mps2/firmware-replay.elf"], cwd=ROOT,
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stdout + p.stderr
     recs, tilt = tilt_stream()
     fin, fout = tmp_path / "in.bin", tmp_path / "out.bin"
     fb, ct, tid = qc.FEEDBACK["gm"], qc.CONTROLLER["lqr"], qc.DEFAULT
-    qc.write_input(fin, recs, fb, ct, tid, use_truth=False)
+    est = qc.estimator_id(estimator)
+    qc.write_input(fin, recs, fb, ct, tid, use_truth=False, estimator=est)
     qc.run_replay(REPLAY, fin, fout)
     fw = qc.read_output(fout, len(recs))
-    host = qc.host_outputs(recs, fb, ct, tid, use_truth=False)
+    host = qc.host_outputs(recs, fb, ct, tid, use_truth=False, estimator=est)
     rep = qc.compare(fw, host, len(recs))
     assert rep["bit_exact"], rep
     # and the stream did take those paths
     from host.coreapp import OUTPUT_DTYPE
     out = np.frombuffer(host, OUTPUT_DTYPE)
+    assert out["faults"][700] and out["roll_rad"][700] == 0.0       # the cleared record
     assert abs(out["roll_rad"][10] - 30.0 * DEG) < 1.0 * DEG        # started at the tilt
+    if estimator != "thesis":
+        return
     assert abs(out["pitch_rad"][230]) < 0.5 * DEG                   # the push is not tilt
     assert abs(out["roll_rad"][420] - 30.0 * DEG) < 1.5 * DEG       # gate holds ...
     assert abs(out["roll_rad"][650] - 40.0 * DEG) < 0.5 * DEG       # ... then recovers
-    assert out["faults"][700] and out["roll_rad"][700] == 0.0       # the cleared record

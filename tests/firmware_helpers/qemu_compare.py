@@ -2,11 +2,11 @@
 compare every app_output_t of every step with the host cffi build of the same core.
 
     python tests/firmware_helpers/qemu_compare.py [--scenario l-curves] [--controller lqr]
-        [--feedback agm] [--seed 1] [--elf build/mps2/firmware-replay.elf]
+        [--feedback agm] [--estimator qkf|thesis] [--seed 1] [--elf build/mps2/firmware-replay.elf]
 
 Input stream: a closed-loop run of the host core with simulated sensors (host/sim when it is
 there, else the small generator below), frozen as float32/int32 records. Both sides then run
-the same open-loop replay: app_default_params, app_init, builtin trajectory, feedback,
+the same open-loop replay: app_default_params (with the estimator selected, if any), app_init, builtin trajectory, feedback,
 controller, app_start, and per record app_set_truth + app_step (the host through lib.app_run).
 Outputs are compared as raw bytes: bit-for-bit equality is the expectation, since the core uses
 only + - * / sqrt and its own polynomial sin/cos/atan2 with -ffp-contract=off on both sides.
@@ -30,9 +30,19 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-IN_MAGIC, OUT_MAGIC, VERSION, DEFAULT = 0x4952574E, 0x4F52574E, 1, 0xFF
+IN_MAGIC, OUT_MAGIC, VERSION, DEFAULT = 0x4952574E, 0x4F52574E, 2, 0xFF
 FEEDBACK = {"odometry": 0, "gm": 1, "agm": 2, "truth": 3}
 CONTROLLER = {"lqr": 0, "klancar": 1}
+def estimator_id(name: str | None) -> int:
+    """estimator_kind_t of a [fusion] estimator name (host.params.ESTIMATORS), DEFAULT for None."""
+    if name is None:
+        return DEFAULT
+    from host.params import ESTIMATORS
+    if name not in ESTIMATORS:
+        raise ReplayError(f"unknown estimator {name!r} (one of {', '.join(ESTIMATORS)})")
+    return ESTIMATORS.index(name)
+
+
 RECORD = np.dtype([("imu", "<f4", (9,)), ("enc", "<i4", (2,)), ("truth", "<f4", (3,))])
 
 
@@ -110,14 +120,17 @@ def simple_closed_loop(scenario: str, controller: str, feedback: str, seed: int,
     return recs, "tests/firmware_helpers simple closed loop"
 
 
-def closed_loop_inputs(scenario: str, controller: str, feedback: str, seed: int):
-    """(records, source): host/sim's closed loop if importable, else simple_closed_loop."""
+def closed_loop_inputs(scenario: str, controller: str, feedback: str, seed: int,
+                       estimator: str | None = None):
+    """(records, source): host/sim's closed loop (with that estimator in the loop, None: the
+    config's) if importable, else simple_closed_loop."""
     try:
         from host.sim import config as simcfg
         from host.sim.runner import simulate
     except ImportError:
         return simple_closed_loop(scenario, controller, feedback, seed)
-    res = simulate(simcfg.load(), scenario, controller, feedback, engine="core", seed=seed)
+    kw = {} if estimator is None else {"estimator": estimator}
+    res = simulate(simcfg.load(), scenario, controller, feedback, engine="core", seed=seed, **kw)
     recs = np.zeros(len(res.imu), RECORD)
     recs["imu"] = res.imu
     recs["enc"] = res.enc
@@ -132,12 +145,13 @@ def sizes():
 
 
 def write_input(path: Path, recs: np.ndarray, feedback: int, controller: int, trajectory: int,
-                use_truth: bool = True) -> None:
+                use_truth: bool = True, estimator: int = DEFAULT) -> None:
     imu_sz, enc_sz, out_sz = sizes()
     if imu_sz != 36 or enc_sz != 8 or RECORD.itemsize != 56:
         raise ReplayError(f"unexpected host struct sizes imu={imu_sz} enc={enc_sz}")
-    hdr = struct.pack("<7I4B", IN_MAGIC, VERSION, len(recs), RECORD.itemsize, imu_sz, enc_sz,
-                      out_sz, feedback, controller, trajectory, 1 if use_truth else 0)
+    hdr = struct.pack("<7I8B", IN_MAGIC, VERSION, len(recs), RECORD.itemsize, imu_sz, enc_sz,
+                      out_sz, feedback, controller, trajectory, 1 if use_truth else 0,
+                      estimator, 0, 0, 0)
     path.write_bytes(hdr + recs.astype(RECORD).tobytes())
 
 
@@ -182,14 +196,17 @@ def run_replay(elf: Path, in_path: Path, out_path: Path, timing_path: Path | Non
 
 
 def host_outputs(recs: np.ndarray, feedback: int, controller: int, trajectory: int,
-                 use_truth: bool = True) -> bytes:
-    """lib.app_default_params, app_init, trajectory, feedback, controller, app_start, app_run."""
+                 use_truth: bool = True, estimator: int = DEFAULT) -> bytes:
+    """lib.app_default_params (estimator set unless DEFAULT), app_init, trajectory, feedback,
+    controller, app_start, app_run."""
     from host.core import ffi, lib
 
     n = len(recs)
     app = ffi.new("app_t *")
     prm = ffi.new("app_params_t *")
     lib.app_default_params(prm)
+    if estimator != DEFAULT:
+        prm.estimator = estimator
     if lib.app_init(app, prm, ffi.NULL) != 0:
         raise ReplayError("app_init failed on the host")
     if trajectory != DEFAULT and lib.app_load_builtin_trajectory(app, trajectory) != 0:
@@ -246,17 +263,20 @@ def default_estimator() -> str:
 
 def run_scenario(elf: Path, scenario: str = "l-curves", controller: str = "lqr",
                  feedback: str = "agm", seed: int = 1, qemu: str = "qemu-system-arm",
-                 workdir: Path | None = None, log=print) -> dict:
+                 workdir: Path | None = None, log=print, estimator: str | None = None) -> dict:
+    """estimator: "qkf" | "thesis" for both builds (written into the replay input), None for
+    the compiled default ([fusion] estimator)."""
     t0 = time.perf_counter()
+    est = estimator_id(estimator)
     log(f"qemu-test: generating the {scenario}/{controller}/{feedback} input stream (seed {seed})")
-    recs, source = closed_loop_inputs(scenario, controller, feedback, seed)
+    recs, source = closed_loop_inputs(scenario, controller, feedback, seed, estimator)
     tid = trajectory_ids()[scenario]
     fb, ct = FEEDBACK[feedback], CONTROLLER[controller]
     tmp = Path(tempfile.mkdtemp(prefix="qemu-replay-")) if workdir is None else Path(workdir)
     tmp.mkdir(parents=True, exist_ok=True)
     try:
         fin, fout = tmp / "in.bin", tmp / "out.bin"
-        write_input(fin, recs, fb, ct, tid)
+        write_input(fin, recs, fb, ct, tid, estimator=est)
         log(f"qemu-test: {len(recs)} samples ({len(recs) * 0.02:.1f} s of robot time) from {source}")
         log(f"qemu-test: running {elf} on qemu mps2-an386")
         t1 = time.perf_counter()
@@ -264,7 +284,7 @@ def run_scenario(elf: Path, scenario: str = "l-curves", controller: str = "lqr",
         t_qemu = time.perf_counter() - t1
         fw = read_output(fout, len(recs))
         log("qemu-test: running the same records through the host cffi core (app_run)")
-        host = host_outputs(recs, fb, ct, tid)
+        host = host_outputs(recs, fb, ct, tid, estimator=est)
         rep = compare(fw, host, len(recs))
         rep.update({"scenario": scenario, "controller": controller, "feedback": feedback,
                     "seed": seed, "source": source, "qemu_s": round(t_qemu, 2),
@@ -274,7 +294,7 @@ def run_scenario(elf: Path, scenario: str = "l-curves", controller: str = "lqr",
         rep["final_state"] = int(final["state"])
         rep["final_faults"] = int(final["faults"])
         rep["control_steps"] = int(np.frombuffer(fw, OUTPUT_DTYPE)["control_ran"].sum())
-        rep["estimator"] = default_estimator()
+        rep["estimator"] = default_estimator() if estimator is None else estimator
         return rep
     finally:
         if workdir is None:
@@ -290,6 +310,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", default="l-curves", choices=["l-curves", "square", "s-curve"])
     ap.add_argument("--controller", default="lqr", choices=sorted(CONTROLLER))
     ap.add_argument("--feedback", default="agm", choices=sorted(FEEDBACK))
+    ap.add_argument("--estimator", default=None, choices=["qkf", "thesis"],
+                    help="attitude estimator of both builds (default: the compiled [fusion] one)")
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
     elf = Path(args.elf)
@@ -300,7 +322,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {args.qemu} not found (apt-get install qemu-system-arm)", file=sys.stderr)
         return 2
     try:
-        rep = run_scenario(elf, args.scenario, args.controller, args.feedback, args.seed, args.qemu)
+        rep = run_scenario(elf, args.scenario, args.controller, args.feedback, args.seed, args.qemu,
+                           estimator=args.estimator)
     except ReplayError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

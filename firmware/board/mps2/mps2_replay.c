@@ -4,6 +4,9 @@
  * can compare the Cortex-M4F float32 results with its own bit for bit. Optionally writes the
  * SysTick ticks each app_step took (25 MHz; under -icount shift=0 one tick = 40 instructions).
  *
+ * The input header selects the trajectory, feedback, controller and attitude estimator
+ * (REPLAY_DEFAULT keeps the compiled default of each).
+ *
  * Command line (semihosting): firmware-replay.elf IN.bin OUT.bin [TIMING.bin]. Exit status 0,
  * or 2 for a bad command line, 3 bad input file, 4 write failure, 5 app_init failure. */
 #include <string.h>
@@ -75,6 +78,8 @@ int main(void)
         return fail("cannot create the timing file", 4);
 
     app_default_params(&prm);
+    if (hin.estimator != REPLAY_DEFAULT)
+        prm.estimator = (estimator_kind_t)hin.estimator;
     if (app_init(&g_app, &prm, NULL) != 0)
         return fail("app_init failed", 5);
     if (hin.trajectory != REPLAY_DEFAULT && app_load_builtin_trajectory(&g_app, hin.trajectory) != 0)

@@ -10,7 +10,7 @@
 
 #define REPLAY_IN_MAGIC  0x4952574Eu    /* "NWRI" */
 #define REPLAY_OUT_MAGIC 0x4F52574Eu    /* "NWRO" */
-#define REPLAY_VERSION 1u
+#define REPLAY_VERSION 2u              /* 2: the estimator byte */
 #define REPLAY_DEFAULT 0xFFu            /* header field: keep the app's default */
 
 typedef struct {
@@ -18,6 +18,8 @@ typedef struct {
     uint32_t record_size;               /* sizeof(replay_record_t) */
     uint32_t imu_size, enc_size, out_size;  /* sizeof imu_sample_t, encoder_sample_t, app_output_t */
     uint8_t feedback, controller, trajectory, use_truth;   /* REPLAY_DEFAULT or a value */
+    uint8_t estimator;                  /* estimator_kind_t, or REPLAY_DEFAULT */
+    uint8_t reserved[3];                /* zero */
 } replay_in_header_t;
 
 typedef struct {
@@ -30,7 +32,7 @@ typedef struct {
     uint32_t magic, version, n_records, out_size;
 } replay_out_header_t;
 
-typedef char replay_assert_hdr[(sizeof(replay_in_header_t) == 32u) ? 1 : -1];
+typedef char replay_assert_hdr[(sizeof(replay_in_header_t) == 36u) ? 1 : -1];
 typedef char replay_assert_imu[(sizeof(imu_sample_t) == 36u) ? 1 : -1];
 typedef char replay_assert_enc[(sizeof(encoder_sample_t) == 8u) ? 1 : -1];
 typedef char replay_assert_rec[(sizeof(replay_record_t) == 56u) ? 1 : -1];
