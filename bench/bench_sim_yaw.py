@@ -87,21 +87,26 @@ def run_condition(label: str, cfg_path: Path, args, tmp: Path) -> list[tuple]:
         ps = P.load(cfg_path, trajectory="l-curves", **R.estimator_overrides(est))
         cal = BL.calibrate(ps, imu)
         dt = float(np.median(np.diff(t)))
-        yaw0 = float(res.truth[0, 2])
         off = ps.mag_heading_offset_rad
+        # every method starts from the same information: the stream's first samples (qkf:
+        # accelerometer tilt + tilt-compensated magnetometer heading; Madgwick/Mahony: the same
+        # start via host.baselines, yaw0 None; Fusion and VQF initialise themselves)
         est_yaw = {
             f"core: {est}": res.rec["yaw_rad"],
             "x-io Fusion (imufusion)": BL.wrap(BL.yaw_imufusion(cal, dt) - off),
-            "Madgwick (ahrs)": BL.wrap(BL.yaw_madgwick(cal, dt, yaw0 + off) - off),
-            "Mahony (ahrs)": BL.wrap(BL.yaw_mahony(cal, dt, yaw0 + off) - off),
+            "Madgwick (ahrs)": BL.wrap(BL.yaw_madgwick(cal, dt, None) - off),
+            "Mahony (ahrs)": BL.wrap(BL.yaw_mahony(cal, dt, None) - off),
             "VQF (vqf)": BL.wrap(vqf_yaw(cal, dt) - off),
             "VQF, rest+mag. rej. off": BL.wrap(vqf_yaw(
                 cal, dt, restBiasEstEnabled=False, magDistRejectionEnabled=False) - off),
         }
         keep = t >= args.skip_s
+        edges = [args.skip_s] + [w for w in args.windows_s if w > args.skip_s] + [math.inf]
         for name, y in est_yaw.items():
             r, mx = rmse(y, truth, keep)
-            rows.append((label, f"{fb}, {est}", name, r, mx))
+            win = [rmse(y, truth, (t >= a) & (t < b))[0] if np.any((t >= a) & (t < b))
+                   else math.nan for a, b in zip(edges[:-1], edges[1:])]
+            rows.append((label, f"{fb}, {est}", name, r, mx, win, edges))
     return rows
 
 
@@ -122,6 +127,9 @@ def main() -> int:
                     help="right motor's body-frame field per rad/s of its wheel, uT; the left "
                     "motor gets (X, -Y, Z)")
     ap.add_argument("--skip-s", type=float, default=2.0, help="start-up excluded from RMSE, s")
+    ap.add_argument("--windows-s", type=float, nargs="*", default=[10.0, 20.0],
+                    help="window edges of the RMSE-over-time table (start-up transient vs "
+                    "steady state), s")
     args = ap.parse_args()
     src = Path(args.config)
     base = C.load(src)
@@ -143,9 +151,16 @@ def main() -> int:
     print()
     print(f"{'condition':28s} {'feedback, in loop':18s} {'estimator':26s} {'yaw RMSE rad':>12s} "
           f"{'deg':>7s} {'max deg':>8s}")
-    for cond, loop, name, r, mx in rows:
+    for cond, loop, name, r, mx, _, _ in rows:
         print(f"{cond:28s} {loop:18s} {name:26s} {r:12.4f} {math.degrees(r):7.2f} "
               f"{math.degrees(mx):8.2f}")
+    print()
+    edges = rows[0][6]
+    head = " ".join(f"{f'{a:g}-{b:g} s':>10s}" for a, b in zip(edges[:-1], edges[1:]))
+    print(f"yaw RMSE over time, rad\n{'condition':28s} {'feedback, in loop':18s} "
+          f"{'estimator':26s} {head}")
+    for cond, loop, name, _, _, win, _ in rows:
+        print(f"{cond:28s} {loop:18s} {name:26s} " + " ".join(f"{w:10.4f}" for w in win))
     print()
     for cond in dict.fromkeys(r[0] for r in rows):
         for loop in dict.fromkeys(r[1] for r in rows if r[0] == cond):
