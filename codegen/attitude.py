@@ -21,6 +21,9 @@ Measurement densities:
   at rest only the sensor's n_a (a faster gain, k_acc_angle_rest);
 * heading (magnetometer): n_y = n_m / B_h, the field noise density (sensor plus local
   inhomogeneity) over the horizontal field.
+While the gyro is still (at rest, or agreeing with the encoders' rate) its reading less that
+rate is low-passed into the bias (k_rest_bias); the bias variance is then at most that
+low-pass's variance of the gyro's white noise, p_rest_bias = (n_g^2 / T_s) k / (2 - k).
 The gyro's scale-factor and misalignment errors add angle noise in proportion to the rate:
 the angle process noise is n_g^2 (1 + rate_gain_sq |w|^2) T_s with rate_gain_sq = (n_s / n_g)^2.
 """
@@ -129,6 +132,7 @@ class QkfDesign:
     rest_lp_alpha: float
     rest_samples: int
     k_rest_bias: float
+    p_rest_bias: float
     bias_max_rad_s: float
     mag_lp_alpha: float
     mag_norm_tol: float
@@ -181,6 +185,8 @@ def design_qkf(f: FusionCfg, dt_s: float, gravity_m_s2: float) -> QkfDesign:
         rest_gyro_rad_s=f.rest_gyro_rad_s, rest_accel_m_s2=f.rest_accel_m_s2,
         rest_lp_alpha=_alpha(dt_s, f.rest_lowpass_s), rest_samples=n(f.rest_time_s),
         k_rest_bias=_alpha(dt_s, f.rest_bias_tau_s), bias_max_rad_s=f.bias_max_rad_s,
+        p_rest_bias=ng ** 2 / dt_s * _alpha(dt_s, f.rest_bias_tau_s)
+        / (2.0 - _alpha(dt_s, f.rest_bias_tau_s)),
         mag_lp_alpha=_alpha(dt_s, f.mag_lowpass_s),
         mag_norm_tol=f.mag_norm_tol, mag_dip_tol_rad=f.mag_dip_tol_rad,
         mag_sample_tol=f.mag_sample_tol,

@@ -278,6 +278,80 @@ def test_bias_is_not_learned_at_rest_while_the_wheels_turn(ps50):
             assert abs(est.bias[2]) < 0.005
 
 
+def test_bias_is_learned_while_driving_with_a_known_rate(ps50):
+    """Moving, but the encoders give the body yaw rate (rate_known): where the gyro steadily
+    agrees with it (straight driving, a slow turn the encoders see), the difference is learnt
+    as bias (the gyro's own noise only; no rest-time inclination gain); a turn faster than the
+    rest threshold, or unknown rates, teach nothing."""
+    dt, rng = 0.02, np.random.default_rng(13)
+    t = np.arange(0.0, 12.0, dt)
+    bias = np.array([0.003, -0.002, 0.004])
+    for w_turn, learns in ((0.0, True), (0.02, True), (0.3, False)):
+        rot = Rotation.from_euler("z", w_turn * t[:, None])
+        gyr, acc, mag = synth(rot, dt, rng, gyro_bias=bias, noise=(0.0025, 0.05, 4.0))
+        err = {}
+        for known in (1, 0):
+            est = CQkf(ps50.qkf)
+            est.f.moving = 1
+            est.f.rate_known = known
+            est.f.known_rate_z = w_turn
+            run(est, gyr, acc, mag)
+            assert est.f.rest == 0
+            assert est.f.still == (1 if learns and known else 0), (w_turn, known)
+            err[known] = np.max(np.abs(est.bias - bias))
+        if learns:      # the noisy field alone (known = 0) leaves the bias far less certain
+            assert err[1] < 1e-3 and err[1] < err[0], (w_turn, err)
+
+
+def test_still_bias_is_a_measurement_of_the_covariance(ps50):
+    """Still, the bias is the low-passed gyro: the covariance's bias variance drops to that
+    low-pass's variance of the gyro noise (q_angle / T_s^2 k / (2 - k)) on both loops, so the
+    heading gain falls to the DARE's; without stillness the start-up bias variance stays."""
+    q = ps50.qkf
+    k = q["k_rest_bias"]
+    v = q["q_angle"] / q["dt_s"] ** 2 * k / (2.0 - k)
+    assert q["p_rest_bias"] == pytest.approx(v, rel=1e-12)
+    dt, rng = 0.02, np.random.default_rng(15)
+    rot = Rotation.from_euler("z", [0.4]) * Rotation.identity(int(6.0 / dt))
+    gyr, acc, mag = synth(rot, dt, rng, gyro_bias=(0.002, 0.0, 0.003), noise=(0.0025, 0.05, 4.0))
+    res = {}
+    for moving in (0, 1):
+        est = CQkf(q)
+        est.f.moving = moving
+        run(est, gyr, acc, mag)
+        res[moving] = (list(est.f.P_acc), list(est.f.P_mag))
+    for P in res[0]:        # (the inclination loop at rest learns more from the accelerometer)
+        assert P[2] <= v * (1.0 + 1e-3)
+        assert P[1] ** 2 <= P[0] * P[2]                   # still positive semi-definite
+    assert res[0][1][2] == pytest.approx(v, rel=0.1)     # (less the last mag update)
+    for P in res[1]:
+        assert P[2] > 3.0 * v
+    gain = lambda P: P[0] / (P[0] + q["r_mag"])         # noqa: E731
+    assert gain(res[0][1]) < 0.5 * gain(res[1][1])
+
+
+def test_c_agrees_with_reference_while_driving_with_a_known_rate(ps50):
+    """The C estimator and the float64 reference on the known-rate path (moving, rate_known,
+    rate switching between straight and turning)."""
+    dt, rng = 0.02, np.random.default_rng(14)
+    t = np.arange(0.0, 20.0, dt)
+    w = np.where((t > 8.0) & (t < 11.0), 0.4, 0.0) + np.where(t > 15.0, 0.01, 0.0)
+    rot = Rotation.from_euler("z", np.cumsum(w)[:, None] * dt)
+    gyr, acc, mag = synth(rot, dt, rng, gyro_bias=(0.002, 0.001, -0.003))
+    c_est, r_est = CQkf(ps50.qkf), ref.Qkf(ps50.qkf)
+    stills = []
+    for k in range(len(t)):
+        for e in (c_est.f, r_est):
+            e.moving, e.rate_known, e.known_rate_z = 1, 1, float(w[k])
+        qc_ = c_est.step(gyr[k], acc[k], mag[k])
+        qr = np.asarray(r_est.step(gyr[k], acc[k], mag[k]), float)
+        stills.append(c_est.f.still)
+        assert bool(c_est.f.still) == bool(r_est.still)
+    assert angle_deg(qc_, qr) < 0.05
+    assert np.max(np.abs(c_est.bias - np.asarray(r_est.bias))) < 1e-4
+    assert 0 < sum(stills) < len(t)
+
+
 def test_accelerometer_gate_recovers_after_10_s_of_acceleration(ps50):
     """10 s of a large sustained horizontal acceleration (6 m/s^2: gated, then the gate gives up
     after accel_recover_s and the estimate leans), then still: inclination back < 0.5 deg within

@@ -39,6 +39,8 @@
 #define QKF_REST_LP_ALPHA 0.03921056f
 #define QKF_REST_SAMPLES 75u
 #define QKF_K_REST_BIAS 0.019801326f
+/* still: the bias variance is at most that low-pass's of the gyro noise, q_angle / T_s^2 k / (2 - k) */
+#define QKF_P_REST_BIAS 9.6796775e-08f
 #define QKF_BIAS_MAX_RAD_S 0.087f
 /* low-pass of the field norm and dip, tau 0.05 s */
 #define QKF_MAG_LP_ALPHA 0.32967997f

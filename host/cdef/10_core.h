@@ -60,6 +60,7 @@ typedef struct {
     float r_acc, r_acc_rest; float r_mag; float p0_bias; float acc_lp_alpha;
     float acc_gate_m_s2; uint32_t acc_recover_samples; float rest_gyro_rad_s;
     float rest_accel_m_s2; float rest_lp_alpha; uint32_t rest_samples; float k_rest_bias;
+    float p_rest_bias;
     float bias_max_rad_s; float mag_lp_alpha; float mag_norm_tol; float mag_dip_tol_rad;
     float mag_sample_tol;    float mag_ref_alpha; uint32_t mag_new_samples; float heading_offset_rad;
 } qkf_params_t;
@@ -67,9 +68,10 @@ typedef struct {
     qkf_params_t prm; float q[4]; float bias[3]; float P_acc[3]; float P_mag[3];
     float acc_lp[3]; float rest_gyr_lp[3], rest_acc_lp[3]; float mag_norm_lp, mag_sdip_lp;
     float mag_ref_norm, mag_ref_sdip; float mag_cand_norm, mag_cand_sdip;
-    float north[2]; float mag_north[2];
+    float north[2]; float mag_north[2]; float known_rate_z;
     uint32_t acc_rejected; uint32_t rest_count; uint32_t mag_cand_count; uint32_t mag_ref_count;
     uint8_t initialised; uint8_t moving; uint8_t rest; uint8_t mag_disturbed; uint8_t acc_gated;
+    uint8_t rate_known; uint8_t still;
 } qkf_t;
 void qkf_default_params(qkf_params_t *prm);
 void qkf_init(qkf_t *f, const qkf_params_t *prm);

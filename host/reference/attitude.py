@@ -93,6 +93,16 @@ class AxisKF:
         self.P = P
         return K
 
+    def bias_measured(self, v):
+        """The bias is measured directly (still: a low-pass of the gyro, variance v): its
+        variance is at most v, the angle-bias covariance scaled with it (same correlation)."""
+        P = self.P
+        if P[1][1] > v:
+            s = v / P[1][1]
+            P[0][1] *= s
+            P[1][0] *= s
+            P[1][1] = v
+
 
 def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
@@ -112,6 +122,9 @@ class Qkf:
         self.acc_gated = False
         self.mag_heading_err = 0.0
         self.moving = False      # the caller's motion flag (wheel encoders): no rest while set
+        self.rate_known = False  # the caller knows the body z rate (encoders): known_rate_z
+        self.known_rate_z = 0.0
+        self.still = False
 
     # -- pieces -------------------------------------------------------------------------------
     def _field(self, mn):
@@ -148,10 +161,12 @@ class Qkf:
         dg = math.dist(g, self.gyr_lp)
         lg = math.hypot(*self.gyr_lp)
         da = math.dist(a, self.acc_lp)
-        quiet = (not self.moving and dg < p["rest_gyro_rad_s"] and lg < p["rest_gyro_rad_s"]
-                 and da < p["rest_accel_m_s2"])
+        known = self.rate_known and abs(self.known_rate_z) < p["rest_gyro_rad_s"]
+        quiet = ((not self.moving or known) and dg < p["rest_gyro_rad_s"]
+                 and lg < p["rest_gyro_rad_s"] and da < p["rest_accel_m_s2"])
         self.rest_n = min(self.rest_n + 1, p["rest_samples"]) if quiet else 0
-        self.rest = self.rest_n >= p["rest_samples"]
+        self.still = self.rest_n >= p["rest_samples"]
+        self.rest = self.still and not self.moving
 
     def _matches(self, shape, ref, scale=1.0):
         """Norm within the relative tolerance; dip within its tolerance, in the sine of the dip
@@ -203,7 +218,8 @@ class Qkf:
             return self.q
         p = self.p
         dt = p["dt_s"]
-        self._rest(g, a)
+        gk = g[:2] + [g[2] - self.known_rate_z if self.rate_known else g[2]]
+        self._rest(gk, a)
         w = [gi - bi for gi, bi in zip(g, self.bias)]
         self.q = qmul(self.q, qexp([wi * dt for wi in w]))
 
@@ -229,13 +245,16 @@ class Qkf:
         ra = p["r_acc_rest"] if self.rest else p["r_acc"]
         ka = self.kf_acc.gains(qa, p["q_bias"], ra, not self.acc_gated)
         km = self.kf_mag.gains(qa, p["q_bias"], p["r_mag"], not self.mag_disturbed)
+        if self.still:
+            self.kf_acc.bias_measured(p["p_rest_bias"])
+            self.kf_mag.bias_measured(p["p_rest_bias"])
         d = (ka[0] * ex, ka[0] * ey, km[0] * ez)
         db = rotate_inv(self.q, (ka[1] * ex, ka[1] * ey, km[1] * ez))
         bmax = p["bias_max_rad_s"]
         for i in range(3):
             b = self.bias[i] + db[i]
-            if self.rest:
-                b += p["k_rest_bias"] * (g[i] - b)
+            if self.still:
+                b += p["k_rest_bias"] * (gk[i] - b)
             self.bias[i] = max(-bmax, min(bmax, b))
         dq = qexp(d)
         self.q = qnorm(qmul(dq, self.q))

@@ -24,6 +24,7 @@ typedef struct {
     float rest_lp_alpha;               /* low-pass of the rest detector */
     uint32_t rest_samples;             /* rest declared after this many quiet samples */
     float k_rest_bias;                 /* bias <- bias + k (w - bias) per sample at rest */
+    float p_rest_bias;                 /* variance of that low-pass of the gyro noise, (rad/s)^2 */
     float bias_max_rad_s;              /* |bias| clamp per axis */
     float mag_lp_alpha;                /* low-pass of the field norm and dip */
     float mag_norm_tol;                /* field accepted while | |m| / ref - 1 | <= this */
@@ -48,6 +49,8 @@ typedef struct {
     float north[2];             /* cos, sin of -heading_offset: the field's nav heading */
     float mag_north[2];         /* last horizontal field in north's frame: |h| [cos, sin] of the
                                  * heading correction it asks for (also while rejected) */
+    float known_rate_z;         /* set by the caller with rate_known: the body z rate it measures
+                                 * (wheel encoders; body x, y rates zero), rad/s */
     uint32_t acc_rejected;      /* consecutive gated accel samples */
     uint32_t rest_count;        /* consecutive quiet samples */
     uint32_t mag_cand_count;    /* consecutive samples matching the candidate */
@@ -57,6 +60,9 @@ typedef struct {
     uint8_t rest;               /* 1 while at rest */
     uint8_t mag_disturbed;      /* 1 while the magnetometer is rejected */
     uint8_t acc_gated;          /* 1 when the last accel sample was gated */
+    uint8_t rate_known;         /* set by the caller: known_rate_z is valid, so while moving the
+                                 * gyro's steady agreement with it still teaches the bias */
+    uint8_t still;              /* 1 while the gyro agrees with the known rate (rest or moving) */
 } qkf_t;
 
 /* Parameters from the generated header (the config's design at RATE_IMU_DT_S). */

@@ -196,6 +196,9 @@ static void qkf_fusion(app_t *app, const imu_sample_t *cal, app_output_t *out)
     float R[9];
     /* wheels turning (last odometry step): not at rest, whatever the IMU says */
     app->qkf.moving = (uint8_t)(app->odo.v_m_s != 0.0f || app->odo.w_rad_s != 0.0f);
+    /* ... but the encoders measure the body yaw rate: the gyro's steady difference is bias */
+    app->qkf.known_rate_z = app->odo.w_rad_s;
+    app->qkf.rate_known = 1u;
     qkf_step(&app->qkf, cal->gyro_rad_s, cal->accel_m_s2, cal->mag_uT);
     memcpy(out->quat, app->qkf.q, sizeof(out->quat));
     qkf_euler(app->qkf.q, &out->roll_rad, &out->pitch_rad, &out->yaw_rad);

@@ -16,12 +16,17 @@
  * rest (accelerometer noise only), and settles on the DARE gains otherwise. A full recursive
  * 6-state error-state KF with the same measurements scores the same on the real recordings at
  * 4-5x the cost (shared notes); this keeps the cost of the steady-state filter. Measured
- * (bench/bench_broad.py, 12 BROAD trials with optical truth, one parameter set): 1.58 deg mean
- * total orientation error, VQF 2.05, Madgwick 4.54; ~860 instructions per sample on the M4.
+ * (bench/bench_broad.py, 12 BROAD trials with optical truth, one parameter set): 1.61 deg mean
+ * total orientation error, VQF 2.05, Madgwick 4.54; bench/bench_sim_yaw.py (l-curves, level and
+ * 5 deg slope + motor field): yaw RMSE 0.0035-0.0069 rad, best baseline 0.0081-0.0158; ~900
+ * instructions per sample on the M4 (make bench, l-curves).
  *
  * One sample:
  *  0. rest detection: gyro near zero and steady, accelerometer steady, for rest_samples, and
- *     the caller's motion flag clear (the robot's encoders).
+ *     the caller's motion flag clear (the robot's encoders). "Still" is the same test on the
+ *     gyro minus the body rate the caller knows (rate_known: the encoders' yaw rate, x and y
+ *     zero for a ground robot): rest, or moving with the gyro steadily agreeing with the
+ *     encoders (driving straight or turning smoothly), so the bias is learnt while driving too.
  *  1. q <- q (x) exp(dt (w - b) / 2)  (2nd-order series of the exponential, then normalised).
  *  2. Inclination: a_n = R(q) a, low-passed (lp); innovation e = lp/|lp| x z (a rotation about
  *     a horizontal axis only, so the accelerometer cannot move the heading). The gate is on
@@ -34,7 +39,11 @@
  *     agree with a reference learned from the first samples and low-passed while accepted;
  *     otherwise heading and bias ride on the gyro. A disturbed field that stays steady (within
  *     the same tolerances of a candidate) for mag_new_samples becomes the new reference.
- *  4. At rest the gyro reading is the bias: it is low-passed into the bias (k_rest_bias).
+ *  4. Still, the gyro reading minus the known rate is the bias: it is low-passed into the bias
+ *     (k_rest_bias), and the covariance learns that the bias is measured (its variance at most
+ *     that of the low-passed gyro noise, p_rest_bias), so the heading and
+ *     inclination loops stop spending the noisy field on the bias and settle on their DARE
+ *     gains. Only at rest (not moving) does the inclination use r_acc_rest.
  *  5. Corrections: q <- exp(d / 2) (x) q with d = [K_a e_x, K_a e_y, K_m e_z] (nav frame),
  *     b <- b + R^T [K_ab e_x, K_ab e_y, K_mb e_z]; lp is rotated with q.
  * Initialisation: roll/pitch from the first accelerometer sample (4.11, 4.13), yaw from the
@@ -66,6 +75,7 @@ void qkf_default_params(qkf_params_t *prm)
     prm->rest_lp_alpha = QKF_REST_LP_ALPHA;
     prm->rest_samples = QKF_REST_SAMPLES;
     prm->k_rest_bias = QKF_K_REST_BIAS;
+    prm->p_rest_bias = QKF_P_REST_BIAS;
     prm->bias_max_rad_s = QKF_BIAS_MAX_RAD_S;
     prm->mag_lp_alpha = QKF_MAG_LP_ALPHA;
     prm->mag_norm_tol = QKF_MAG_NORM_TOL;
@@ -248,6 +258,7 @@ static float mag_innovation(qkf_t *f, const float mn[3])
     return 0.0f;
 }
 
+/* g: the gyro minus the known body rate (the raw gyro when none is known) */
 static void rest_update(qkf_t *f, const float g[3], const float a[3])
 {
     const qkf_params_t *p = &f->prm;
@@ -265,8 +276,9 @@ static void rest_update(qkf_t *f, const float g[3], const float a[3])
         d = a[i] - la;
         da2 += d * d;
     }
-    if (!f->moving && dg2 < p->rest_gyro_rad_s * p->rest_gyro_rad_s &&
-        dl2 < p->rest_gyro_rad_s * p->rest_gyro_rad_s &&
+    d = f->known_rate_z;
+    lg = p->rest_gyro_rad_s * p->rest_gyro_rad_s;
+    if ((!f->moving || (f->rate_known && d * d < lg)) && dg2 < lg && dl2 < lg &&
         da2 < p->rest_accel_m_s2 * p->rest_accel_m_s2) {
         if (f->rest_count < p->rest_samples) {
             f->rest_count++;
@@ -274,7 +286,9 @@ static void rest_update(qkf_t *f, const float g[3], const float a[3])
     } else {
         f->rest_count = 0u;
     }
-    f->rest = (uint8_t)(f->rest_count >= p->rest_samples);
+    i = f->rest_count >= p->rest_samples;
+    f->still = (uint8_t)i;
+    f->rest = (uint8_t)(i && !f->moving);
 }
 
 /* One sample of the per-axis KF covariance: predict with angle noise qa, then (when
@@ -297,11 +311,24 @@ static void axis_kf(float P[3], float dt, float qa, float qb, int measured, floa
     }
 }
 
+/* While still the bias is measured by the gyro itself (its low-pass k_rest_bias of the gyro's
+ * white noise): the covariance's bias variance is at most that low-pass's variance v; the
+ * angle-bias covariance shrinks by the same ratio, as in a Kalman update of the bias (so P
+ * stays positive semi-definite). */
+static void bias_measured(float P[3], float v)
+{
+    if (P[2] > v) {
+        P[1] *= v / P[2];
+        P[2] = v;
+    }
+}
+
 void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], const float mag[3])
 {
     const qkf_params_t *p = &f->prm;
-    float w[3], R[9], an[3], mn[3], d[3], bn[3], q0[4];
-    float th2, c, s, lp_norm, ex = 0.0f, ey = 0.0f, ez, t, qa, ka[2], km[2];
+    float w[3], R[9], an[3], mn[3], d[3], bn[3], q0[4], gk[3];
+    float th2, c, s, lp_norm, ex = 0.0f, ey = 0.0f, ez, t, qa, ka[2], km[2], wn2;
+    uint8_t still;
     uint8_t off;
     int i;
 
@@ -310,14 +337,18 @@ void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], co
         return;
     }
 
-    /* rest detection (raw calibrated samples; used by steps 2 and 5) */
-    rest_update(f, gyro_rad_s, accel_m_s2);
+    /* rest detection (calibrated samples less the known rate; used by steps 2 and 5) */
+    gk[0] = gyro_rad_s[0];
+    gk[1] = gyro_rad_s[1];
+    gk[2] = f->rate_known ? gyro_rad_s[2] - f->known_rate_z : gyro_rad_s[2];
+    rest_update(f, gk, accel_m_s2);
 
     /* 1. propagation with the bias-corrected rate */
     w[0] = gyro_rad_s[0] - f->bias[0];
     w[1] = gyro_rad_s[1] - f->bias[1];
     w[2] = gyro_rad_s[2] - f->bias[2];
-    th2 = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]) * p->dt_s * p->dt_s;
+    wn2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+    th2 = wn2 * p->dt_s * p->dt_s;
     c = 1.0f - th2 * (1.0f / 8.0f);
     s = 0.5f * p->dt_s * (1.0f - th2 * (1.0f / 24.0f));
     memcpy(q0, f->q, sizeof(q0));
@@ -357,22 +388,27 @@ void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], co
 
     /* 5. corrections: angle rows rotate q about the nav axes, bias rows act through R^T */
     /* per-axis KF: the gyro's scale-factor error adds angle noise in proportion to the rate */
-    qa = p->q_angle * (1.0f + p->rate_gain_sq * th2 / (p->dt_s * p->dt_s));
+    qa = p->q_angle * (1.0f + p->rate_gain_sq * wn2);
     axis_kf(f->P_acc, p->dt_s, qa, p->q_bias, !f->acc_gated,
             f->rest ? p->r_acc_rest : p->r_acc, ka);
     axis_kf(f->P_mag, p->dt_s, qa, p->q_bias, !f->mag_disturbed, p->r_mag, km);
+    still = f->still;
+    if (still) {
+        bias_measured(f->P_acc, p->p_rest_bias);
+        bias_measured(f->P_mag, p->p_rest_bias);
+    }
     d[0] = ka[0] * ex;
     d[1] = ka[0] * ey;
     d[2] = km[0] * ez;
     bn[0] = ka[1] * ex;
     bn[1] = ka[1] * ey;
     bn[2] = km[1] * ez;
-    c = f->rest ? p->k_rest_bias : 0.0f;
+    c = p->k_rest_bias;
     t = p->bias_max_rad_s;
     for (i = 0; i < 3; i++) {
         s = f->bias[i] + (R[i] * bn[0] + R[3 + i] * bn[1] + R[6 + i] * bn[2]);
-        if (f->rest) {
-            s += c * (gyro_rad_s[i] - s);
+        if (still) {
+            s += c * (gk[i] - s);
         }
         f->bias[i] = (s > t) ? t : ((s < -t) ? -t : s);
     }
