@@ -14,7 +14,12 @@ slower than VQF's 2 deg/s rest threshold on a smooth floor looks at rest to it, 
 turn rate for gyro bias, and the thesis's heavy magnetometer noise
 (sim.magnetometer.yaw_noise_var_rad2) keeps its magnetic disturbance flag up. RMSE is
 over t >= --skip-s (x-io Fusion ramps its gain for its first seconds) against the log's truth
-yaw. Prints a table; asserts nothing.
+yaw, for every method over the same window; a second table splits it over --windows-s (start-up
+transient, the disturbance at 10 s, steady state). Every method starts from the same
+information, the stream's first samples: the core from the first accelerometer tilt and
+tilt-compensated magnetometer heading, Madgwick and Mahony likewise (host.baselines with
+yaw0 None, not the true heading), Fusion and VQF by their own initialisation. Prints the
+tables; asserts nothing.
 
     .venv/bin/python bench/bench_sim_yaw.py [--seed N] [--feedback agm truth] [--slope-deg 5]
 """
