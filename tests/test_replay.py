@@ -52,8 +52,14 @@ def test_replay_matches_the_closed_loop_filters_after_start(sim, log, tmp_path):
     # trajectory start; after a few time constants both are the same filter on the same data
     k = int(10.0 / 0.02)
     np.testing.assert_allclose(wrap(e[k:, 3] - sim.rec["yaw_rad"][k:]), 0.0, atol=2e-3)
-    np.testing.assert_allclose(e[:, 1], sim.rec["roll_rad"], atol=1e-5)
-    np.testing.assert_allclose(e[:, 2], sim.rec["pitch_rad"], atol=1e-5)
+    # roll/pitch: the same filter while the robot runs; once it has stopped (state DONE) the
+    # closed loop's qkf knows from the encoders when the robot is at rest, a log without encoder
+    # columns does not, so the rest-time inclination gain may start at another sample
+    run = sim.rec["state"] == 1
+    np.testing.assert_allclose(e[run, 1], sim.rec["roll_rad"][run], atol=1e-5)
+    np.testing.assert_allclose(e[run, 2], sim.rec["pitch_rad"][run], atol=1e-5)
+    np.testing.assert_allclose(e[:, 1], sim.rec["roll_rad"], atol=1e-2)
+    np.testing.assert_allclose(e[:, 2], sim.rec["pitch_rad"], atol=1e-2)
     assert np.sqrt(np.mean(wrap(e[k:, 3] - sim.truth[k:, 2]) ** 2)) < 0.08
 
 

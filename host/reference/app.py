@@ -108,6 +108,8 @@ class RefApp:
             out["gyro_cal_rad_s"], out["accel_cal_m_s2"], out["mag_cal"] = g, a, m
             if self.qkf is not None:
                 self.qkf.moving = self.odo.v != 0.0 or self.odo.w != 0.0
+                self.qkf.rate_known = True          # the encoders' yaw rate (app.c qkf_fusion)
+                self.qkf.known_rate_z = float(self.odo.w)
                 q = self.qkf.step(g, a, m)
                 roll, pitch, yaw = qref.to_euler(q)
                 my = float(wrap_pi(yaw + self.qkf.mag_heading_err))
