@@ -71,13 +71,17 @@ def func_at(starts, funcs, pc):
     return "?"
 
 
+ESTIMATOR: str | None = None        # --estimator: the attitude estimator traced (None: config's)
+
+
 def run_inputs(elf: Path, steps: int | None, tmp: Path, qemu: str):
-    recs, source = qc.closed_loop_inputs("l-curves", "lqr", "agm", seed=1)
+    recs, source = qc.closed_loop_inputs("l-curves", "lqr", "agm", seed=1, estimator=ESTIMATOR)
     if steps is not None:
         recs = recs[:steps]
     tid = qc.trajectory_ids()["l-curves"]
     fin = tmp / f"in{len(recs)}.bin"
-    qc.write_input(fin, recs, qc.FEEDBACK["agm"], qc.CONTROLLER["lqr"], tid)
+    est = qc.DEFAULT if ESTIMATOR is None else qc.estimator_id(ESTIMATOR)
+    qc.write_input(fin, recs, qc.FEEDBACK["agm"], qc.CONTROLLER["lqr"], tid, estimator=est)
     return recs, source, fin
 
 
@@ -316,7 +320,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--qemu", default="qemu-system-arm")
     ap.add_argument("--trace-steps", type=int, default=250)
     ap.add_argument("--out", default="build/bench.json")
+    ap.add_argument("--estimator", default=None, help="attitude estimator to trace: qkf | thesis "
+                    "(default: the config's [fusion] estimator)")
     args = ap.parse_args(argv)
+    global ESTIMATOR
+    ESTIMATOR = args.estimator
     for f in (args.elf, args.image):
         if not Path(f).is_file():
             print(f"error: {f} not found: run 'make flash-ready mps2'", file=sys.stderr)
