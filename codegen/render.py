@@ -30,6 +30,7 @@ import numpy as np
 from .config import CONTROLLERS, FEEDBACKS
 from .design import Design
 from .kalman import KfDesign
+from . import pose_ekf
 
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
 DEFAULT_OUT = Path(__file__).resolve().parent.parent / "firmware" / "generated"
@@ -194,6 +195,7 @@ RENDERERS: tuple[Renderer, ...] = (
     from_template("calibration.h", "calibration.h.j2", calibration_context),
     from_template("trajectories.h", "trajectories.h.j2", trajectories_context),
     from_template("design_info.h", "design_info.h.j2", design_info_context),
+    from_template("pose_ekf_params.h", "pose_ekf_params.h.j2", lambda d: pose_ekf.context(d)),
     _protocol,
 )
 

@@ -47,6 +47,10 @@ OUTPUT_FIELDS = (
     # control_output_t
     ("e", "f", (3,)), ("v_ff_m_s", "f", ()), ("w_ff_rad_s", "f", ()), ("v_m_s", "f", ()),
     ("w_rad_s", "f", ()), ("wheel_rad_s", "f", (2,)), ("saturated", "u1", ()),
+    # fused pose filter (issue 10)
+    ("pose_ekf", "f", (3,)), ("ekf_event", "u1", ()), ("ekf_events", "u4", ()),
+    ("ekf_event_start_tick", "u4", ()), ("ekf_event_end_tick", "u4", ()),
+    ("ekf_event_disp_m", "f", (2,)),
 )
 
 

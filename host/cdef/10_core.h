@@ -100,7 +100,7 @@ int trajectory_init(trajectory_t *tr, const float start_pose[3], const traj_segm
 int trajectory_load_builtin(trajectory_t *tr, uint16_t id);
 void trajectory_eval(const trajectory_t *tr, float t_s, traj_point_t *pt);
 
-typedef enum { FEEDBACK_ODOMETRY = 0, FEEDBACK_GM = 1, FEEDBACK_AGM = 2, FEEDBACK_TRUTH = 3 } feedback_mode_t;
+typedef enum { FEEDBACK_ODOMETRY = 0, FEEDBACK_GM = 1, FEEDBACK_AGM = 2, FEEDBACK_TRUTH = 3, FEEDBACK_EKF = 4 } feedback_mode_t;
 typedef enum { APP_IDLE = 0, APP_RUNNING = 1, APP_DONE = 2, APP_FAULT = 3 } app_state_t;
 #define APP_FAULT_NONFINITE ...
 #define APP_FAULT_KF ...
@@ -119,6 +119,7 @@ typedef struct {
     float mag_heading_offset_rad; float gravity_m_s2; float tilt_reject_m_s2; float tilt_recovery_s;
     float imu_dt_s;
     uint16_t decimation;
+    pose_ekf_params_t ekf;
 } app_params_t;
 
 typedef struct {
@@ -130,11 +131,13 @@ typedef struct {
     float pose_odo[3]; float pose_gm[3]; float pose_agm[3]; float pose_fb[3]; float pose_ref[3];
     float v_ref_m_s; float w_ref_rad_s;
     control_output_t ctrl;
+    float pose_ekf[3]; uint8_t ekf_event; uint32_t ekf_events;
+    uint32_t ekf_event_start_tick; uint32_t ekf_event_end_tick; float ekf_event_disp_m[2];
 } app_output_t;
 
 typedef struct {
     app_params_t prm; trajectory_t traj; yaw_fusion_t yaw; tilt_fusion_t tilt;
-    accel_integrator_t accel; odometry_t odo; odometry_t odo_gm; float truth_pose[3];
+    accel_integrator_t accel; odometry_t odo; odometry_t odo_gm; pose_ekf_t ekf; float truth_pose[3];
     uint32_t tick; uint32_t start_tick; uint32_t faults; app_state_t state;
     control_output_t cmd; ...;
 } app_t;

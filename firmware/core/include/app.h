@@ -14,12 +14,14 @@
 #include "odometry.h"
 #include "control.h"
 #include "trajectory.h"
+#include "pose_ekf.h"
 
 typedef enum {
     FEEDBACK_ODOMETRY = 0,      /* encoders only */
     FEEDBACK_GM = 1,            /* encoders for distance, gyro+magnetometer fused yaw for heading */
     FEEDBACK_AGM = 2,           /* GM plus the accelerometer displacement estimate */
-    FEEDBACK_TRUTH = 3          /* pose supplied by app_set_truth (simulation only) */
+    FEEDBACK_TRUTH = 3,         /* pose supplied by app_set_truth (simulation only) */
+    FEEDBACK_EKF = 4            /* odometry + inertial fused pose filter (pose_ekf.h, issue 10) */
 } feedback_mode_t;
 
 typedef enum { APP_IDLE = 0, APP_RUNNING = 1, APP_DONE = 2, APP_FAULT = 3 } app_state_t;
@@ -49,6 +51,7 @@ typedef struct {
     float tilt_recovery_s;          /* tilt_fusion_init's recovery_s */
     float imu_dt_s;
     uint16_t decimation;            /* control every decimation-th IMU sample */
+    pose_ekf_params_t ekf;          /* fused pose filter (runs in every feedback mode) */
 } app_params_t;
 
 typedef struct {
@@ -76,6 +79,11 @@ typedef struct {
     float pose_ref[3];
     float v_ref_m_s, w_ref_rad_s;
     control_output_t ctrl;      /* errors, feedforward, saturated command, wheel speeds */
+    float pose_ekf[3];          /* fused pose filter: x, y, phi */
+    uint8_t ekf_event;          /* 1 while a push/slip event is open (wheel innovation gated) */
+    uint32_t ekf_events;        /* events closed so far */
+    uint32_t ekf_event_start_tick, ekf_event_end_tick;  /* the last closed event */
+    float ekf_event_disp_m[2];  /* its displacement the wheels did not explain, nav x/y */
 } app_output_t;
 
 typedef struct {
@@ -86,6 +94,7 @@ typedef struct {
     accel_integrator_t accel;
     odometry_t odo;             /* own heading */
     odometry_t odo_gm;          /* fused heading */
+    pose_ekf_t ekf;             /* fused pose filter */
     float truth_pose[3];
     uint32_t tick;              /* next sample index */
     uint32_t start_tick;

@@ -26,6 +26,7 @@ void app_default_params(app_params_t *prm)
     prm->tilt_recovery_s = TILT_KF_ACCEL_RECOVERY_S;
     prm->imu_dt_s = RATE_IMU_DT_S;
     prm->decimation = RATE_CONTROL_DECIMATION;
+    pose_ekf_default_params(&prm->ekf);
 }
 
 static void zero_command(control_output_t *c)
@@ -49,6 +50,7 @@ static int reset_estimators(app_t *app, const float pose0[3])
     }
     odometry_init(&app->odo, &prm->odo, pose0);
     odometry_init(&app->odo_gm, &prm->odo, pose0);
+    pose_ekf_init(&app->ekf, &prm->ekf, pose0);
     memcpy(app->truth_pose, pose0, sizeof(app->truth_pose));
     memcpy(app->pose_fb, pose0, sizeof(app->pose_fb));
     return 0;
@@ -133,7 +135,7 @@ void app_report_fault(app_t *app, uint32_t fault_bits)
 
 void app_set_feedback(app_t *app, feedback_mode_t mode)
 {
-    if ((unsigned)mode <= (unsigned)FEEDBACK_TRUTH) {
+    if ((unsigned)mode <= (unsigned)FEEDBACK_EKF) {
         app->prm.feedback = mode;
     }
 }
@@ -207,6 +209,7 @@ static void fusion_step(app_t *app, const imu_sample_t *raw, app_output_t *out)
     out->accel_nav_m_s2[0] = c * level[0] - s * level[1];
     out->accel_nav_m_s2[1] = s * level[0] + c * level[1];
     accel_integrator_step(&app->accel, out->accel_nav_m_s2, out->accel_disp_m);
+    pose_ekf_predict(&app->ekf, cal.gyro_rad_s[2], cal.accel_m_s2, out->mag_yaw_rad);
 
     if (app->yaw.kf.status != ARM_MATH_SUCCESS || app->tilt.kf.status != ARM_MATH_SUCCESS ||
         app->accel.axis[0].kf.status != ARM_MATH_SUCCESS ||
@@ -224,6 +227,9 @@ static void control_tick(app_t *app, const encoder_sample_t *enc, uint32_t tick)
 
     odometry_step(&app->odo, enc, dt_s, NULL);
     odometry_step(&app->odo_gm, enc, dt_s, &yaw);
+    if (pose_ekf_update(&app->ekf, app->odo.v_m_s, app->odo.w_rad_s, dt_s, tick) != 0) {
+        app_report_fault(app, APP_FAULT_KF);
+    }
 
     switch (prm->feedback) {
     case FEEDBACK_ODOMETRY:
@@ -234,6 +240,9 @@ static void control_tick(app_t *app, const encoder_sample_t *enc, uint32_t tick)
         break;
     case FEEDBACK_AGM:
         agm_pose(app, app->pose_fb);
+        break;
+    case FEEDBACK_EKF:
+        pose_ekf_pose(&app->ekf, app->pose_fb);
         break;
     default:
         memcpy(app->pose_fb, app->truth_pose, sizeof(app->pose_fb));
@@ -297,6 +306,12 @@ void app_step(app_t *app, const imu_sample_t *imu, const encoder_sample_t *enc, 
     out->v_ref_m_s = app->v_ref_m_s;
     out->w_ref_rad_s = app->w_ref_rad_s;
     out->ctrl = app->cmd;
+    pose_ekf_pose(&app->ekf, out->pose_ekf);
+    out->ekf_event = app->ekf.event;
+    out->ekf_events = app->ekf.n_events;
+    out->ekf_event_start_tick = app->ekf.last.start_tick;
+    out->ekf_event_end_tick = app->ekf.last.end_tick;
+    memcpy(out->ekf_event_disp_m, app->ekf.last.disp_m, sizeof(out->ekf_event_disp_m));
     app->tick = tick + 1u;
 }
 

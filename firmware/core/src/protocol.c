@@ -391,7 +391,7 @@ int proto_handle_command(app_t *app, const proto_msg_t *cmd, proto_msg_t *ack)
             /* A switch mid-run makes the pose the controller sees jump under it (the same value
              * again, a resend, changes nothing and is accepted). */
             const uint8_t mode = cmd->payload[PROTO_SET_FEEDBACK_FEEDBACK_OFF];
-            if (mode > (uint8_t)FEEDBACK_TRUTH ||
+            if (mode > (uint8_t)FEEDBACK_EKF ||
                 (mode == (uint8_t)FEEDBACK_TRUTH && !PROTO_ALLOW_TRUTH_FEEDBACK)) {
                 status = PROTO_STATUS_BAD_ARG;
             } else if (app->state == APP_RUNNING && mode != (uint8_t)app->prm.feedback) {

@@ -1,0 +1,115 @@
+"""Design of the fused pose filter (feedback "ekf", issue 10; firmware/core/src/pose_ekf.c).
+
+State x = [p_x, p_y, v_x, v_y, phi, b, b_ax, b_ay]: nav position and velocity, heading, gyro z
+bias, body-frame accelerometer x/y bias. The
+config's [pose_ekf] table gives sensor noise figures in their own units; this module turns them
+into the per-step covariances the filter adds and the gate thresholds:
+
+* predict at T_s = rates.imu_dt_s with u = (a_nav, gyro z): Q = diag(q_pos, q_pos, (s_a T_s)^2,
+  (s_a T_s)^2, (s_g T_s)^2, s_bw^2 T_s, s_ab^2 T_s, s_ab^2 T_s) (white accelerometer and gyro noise per sample s_a, s_g,
+  a bias random walk s_bw, and a small position term for the mid-sample approximation);
+* wheel update at the control period T_c with z = [v_right, v_left, 0] (rim speeds from the
+  encoders, and no side slip): R = diag(s_w^2, s_w^2, s_lat^2) plus the gyro noise of the mean
+  turn rate that enters h through the half base (+- L/2): its covariance L^2/4 s_g^2 / n with
+  n = T_c / T_s samples, correlated with opposite signs between the two wheels;
+* the magnetometer heading with yaw_kf.r, the thesis's var(v^m), per sample;
+* a chi-square gate at probability gate_probability for 3 degrees of freedom (scipy.stats.chi2)
+  opens a push/slip event; updates between suspect_probability and the gate are held back.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+from scipy.stats import chi2
+
+from . import config as cc
+from .errors import ConfigError
+
+KEYS = ("accel_noise_std_m_s2", "gyro_noise_std_rad_s", "gyro_bias_walk_rad_s_sqrt_s", "accel_bias_walk_m_s2_sqrt_s",
+        "position_noise_std_m", "wheel_speed_std_m_s", "lateral_speed_std_m_s",
+        "zupt_speed_std_m_s", "gate_probability", "suspect_probability",
+        "rest_speed_m_s", "rest_accel_m_s2", "end_updates", "max_event_s", "p0_diag")
+
+
+@dataclass(frozen=True)
+class PoseEkfDesign:
+    dt_s: float
+    control_dt_s: float
+    q_pos_m2: float
+    q_vel_m2_s2: float
+    q_head_rad2: float
+    q_bias_rad2_s2: float
+    q_accel_bias_m2_s4: float
+    r_wheel: np.ndarray          # 3x3
+    r_mag_rad2: float
+    r_zupt_m2_s2: float
+    r_zaru_rad2_s2: float
+    gate_chi2: float
+    suspect_chi2: float
+    rest_speed_m_s: float
+    rest_accel_m_s2: float
+    half_base_m: float
+    p0_diag: np.ndarray
+    end_updates: int
+    max_event_updates: int
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                for k, v in self.__dict__.items()}
+
+
+def design(tables: Mapping, wheel_base_m: float, dt_s: float, control_dt_s: float) -> PoseEkfDesign:
+    """The design from the [pose_ekf] table; ConfigError naming the key on a bad value."""
+    w = "pose_ekf"
+    t = cc.require_table(tables, "pose_ekf")
+    cc.reject_unknown(t, KEYS, w)
+
+    def num(key, **b):
+        return cc.require_number(t, key, w, **b)
+
+    s_a = num("accel_noise_std_m_s2", minimum=0.0, maximum=10.0)
+    s_g = num("gyro_noise_std_rad_s", minimum=0.0, maximum=1.0)
+    s_bw = num("gyro_bias_walk_rad_s_sqrt_s", minimum=0.0, maximum=1.0)
+    s_ab = num("accel_bias_walk_m_s2_sqrt_s", minimum=0.0, maximum=1.0)
+    s_p = num("position_noise_std_m", minimum=0.0, maximum=1.0)
+    s_w = num("wheel_speed_std_m_s", exclusive_minimum=0.0, maximum=10.0)
+    s_lat = num("lateral_speed_std_m_s", exclusive_minimum=0.0, maximum=10.0)
+    r_mag = cc.require_number(cc.require_table(tables, "yaw_kf"), "r", "yaw_kf",
+                              exclusive_minimum=0.0)
+    s_z = num("zupt_speed_std_m_s", exclusive_minimum=0.0, maximum=10.0)
+    p_gate = num("gate_probability", exclusive_minimum=0.5, exclusive_maximum=1.0)
+    p_sus = num("suspect_probability", exclusive_minimum=0.5, exclusive_maximum=1.0)
+    if p_sus > p_gate:
+        raise ConfigError(f"{w}.suspect_probability", f"must be <= gate_probability ({p_gate:g})")
+    end = cc.require_int(t, "end_updates", w, minimum=1, maximum=100)
+    max_s = num("max_event_s", exclusive_minimum=0.0, maximum=600.0)
+    p0 = np.array(cc.require_number_list(t, "p0_diag", w, length=8, minimum=0.0, maximum=1e4))
+    n = max(1, int(round(control_dt_s / dt_s)))
+    hb = 0.5 * wheel_base_m
+    g = hb * hb * s_g * s_g / n          # mean-rate gyro noise through +- L/2
+    r_wheel = np.array([[s_w * s_w + g, -g, 0.0], [-g, s_w * s_w + g, 0.0],
+                        [0.0, 0.0, s_lat * s_lat]])
+    max_updates = int(round(max_s / control_dt_s))
+    if max_updates > 65535:
+        raise ConfigError(f"{w}.max_event_s", "too long for the 16-bit update counter")
+    return PoseEkfDesign(
+        dt_s=dt_s, control_dt_s=control_dt_s, q_pos_m2=s_p * s_p, q_vel_m2_s2=(s_a * dt_s) ** 2,
+        q_head_rad2=(s_g * dt_s) ** 2, q_bias_rad2_s2=s_bw * s_bw * dt_s,
+        q_accel_bias_m2_s4=s_ab * s_ab * dt_s, r_wheel=r_wheel,
+        r_mag_rad2=r_mag, r_zupt_m2_s2=s_z * s_z, r_zaru_rad2_s2=s_g * s_g,
+        gate_chi2=float(chi2.ppf(p_gate, 3)), suspect_chi2=float(chi2.ppf(p_sus, 3)),
+        rest_speed_m_s=num("rest_speed_m_s", minimum=0.0, maximum=1.0),
+        rest_accel_m_s2=num("rest_accel_m_s2", minimum=0.0, maximum=10.0),
+        half_base_m=hb, p0_diag=p0, end_updates=end, max_event_updates=max(1, max_updates))
+
+
+def design_from_config(cfg: "cc.Config", dt_s: float | None = None) -> PoseEkfDesign:
+    return design(cfg.tables, cfg.robot.wheel_base_m,
+                  cfg.rates.imu_dt_s if dt_s is None else dt_s, cfg.rates.control_dt_s)
+
+
+def context(d) -> dict[str, Any]:
+    """Template variables of pose_ekf_params.h (d: codegen.design.Design)."""
+    return {"e": design_from_config(d.config)}

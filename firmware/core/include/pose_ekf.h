@@ -1,0 +1,83 @@
+/* pose_ekf.h - the fused pose filter (feedback "ekf", issue 10): one extended Kalman filter over
+ * odometry and inertial data, the fix the thesis names as future work (6.1.2, 7.1).
+ *
+ * State x = [p_x, p_y, v_x, v_y, phi, b, b_ax, b_ay] (nav position m, nav velocity m/s, heading
+ * rad unwrapped, gyro z bias rad/s, accelerometer x/y bias m/s^2 in the body frame). Predict at the IMU rate with the gravity-free nav acceleration
+ * (body accelerometer x/y turned by the filter's heading) and the gyro z rate (pose_ekf_predict); at the control rate correct with the wheel rim speeds
+ * (right, left) plus the no-side-slip constraint, the mean magnetometer heading innovation and,
+ * at rest, zero velocity and zero turn rate (pose_ekf_update). A chi-square gate on the wheel
+ * innovation detects a push or a wheel slip: while it trips the wheels are not used (the
+ * inertial side is trusted), and the event's start, end and the displacement the wheels did
+ * not explain are kept. Matrices and noise figures: firmware/generated/pose_ekf_params.h
+ * (codegen/pose_ekf.py). Static, no malloc, fw_math only. */
+#ifndef POSE_EKF_H
+#define POSE_EKF_H
+
+#include <stdint.h>
+
+#define POSE_EKF_N 8
+
+typedef struct {
+    float dt_s;                 /* IMU period */
+    float q_pos_m2;             /* process noise added per predict: position */
+    float q_vel_m2_s2;          /* velocity (accelerometer noise) */
+    float q_head_rad2;          /* heading (gyro noise) */
+    float q_bias_rad2_s2;       /* gyro bias random walk */
+    float q_accel_bias_m2_s4;   /* accelerometer bias random walk */
+    float r_wheel[9];           /* 3x3 covariance of [v_right, v_left, v_lateral] over a control step */
+    float r_mag_rad2;           /* magnetometer heading variance per sample */
+    float r_zupt_m2_s2;         /* zero-velocity variance at rest */
+    float r_zaru_rad2_s2;       /* zero turn rate variance per sample at rest */
+    float gate_chi2;            /* 3-dof chi-square: above it a push/slip event starts */
+    float suspect_chi2;         /* above it (below the gate) the wheel update is held back */
+    float rest_speed_m_s;       /* both wheels below this ... */
+    float rest_accel_m_s2;      /* ... and |a_nav| below this over the step: at rest */
+    float half_base_m;          /* wheel base / 2 */
+    float p0_diag[POSE_EKF_N];  /* initial covariance */
+    uint16_t end_updates;       /* consecutive passing updates that end an event */
+    uint16_t max_event_updates; /* an event longer than this is ended (the wheels trusted again) */
+} pose_ekf_params_t;
+
+typedef struct {
+    uint32_t start_tick, end_tick;  /* IMU sample index of the update that opened / closed it */
+    float disp_m[2];                /* displacement the wheels did not explain, nav x/y */
+} pose_ekf_event_t;
+
+typedef struct {
+    pose_ekf_params_t prm;
+    float x[POSE_EKF_N];
+    float P[POSE_EKF_N * POSE_EKF_N];
+    float sum_v[2];             /* predicted nav velocity summed over the control step */
+    float sum_gyro;             /* gyro z summed over the step */
+    float sum_mag;              /* wrapped magnetometer heading innovations summed */
+    float max_a2;               /* largest |a_nav|^2 over the step */
+    uint16_t n_acc;             /* predicts since the last update */
+    uint16_t pass_run;          /* passing updates in a row during an event */
+    uint16_t suspect_run;
+    uint16_t event_updates;
+    uint8_t event;              /* 1 while a push/slip event is open */
+    float d2;                   /* last wheel innovation's Mahalanobis distance squared */
+    float acc_pos[2];           /* position after the last accepted wheel update */
+    float odo_since[2];         /* wheel displacement since then */
+    float ev_start_pos[2];
+    uint32_t ev_start_tick;
+    uint32_t n_events;
+    pose_ekf_event_t last;
+} pose_ekf_t;
+
+void pose_ekf_default_params(pose_ekf_params_t *prm);
+void pose_ekf_init(pose_ekf_t *ekf, const pose_ekf_params_t *prm, const float pose0[3]);
+/* One IMU sample: gyro z (rad/s) and accelerometer x, y (m/s^2), calibrated, body frame, and the
+ * magnetometer heading (rad). The horizontal body axes are taken as level (the thesis's level
+ * floor): the tilt KF's roll/pitch are not used, because during an acceleration it reads part of
+ * it as pitch and g * theta (0.1-0.3 m/s^2 measured in a push) would leak into the velocity. */
+void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_body_m_s2[2],
+                      float mag_yaw_rad);
+/* One control step: the odometry's forward speed v (m/s) and turn rate w (rad/s) over the step
+ * (the wheel rim speeds are v +- w L/2), step length dt_s, tick = this sample's index.
+ * Returns 0, or -1 when an innovation covariance was singular (nothing updated). */
+int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uint32_t tick);
+/* pose[0..2] = x, y, phi of the state. */
+void pose_ekf_pose(const pose_ekf_t *ekf, float pose[3]);
+
+#endif

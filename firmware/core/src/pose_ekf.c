@@ -1,0 +1,331 @@
+/* pose_ekf.c - the fused pose filter (see pose_ekf.h). The Jacobians are sparse and written out:
+ * predict touches three rows and columns of P, the wheel update only columns 2..5 of H. */
+#include <string.h>
+#include "pose_ekf.h"
+#include "fw_math.h"
+#include "pose_ekf_params.h"
+
+#define N POSE_EKF_N
+#define PX 0
+#define PY 1
+#define VX 2
+#define VY 3
+#define PHI 4
+#define BIAS 5
+#define BAX 6
+#define BAY 7
+
+void pose_ekf_default_params(pose_ekf_params_t *prm)
+{
+    static const float r_wheel[9] = POSE_EKF_R_WHEEL_INIT;
+    static const float p0[N] = POSE_EKF_P0_DIAG_INIT;
+    prm->dt_s = POSE_EKF_DT_S;
+    prm->q_pos_m2 = POSE_EKF_Q_POS_M2;
+    prm->q_vel_m2_s2 = POSE_EKF_Q_VEL_M2_S2;
+    prm->q_head_rad2 = POSE_EKF_Q_HEAD_RAD2;
+    prm->q_bias_rad2_s2 = POSE_EKF_Q_BIAS_RAD2_S2;
+    prm->q_accel_bias_m2_s4 = POSE_EKF_Q_ACCEL_BIAS_M2_S4;
+    memcpy(prm->r_wheel, r_wheel, sizeof(prm->r_wheel));
+    prm->r_mag_rad2 = POSE_EKF_R_MAG_RAD2;
+    prm->r_zupt_m2_s2 = POSE_EKF_R_ZUPT_M2_S2;
+    prm->r_zaru_rad2_s2 = POSE_EKF_R_ZARU_RAD2_S2;
+    prm->gate_chi2 = POSE_EKF_GATE_CHI2;
+    prm->suspect_chi2 = POSE_EKF_SUSPECT_CHI2;
+    prm->rest_speed_m_s = POSE_EKF_REST_SPEED_M_S;
+    prm->rest_accel_m_s2 = POSE_EKF_REST_ACCEL_M_S2;
+    prm->half_base_m = POSE_EKF_HALF_BASE_M;
+    memcpy(prm->p0_diag, p0, sizeof(prm->p0_diag));
+    prm->end_updates = POSE_EKF_END_UPDATES;
+    prm->max_event_updates = POSE_EKF_MAX_EVENT_UPDATES;
+}
+
+static void clear_step(pose_ekf_t *e)
+{
+    e->sum_v[0] = 0.0f;
+    e->sum_v[1] = 0.0f;
+    e->sum_gyro = 0.0f;
+    e->sum_mag = 0.0f;
+    e->max_a2 = 0.0f;
+    e->n_acc = 0u;
+}
+
+void pose_ekf_init(pose_ekf_t *ekf, const pose_ekf_params_t *prm, const float pose0[3])
+{
+    int i;
+    memset(ekf, 0, sizeof(*ekf));
+    ekf->prm = *prm;
+    ekf->x[PX] = pose0[0];
+    ekf->x[PY] = pose0[1];
+    ekf->x[PHI] = pose0[2];
+    for (i = 0; i < N; i++) {
+        ekf->P[i * N + i] = prm->p0_diag[i];
+    }
+    ekf->acc_pos[0] = pose0[0];
+    ekf->acc_pos[1] = pose0[1];
+}
+
+void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_body_m_s2[2],
+                      float mag_yaw_rad)
+{
+    const float dt = ekf->prm.dt_s;
+    float *x = ekf->x;
+    float *P = ekf->P;
+    float s, c, a_nav[2], f_vx_phi, f_vy_phi, dtc, dts;
+    int i;
+
+    /* body -> nav with the filter's own heading, the accelerometer bias states removed */
+    const float abx = accel_body_m_s2[0] - x[BAX];
+    const float aby = accel_body_m_s2[1] - x[BAY];
+    fw_sincosf(x[PHI], &s, &c);
+    a_nav[0] = c * abx - s * aby;
+    a_nav[1] = s * abx + c * aby;
+    f_vx_phi = -dt * a_nav[1];      /* d v_x+ / d phi */
+    f_vy_phi = dt * a_nav[0];
+    dtc = dt * c;                   /* d v+ / d b_a = -dt R(phi) */
+    dts = dt * s;
+
+    /* x+ = f(x, u): constant acceleration over the sample, heading from the unbiased rate. */
+    x[PX] += dt * x[VX] + 0.5f * dt * dt * a_nav[0];
+    x[PY] += dt * x[VY] + 0.5f * dt * dt * a_nav[1];
+    x[VX] += dt * a_nav[0];
+    x[VY] += dt * a_nav[1];
+    x[PHI] += dt * (gyro_z_rad_s - x[BIAS]);
+
+    /* P+ = F P F' + Q, F = I + dt (e_px e_vx' + e_py e_vy' - e_phi e_b') + (f_vx_phi e_vx +
+     * f_vy_phi e_vy) e_phi' - dt R(phi) on the accelerometer bias columns (position terms of the heading dropped: second order in dt).
+     * Rows of F P use the old rows: the velocity rows first need the old phi row. */
+    for (i = 0; i < N; i++) {
+        const float pphi = P[PHI * N + i], pbx = P[BAX * N + i], pby = P[BAY * N + i];
+        P[PX * N + i] += dt * P[VX * N + i];
+        P[PY * N + i] += dt * P[VY * N + i];
+        P[VX * N + i] += f_vx_phi * pphi - dtc * pbx + dts * pby;
+        P[VY * N + i] += f_vy_phi * pphi - dts * pbx - dtc * pby;
+        P[PHI * N + i] = pphi - dt * P[BIAS * N + i];
+    }
+    for (i = 0; i < N; i++) {
+        const float pphi = P[i * N + PHI], pbx = P[i * N + BAX], pby = P[i * N + BAY];
+        P[i * N + PX] += dt * P[i * N + VX];
+        P[i * N + PY] += dt * P[i * N + VY];
+        P[i * N + VX] += f_vx_phi * pphi - dtc * pbx + dts * pby;
+        P[i * N + VY] += f_vy_phi * pphi - dts * pbx - dtc * pby;
+        P[i * N + PHI] = pphi - dt * P[i * N + BIAS];
+    }
+    P[PX * N + PX] += ekf->prm.q_pos_m2;
+    P[PY * N + PY] += ekf->prm.q_pos_m2;
+    P[VX * N + VX] += ekf->prm.q_vel_m2_s2;
+    P[VY * N + VY] += ekf->prm.q_vel_m2_s2;
+    P[PHI * N + PHI] += ekf->prm.q_head_rad2;
+    P[BIAS * N + BIAS] += ekf->prm.q_bias_rad2_s2;
+    P[BAX * N + BAX] += ekf->prm.q_accel_bias_m2_s4;
+    P[BAY * N + BAY] += ekf->prm.q_accel_bias_m2_s4;
+
+    ekf->sum_v[0] += x[VX];
+    ekf->sum_v[1] += x[VY];
+    ekf->sum_gyro += gyro_z_rad_s;
+    ekf->sum_mag += fw_wrap_pi(mag_yaw_rad - x[PHI]);
+    {
+        const float a2 = a_nav[0] * a_nav[0] + a_nav[1] * a_nav[1];
+        if (a2 > ekf->max_a2) {
+            ekf->max_a2 = a2;
+        }
+    }
+    ekf->n_acc++;
+}
+
+/* Update with one state observed directly: H = e_k', innovation y, variance r. */
+static int scalar_update(pose_ekf_t *ekf, int k, float y, float r)
+{
+    float *P = ekf->P;
+    float pk[N], s, inv;
+    int i, j;
+    s = P[k * N + k] + r;
+    if (!(s > 0.0f)) {
+        return -1;
+    }
+    inv = 1.0f / s;
+    for (i = 0; i < N; i++) {
+        pk[i] = P[i * N + k];
+    }
+    for (i = 0; i < N; i++) {
+        const float ki = pk[i] * inv;
+        ekf->x[i] += ki * y;
+        for (j = i; j < N; j++) {
+            P[i * N + j] -= ki * pk[j];
+            P[j * N + i] = P[i * N + j];
+        }
+    }
+    return 0;
+}
+
+/* The gate: opens/closes the push/slip events; returns 1 when the wheel update is applied. */
+static int decide(pose_ekf_t *ekf, float d2, uint32_t tick)
+{
+    const pose_ekf_params_t *prm = &ekf->prm;
+    int accept;
+    ekf->d2 = d2;
+    if (ekf->event) {
+        ekf->event_updates++;
+        ekf->pass_run = (uint16_t)(d2 <= prm->gate_chi2 ? ekf->pass_run + 1u : 0u);
+        accept = ekf->pass_run >= prm->end_updates || ekf->event_updates >= prm->max_event_updates;
+        if (accept) {
+            ekf->last.start_tick = ekf->ev_start_tick;
+            ekf->last.end_tick = tick;
+            ekf->last.disp_m[0] = (ekf->x[PX] - ekf->ev_start_pos[0]) - ekf->odo_since[0];
+            ekf->last.disp_m[1] = (ekf->x[PY] - ekf->ev_start_pos[1]) - ekf->odo_since[1];
+            ekf->event = 0u;
+            ekf->n_events++;
+        }
+    } else if (d2 > prm->gate_chi2) {
+        /* the event began after the last accepted update: count from there */
+        ekf->event = 1u;
+        ekf->ev_start_tick = tick;
+        ekf->ev_start_pos[0] = ekf->acc_pos[0];
+        ekf->ev_start_pos[1] = ekf->acc_pos[1];
+        ekf->pass_run = 0u;
+        ekf->event_updates = 0u;
+        ekf->suspect_run = 0u;
+        accept = 0;
+    } else if (d2 > prm->suspect_chi2 && ekf->suspect_run < prm->end_updates) {
+        ekf->suspect_run++;
+        accept = 0;
+    } else {
+        ekf->suspect_run = 0u;
+        accept = 1;
+    }
+
+    return accept;
+}
+
+/* Wheel update: z = [v_right, v_left, 0], h = [v_f + hb w, v_f - hb w, v_lat] at the step's
+ * mean velocity and rate (w = mean gyro - b), applied when decide() accepts it. Returns -1 when
+ * S is singular (nothing changed), else the accept flag. */
+static int wheel_update(pose_ekf_t *ekf, const float z[2], uint32_t tick)
+{
+    const pose_ekf_params_t *prm = &ekf->prm;
+    const float inv_n = 1.0f / (float)ekf->n_acc;
+    const float hb = prm->half_base_m;
+    float *x = ekf->x;
+    float *P = ekf->P;
+    float s, c, vxm, vym, vf, vlat, w;
+    float H[3][4];          /* columns VX, VY, PHI, BIAS */
+    float PHt[N][3], S[9], Si[9], K[N][3], y[3], det;
+    int i, j, k;
+
+    fw_sincosf(x[PHI], &s, &c);
+    vxm = ekf->sum_v[0] * inv_n;
+    vym = ekf->sum_v[1] * inv_n;
+    w = ekf->sum_gyro * inv_n - x[BIAS];
+    vf = c * vxm + s * vym;
+    vlat = c * vym - s * vxm;
+    y[0] = z[0] - (vf + hb * w);
+    y[1] = z[1] - (vf - hb * w);
+    y[2] = -vlat;
+    H[0][0] = c;  H[0][1] = s;  H[0][2] = vlat;  H[0][3] = -hb;
+    H[1][0] = c;  H[1][1] = s;  H[1][2] = vlat;  H[1][3] = hb;
+    H[2][0] = -s; H[2][1] = c;  H[2][2] = -vf;   H[2][3] = 0.0f;
+
+    for (i = 0; i < N; i++) {
+        for (j = 0; j < 3; j++) {
+            float acc = 0.0f;
+            for (k = 0; k < 4; k++) {
+                acc += P[i * N + VX + k] * H[j][k];
+            }
+            PHt[i][j] = acc;
+        }
+    }
+    for (i = 0; i < 3; i++) {
+        for (j = i; j < 3; j++) {
+            float acc = prm->r_wheel[i * 3 + j];
+            for (k = 0; k < 4; k++) {
+                acc += H[i][k] * PHt[VX + k][j];
+            }
+            S[i * 3 + j] = acc;
+            S[j * 3 + i] = acc;
+        }
+    }
+    /* symmetric 3x3 inverse by cofactors */
+    Si[0] = S[4] * S[8] - S[5] * S[7];
+    Si[1] = S[2] * S[7] - S[1] * S[8];
+    Si[2] = S[1] * S[5] - S[2] * S[4];
+    Si[4] = S[0] * S[8] - S[2] * S[6];
+    Si[5] = S[2] * S[3] - S[0] * S[5];
+    Si[8] = S[0] * S[4] - S[1] * S[3];
+    det = S[0] * Si[0] + S[1] * Si[1] + S[2] * Si[2];
+    if (!(det > 0.0f) || !fw_isfinite(det)) {
+        return -1;
+    }
+    det = 1.0f / det;
+    Si[0] *= det; Si[1] *= det; Si[2] *= det; Si[4] *= det; Si[5] *= det; Si[8] *= det;
+    Si[3] = Si[1]; Si[6] = Si[2]; Si[7] = Si[5];
+    {
+        float t0 = Si[0] * y[0] + Si[1] * y[1] + Si[2] * y[2];
+        float t1 = Si[3] * y[0] + Si[4] * y[1] + Si[5] * y[2];
+        float t2 = Si[6] * y[0] + Si[7] * y[1] + Si[8] * y[2];
+        if (!decide(ekf, y[0] * t0 + y[1] * t1 + y[2] * t2, tick)) {
+            return 0;
+        }
+    }
+    for (i = 0; i < N; i++) {
+        for (j = 0; j < 3; j++) {
+            K[i][j] = PHt[i][0] * Si[0 * 3 + j] + PHt[i][1] * Si[1 * 3 + j] +
+                      PHt[i][2] * Si[2 * 3 + j];
+        }
+    }
+    for (i = 0; i < N; i++) {
+        x[i] += K[i][0] * y[0] + K[i][1] * y[1] + K[i][2] * y[2];
+        for (j = i; j < N; j++) {
+            P[i * N + j] -= K[i][0] * PHt[j][0] + K[i][1] * PHt[j][1] + K[i][2] * PHt[j][2];
+            P[j * N + i] = P[i * N + j];
+        }
+    }
+    return 1;
+}
+
+int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uint32_t tick)
+{
+    const pose_ekf_params_t *prm = &ekf->prm;
+    float z[2], s, c, inv_n;
+    int accept, rc = 0;
+
+    if (ekf->n_acc == 0u) {
+        return 0;
+    }
+    inv_n = 1.0f / (float)ekf->n_acc;
+    z[0] = v_m_s + prm->half_base_m * w_rad_s;
+    z[1] = v_m_s - prm->half_base_m * w_rad_s;
+    /* the wheels' own displacement over the step, along the filter's heading */
+    fw_sincosf(ekf->x[PHI], &s, &c);
+    ekf->odo_since[0] += v_m_s * dt_s * c;
+    ekf->odo_since[1] += v_m_s * dt_s * s;
+
+    accept = wheel_update(ekf, z, tick);
+    if (accept < 0) {
+        clear_step(ekf);
+        return -1;
+    }
+    if (accept) {
+        ekf->acc_pos[0] = ekf->x[PX];
+        ekf->acc_pos[1] = ekf->x[PY];
+        ekf->odo_since[0] = 0.0f;
+        ekf->odo_since[1] = 0.0f;
+        /* at rest: zero velocity and zero turn rate (the gyro then reads its bias) */
+        if (fw_fabsf(z[0]) < prm->rest_speed_m_s && fw_fabsf(z[1]) < prm->rest_speed_m_s &&
+            ekf->max_a2 < prm->rest_accel_m_s2 * prm->rest_accel_m_s2) {
+            rc |= scalar_update(ekf, VX, -ekf->x[VX], prm->r_zupt_m2_s2);
+            rc |= scalar_update(ekf, VY, -ekf->x[VY], prm->r_zupt_m2_s2);
+            rc |= scalar_update(ekf, BIAS, ekf->sum_gyro * inv_n - ekf->x[BIAS],
+                                prm->r_zaru_rad2_s2 * inv_n);
+        }
+    }
+    /* magnetometer heading: the mean innovation of the step, variance r / n */
+    rc |= scalar_update(ekf, PHI, ekf->sum_mag * inv_n, prm->r_mag_rad2 * inv_n);
+    clear_step(ekf);
+    return rc;
+}
+
+void pose_ekf_pose(const pose_ekf_t *ekf, float pose[3])
+{
+    pose[0] = ekf->x[PX];
+    pose[1] = ekf->x[PY];
+    pose[2] = ekf->x[PHI];
+}

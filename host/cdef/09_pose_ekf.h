@@ -1,0 +1,19 @@
+/* cdef of firmware/core/include/pose_ekf.h: the fused pose filter (feedback "ekf"). */
+#define POSE_EKF_N ...
+typedef struct {
+    float dt_s; float q_pos_m2; float q_vel_m2_s2; float q_head_rad2; float q_bias_rad2_s2; float q_accel_bias_m2_s4;
+    float r_wheel[9]; float r_mag_rad2; float r_zupt_m2_s2; float r_zaru_rad2_s2;
+    float gate_chi2; float suspect_chi2; float rest_speed_m_s; float rest_accel_m_s2;
+    float half_base_m; float p0_diag[...]; uint16_t end_updates; uint16_t max_event_updates;
+} pose_ekf_params_t;
+typedef struct { uint32_t start_tick; uint32_t end_tick; float disp_m[2]; } pose_ekf_event_t;
+typedef struct {
+    pose_ekf_params_t prm; float x[...]; float P[...]; uint8_t event; float d2;
+    uint32_t n_events; pose_ekf_event_t last; ...;
+} pose_ekf_t;
+void pose_ekf_default_params(pose_ekf_params_t *prm);
+void pose_ekf_init(pose_ekf_t *ekf, const pose_ekf_params_t *prm, const float pose0[3]);
+void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_body_m_s2[2],
+                      float mag_yaw_rad);
+int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uint32_t tick);
+void pose_ekf_pose(const pose_ekf_t *ekf, float pose[3]);
