@@ -444,10 +444,11 @@ def test_start_stop_reset_fault():
 
 def test_set_feedback_and_controller():
     app = new_app()
-    for v in range(4):
+    n = lib.FEEDBACK_EKF + 1            # odometry, gm, agm, truth, ekf
+    for v in range(n):
         assert status(app, "SET_FEEDBACK", feedback=v) == 0 and app.prm.feedback == v
-    assert status(app, "SET_FEEDBACK", feedback=4) == spec.STATUS["BAD_ARG"]
-    assert app.prm.feedback == 3
+    assert status(app, "SET_FEEDBACK", feedback=n) == spec.STATUS["BAD_ARG"]
+    assert app.prm.feedback == n - 1
     assert status(app, "SET_CONTROLLER", controller=1) == 0 and app.prm.ctrl.kind == 1
     assert status(app, "SET_CONTROLLER", controller=0) == 0 and app.prm.ctrl.kind == 0
     assert status(app, "SET_CONTROLLER", controller=2) == spec.STATUS["BAD_ARG"]

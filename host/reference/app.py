@@ -26,6 +26,7 @@ class RefApp:
         od = (params.wheel_base_m, params.wheel_radius_m, params.counts_per_rev)
         self.odo = Odometry(*od, p0)
         self.odo_gm = Odometry(*od, p0)
+        self.ekf = _pose_ekf(params, p0)
         self.truth = p0.copy()
         self.pose_fb = p0.copy()
         self.tick = 0
@@ -69,6 +70,7 @@ class RefApp:
         dt = prm.imu_dt_s * prm.decimation
         self.odo.step(enc, dt)
         self.odo_gm.step(enc, dt, heading_end=float(self.yaw.kf.x[0]))
+        self.ekf.update(self.odo.v, self.odo.w, dt, self.tick)
         fb = FEEDBACKS[self.feedback]
         if fb == "odometry":
             self.pose_fb = self.odo.pose.copy()
@@ -76,6 +78,8 @@ class RefApp:
             self.pose_fb = self.odo_gm.pose.copy()
         elif fb == "agm":
             self.pose_fb = self._agm_pose()
+        elif fb == "ekf":
+            self.pose_fb = self.ekf.pose
         else:
             self.pose_fb = self.truth.copy()
         pose_ref, v_r, w_r, done = self.traj.eval(self._run_time())
@@ -109,6 +113,7 @@ class RefApp:
             c, s = np.cos(yaw), np.sin(yaw)
             a_nav = np.array([c * lv[0] - s * lv[1], s * lv[0] + c * lv[1]])
             disp = [self.accel[i].step(a_nav[i]) for i in range(2)]
+            self.ekf.predict(g[2], a[0:2], my)
             out["roll_rad"], out["pitch_rad"], out["yaw_rad"] = roll, pitch, yaw
             out["mag_yaw_rad"], out["gyro_yaw_rad"] = my, self.yaw.gyro_only
             out["gyro_bias_rad_s"] = self.yaw.kf.x[1]
@@ -128,6 +133,10 @@ class RefApp:
         out["e"], out["v_ff_m_s"], out["w_ff_rad_s"] = c["e"], c["v_ff"], c["w_ff"]
         out["v_m_s"], out["w_rad_s"] = c["v"], c["w"]
         out["wheel_rad_s"], out["saturated"] = c["wheel_rad_s"], c["saturated"]
+        e = self.ekf
+        out["pose_ekf"], out["ekf_event"], out["ekf_events"] = e.pose, int(e.event), e.n_events
+        out["ekf_event_start_tick"], out["ekf_event_end_tick"] = e.last[0], e.last[1]
+        out["ekf_event_disp_m"] = e.last[2]
         self.tick += 1
         return out
 
@@ -137,3 +146,13 @@ class RefApp:
         for i in range(len(imu)):
             out[i] = self.step(imu[i], enc[i], None if truth is None else truth[i])
         return out
+
+
+def _pose_ekf(params: ParamSet, pose0):
+    """The fused pose filter's float64 reference, designed from the shipped config (as the C
+    core's embedded defaults) at the ParamSet's IMU period."""
+    from codegen import pose_ekf
+    from codegen.config import load_config
+
+    from .pose_ekf import PoseEkfRef
+    return PoseEkfRef(pose_ekf.design_from_config(load_config(), params.imu_dt_s), pose0)
