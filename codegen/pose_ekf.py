@@ -14,7 +14,9 @@ into the per-step covariances the filter adds and the gate thresholds:
   n = T_c / T_s samples, correlated with opposite signs between the two wheels;
 * the magnetometer heading with yaw_kf.r, the thesis's var(v^m), per sample;
 * a chi-square gate at probability gate_probability for 3 degrees of freedom (scipy.stats.chi2)
-  opens a push/slip event; updates between suspect_probability and the gate are held back.
+  opens a push/slip event; updates between suspect_probability and the gate are held back, and
+  an event closes after end_updates in a row below suspect_probability; the event is counted
+  from the last update below quiet_probability, whose later wheel corrections are undone.
 """
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ from .errors import ConfigError
 
 KEYS = ("accel_noise_std_m_s2", "gyro_noise_std_rad_s", "gyro_bias_walk_rad_s_sqrt_s", "accel_bias_walk_m_s2_sqrt_s",
         "position_noise_std_m", "wheel_speed_std_m_s", "lateral_speed_std_m_s",
-        "zupt_speed_std_m_s", "gate_probability", "suspect_probability",
+        "zupt_speed_std_m_s", "gate_probability", "suspect_probability", "quiet_probability",
         "rest_speed_m_s", "rest_accel_m_s2", "end_updates", "max_event_s", "p0_diag")
 
 
@@ -48,6 +50,7 @@ class PoseEkfDesign:
     r_zaru_rad2_s2: float
     gate_chi2: float
     suspect_chi2: float
+    quiet_chi2: float
     rest_speed_m_s: float
     rest_accel_m_s2: float
     half_base_m: float
@@ -81,6 +84,9 @@ def design(tables: Mapping, wheel_base_m: float, dt_s: float, control_dt_s: floa
     s_z = num("zupt_speed_std_m_s", exclusive_minimum=0.0, maximum=10.0)
     p_gate = num("gate_probability", exclusive_minimum=0.5, exclusive_maximum=1.0)
     p_sus = num("suspect_probability", exclusive_minimum=0.5, exclusive_maximum=1.0)
+    p_q = num("quiet_probability", exclusive_minimum=0.0, exclusive_maximum=1.0)
+    if p_q > p_sus:
+        raise ConfigError(f"{w}.quiet_probability", f"must be <= suspect_probability ({p_sus:g})")
     if p_sus > p_gate:
         raise ConfigError(f"{w}.suspect_probability", f"must be <= gate_probability ({p_gate:g})")
     end = cc.require_int(t, "end_updates", w, minimum=1, maximum=100)
@@ -99,7 +105,7 @@ def design(tables: Mapping, wheel_base_m: float, dt_s: float, control_dt_s: floa
         q_head_rad2=(s_g * dt_s) ** 2, q_bias_rad2_s2=s_bw * s_bw * dt_s,
         q_accel_bias_m2_s4=s_ab * s_ab * dt_s, r_wheel=r_wheel,
         r_mag_rad2=r_mag, r_zupt_m2_s2=s_z * s_z, r_zaru_rad2_s2=s_g * s_g,
-        gate_chi2=float(chi2.ppf(p_gate, 3)), suspect_chi2=float(chi2.ppf(p_sus, 3)),
+        gate_chi2=float(chi2.ppf(p_gate, 3)), suspect_chi2=float(chi2.ppf(p_sus, 3)), quiet_chi2=float(chi2.ppf(p_q, 3)),
         rest_speed_m_s=num("rest_speed_m_s", minimum=0.0, maximum=1.0),
         rest_accel_m_s2=num("rest_accel_m_s2", minimum=0.0, maximum=10.0),
         half_base_m=hb, p0_diag=p0, end_updates=end, max_event_updates=max(1, max_updates))

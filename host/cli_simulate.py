@@ -57,10 +57,13 @@ def register(sub) -> None:
     p.add_argument("--controller", default="lqr", metavar="NAME",
                    help="lqr | klancar (default lqr)")
     p.add_argument("--feedback", default="agm", metavar="NAME",
-                   help="odometry | gm | agm | truth: the pose the controller uses "
+                   help="odometry | gm | agm | truth | ekf: the pose the controller uses "
                    "(default agm: odometry + gyro/magnetometer yaw + accelerometer)")
     p.add_argument("--engine", default="core", metavar="NAME",
                    help="core (C core via cffi, default) | reference (float64 NumPy)")
+    p.add_argument("--disturbance-set", metavar="NAME", default=None, dest="disturbance_set",
+                   help="replace the kicks and the turn of [sim] by the config's "
+                   "[sim.disturbance_sets.NAME] (pushes of several sizes, durations and profiles)")
     p.add_argument("--estimator", metavar="NAME", default=None,
                    help="the core's attitude estimator: "
                    f"{' | '.join(_estimator_names())} (default: the config's)")
@@ -111,6 +114,9 @@ def check_run_args(args):
     if args.seed is not None and args.seed < 0:
         raise UserError(f"--seed must be >= 0, got {args.seed}")
     cfg = C.load(args.config)
+    if getattr(args, "disturbance_set", None) is not None:
+        from host.sim.disturbances import apply_disturbance_set
+        cfg = apply_disturbance_set(cfg, args.disturbance_set)
     plot_dir = None
     if args.plot is not None:
         from host.report import ensure_dir

@@ -40,6 +40,8 @@ class PoseEkfRef:
         self.n_events = 0
         self.last = (0, 0, np.zeros(2))        # start tick, end tick, displacement
         self.d2 = 0.0
+        self.undo = np.zeros(4)
+        self.quiet = False
 
     def _clear(self):
         self.sum_v = np.zeros(2)
@@ -83,7 +85,7 @@ class PoseEkfRef:
         self.d2 = d2
         if self.event:
             self.event_updates += 1
-            self.pass_run = self.pass_run + 1 if d2 <= d.gate_chi2 else 0
+            self.pass_run = self.pass_run + 1 if d2 <= d.suspect_chi2 else 0
             if self.pass_run >= d.end_updates or self.event_updates >= d.max_event_updates:
                 disp = (self.x[PX:PY + 1] - self.ev_start_pos) - self.odo_since
                 self.last = (self.ev_start_tick, tick, disp.copy())
@@ -92,6 +94,8 @@ class PoseEkfRef:
                 return True
             return False
         if d2 > d.gate_chi2:
+            self.x[PX:VY + 1] -= self.undo
+            self.undo = np.zeros(4)
             self.event = True
             self.ev_start_tick = tick
             self.ev_start_pos = self.acc_pos.copy()
@@ -102,6 +106,11 @@ class PoseEkfRef:
             return False
         self.suspect_run = 0
         return True
+
+    def _decide_quiet(self, d2: float, tick: int) -> bool:
+        accept = self._decide(d2, tick)
+        self.quiet = accept and not self.event and d2 <= self.d.quiet_chi2
+        return accept
 
     def update(self, v: float, w: float, dt_c: float, tick: int) -> None:
         d = self.d
@@ -125,10 +134,14 @@ class PoseEkfRef:
         H[2, [VX, VY, PHI]] = [-s, c, -vf]
         y = z - h
         S = H @ self.P @ H.T + self.R
-        if self._decide(float(y @ np.linalg.solve(S, y)), tick):
+        if self._decide_quiet(float(y @ np.linalg.solve(S, y)), tick):
+            before = x[PX:VY + 1].copy()
             self._kalman(H, y, self.R)
-            self.acc_pos = x[PX:PY + 1].copy()
-            self.odo_since = np.zeros(2)
+            corr = x[PX:VY + 1] - before
+            self.undo = np.zeros(4) if self.quiet else self.undo + corr
+            if self.quiet:
+                self.acc_pos = x[PX:PY + 1].copy()
+                self.odo_since = np.zeros(2)
             if (abs(z[0]) < d.rest_speed_m_s and abs(z[1]) < d.rest_speed_m_s
                     and self.max_a2 < d.rest_accel_m_s2 ** 2):
                 for k, yk, r in ((VX, -x[VX], d.r_zupt_m2_s2), (VY, -x[VY], d.r_zupt_m2_s2),

@@ -20,10 +20,10 @@ from host.errors import UserError
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = ROOT / "codegen" / "robot.toml"
 
-SCENARIOS = ("l-curves", "square", "s-curve")
+SCENARIOS = ("l-curves", "square", "s-curve", "l-curves-exp")
 CONTROLLERS = P.CONTROLLERS
 FEEDBACKS = P.FEEDBACKS
-KICK_PROFILES = ("sine", "bang-bang")
+KICK_PROFILES = ("sine", "bang-bang", "trapezoid", "impulse")
 TURN_PROFILES = ("sine", "box", "bang-bang")
 
 
@@ -76,6 +76,10 @@ class SimConfig:
     slope_direction_rad: float = 0.0
     motor_field_uT_per_rad_s: np.ndarray = field(
         default_factory=lambda: np.zeros((3, 2)))   # columns: right, left wheel; body x, y, z
+    # set by a [sim.disturbance_sets.NAME] (host.sim.disturbances.apply_disturbance_set)
+    extra_turns: tuple = ()             # further angular disturbances after `turn`
+    slips: tuple = ()                   # wheel slip windows: Pulse(amount = (right, left))
+    start_known: bool = False           # the core starts from the true pose, not the reference's
 
     @property
     def sloped(self) -> bool:
@@ -108,7 +112,7 @@ class SimConfig:
 
 _SIM_KEYS = ("seed", "substeps", "tail_s", "start_pose_error", "wheels", "gyro", "accel",
              "magnetometer", "mount", "angular_disturbance", "kicks", "metrics", "slope",
-             "motor_field")
+             "motor_field", "disturbance_sets")
 
 
 def slope_matrix(angle_rad: float, direction_rad: float) -> np.ndarray:

@@ -1,5 +1,7 @@
 """Figures of merit of one closed-loop run (chapter 6): tracking error of the true pose against
-the reference, estimate errors, the kicks as the accelerometer saw them, saturation.
+the reference, estimate errors, the kicks as the feedback pose registered them (kicks[].detected_m:
+its change over the push minus the robot's own wheel motion; accel_channel_m: the
+accelerometer displacement channel alone), saturation.
 
 Tracking and estimate errors are taken at the control ticks: the reference and the feedback pose
 are computed there from sample k, so truth[k] is exactly the pose they describe. A run that
@@ -31,6 +33,22 @@ def _rms(x: np.ndarray) -> float:
 def _finite(x) -> float | None:
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+def feedback_displacement(pose_fb: np.ndarray, pose_odo: np.ndarray, ctl: np.ndarray, i0: int,
+                          i1: int) -> np.ndarray:
+    """What the feedback pose registered of a push over samples [i0, i1] (issue 10): its change
+    minus the robot's own wheel motion, i.e. the signed distance of every odometry step (along
+    the odometry's mid-step heading) turned by the feedback's own heading at that step."""
+    k = ctl[(ctl >= i0) & (ctl <= i1)]
+    if len(k) < 2:
+        return np.zeros(2)
+    dp = np.diff(pose_odo[k, :2], axis=0)
+    mid = pose_odo[k[:-1], 2] + 0.5 * np.diff(pose_odo[k, 2])
+    dist = dp[:, 0] * np.cos(mid) + dp[:, 1] * np.sin(mid)
+    hf = pose_fb[k[1:], 2] - 0.5 * np.diff(pose_odo[k, 2])
+    own = np.array([np.sum(dist * np.cos(hf)), np.sum(dist * np.sin(hf))])
+    return (pose_fb[k[-1], :2] - pose_fb[k[0], :2]) - own
 
 
 def compute(res) -> dict:
@@ -75,6 +93,8 @@ def compute(res) -> dict:
     yaw_src = {k: _rms(wrap(v - yaw_true)) for k, v in sources.items()}
     yaw_src["odometry"] = _rms(wrap(rec["pose_odo"][ctl, 2] - tr[:, 2]))
 
+    fb_all = rec["pose_fb"]
+    odo_all = rec["pose_odo"]
     kicks = []
     for p in cfg.kicks:
         i0 = max(0, int(math.floor(p.t_s / dt)))
@@ -82,11 +102,13 @@ def compute(res) -> dict:
         true_m = float(np.linalg.norm(p.amount))
         if i0 >= len(rec) - 1:
             continue
-        d = rec["accel_disp_m"][i1] - rec["accel_disp_m"][i0]
+        d = feedback_displacement(fb_all, odo_all, ctl, i0, i1)
+        a = rec["accel_disp_m"][i1] - rec["accel_disp_m"][i0]
         u = p.amount / true_m if true_m > 0 else np.zeros(2)
         kicks.append({"t": p.t_s, "true_m": true_m,
                       "detected_m": None if diverged else _finite(d @ u),
                       "detected_xy_m": None if diverged else [_finite(d[0]), _finite(d[1])],
+                      "accel_channel_m": None if diverged else _finite(a @ u),
                       "peak_accel_m_s2": round(dist.peak_accel(p), 6)})
     out["kicks"] = kicks
 

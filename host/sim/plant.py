@@ -1,5 +1,6 @@
 """Differential-drive plant: unicycle kinematics (2.4, 2.6) with a first-order wheel speed lag,
-wheel slip, and the external disturbances (the wheels do not see them).
+wheel slip (constant, and the windows of a disturbance set), and the external disturbances
+(the wheels do not see them).
 
 Integration: within a control period the wheel commands are held, so each wheel speed follows
 w(t) = c + (w0 - c) exp(-t / tau) exactly; the plant splits every IMU sample into `substeps`
@@ -87,9 +88,11 @@ class Plant:
         dw = w0 - c
         # exact mean wheel speed per sub-step (M, 2), ground rim speeds after slip
         rim = (c + mean_fac[:, None] * dw) * self.rgrip
+        j0 = i0 * S
+        if self.dist.any_slip:
+            rim = rim * self.dist.grip[j0:j0 + m * S]
         v = 0.5 * (rim[:, 0] + rim[:, 1])
         dphi = (rim[:, 0] - rim[:, 1]) * (self.h / self.L)
-        j0 = i0 * S
         if self.dist.any_turn:
             dphi = dphi + self.dist.turn_inc[j0:j0 + m * S]
         x0, y0, phi0 = self.pose[i0]
@@ -115,7 +118,8 @@ class Plant:
                                     + ang_fac[:, None] * dw)
         wsm = c + e_smp[:, None] * dw
         self.wheel_rad_s[sl] = wsm
-        gv = 0.5 * self.r * (wsm @ self.grip)
+        gv = (0.5 * self.r * (wsm @ self.grip) if not self.dist.any_slip else
+              0.5 * self.r * np.sum(wsm * self.grip * self.dist.grip_smp[sl], axis=1))
         self.ground_v[sl] = gv
         vn = self.vel_nav[sl]
         vn[:, 0] = gv * np.cos(phis)

@@ -111,12 +111,14 @@ def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
     traj = cfg.trajectory(scenario)
     ref0 = np.asarray(traj.start, float)
     pose0 = ref0 + cfg.start_pose_error
-    dist = DisturbanceTable(cfg.turn, cfg.kicks, n, cfg.substeps, dt)
+    dist = DisturbanceTable(cfg.turn, cfg.kicks, n, cfg.substeps, dt,
+                            extra_turns=cfg.extra_turns, slips=cfg.slips)
     plant = Plant(cfg, n, pose0, dist)
     sens = SensorSet(cfg, n, seed)
     if app is None:
         # the core starts from the trajectory start: it does not know the true start error
-        app = make_app(engine, cfg.path, scenario, controller, feedback, pose0=ref0,
+        app = make_app(engine, cfg.path, scenario, controller, feedback,
+                       pose0=pose0 if getattr(cfg, "start_known", False) else ref0,
                        **overrides)
     if int(app.params.decimation) != D:
         raise UserError("the core's decimation differs from rates.control_dt_s / imu_dt_s")

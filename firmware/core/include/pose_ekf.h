@@ -29,7 +29,10 @@ typedef struct {
     float r_zupt_m2_s2;         /* zero-velocity variance at rest */
     float r_zaru_rad2_s2;       /* zero turn rate variance per sample at rest */
     float gate_chi2;            /* 3-dof chi-square: above it a push/slip event starts */
-    float suspect_chi2;         /* above it (below the gate) the wheel update is held back */
+    float suspect_chi2;         /* above it (below the gate) the wheel update is held back; an
+                                 * event closes after end_updates in a row below it */
+    float quiet_chi2;           /* below it an update is "quiet": an event starting later is
+                                 * counted from here and the corrections since are undone */
     float rest_speed_m_s;       /* both wheels below this ... */
     float rest_accel_m_s2;      /* ... and |a_nav| below this over the step: at rest */
     float half_base_m;          /* wheel base / 2 */
@@ -57,7 +60,9 @@ typedef struct {
     uint16_t event_updates;
     uint8_t event;              /* 1 while a push/slip event is open */
     float d2;                   /* last wheel innovation's Mahalanobis distance squared */
-    float acc_pos[2];           /* position after the last accepted wheel update */
+    uint8_t quiet;              /* the update being applied is quiet */
+    float undo[4];              /* p, v corrections of the wheel updates since the last quiet one */
+    float acc_pos[2];           /* position after the last quiet wheel update */
     float odo_since[2];         /* wheel displacement since then */
     float ev_start_pos[2];
     uint32_t ev_start_tick;

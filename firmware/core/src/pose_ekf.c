@@ -31,6 +31,7 @@ void pose_ekf_default_params(pose_ekf_params_t *prm)
     prm->r_zaru_rad2_s2 = POSE_EKF_R_ZARU_RAD2_S2;
     prm->gate_chi2 = POSE_EKF_GATE_CHI2;
     prm->suspect_chi2 = POSE_EKF_SUSPECT_CHI2;
+    prm->quiet_chi2 = POSE_EKF_QUIET_CHI2;
     prm->rest_speed_m_s = POSE_EKF_REST_SPEED_M_S;
     prm->rest_accel_m_s2 = POSE_EKF_REST_ACCEL_M_S2;
     prm->half_base_m = POSE_EKF_HALF_BASE_M;
@@ -165,7 +166,7 @@ static int decide(pose_ekf_t *ekf, float d2, uint32_t tick)
     ekf->d2 = d2;
     if (ekf->event) {
         ekf->event_updates++;
-        ekf->pass_run = (uint16_t)(d2 <= prm->gate_chi2 ? ekf->pass_run + 1u : 0u);
+        ekf->pass_run = (uint16_t)(d2 <= prm->suspect_chi2 ? ekf->pass_run + 1u : 0u);
         accept = ekf->pass_run >= prm->end_updates || ekf->event_updates >= prm->max_event_updates;
         if (accept) {
             ekf->last.start_tick = ekf->ev_start_tick;
@@ -176,7 +177,14 @@ static int decide(pose_ekf_t *ekf, float d2, uint32_t tick)
             ekf->n_events++;
         }
     } else if (d2 > prm->gate_chi2) {
-        /* the event began after the last accepted update: count from there */
+        /* The event began after the last quiet update: undo the wheel corrections applied
+         * since then (they pulled the push's first part out of the inertial velocity) and
+         * count from there. */
+        int k;
+        for (k = 0; k < 4; k++) {
+            ekf->x[PX + k] -= ekf->undo[k];
+            ekf->undo[k] = 0.0f;
+        }
         ekf->event = 1u;
         ekf->ev_start_tick = tick;
         ekf->ev_start_pos[0] = ekf->acc_pos[0];
@@ -192,6 +200,7 @@ static int decide(pose_ekf_t *ekf, float d2, uint32_t tick)
         ekf->suspect_run = 0u;
         accept = 1;
     }
+    ekf->quiet = (uint8_t)(accept && !ekf->event && d2 <= prm->quiet_chi2);
 
     return accept;
 }
@@ -272,7 +281,11 @@ static int wheel_update(pose_ekf_t *ekf, const float z[2], uint32_t tick)
         }
     }
     for (i = 0; i < N; i++) {
-        x[i] += K[i][0] * y[0] + K[i][1] * y[1] + K[i][2] * y[2];
+        const float dx = K[i][0] * y[0] + K[i][1] * y[1] + K[i][2] * y[2];
+        x[i] += dx;
+        if (i <= VY) {
+            ekf->undo[i] = ekf->quiet ? 0.0f : ekf->undo[i] + dx;
+        }
         for (j = i; j < N; j++) {
             P[i * N + j] -= K[i][0] * PHt[j][0] + K[i][1] * PHt[j][1] + K[i][2] * PHt[j][2];
             P[j * N + i] = P[i * N + j];
@@ -304,10 +317,12 @@ int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uin
         return -1;
     }
     if (accept) {
-        ekf->acc_pos[0] = ekf->x[PX];
-        ekf->acc_pos[1] = ekf->x[PY];
-        ekf->odo_since[0] = 0.0f;
-        ekf->odo_since[1] = 0.0f;
+        if (ekf->quiet) {
+            ekf->acc_pos[0] = ekf->x[PX];
+            ekf->acc_pos[1] = ekf->x[PY];
+            ekf->odo_since[0] = 0.0f;
+            ekf->odo_since[1] = 0.0f;
+        }
         /* at rest: zero velocity and zero turn rate (the gyro then reads its bias) */
         if (fw_fabsf(z[0]) < prm->rest_speed_m_s && fw_fabsf(z[1]) < prm->rest_speed_m_s &&
             ekf->max_a2 < prm->rest_accel_m_s2 * prm->rest_accel_m_s2) {
