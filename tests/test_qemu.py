@@ -33,6 +33,7 @@ def elfs():
     ("l-curves", "lqr", "agm"),
     ("square", "klancar", "gm"),
     ("s-curve", "lqr", "odometry"),
+    ("l-curves", "lqr", "ekf"),         # the fused pose filter (issue 10) drives the robot
 ])
 def test_whole_scenario_is_bit_identical(elfs, scenario, controller, feedback):
     rep = qc.run_scenario(elfs[0], scenario, controller, feedback, seed=3, log=lambda *_: None)

@@ -31,7 +31,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 IN_MAGIC, OUT_MAGIC, VERSION, DEFAULT = 0x4952574E, 0x4F52574E, 1, 0xFF
-FEEDBACK = {"odometry": 0, "gm": 1, "agm": 2, "truth": 3}
+FEEDBACK = {"odometry": 0, "gm": 1, "agm": 2, "truth": 3, "ekf": 4}
 CONTROLLER = {"lqr": 0, "klancar": 1}
 RECORD = np.dtype([("imu", "<f4", (9,)), ("enc", "<i4", (2,)), ("truth", "<f4", (3,))])
 

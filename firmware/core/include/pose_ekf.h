@@ -2,7 +2,10 @@
  * odometry and inertial data, the fix the thesis names as future work (6.1.2, 7.1).
  *
  * State x = [p_x, p_y, v_x, v_y, phi, b, b_ax, b_ay] (nav position m, nav velocity m/s, heading
- * rad unwrapped, gyro z bias rad/s, accelerometer x/y bias m/s^2 in the body frame). Predict at the IMU rate with the gravity-free nav acceleration
+ * rad unwrapped, gyro z bias rad/s, accelerometer x/y bias m/s^2 in the body frame). No sensor
+ * measures the position and it drives no other state, so it is the integral of the velocity and
+ * the covariance P covers x[2..7] only (6 x 6; a velocity correction is not carried back into
+ * the position integrated before it). Predict at the IMU rate with the gravity-free nav acceleration
  * (body accelerometer x/y turned by the filter's heading) and the gyro z rate (pose_ekf_predict); at the control rate correct with the wheel rim speeds
  * (right, left) plus the no-side-slip constraint, the mean magnetometer heading innovation and,
  * at rest, zero velocity and zero turn rate (pose_ekf_update). A chi-square gate on the wheel
@@ -15,16 +18,17 @@
 
 #include <stdint.h>
 
-#define POSE_EKF_N 8
+#define POSE_EKF_N 8     /* state */
+#define POSE_EKF_M 6     /* covariance: the state without the position (see above) */
 
 typedef struct {
     float dt_s;                 /* IMU period */
-    float q_pos_m2;             /* process noise added per predict: position */
-    float q_vel_m2_s2;          /* velocity (accelerometer noise) */
+    float q_vel_m2_s2;          /* process noise added per predict: velocity (accelerometer noise) */
     float q_head_rad2;          /* heading (gyro noise) */
     float q_bias_rad2_s2;       /* gyro bias random walk */
     float q_accel_bias_m2_s4;   /* accelerometer bias random walk */
-    float r_wheel[9];           /* 3x3 covariance of [v_right, v_left, v_lateral] over a control step */
+    float r_wheel[3];           /* variances of z = [v, w L/2, v_lat] from the wheel rim speeds
+                                 * (v = mean, w L/2 = half difference: uncorrelated) */
     float r_mag_rad2;           /* magnetometer heading variance per sample */
     float r_zupt_m2_s2;         /* zero-velocity variance at rest */
     float r_zaru_rad2_s2;       /* zero turn rate variance per sample at rest */
@@ -33,10 +37,10 @@ typedef struct {
                                  * event closes after end_updates in a row below it */
     float quiet_chi2;           /* below it an update is "quiet": an event starting later is
                                  * counted from here and the corrections since are undone */
-    float rest_speed_m_s;       /* both wheels below this ... */
+    float rest_speed_m_s;       /* |v| + |w| L/2 below this ... */
     float rest_accel_m_s2;      /* ... and |a_nav| below this over the step: at rest */
     float half_base_m;          /* wheel base / 2 */
-    float p0_diag[POSE_EKF_N];  /* initial covariance */
+    float p0_diag[POSE_EKF_M];  /* initial covariance of x[2..7] */
     uint16_t end_updates;       /* consecutive passing updates that end an event */
     uint16_t max_event_updates; /* an event longer than this is ended (the wheels trusted again) */
 } pose_ekf_params_t;
@@ -49,7 +53,7 @@ typedef struct {
 typedef struct {
     pose_ekf_params_t prm;
     float x[POSE_EKF_N];
-    float P[POSE_EKF_N * POSE_EKF_N];
+    float P[POSE_EKF_M * POSE_EKF_M];  /* of x[2..7] */
     float sum_v[2];             /* predicted nav velocity summed over the control step */
     float sum_gyro;             /* gyro z summed over the step */
     float sum_mag;              /* wrapped magnetometer heading innovations summed */
@@ -61,7 +65,7 @@ typedef struct {
     uint8_t event;              /* 1 while a push/slip event is open */
     float d2;                   /* last wheel innovation's Mahalanobis distance squared */
     uint8_t quiet;              /* the update being applied is quiet */
-    float undo[4];              /* p, v corrections of the wheel updates since the last quiet one */
+    float undo[2];              /* velocity corrections of the wheel updates since the last quiet one */
     float acc_pos[2];           /* position after the last quiet wheel update */
     float odo_since[2];         /* wheel displacement since then */
     float ev_start_pos[2];

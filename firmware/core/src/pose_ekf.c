@@ -1,11 +1,13 @@
 /* pose_ekf.c - the fused pose filter (see pose_ekf.h). The Jacobians are sparse and written out:
- * predict touches three rows and columns of P, the wheel update only columns 2..5 of H. */
+ * predict touches three rows and columns of P, the wheel update three columns of H. P covers the
+ * states from VX on (index k - VX). */
 #include <string.h>
 #include "pose_ekf.h"
 #include "fw_math.h"
 #include "pose_ekf_params.h"
 
 #define N POSE_EKF_N
+#define M POSE_EKF_M
 #define PX 0
 #define PY 1
 #define VX 2
@@ -14,13 +16,19 @@
 #define BIAS 5
 #define BAX 6
 #define BAY 7
+/* covariance indices */
+#define CVX 0
+#define CVY 1
+#define CPHI 2
+#define CB 3
+#define CBX 4
+#define CBY 5
 
 void pose_ekf_default_params(pose_ekf_params_t *prm)
 {
-    static const float r_wheel[9] = POSE_EKF_R_WHEEL_INIT;
-    static const float p0[N] = POSE_EKF_P0_DIAG_INIT;
+    static const float r_wheel[3] = POSE_EKF_R_WHEEL_INIT;
+    static const float p0[M] = POSE_EKF_P0_DIAG_INIT;
     prm->dt_s = POSE_EKF_DT_S;
-    prm->q_pos_m2 = POSE_EKF_Q_POS_M2;
     prm->q_vel_m2_s2 = POSE_EKF_Q_VEL_M2_S2;
     prm->q_head_rad2 = POSE_EKF_Q_HEAD_RAD2;
     prm->q_bias_rad2_s2 = POSE_EKF_Q_BIAS_RAD2_S2;
@@ -58,8 +66,8 @@ void pose_ekf_init(pose_ekf_t *ekf, const pose_ekf_params_t *prm, const float po
     ekf->x[PX] = pose0[0];
     ekf->x[PY] = pose0[1];
     ekf->x[PHI] = pose0[2];
-    for (i = 0; i < N; i++) {
-        ekf->P[i * N + i] = prm->p0_diag[i];
+    for (i = 0; i < M; i++) {
+        ekf->P[i * M + i] = prm->p0_diag[i];
     }
     ekf->acc_pos[0] = pose0[0];
     ekf->acc_pos[1] = pose0[1];
@@ -92,33 +100,28 @@ void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_bod
     x[VY] += dt * a_nav[1];
     x[PHI] += dt * (gyro_z_rad_s - x[BIAS]);
 
-    /* P+ = F P F' + Q, F = I + dt (e_px e_vx' + e_py e_vy' - e_phi e_b') + (f_vx_phi e_vx +
-     * f_vy_phi e_vy) e_phi' - dt R(phi) on the accelerometer bias columns (position terms of the heading dropped: second order in dt).
-     * Rows of F P use the old rows: the velocity rows first need the old phi row. */
-    for (i = 0; i < N; i++) {
-        const float pphi = P[PHI * N + i], pbx = P[BAX * N + i], pby = P[BAY * N + i];
-        P[PX * N + i] += dt * P[VX * N + i];
-        P[PY * N + i] += dt * P[VY * N + i];
-        P[VX * N + i] += f_vx_phi * pphi - dtc * pbx + dts * pby;
-        P[VY * N + i] += f_vy_phi * pphi - dts * pbx - dtc * pby;
-        P[PHI * N + i] = pphi - dt * P[BIAS * N + i];
+    /* P+ = F P F' + Q over x[2..7]: F = I + (f_vx_phi e_vx + f_vy_phi e_vy) e_phi'
+     * - dt R(phi) on the accelerometer bias columns - dt e_phi e_b'. Rows, then columns. */
+    for (i = 0; i < M; i++) {
+        float *r = &P[0];
+        const float pphi = r[CPHI * M + i], pbx = r[CBX * M + i], pby = r[CBY * M + i];
+        r[CVX * M + i] += f_vx_phi * pphi - dtc * pbx + dts * pby;
+        r[CVY * M + i] += f_vy_phi * pphi - dts * pbx - dtc * pby;
+        r[CPHI * M + i] = pphi - dt * r[CB * M + i];
     }
-    for (i = 0; i < N; i++) {
-        const float pphi = P[i * N + PHI], pbx = P[i * N + BAX], pby = P[i * N + BAY];
-        P[i * N + PX] += dt * P[i * N + VX];
-        P[i * N + PY] += dt * P[i * N + VY];
-        P[i * N + VX] += f_vx_phi * pphi - dtc * pbx + dts * pby;
-        P[i * N + VY] += f_vy_phi * pphi - dts * pbx - dtc * pby;
-        P[i * N + PHI] = pphi - dt * P[i * N + BIAS];
+    for (i = 0; i < M; i++) {
+        float *r = &P[i * M];
+        const float pphi = r[CPHI], pbx = r[CBX], pby = r[CBY];
+        r[CVX] += f_vx_phi * pphi - dtc * pbx + dts * pby;
+        r[CVY] += f_vy_phi * pphi - dts * pbx - dtc * pby;
+        r[CPHI] = pphi - dt * r[CB];
     }
-    P[PX * N + PX] += ekf->prm.q_pos_m2;
-    P[PY * N + PY] += ekf->prm.q_pos_m2;
-    P[VX * N + VX] += ekf->prm.q_vel_m2_s2;
-    P[VY * N + VY] += ekf->prm.q_vel_m2_s2;
-    P[PHI * N + PHI] += ekf->prm.q_head_rad2;
-    P[BIAS * N + BIAS] += ekf->prm.q_bias_rad2_s2;
-    P[BAX * N + BAX] += ekf->prm.q_accel_bias_m2_s4;
-    P[BAY * N + BAY] += ekf->prm.q_accel_bias_m2_s4;
+    P[CVX * M + CVX] += ekf->prm.q_vel_m2_s2;
+    P[CVY * M + CVY] += ekf->prm.q_vel_m2_s2;
+    P[CPHI * M + CPHI] += ekf->prm.q_head_rad2;
+    P[CB * M + CB] += ekf->prm.q_bias_rad2_s2;
+    P[CBX * M + CBX] += ekf->prm.q_accel_bias_m2_s4;
+    P[CBY * M + CBY] += ekf->prm.q_accel_bias_m2_s4;
 
     ekf->sum_v[0] += x[VX];
     ekf->sum_v[1] += x[VY];
@@ -133,26 +136,28 @@ void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_bod
     ekf->n_acc++;
 }
 
-/* Update with one state observed directly: H = e_k', innovation y, variance r. */
+/* Update with one state observed directly: H = e_k' (k a covariance index), innovation y,
+ * variance r. */
 static int scalar_update(pose_ekf_t *ekf, int k, float y, float r)
 {
     float *P = ekf->P;
-    float pk[N], s, inv;
+    float pk[M], s, inv;
     int i, j;
-    s = P[k * N + k] + r;
+    s = P[k * M + k] + r;
     if (!(s > 0.0f)) {
         return -1;
     }
     inv = 1.0f / s;
-    for (i = 0; i < N; i++) {
-        pk[i] = P[i * N + k];
+    for (i = 0; i < M; i++) {
+        pk[i] = P[i * M + k];
     }
-    for (i = 0; i < N; i++) {
+    for (i = 0; i < M; i++) {
         const float ki = pk[i] * inv;
-        ekf->x[i] += ki * y;
-        for (j = i; j < N; j++) {
-            P[i * N + j] -= ki * pk[j];
-            P[j * N + i] = P[i * N + j];
+        ekf->x[VX + i] += ki * y;
+        for (j = i; j < M; j++) {
+            const float v = P[i * M + j] - ki * pk[j];
+            P[i * M + j] = v;
+            P[j * M + i] = v;
         }
     }
     return 0;
@@ -180,11 +185,10 @@ static int decide(pose_ekf_t *ekf, float d2, uint32_t tick)
         /* The event began after the last quiet update: undo the wheel corrections applied
          * since then (they pulled the push's first part out of the inertial velocity) and
          * count from there. */
-        int k;
-        for (k = 0; k < 4; k++) {
-            ekf->x[PX + k] -= ekf->undo[k];
-            ekf->undo[k] = 0.0f;
-        }
+        ekf->x[VX] -= ekf->undo[0];
+        ekf->x[VY] -= ekf->undo[1];
+        ekf->undo[0] = 0.0f;
+        ekf->undo[1] = 0.0f;
         ekf->event = 1u;
         ekf->ev_start_tick = tick;
         ekf->ev_start_pos[0] = ekf->acc_pos[0];
@@ -205,9 +209,9 @@ static int decide(pose_ekf_t *ekf, float d2, uint32_t tick)
     return accept;
 }
 
-/* Wheel update: z = [v_right, v_left, 0], h = [v_f + hb w, v_f - hb w, v_lat] at the step's
- * mean velocity and rate (w = mean gyro - b), applied when decide() accepts it. Returns -1 when
- * S is singular (nothing changed), else the accept flag. */
+/* Wheel update: z = [v, w L/2, 0] (mean and half difference of the rim speeds, no side slip),
+ * h = [v_f, (w_gyro - b) L/2, v_lat] at the step's mean velocity and rate, applied when decide()
+ * accepts it. Returns -1 when S is singular (nothing changed), else the accept flag. */
 static int wheel_update(pose_ekf_t *ekf, const float z[2], uint32_t tick)
 {
     const pose_ekf_params_t *prm = &ekf->prm;
@@ -215,50 +219,38 @@ static int wheel_update(pose_ekf_t *ekf, const float z[2], uint32_t tick)
     const float hb = prm->half_base_m;
     float *x = ekf->x;
     float *P = ekf->P;
-    float s, c, vxm, vym, vf, vlat, w;
-    float H[3][4];          /* columns VX, VY, PHI, BIAS */
-    float PHt[N][3], S[9], Si[9], K[N][3], y[3], det;
-    int i, j, k;
+    float s, c, vxm, vym, vf, vlat;
+    float PHt[M][3], S[6], Si[9], y[3], det;
+    int i, j;
 
     fw_sincosf(x[PHI], &s, &c);
     vxm = ekf->sum_v[0] * inv_n;
     vym = ekf->sum_v[1] * inv_n;
-    w = ekf->sum_gyro * inv_n - x[BIAS];
     vf = c * vxm + s * vym;
     vlat = c * vym - s * vxm;
-    y[0] = z[0] - (vf + hb * w);
-    y[1] = z[1] - (vf - hb * w);
+    y[0] = z[0] - vf;
+    y[1] = z[1] - hb * (ekf->sum_gyro * inv_n - x[BIAS]);
     y[2] = -vlat;
-    H[0][0] = c;  H[0][1] = s;  H[0][2] = vlat;  H[0][3] = -hb;
-    H[1][0] = c;  H[1][1] = s;  H[1][2] = vlat;  H[1][3] = hb;
-    H[2][0] = -s; H[2][1] = c;  H[2][2] = -vf;   H[2][3] = 0.0f;
-
-    for (i = 0; i < N; i++) {
-        for (j = 0; j < 3; j++) {
-            float acc = 0.0f;
-            for (k = 0; k < 4; k++) {
-                acc += P[i * N + VX + k] * H[j][k];
-            }
-            PHt[i][j] = acc;
-        }
+    /* H rows: [c, s, vlat, 0 ...], [0, 0, 0, -hb, 0, 0], [-s, c, -vf, 0 ...] */
+    for (i = 0; i < M; i++) {
+        const float *r = &P[i * M];
+        PHt[i][0] = c * r[CVX] + s * r[CVY] + vlat * r[CPHI];
+        PHt[i][1] = -hb * r[CB];
+        PHt[i][2] = c * r[CVY] - s * r[CVX] - vf * r[CPHI];
     }
-    for (i = 0; i < 3; i++) {
-        for (j = i; j < 3; j++) {
-            float acc = prm->r_wheel[i * 3 + j];
-            for (k = 0; k < 4; k++) {
-                acc += H[i][k] * PHt[VX + k][j];
-            }
-            S[i * 3 + j] = acc;
-            S[j * 3 + i] = acc;
-        }
-    }
-    /* symmetric 3x3 inverse by cofactors */
-    Si[0] = S[4] * S[8] - S[5] * S[7];
-    Si[1] = S[2] * S[7] - S[1] * S[8];
-    Si[2] = S[1] * S[5] - S[2] * S[4];
-    Si[4] = S[0] * S[8] - S[2] * S[6];
-    Si[5] = S[2] * S[3] - S[0] * S[5];
-    Si[8] = S[0] * S[4] - S[1] * S[3];
+    S[0] = c * PHt[CVX][0] + s * PHt[CVY][0] + vlat * PHt[CPHI][0] + prm->r_wheel[0];
+    S[1] = -hb * PHt[CB][0];
+    S[2] = c * PHt[CVX][2] + s * PHt[CVY][2] + vlat * PHt[CPHI][2];
+    S[3] = -hb * PHt[CB][1] + prm->r_wheel[1];
+    S[4] = -hb * PHt[CB][2];
+    S[5] = c * PHt[CVY][2] - s * PHt[CVX][2] - vf * PHt[CPHI][2] + prm->r_wheel[2];
+    /* S = [[S0 S1 S2] [S1 S3 S4] [S2 S4 S5]]: inverse by cofactors */
+    Si[0] = S[3] * S[5] - S[4] * S[4];
+    Si[1] = S[2] * S[4] - S[1] * S[5];
+    Si[2] = S[1] * S[4] - S[2] * S[3];
+    Si[4] = S[0] * S[5] - S[2] * S[2];
+    Si[5] = S[1] * S[2] - S[0] * S[4];
+    Si[8] = S[0] * S[3] - S[1] * S[1];
     det = S[0] * Si[0] + S[1] * Si[1] + S[2] * Si[2];
     if (!(det > 0.0f) || !fw_isfinite(det)) {
         return -1;
@@ -267,28 +259,29 @@ static int wheel_update(pose_ekf_t *ekf, const float z[2], uint32_t tick)
     Si[0] *= det; Si[1] *= det; Si[2] *= det; Si[4] *= det; Si[5] *= det; Si[8] *= det;
     Si[3] = Si[1]; Si[6] = Si[2]; Si[7] = Si[5];
     {
-        float t0 = Si[0] * y[0] + Si[1] * y[1] + Si[2] * y[2];
-        float t1 = Si[3] * y[0] + Si[4] * y[1] + Si[5] * y[2];
-        float t2 = Si[6] * y[0] + Si[7] * y[1] + Si[8] * y[2];
+        /* t = S^-1 y: the gain is then K = PHt S^-1, so x += PHt t and P -= K PHt' */
+        const float t0 = Si[0] * y[0] + Si[1] * y[1] + Si[2] * y[2];
+        const float t1 = Si[3] * y[0] + Si[4] * y[1] + Si[5] * y[2];
+        const float t2 = Si[6] * y[0] + Si[7] * y[1] + Si[8] * y[2];
         if (!decide(ekf, y[0] * t0 + y[1] * t1 + y[2] * t2, tick)) {
             return 0;
         }
-    }
-    for (i = 0; i < N; i++) {
-        for (j = 0; j < 3; j++) {
-            K[i][j] = PHt[i][0] * Si[0 * 3 + j] + PHt[i][1] * Si[1 * 3 + j] +
-                      PHt[i][2] * Si[2 * 3 + j];
+        for (i = 0; i < M; i++) {
+            const float dx = PHt[i][0] * t0 + PHt[i][1] * t1 + PHt[i][2] * t2;
+            x[VX + i] += dx;
+            if (i <= CVY) {
+                ekf->undo[i] = ekf->quiet ? 0.0f : ekf->undo[i] + dx;
+            }
         }
     }
-    for (i = 0; i < N; i++) {
-        const float dx = K[i][0] * y[0] + K[i][1] * y[1] + K[i][2] * y[2];
-        x[i] += dx;
-        if (i <= VY) {
-            ekf->undo[i] = ekf->quiet ? 0.0f : ekf->undo[i] + dx;
-        }
-        for (j = i; j < N; j++) {
-            P[i * N + j] -= K[i][0] * PHt[j][0] + K[i][1] * PHt[j][1] + K[i][2] * PHt[j][2];
-            P[j * N + i] = P[i * N + j];
+    for (i = 0; i < M; i++) {
+        const float k0 = PHt[i][0] * Si[0] + PHt[i][1] * Si[3] + PHt[i][2] * Si[6];
+        const float k1 = PHt[i][0] * Si[1] + PHt[i][1] * Si[4] + PHt[i][2] * Si[7];
+        const float k2 = PHt[i][0] * Si[2] + PHt[i][1] * Si[5] + PHt[i][2] * Si[8];
+        for (j = i; j < M; j++) {
+            const float v = P[i * M + j] - (k0 * PHt[j][0] + k1 * PHt[j][1] + k2 * PHt[j][2]);
+            P[i * M + j] = v;
+            P[j * M + i] = v;
         }
     }
     return 1;
@@ -304,8 +297,8 @@ int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uin
         return 0;
     }
     inv_n = 1.0f / (float)ekf->n_acc;
-    z[0] = v_m_s + prm->half_base_m * w_rad_s;
-    z[1] = v_m_s - prm->half_base_m * w_rad_s;
+    z[0] = v_m_s;
+    z[1] = prm->half_base_m * w_rad_s;
     /* the wheels' own displacement over the step, along the filter's heading */
     fw_sincosf(ekf->x[PHI], &s, &c);
     ekf->odo_since[0] += v_m_s * dt_s * c;
@@ -324,16 +317,16 @@ int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uin
             ekf->odo_since[1] = 0.0f;
         }
         /* at rest: zero velocity and zero turn rate (the gyro then reads its bias) */
-        if (fw_fabsf(z[0]) < prm->rest_speed_m_s && fw_fabsf(z[1]) < prm->rest_speed_m_s &&
+        if (fw_fabsf(z[0]) + fw_fabsf(z[1]) < prm->rest_speed_m_s &&
             ekf->max_a2 < prm->rest_accel_m_s2 * prm->rest_accel_m_s2) {
-            rc |= scalar_update(ekf, VX, -ekf->x[VX], prm->r_zupt_m2_s2);
-            rc |= scalar_update(ekf, VY, -ekf->x[VY], prm->r_zupt_m2_s2);
-            rc |= scalar_update(ekf, BIAS, ekf->sum_gyro * inv_n - ekf->x[BIAS],
+            rc |= scalar_update(ekf, CVX, -ekf->x[VX], prm->r_zupt_m2_s2);
+            rc |= scalar_update(ekf, CVY, -ekf->x[VY], prm->r_zupt_m2_s2);
+            rc |= scalar_update(ekf, CB, ekf->sum_gyro * inv_n - ekf->x[BIAS],
                                 prm->r_zaru_rad2_s2 * inv_n);
         }
     }
     /* magnetometer heading: the mean innovation of the step, variance r / n */
-    rc |= scalar_update(ekf, PHI, ekf->sum_mag * inv_n, prm->r_mag_rad2 * inv_n);
+    rc |= scalar_update(ekf, CPHI, ekf->sum_mag * inv_n, prm->r_mag_rad2 * inv_n);
     clear_step(ekf);
     return rc;
 }
