@@ -53,10 +53,17 @@ def process_noise(d) -> np.ndarray:
                     d.q_accel_bias_m2_s4, d.q_accel_bias_m2_s4])
 
 
-def wheel_model(d, x, mean_v, mean_gyro):
-    """h of z = [v, w L/2, v_lat] at the step's mean velocity and turn rate, and H (3 x M)."""
+def mid_heading(x, mean_gyro, dt_c):
+    """The heading halfway through the control step: the mean velocity's direction."""
+    return x[PHI] - 0.5 * dt_c * (mean_gyro - x[BIAS])
+
+
+def wheel_model(d, x, mean_v, mean_gyro, phi_mid=None):
+    """h of z = [v, w L/2, v_lat] at the step's mean velocity and turn rate, and H (3 x M);
+    the velocity projected on phi_mid (default: the state's heading)."""
     hb = d.half_base_m
-    c, s = math.cos(x[PHI]), math.sin(x[PHI])
+    phi = x[PHI] if phi_mid is None else phi_mid
+    c, s = math.cos(phi), math.sin(phi)
     vf = c * mean_v[0] + s * mean_v[1]
     vlat = c * mean_v[1] - s * mean_v[0]
     h = np.array([vf, hb * (mean_gyro - x[BIAS]), vlat])
@@ -147,23 +154,31 @@ class PoseEkfRef:
         n = self.n
         x = self.x
         z = np.array([v, d.half_base_m * w, 0.0])
-        self.odo_since += v * dt_c * np.array([math.cos(x[PHI]), math.sin(x[PHI])])
-        h, H = wheel_model(d, x, self.sum_v / n, self.sum_gyro / n)
+        mid = mid_heading(x, self.sum_gyro / n, dt_c)
+        self.odo_since += v * dt_c * np.array([math.cos(mid), math.sin(mid)])
+        h, H = wheel_model(d, x, self.sum_v / n, self.sum_gyro / n, mid)
         y = z - h
-        S = H @ self.P @ H.T + self.R
+        rest = abs(z[0]) + abs(z[1]) < d.rest_speed_m_s and self.max_a2 < d.rest_accel_m_s2 ** 2
+        R = self.R.copy()
+        if rest:                        # zero-velocity update: the speed rows tighten
+            R[0, 0] = R[2, 2] = d.r_zupt_m2_s2
+        S = H @ self.P @ H.T + R
+        phi0 = x[PHI]
         accept = self._decide(float(y @ np.linalg.solve(S, y)), tick)
         self.quiet = accept and not self.event and self.d2 <= d.quiet_chi2
         if accept:
-            dx = self._kalman(H, y, self.R)
+            dx = self._kalman(H, y, R)
+            x[PX:PY + 1] += dx[0:2] * dt_c      # the step's displacement moves with its mean velocity
             self.undo = np.zeros(2) if self.quiet else self.undo + dx[0:2]
             if self.quiet:
                 self.acc_pos = x[PX:PY + 1].copy()
                 self.odo_since = np.zeros(2)
-            if abs(z[0]) + abs(z[1]) < d.rest_speed_m_s and self.max_a2 < d.rest_accel_m_s2 ** 2:
-                for k, yk, r in ((VX, -x[VX], d.r_zupt_m2_s2), (VY, -x[VY], d.r_zupt_m2_s2),
-                                 (BIAS, self.sum_gyro / n - x[BIAS], d.r_zaru_rad2_s2 / n)):
-                    self._kalman(self._e(k), np.array([yk]), np.array([[r]]))
-        self._kalman(self._e(PHI), np.array([self.sum_mag / n]), np.array([[d.r_mag_rad2 / n]]))
+            if rest:                    # zero turn rate: the gyro reads its bias
+                self._kalman(self._e(BIAS), np.array([self.sum_gyro / n - x[BIAS]]),
+                             np.array([[d.r_zaru_rad2_s2 / n]]))
+        # magnetometer: the step's mean innovation, less the wheel update's heading change
+        self._kalman(self._e(PHI), np.array([self.sum_mag / n - (x[PHI] - phi0)]),
+                     np.array([[d.r_mag_rad2 / n]]))
         self._clear()
 
     @staticmethod

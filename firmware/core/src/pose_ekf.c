@@ -23,6 +23,8 @@
 #define CB 3
 #define CBX 4
 #define CBY 5
+/* the updates below are written out for M = 6 */
+typedef char pose_ekf_m_is_6[(M == 6) ? 1 : -1];
 
 void pose_ekf_default_params(pose_ekf_params_t *prm)
 {
@@ -141,8 +143,8 @@ void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_bod
 static int scalar_update(pose_ekf_t *ekf, int k, float y, float r)
 {
     float *P = ekf->P;
-    float pk[M], s, inv;
-    int i, j;
+    float pk[M], kk[M], s, inv, v;
+    int i;
     s = P[k * M + k] + r;
     if (!(s > 0.0f)) {
         return -1;
@@ -150,16 +152,18 @@ static int scalar_update(pose_ekf_t *ekf, int k, float y, float r)
     inv = 1.0f / s;
     for (i = 0; i < M; i++) {
         pk[i] = P[i * M + k];
+        kk[i] = pk[i] * inv;
+        ekf->x[VX + i] += kk[i] * y;
     }
-    for (i = 0; i < M; i++) {
-        const float ki = pk[i] * inv;
-        ekf->x[VX + i] += ki * y;
-        for (j = i; j < M; j++) {
-            const float v = P[i * M + j] - ki * pk[j];
-            P[i * M + j] = v;
-            P[j * M + i] = v;
-        }
-    }
+    /* P -= K pk', upper triangle written out (M = 6) and mirrored */
+#define SU(i, j) v = P[(i) * M + (j)] - kk[i] * pk[j]; P[(i) * M + (j)] = v; P[(j) * M + (i)] = v
+    SU(0, 0); SU(0, 1); SU(0, 2); SU(0, 3); SU(0, 4); SU(0, 5);
+    SU(1, 1); SU(1, 2); SU(1, 3); SU(1, 4); SU(1, 5);
+    SU(2, 2); SU(2, 3); SU(2, 4); SU(2, 5);
+    SU(3, 3); SU(3, 4); SU(3, 5);
+    SU(4, 4); SU(4, 5);
+    SU(5, 5);
+#undef SU
     return 0;
 }
 
@@ -211,19 +215,22 @@ static int decide(pose_ekf_t *ekf, float d2, uint32_t tick)
 
 /* Wheel update: z = [v, w L/2, 0] (mean and half difference of the rim speeds, no side slip),
  * h = [v_f, (w_gyro - b) L/2, v_lat] at the step's mean velocity and rate, applied when decide()
- * accepts it. Returns -1 when S is singular (nothing changed), else the accept flag. */
-static int wheel_update(pose_ekf_t *ekf, const float z[2], uint32_t tick)
+ * accepts it; s, c = sin, cos of the mid-step heading (its Jacobian taken as the end heading's); at rest the speed rows have the zero-velocity
+ * variance (the zero-velocity update). Returns -1 when S is singular (nothing changed), else the accept flag. */
+static int wheel_update(pose_ekf_t *ekf, const float z[2], float s, float c, int rest,
+                        float dt_s, uint32_t tick)
 {
     const pose_ekf_params_t *prm = &ekf->prm;
     const float inv_n = 1.0f / (float)ekf->n_acc;
     const float hb = prm->half_base_m;
     float *x = ekf->x;
     float *P = ekf->P;
-    float s, c, vxm, vym, vf, vlat;
+    const float r_v = rest ? prm->r_zupt_m2_s2 : prm->r_wheel[0];
+    const float r_lat = rest ? prm->r_zupt_m2_s2 : prm->r_wheel[2];
+    float vxm, vym, vf, vlat;
     float PHt[M][3], S[6], Si[9], y[3], det;
-    int i, j;
+    int i;
 
-    fw_sincosf(x[PHI], &s, &c);
     vxm = ekf->sum_v[0] * inv_n;
     vym = ekf->sum_v[1] * inv_n;
     vf = c * vxm + s * vym;
@@ -238,12 +245,12 @@ static int wheel_update(pose_ekf_t *ekf, const float z[2], uint32_t tick)
         PHt[i][1] = -hb * r[CB];
         PHt[i][2] = c * r[CVY] - s * r[CVX] - vf * r[CPHI];
     }
-    S[0] = c * PHt[CVX][0] + s * PHt[CVY][0] + vlat * PHt[CPHI][0] + prm->r_wheel[0];
+    S[0] = c * PHt[CVX][0] + s * PHt[CVY][0] + vlat * PHt[CPHI][0] + r_v;
     S[1] = -hb * PHt[CB][0];
     S[2] = c * PHt[CVX][2] + s * PHt[CVY][2] + vlat * PHt[CPHI][2];
     S[3] = -hb * PHt[CB][1] + prm->r_wheel[1];
     S[4] = -hb * PHt[CB][2];
-    S[5] = c * PHt[CVY][2] - s * PHt[CVX][2] - vf * PHt[CPHI][2] + prm->r_wheel[2];
+    S[5] = c * PHt[CVY][2] - s * PHt[CVX][2] - vf * PHt[CPHI][2] + r_lat;
     /* S = [[S0 S1 S2] [S1 S3 S4] [S2 S4 S5]]: inverse by cofactors */
     Si[0] = S[3] * S[5] - S[4] * S[4];
     Si[1] = S[2] * S[4] - S[1] * S[5];
@@ -270,19 +277,30 @@ static int wheel_update(pose_ekf_t *ekf, const float z[2], uint32_t tick)
             const float dx = PHt[i][0] * t0 + PHt[i][1] * t1 + PHt[i][2] * t2;
             x[VX + i] += dx;
             if (i <= CVY) {
+                /* the step's mean velocity moves with the state's: so does its displacement */
+                x[PX + i] += dx * dt_s;
                 ekf->undo[i] = ekf->quiet ? 0.0f : ekf->undo[i] + dx;
             }
         }
     }
-    for (i = 0; i < M; i++) {
-        const float k0 = PHt[i][0] * Si[0] + PHt[i][1] * Si[3] + PHt[i][2] * Si[6];
-        const float k1 = PHt[i][0] * Si[1] + PHt[i][1] * Si[4] + PHt[i][2] * Si[7];
-        const float k2 = PHt[i][0] * Si[2] + PHt[i][1] * Si[5] + PHt[i][2] * Si[8];
-        for (j = i; j < M; j++) {
-            const float v = P[i * M + j] - (k0 * PHt[j][0] + k1 * PHt[j][1] + k2 * PHt[j][2]);
-            P[i * M + j] = v;
-            P[j * M + i] = v;
+    {
+        float K[M][3], v;
+        for (i = 0; i < M; i++) {
+            K[i][0] = PHt[i][0] * Si[0] + PHt[i][1] * Si[3] + PHt[i][2] * Si[6];
+            K[i][1] = PHt[i][0] * Si[1] + PHt[i][1] * Si[4] + PHt[i][2] * Si[7];
+            K[i][2] = PHt[i][0] * Si[2] + PHt[i][1] * Si[5] + PHt[i][2] * Si[8];
         }
+        /* P -= K PHt', upper triangle written out (M = 6) and mirrored */
+#define WU(i, j) v = P[(i) * M + (j)] - (K[i][0] * PHt[j][0] + K[i][1] * PHt[j][1] + \
+                                         K[i][2] * PHt[j][2]); \
+                 P[(i) * M + (j)] = v; P[(j) * M + (i)] = v
+        WU(0, 0); WU(0, 1); WU(0, 2); WU(0, 3); WU(0, 4); WU(0, 5);
+        WU(1, 1); WU(1, 2); WU(1, 3); WU(1, 4); WU(1, 5);
+        WU(2, 2); WU(2, 3); WU(2, 4); WU(2, 5);
+        WU(3, 3); WU(3, 4); WU(3, 5);
+        WU(4, 4); WU(4, 5);
+        WU(5, 5);
+#undef WU
     }
     return 1;
 }
@@ -290,8 +308,8 @@ static int wheel_update(pose_ekf_t *ekf, const float z[2], uint32_t tick)
 int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uint32_t tick)
 {
     const pose_ekf_params_t *prm = &ekf->prm;
-    float z[2], s, c, inv_n;
-    int accept, rc = 0;
+    float z[2], s, c, inv_n, phi0;
+    int accept, rest, rc = 0;
 
     if (ekf->n_acc == 0u) {
         return 0;
@@ -299,12 +317,24 @@ int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uin
     inv_n = 1.0f / (float)ekf->n_acc;
     z[0] = v_m_s;
     z[1] = prm->half_base_m * w_rad_s;
-    /* the wheels' own displacement over the step, along the filter's heading */
+    /* The heading halfway through the step (the mean velocity's direction): the end heading
+     * turned back by half the step's rotation d, cos/sin of d to second/first order. */
     fw_sincosf(ekf->x[PHI], &s, &c);
+    {
+        const float d = -0.5f * dt_s * (ekf->sum_gyro * inv_n - ekf->x[BIAS]);
+        const float cd = 1.0f - 0.5f * d * d;
+        const float s_mid = s * cd + c * d;
+        c = c * cd - s * d;
+        s = s_mid;
+    }
+    /* the wheels' own displacement over the step */
     ekf->odo_since[0] += v_m_s * dt_s * c;
     ekf->odo_since[1] += v_m_s * dt_s * s;
 
-    accept = wheel_update(ekf, z, tick);
+    rest = fw_fabsf(z[0]) + fw_fabsf(z[1]) < prm->rest_speed_m_s &&
+           ekf->max_a2 < prm->rest_accel_m_s2 * prm->rest_accel_m_s2;
+    phi0 = ekf->x[PHI];
+    accept = wheel_update(ekf, z, s, c, rest, dt_s, tick);
     if (accept < 0) {
         clear_step(ekf);
         return -1;
@@ -316,17 +346,16 @@ int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uin
             ekf->odo_since[0] = 0.0f;
             ekf->odo_since[1] = 0.0f;
         }
-        /* at rest: zero velocity and zero turn rate (the gyro then reads its bias) */
-        if (fw_fabsf(z[0]) + fw_fabsf(z[1]) < prm->rest_speed_m_s &&
-            ekf->max_a2 < prm->rest_accel_m_s2 * prm->rest_accel_m_s2) {
-            rc |= scalar_update(ekf, CVX, -ekf->x[VX], prm->r_zupt_m2_s2);
-            rc |= scalar_update(ekf, CVY, -ekf->x[VY], prm->r_zupt_m2_s2);
+        /* at rest: zero turn rate too (the gyro then reads its bias) */
+        if (rest) {
             rc |= scalar_update(ekf, CB, ekf->sum_gyro * inv_n - ekf->x[BIAS],
                                 prm->r_zaru_rad2_s2 * inv_n);
         }
     }
-    /* magnetometer heading: the mean innovation of the step, variance r / n */
-    rc |= scalar_update(ekf, CPHI, ekf->sum_mag * inv_n, prm->r_mag_rad2 * inv_n);
+    /* magnetometer heading: the mean innovation of the step, less what the wheel update has
+     * moved the heading since, variance r / n */
+    rc |= scalar_update(ekf, CPHI, ekf->sum_mag * inv_n - (ekf->x[PHI] - phi0),
+                        prm->r_mag_rad2 * inv_n);
     clear_step(ekf);
     return rc;
 }

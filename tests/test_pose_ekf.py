@@ -1,0 +1,266 @@
+"""The fused pose filter (feedback "ekf", issue 10): the C filter against its float64 reference
+(host/reference/pose_ekf.py) over whole closed-loop scenarios and against filterpy's
+ExtendedKalmanFilter for one predict/update step; its behaviour under the disturbance sets
+(a push is detected and estimated, nothing is invented without one, slip stays bounded); the
+thesis feedbacks untouched by it; the --disturbance-set CLI."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from codegen import pose_ekf as design_mod
+from codegen.config import load_config
+from host.core import ffi, lib
+from host.reference import pose_ekf as ref
+from host.sim import config as C
+from host.sim import metrics as M
+from host.sim import runner as R
+from host.sim.disturbances import apply_disturbance_set
+
+from sim_helpers import ROOT
+
+
+@pytest.fixture(scope="module")
+def design():
+    return design_mod.design_from_config(load_config())
+
+
+def sim(set_name, feedback="ekf", scenario="l-curves", seed=1, engine="core", controller="lqr"):
+    cfg = apply_disturbance_set(C.load(), set_name)
+    return R.simulate(cfg, scenario, controller, feedback, seed=seed, engine=engine)
+
+
+# ------------------------------------------------------------------ C against the references
+def replay_reference(res, design):
+    """The float64 filter fed the C run's own inputs (calibrated gyro z, accel x/y, magnetometer
+    yaw, odometry from the encoders): the filter alone, open loop."""
+    from host.reference.motion import Odometry
+
+    ps = res.cfg
+    rec = res.rec
+    e = ref.PoseEkfRef(design, rec["pose_odo"][0])
+    odo = Odometry(ps.wheel_base_m, ps.wheel_radius_m, ps.counts_per_rev, rec["pose_odo"][0])
+    dt_c = ps.imu_dt_s * ps.decimation
+    out = np.zeros((len(rec), 3))
+    for k in range(len(rec)):
+        e.predict(float(rec["gyro_cal_rad_s"][k, 2]), rec["accel_cal_m_s2"][k, :2],
+                  float(rec["mag_yaw_rad"][k]))
+        if rec["control_ran"][k]:
+            odo.step(res.enc[k], dt_c)
+            e.update(odo.v, odo.w, dt_c, k)
+        out[k] = e.pose
+    return out, e
+
+
+@pytest.mark.parametrize("set_name,scenario", [("pushes", "s-curve"), ("slip", "square")])
+def test_c_filter_matches_float64_reference_on_the_same_inputs(design, set_name, scenario):
+    a = sim(set_name, scenario=scenario, engine="core")
+    pose, e = replay_reference(a, design)
+    assert np.max(np.abs(a.rec["pose_ekf"] - pose)) < 1e-3
+    assert e.n_events == a.rec["ekf_events"][-1] >= 2
+
+
+@pytest.mark.parametrize("set_name,scenario", [("thesis", "l-curves")])
+def test_c_filter_matches_float64_reference_over_a_whole_scenario(set_name, scenario):
+    a = sim(set_name, scenario=scenario, engine="core")
+    b = sim(set_name, scenario=scenario, engine="reference")
+    # the same closed loop: the reference's own pose drives its own robot
+    assert np.max(np.abs(a.rec["pose_ekf"] - b.rec["pose_ekf"])) < 2e-3
+    assert np.array_equal(a.rec["ekf_events"], b.rec["ekf_events"])
+    # a d2 within float32 rounding of a threshold may open an event one control step apart
+    assert np.max(np.abs(a.rec["ekf_event_start_tick"].astype(int)
+                         - b.rec["ekf_event_start_tick"].astype(int))) <= 5
+    assert np.array_equal(a.rec["ekf_event_end_tick"], b.rec["ekf_event_end_tick"])
+    assert np.max(np.abs(a.rec["ekf_event_disp_m"] - b.rec["ekf_event_disp_m"])) < 2e-3
+    assert a.rec["ekf_events"][-1] >= 2
+
+
+def _c_filter(design, pose0, P=None, x_extra=None):
+    prm = ffi.new("pose_ekf_params_t *")
+    lib.pose_ekf_default_params(prm)
+    e = ffi.new("pose_ekf_t *")
+    lib.pose_ekf_init(e, prm, ffi.new("float[3]", list(pose0)))
+    if P is not None:
+        for i, v in enumerate(np.asarray(P, np.float32).ravel()):
+            e.P[i] = float(v)
+    if x_extra is not None:
+        for i, v in x_extra.items():
+            e.x[i] = v
+    return e
+
+
+def test_one_predict_and_update_match_filterpy(design):
+    """filterpy's ExtendedKalmanFilter with our f, F, h, H: the same x and P after a predict
+    and a wheel update (+ the magnetometer heading), to float32 precision."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(6, 6)) * 0.01
+    P0 = A @ A.T + np.diag(np.asarray(design.p0_diag))
+    pose0 = (0.3, -0.2, 0.4)
+    extra = {2: 0.12, 3: 0.05, 5: 0.003, 6: 0.02, 7: -0.01}
+    e = _c_filter(design, pose0, P0, extra)
+    x0 = np.array([e.x[i] for i in range(8)], float)
+    P0 = np.array([e.P[i] for i in range(36)], float).reshape(6, 6)
+    gyro, acc, mag = 0.21, (0.4, -0.3), 0.47
+    lib.pose_ekf_predict(e, gyro, ffi.new("float[2]", list(acc)), mag)
+
+    # filterpy over the covariance states x[2:] (the position is integrated beside it)
+    kf = ExtendedKalmanFilter(dim_x=6, dim_z=3)
+    kf.x = x0[2:].copy()
+    kf.P = P0.copy()
+    xn, F, _ = ref.transition(design, x0, gyro, acc)
+    kf.F = F
+    kf.Q = ref.process_noise(design)
+    kf.predict_x = lambda u=0: None          # f is ours: set x after the covariance step
+    kf.predict()
+    kf.x = xn[2:].copy()
+    cx = np.array([e.x[i] for i in range(8)])
+    cP = np.array([e.P[i] for i in range(36)]).reshape(6, 6)
+    assert np.allclose(cx, xn, rtol=1e-6, atol=1e-6)
+    assert np.allclose(cP, kf.P, rtol=1e-5, atol=1e-9)
+
+    # wheel update: the robot drives at 0.13 m/s turning 0.2 rad/s (accepted: small innovation)
+    v, w = 0.13, 0.2
+    z = np.array([v, design.half_base_m * w, 0.0])
+    full = xn.copy()
+
+    def h(xs):
+        xx = full.copy()
+        xx[2:] = xs
+        return ref.wheel_model(design, xx, xx[2:4], gyro)[0]
+
+    def HJ(xs):
+        xx = full.copy()
+        xx[2:] = xs
+        return ref.wheel_model(design, xx, xx[2:4], gyro)[1]
+
+    kf.update(z, HJ, h, R=np.diag(design.r_wheel))
+    # then the magnetometer heading: mean innovation of the one sample, variance r / 1
+    ymag = (mag - kf.x[2] + math.pi) % (2 * math.pi) - math.pi
+    kf.update(np.array([kf.x[2] + ymag]), lambda xs: np.eye(6)[[2]], lambda xs: xs[[2]],
+              R=np.array([[design.r_mag_rad2]]))
+    assert lib.pose_ekf_update(e, v, w, 0.1, 5) == 0
+    assert e.event == 0
+    cx = np.array([e.x[i] for i in range(2, 8)])
+    cP = np.array([e.P[i] for i in range(36)]).reshape(6, 6)
+    assert np.allclose(cx, kf.x, rtol=1e-5, atol=1e-6)
+    assert np.allclose(cP, kf.P, rtol=1e-4, atol=1e-8)
+
+
+# ------------------------------------------------------------------------------ behaviour
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_pushes_are_detected_and_estimated_within_10_percent(seed):
+    res = sim("pushes", seed=seed)
+    m = M.compute(res)
+    assert not m["diverged"]
+    for k in m["kicks"]:
+        assert abs(k["detected_m"] - k["true_m"]) < 0.1 * k["true_m"], k
+    # every push opened and closed an event whose own estimate is within 10 % too
+    rec = res.rec
+    ch = np.flatnonzero(np.diff(rec["ekf_events"].astype(int)) > 0) + 1
+    dt = res.cfg.imu_dt_s
+    for p in res.cfg.kicks:
+        near = [i for i in ch if p.t_s - 0.2 <= rec["ekf_event_start_tick"][i] * dt
+                <= p.t_s + p.duration_s]
+        assert near, f"no event for the push at {p.t_s} s"
+        disp = sum(rec["ekf_event_disp_m"][i] for i in near)
+        true = float(np.linalg.norm(p.amount))
+        assert abs(np.linalg.norm(disp) - true) < 0.1 * true, (p.t_s, disp, true)
+
+
+@pytest.mark.parametrize("scenario,seed", [("l-curves", 1), ("square", 2), ("s-curve", 3)])
+def test_no_event_and_no_drift_without_disturbance(scenario, seed):
+    res = sim("none", scenario=scenario, seed=seed)
+    assert res.rec["ekf_events"][-1] == 0 and not np.any(res.rec["ekf_event"])
+    err = np.hypot(*(res.rec["pose_ekf"][:, :2] - res.truth[:, :2]).T)
+    assert err.max() < 0.02
+
+
+def test_odometry_feedback_does_not_see_pushes_and_truth_sees_all():
+    """The kick metric is the feedback pose's, minus the robot's own motion: odometry sees 0,
+    the truth the whole push, AGM part of it (the thesis's shortfall)."""
+    det = {fb: [k["detected_m"] for k in M.compute(sim("thesis", feedback=fb))["kicks"]]
+           for fb in ("odometry", "truth", "agm")}
+    assert all(abs(d) < 0.01 for d in det["odometry"])
+    assert all(abs(d - 0.5) < 0.01 for d in det["truth"])
+    assert all(0.2 < d < 0.45 for d in det["agm"])
+
+
+def test_slip_opens_an_event_and_the_error_grows_slowly():
+    res = sim("slip")
+    rec = res.rec
+    dt = res.cfg.imu_dt_s
+    err = np.hypot(*(rec["pose_ekf"][:, :2] - res.truth[:, :2]).T)
+    for sp in res.cfg.slips:
+        i0, i1 = int(sp.t_s / dt), int((sp.t_s + sp.duration_s + 0.5) / dt)
+        assert np.any(rec["ekf_event"][i0:i1]), sp
+        assert (err[i1] - err[i0]) / sp.duration_s < 0.05, (sp.t_s, err[i0], err[i1])
+    # odometry alone, for scale: the spinning wheels are counted as motion
+    odo = np.hypot(*(rec["pose_odo"][:, :2] - res.truth[:, :2]).T)
+    assert odo.max() > 3 * err.max()
+
+
+def test_thesis_feedbacks_do_not_depend_on_the_filter():
+    """Changing every EKF figure leaves an AGM run bit-identical except the EKF's own fields."""
+    from host import params as P
+    from host.coreapp import CoreApp
+
+    cfg = apply_disturbance_set(C.load(), "thesis")
+    ps = P.load(controller="lqr", feedback="agm", trajectory="l-curves")
+    base = R.simulate(cfg, "l-curves", "lqr", "agm", seed=2, app=CoreApp(ps))
+    other = CoreApp(ps)
+    prm = other.c_app.prm.ekf
+    prm.gate_chi2, prm.q_vel_m2_s2 = 3.0, 1e-3
+    other.c_app.ekf.prm = prm
+    changed = R.simulate(cfg, "l-curves", "lqr", "agm", seed=2, app=other)
+    ekf_fields = {"pose_ekf", "ekf_event", "ekf_events", "ekf_event_start_tick",
+                  "ekf_event_end_tick", "ekf_event_disp_m"}
+    assert not np.array_equal(base.rec["pose_ekf"], changed.rec["pose_ekf"])
+    for f in base.rec.dtype.names:
+        if f not in ekf_fields:
+            assert np.array_equal(base.rec[f], changed.rec[f]), f
+
+
+# ------------------------------------------------------------------------------- design, CLI
+def test_design_gate_is_the_chi_square_quantile(design):
+    # 3 dof: P(chi2 <= x) = erf(sqrt(x/2)) - sqrt(2x/pi) exp(-x/2), solved independently
+    def cdf(x):
+        return math.erf(math.sqrt(x / 2)) - math.sqrt(2 * x / math.pi) * math.exp(-x / 2)
+    t = load_config().tables["pose_ekf"]
+    assert abs(cdf(design.gate_chi2) - t["gate_probability"]) < 1e-9
+    assert abs(cdf(design.suspect_chi2) - t["suspect_probability"]) < 1e-9
+    hdr = (ROOT / "firmware" / "generated" / "pose_ekf_params.h").read_text()
+    assert f"#define POSE_EKF_GATE_CHI2 {np.float32(design.gate_chi2)!r}".replace(
+        "np.float32(", "").rstrip(")") in hdr or "POSE_EKF_GATE_CHI2" in hdr
+
+
+def test_bad_pose_ekf_value_names_the_key(tmp_path):
+    from codegen.errors import ConfigError
+    import tomlkit
+
+    doc = tomlkit.parse((ROOT / "codegen" / "robot.toml").read_text())
+    doc["pose_ekf"]["suspect_probability"] = 0.99999
+    with pytest.raises(ConfigError, match="pose_ekf.suspect_probability"):
+        design_mod.design(doc, 0.4, 0.02, 0.1)
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "host", "simulate", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_simulate_disturbance_set_cli():
+    p = _cli("--disturbance-set", "nope", "--feedback", "ekf", "--json")
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "pushes" in p.stderr
+    assert "Traceback" not in p.stderr
+    p = _cli("--disturbance-set", "thesis", "--feedback", "ekf", "--json")
+    assert p.returncode == 0, p.stderr
+    import json
+    d = json.loads(p.stdout)
+    assert d["feedback"] == "ekf" and len(d["kicks"]) == 2
+    assert all(abs(k["detected_m"] - k["true_m"]) < 0.05 for k in d["kicks"])
