@@ -37,7 +37,9 @@ ACCEL_ZVU_MAX = 32
 
 KF_MODES = ("steady", "recursive")
 CONTROLLERS = ("lqr", "klancar")            # index = FIRMWARE_DEFAULT_CONTROLLER value
-FEEDBACKS = ("odometry", "gm", "agm")       # index = FIRMWARE_DEFAULT_FEEDBACK value
+# index = feedback_mode_t = FIRMWARE_DEFAULT_FEEDBACK value; "truth" (3) is never a default
+FEEDBACKS = ("odometry", "gm", "agm", "truth", "ekf")
+DEFAULT_FEEDBACKS = tuple(f for f in FEEDBACKS if f != "truth")
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
 
@@ -774,10 +776,10 @@ def _firmware(data: Mapping, trajectories: Sequence[TrajectoryCfg]) -> FirmwareC
         raise ConfigError("firmware.default_trajectory", f"{traj!r} is not a trajectory in "
                           f"[trajectories] ({', '.join(names)})")
     fb = require_string(t, "default_feedback", w)
-    if fb not in FEEDBACKS:
+    if fb not in DEFAULT_FEEDBACKS:
         extra = " ('truth' exists only in simulation)" if fb == "truth" else ""
         raise ConfigError("firmware.default_feedback", f"must be one of "
-                          f"{', '.join(map(repr, FEEDBACKS))}, got {fb!r}{extra}")
+                          f"{', '.join(map(repr, DEFAULT_FEEDBACKS))}, got {fb!r}{extra}")
     return FirmwareCfg(default_trajectory=traj,
                        default_controller=require_string(t, "default_controller", w, CONTROLLERS),
                        default_feedback=fb)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 PROTO_VERSION = 2           # 2: leading delimiter on every frame, HEARTBEAT, command limits
-MAX_PAYLOAD = 240           # PROTO_MAX_PAYLOAD in protocol.h
+MAX_PAYLOAD = 250           # PROTO_MAX_PAYLOAD in protocol.h
 TRAJ_MAX_SEGMENTS = 32      # TRAJ_MAX_SEGMENTS in trajectory.h (the core's table size)
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -218,6 +218,13 @@ MESSAGES: tuple[Message, ...] = (
         _u8("controller", "controller_kind_t"),
         _u8("control_ran", "1 when this tick ran the 10 Hz control step"),
         _u8("saturated", "bit0: v clipped, bit1: w clipped"),
+        # the pose EKF (issue 10): its pose is pose_fb under feedback ekf; its events here
+        _u8("ekf_event", "bit 7: a push/slip event of the pose EKF is open; bits 0-6: the "
+            "last closed one's length in control steps (end tick = start + steps x "
+            "decimation; 127 = longer)"),
+        _u32("ekf_event_start_tick", doc="last closed push/slip event: opening sample"),
+        _f("ekf_event_disp_m", "m", "its displacement the wheels did not explain [dx, dy]", 2,
+           ("ekf_event_dx_m", "ekf_event_dy_m")),
     )),
     Message("ACK", 0x03, "fw->host", "answer to a command", (
         Field("cmd", "u8", doc="type of the command answered"),

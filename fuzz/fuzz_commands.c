@@ -234,7 +234,7 @@ static void judge(const proto_msg_t *cmd, const proto_msg_t *ack, app_state_t be
         break;
     }
     case PROTO_MSG_SET_FEEDBACK:
-        if (cmd->payload[PROTO_SET_FEEDBACK_FEEDBACK_OFF] > (uint8_t)FEEDBACK_TRUTH) {
+        if (cmd->payload[PROTO_SET_FEEDBACK_FEEDBACK_OFF] > (uint8_t)FEEDBACK_EKF) {
             check(status != PROTO_STATUS_OK, "an unknown feedback is refused");
             g_reason[R_FEEDBACK_BAD]++;
         }

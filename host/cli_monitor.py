@@ -479,8 +479,8 @@ def register(subparsers):
                    help="stop after S seconds (default: until Ctrl-C)")
     run = p.add_argument_group("run control (applied in this order before monitoring)")
     run.add_argument("--reset-fault", action="store_true", help="clear latched faults")
-    run.add_argument("--feedback", choices=("odometry", "gm", "agm", "truth"),
-                     help="select the feedback")
+    run.add_argument("--feedback", choices=("odometry", "gm", "agm", "truth", "ekf"),
+                     help="select the feedback (ekf: the fused odometry + inertial pose filter)")
     run.add_argument("--controller", choices=("lqr", "klancar"), help="select the controller")
     run.add_argument("--reinit", action="store_true",
                      help="re-initialise the estimate at the trajectory's start pose (or the "

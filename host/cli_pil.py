@@ -142,7 +142,7 @@ def register(subparsers):
                    help="l-curves | square | s-curve (default l-curves)")
     p.add_argument("--controller", default="lqr", metavar="NAME", help="lqr | klancar (default lqr)")
     p.add_argument("--feedback", default="agm", metavar="NAME",
-                   help="odometry | gm | agm | truth (default agm)")
+                   help="odometry | gm | agm | truth | ekf (default agm)")
     p.add_argument("--seed", type=int, default=None, metavar="N",
                    help="noise seed (default: sim.seed of the config)")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")

@@ -129,15 +129,18 @@ def test_one_predict_and_update_match_filterpy(design):
     z = np.array([v, design.half_base_m * w, 0.0])
     full = xn.copy()
 
-    def h(xs):
+    def model(xs):
+        # one sample in the step: its mean velocity is the state's, projected on the heading
+        # half a control step back
         xx = full.copy()
         xx[2:] = xs
-        return ref.wheel_model(design, xx, xx[2:4], gyro)[0]
+        return ref.wheel_model(design, xx, xx[2:4], gyro, ref.mid_heading(xx, gyro, 0.1))
+
+    def h(xs):
+        return model(xs)[0]
 
     def HJ(xs):
-        xx = full.copy()
-        xx[2:] = xs
-        return ref.wheel_model(design, xx, xx[2:4], gyro)[1]
+        return model(xs)[1]
 
     kf.update(z, HJ, h, R=np.diag(design.r_wheel))
     # then the magnetometer heading: mean innovation of the one sample, variance r / 1

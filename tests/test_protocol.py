@@ -157,7 +157,8 @@ def test_definition_check_refuses_inconsistencies(monkeypatch):
     monkeypatch.setattr(spec, "MESSAGES", spec.MESSAGES + (bad,))
     with pytest.raises(ValueError, match="unique"):
         spec.check()
-    big = spec.Message("BIG", 0x7F, "fw->host", "too long", (spec.Field("a", "f32", 61),))
+    big = spec.Message("BIG", 0x7F, "fw->host", "too long",
+                       (spec.Field("a", "u8", spec.MAX_PAYLOAD + 1),))
     monkeypatch.setattr(spec, "MESSAGES", spec.MESSAGES[:-1] + (big,))
     with pytest.raises(ValueError, match="exceed"):
         spec.check()
@@ -224,11 +225,11 @@ def test_frame_refuses_oversize_and_small_buffers():
     assert need == 10 + 3 + 1 + 1
     assert lib.proto_frame(m, out, need - 1) == 0
     assert lib.proto_frame(m, out, need) == need
-    m.len = 241
+    m.len = spec.MAX_PAYLOAD + 1
     assert lib.proto_frame(m, ffi.new("uint8_t[]", 512), 512) == 0
     assert lib.proto_frame(ffi.NULL, out, 64) == 0
     with pytest.raises(ValueError):
-        framing.frame(1, bytes(241))
+        framing.frame(1, bytes(spec.MAX_PAYLOAD + 1))
 
 
 # ---- messages, C <-> Python -------------------------------------------------------------------
@@ -420,8 +421,9 @@ def test_python_codec_refuses_bad_input():
         pack("START", seq=1, extra=2)
     with pytest.raises(ValueError):
         pack("START", seq=70000)
-    with pytest.raises(ValueError, match="at most 14 segments"):
-        pack("LOAD_TRAJECTORY", seq=1, start_pose=(0, 0, 0), segments=[(0, 1, 0, 0)] * 15)
+    most = spec.BY_NAME["LOAD_TRAJECTORY"].tail_max
+    with pytest.raises(ValueError, match=f"at most {most} segments"):
+        pack("LOAD_TRAJECTORY", seq=1, start_pose=(0, 0, 0), segments=[(0, 1, 0, 0)] * (most + 1))
     with pytest.raises(codec.ProtocolError, match="unknown message type"):
         unpack(0x7F, b"")
     with pytest.raises(codec.ProtocolError, match="payload of 3 bytes"):

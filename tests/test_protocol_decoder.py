@@ -22,7 +22,8 @@ def good_frames():
         st.integers(0, 65535).map(lambda s: framing.frame(*pack("START", seq=s))),
         st.tuples(st.integers(0, 65535), st.floats(width=32), st.floats(width=32)).map(
             lambda a: framing.frame(*pack("SPIN", seq=a[0], w_rad_s=a[1], duration_s=a[2]))),
-        st.lists(st.integers(0, 255), min_size=237, max_size=237).map(
+        st.lists(st.integers(0, 255), min_size=spec.BY_NAME["TELEMETRY"].max_len,
+                 max_size=spec.BY_NAME["TELEMETRY"].max_len).map(
             lambda b: framing.frame(spec.BY_NAME["TELEMETRY"].id, bytes(b))),
         st.lists(st.tuples(*[st.floats(width=32)] * 4), max_size=14).map(
             lambda segs: framing.frame(*pack("LOAD_TRAJECTORY", seq=1, start_pose=(0, 0, 0),
@@ -122,7 +123,7 @@ def test_each_failure_goes_to_its_counter():
         (lambda: bytearray(b"\x02\x11\x00"), "malformed"),                  # shorter than type+crc
         (lambda: bytearray(framing.frame(0x7F, b"")), "malformed"),         # unknown type
         (lambda: bytearray(framing.frame(spec.BY_NAME["START"].id, b"\x01")), "malformed"),
-        (lambda: bytearray(b"\x07" * 245 + b"\x00"), "overruns"),
+        (lambda: bytearray(b"\x07" * (framing.MAX_ENCODED + 1) + b"\x00"), "overruns"),
     ]:
         stream = bytes(make()) + f
         py, c = framing.Decoder(), CDecoder()

@@ -41,6 +41,8 @@ FIELD_MAP = {
     "v_ref_m_s": ("v_ref_m_s", None), "w_ref_rad_s": ("w_ref_rad_s", None), "e": ("e", None),
     "v_m_s": ("v_m_s", None), "w_rad_s": ("w_rad_s", None), "wheel_rad_s": ("wheel_rad_s", None),
     "saturated": ("saturated", None),
+    "ekf_event_start_tick": ("ekf_event_start_tick", None),
+    "ekf_event_disp_m": ("ekf_event_disp_m", None),
 }
 
 
@@ -55,10 +57,26 @@ def telemetry_to_record(p, rec) -> None:
     for name in rec.dtype.names:
         src = FIELD_MAP.get(name)
         if src is None:
-            rec[name] = np.nan
+            rec[name] = np.nan if rec[name].dtype.kind == "f" else 0
             continue
         v = p[src[0]]
         rec[name] = v[src[1]] if src[1] is not None else v
+    # the pose EKF's event byte: bit 7 open, bits 0-6 the last event's length in control steps
+    ev = int(p["ekf_event"])
+    rec["ekf_event"] = ev >> 7
+    rec["ekf_event_end_tick"] = rec["ekf_event_start_tick"] + (ev & 0x7F) * _decimation()
+
+
+def _decimation() -> int:
+    """rates.decimation of the shipped config (the firmware's own, from its headers)."""
+    global _DECIMATION
+    if _DECIMATION is None:
+        from codegen.config import load_config
+        _DECIMATION = load_config().rates.decimation
+    return _DECIMATION
+
+
+_DECIMATION = None
 
 
 class PilApp:

@@ -14,7 +14,7 @@
 #include "app.h"
 #include "protocol_msgs.h"     /* generated: PROTO_VERSION, PROTO_MSG_* ids, payload sizes */
 
-#define PROTO_MAX_PAYLOAD 240
+#define PROTO_MAX_PAYLOAD 250
 /* Worst-case encoded frame: type + payload + crc, COBS overhead, delimiter. */
 #define PROTO_MAX_FRAME (1 + PROTO_MAX_PAYLOAD + 2 + (1 + PROTO_MAX_PAYLOAD + 2) / 254 + 1 + 1)
 

@@ -9,6 +9,7 @@
 #include <string.h>
 #include "protocol.h"
 #include "design_info.h"
+#include "robot_params.h"
 #include "fw_math.h"
 
 #ifndef PROTO_BOARD_ID
@@ -205,6 +206,16 @@ void proto_pack_telemetry(const app_output_t *out, const imu_sample_t *raw,
     put_u8(msg, PROTO_TELEMETRY_CONTROLLER_OFF, out->controller);
     put_u8(msg, PROTO_TELEMETRY_CONTROL_RAN_OFF, out->control_ran);
     put_u8(msg, PROTO_TELEMETRY_SATURATED_OFF, out->ctrl.saturated);
+    {
+        /* pose EKF events: open flag in bit 7, the last one's length in control steps below */
+        const uint32_t steps = (out->ekf_event_end_tick - out->ekf_event_start_tick) /
+                               (uint32_t)RATE_CONTROL_DECIMATION;
+        put_u8(msg, PROTO_TELEMETRY_EKF_EVENT_OFF,
+               (uint8_t)((out->ekf_event ? 0x80u : 0u) | (steps > 127u ? 127u : steps)));
+    }
+    put_u32(msg, PROTO_TELEMETRY_EKF_EVENT_START_TICK_OFF, out->ekf_event_start_tick);
+    put_f32s(msg, PROTO_TELEMETRY_EKF_EVENT_DISP_M_OFF, out->ekf_event_disp_m,
+             PROTO_TELEMETRY_EKF_EVENT_DISP_M_N);
 }
 
 /* Payload length each command must have (the decoder already enforces it for received frames;
