@@ -53,7 +53,8 @@ def register(sub) -> None:
         "sensor models and disturbances around the C core (or its float64 reference).",
         epilog=SIM_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenario", default="l-curves", metavar="NAME",
-                   help="l-curves | square | s-curve (default l-curves)")
+                   help="l-curves | square | s-curve | l-curves-exp (6.2's experiment) "
+                   "(default l-curves)")
     p.add_argument("--controller", default="lqr", metavar="NAME",
                    help="lqr | klancar (default lqr)")
     p.add_argument("--feedback", default="agm", metavar="NAME",
@@ -108,7 +109,7 @@ def check_run_args(args):
     from host.sim import config as C
     from host.sim import runner as R
 
-    R.check_choice(args.scenario, C.SCENARIOS, "scenario")
+    R.check_choice(args.scenario, C.ALL_SCENARIOS, "scenario")
     R.check_choice(args.controller, C.CONTROLLERS, "controller")
     R.check_choice(args.feedback, C.FEEDBACKS, "feedback")
     if args.seed is not None and args.seed < 0:

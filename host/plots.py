@@ -19,7 +19,7 @@ from host.sim import disturbances as D  # noqa: E402
 from host.sim.metrics import wrap  # noqa: E402
 
 FB_LABEL = {"odometry": "Odometry", "gm": "Odometry$_{GM}$", "agm": "Odometry$_{AGM}$",
-            "truth": "true pose"}
+            "truth": "true pose", "ekf": "pose EKF"}
 DPI = 110
 
 

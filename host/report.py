@@ -14,6 +14,7 @@ import numpy as np
 
 from host import baselines as BL
 from host import plots
+from host import report_pose
 from host.errors import UserError
 from host.sim import config as C
 from host.sim import metrics as M
@@ -216,12 +217,22 @@ def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
     det = [k["detected_m"] for k in m["kicks"]]
     ideal = summary["ideal_level_kicks_m"]["l-curves"]
     if det and None not in det:
-        ok = all(0.3 <= d <= 0.5 for d in det)
+        # +-10 % of the thesis's 0.39 m: a wrong result misses it (0.3-0.5 m could not fail)
+        ok = all(abs(d - 0.39) <= 0.039 for d in det)
         rows.append(("Each 0.5 m kick is detected as about 0.39 m (d = 0.5 m/s^2, N = 5)",
                      "about 0.39 m for both kicks",
-                     "core: " + ", ".join(f"{d:.3f}" for d in det) + " m; same KF with an ideal "
-                     "level frame: " + ", ".join(f"{d:.3f}" for d in ideal) + " m",
-                     "holds" if ok else "differs: see 'Kick detection and the tilt filter' below"))
+                     "AGM feedback pose registered (kicks[].detected_m): "
+                     + ", ".join(f"{d:.3f}" for d in det) + " m",
+                     "holds (within 10 % of 0.39 m)" if ok else
+                     "does not hold (not within 10 % of 0.39 m)"))
+        rows.append(("The kick shortfall is lost in the discriminator and the ZVU",
+                     "information loss of the modified KF",
+                     "the same KF + discriminator + ZVU fed the push's acceleration alone (true "
+                     "tilt, no robot reaction): " + ", ".join(f"{d:.3f}" for d in ideal) + " m",
+                     "does not hold: they keep >= 90 % of the push; the loss is the robot's own "
+                     "recovery motion, integrated by the accelerometer and counted by the "
+                     "odometry as well (double counting)" if min(ideal) >= 0.45 else
+                     "holds (the discriminator/ZVU lose over 10 % of the push)"))
     fg = mets[("l-curves", "lqr", "gm")]["final_error_m"]
     fa = m["final_error_m"]
     if fg is not None and fa is not None:
@@ -246,8 +257,11 @@ def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
     lq = mets[("square", "lqr", "agm")]["rms_tracking_error_m"]
     kl = mets[("square", "klancar", "agm")]["rms_tracking_error_m"]
     if lq is not None and kl is not None:
-        rows.append(("Klancar slightly better than LQR on the square", "slightly better",
-                     f"RMS LQR {lq:.3f} m, Klancar {kl:.3f} m",
+        rows.append(("Klancar slightly better than LQR on the square (thesis: its higher e_y "
+                     "gain)", "slightly better",
+                     f"RMS LQR {lq:.3f} m, Klancar {kl:.3f} m; not a higher e_y gain: Klancar's "
+                     f"K_y {_gains(cfg)[1]:.2f} is below LQR's {_gains(cfg)[0]:.2f}: its lower "
+                     "gains react less to the AGM feedback's double-counted kick",
                      ("holds" if kl < lq - 0.005 else
                       "within 5 mm: no measurable difference" if abs(kl - lq) <= 0.005 else
                       "does not hold")))
@@ -262,6 +276,13 @@ def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
                  "holds" if km["max_abs_yaw_diff_after_2s_rad"] < 0.05 else
                  "does not hold (> 0.05 rad after 2 s)"))
     return rows
+
+
+def _gains(cfg) -> tuple[float, float]:
+    """e_y gains: LQR's K[1][1] (w per m of e_y) and Klancar's K_y at the LQR operating point."""
+    from codegen.design import build_design
+    d = build_design(cfg.base)
+    return float(d.lqr.K[1][1]), float(d.klancar_at_lqr_point.k_y)
 
 
 def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
@@ -321,8 +342,15 @@ def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
         "For comparison, the same accelerometer KF + discriminator + ZVU on the specific force "
         "de-rotated by the true tilt gives "
         + "; ".join(f"{sc}: " + ", ".join(f"{d:.3f}" for d in v) + " m" for sc, v in ideal.items())
-        + ". The rest of the 0.5 m is lost in the discriminator and the ZVU, as the thesis "
-          "says; its Simulink kick profile is not given, the shape used here is stated above.\n")
+        + ". So the discriminator and the ZVU are not where the push is lost (the thesis's "
+          "explanation): with the robot reacting, its own recovery acceleration passes the "
+          "discriminator (wheel lag), the accelerometer integrates it and the odometry counts "
+          "it too, and AGM's pose registers less of the push (kicks[].detected_m is the "
+          "feedback pose's change over the push minus the robot's own wheel motion). The match "
+          "with the thesis's 0.39 m is a coincidence of the 1 s sine: a 1.5 s sine push of the "
+          "same size is read as almost nothing, because the ZVU fires at its mid-push zero "
+          "crossing of the acceleration. Its Simulink kick profile is not given, the shape used "
+          "here is stated above.\n")
 
     def fig(key, caption, thesis):
         p = figs[key]
@@ -378,6 +406,7 @@ def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
                  f"{summary['baselines_yaw'][sc][n]['final_abs_rad']:.4f}" for sc in C.SCENARIOS]
         add(f"| {n} | " + " | ".join(cells) + " |")
     add("")
+    add(report_pose.section(cfg.path, seeds=(summary["seed"],)))
     add("## LQR vs Klancar\n")
     add("| scenario | feedback | LQR RMS (m) | Klancar RMS (m) | LQR final (m) | Klancar final (m) "
         "| LQR saturated | Klancar saturated |")

@@ -20,7 +20,8 @@ from host.errors import UserError
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = ROOT / "codegen" / "robot.toml"
 
-SCENARIOS = ("l-curves", "square", "s-curve", "l-curves-exp")
+SCENARIOS = ("l-curves", "square", "s-curve")                 # the thesis's simulations (6.1)
+ALL_SCENARIOS = SCENARIOS + ("l-curves-exp",)                 # + the 6.2 experiment's L-curves
 CONTROLLERS = P.CONTROLLERS
 FEEDBACKS = P.FEEDBACKS
 KICK_PROFILES = ("sine", "bang-bang", "trapezoid", "impulse")

@@ -97,7 +97,7 @@ def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
     """One closed-loop run. `app` replaces the core (any object with start/step/run and
     .params.decimation), for tests. estimator: the core's attitude estimator by name
     (estimator_names(); None: the config's)."""
-    check_choice(scenario, C.SCENARIOS, "scenario")
+    check_choice(scenario, C.ALL_SCENARIOS, "scenario")
     check_choice(controller, C.CONTROLLERS, "controller")
     check_choice(feedback, C.FEEDBACKS, "feedback")
     check_choice(engine, ENGINES, "engine")
