@@ -30,7 +30,8 @@ from scipy.stats import chi2
 from . import config as cc
 from .errors import ConfigError
 
-KEYS = ("accel_noise_std_m_s2", "gyro_noise_std_rad_s", "gyro_bias_walk_rad_s_sqrt_s", "accel_bias_walk_m_s2_sqrt_s",
+KEYS = ("accel_noise_std_m_s2", "gyro_noise_std_rad_s", "gyro_bias_walk_rad_s_sqrt_s",
+        "accel_bias_walk_m_s2_sqrt_s",
         "wheel_speed_std_m_s", "lateral_speed_std_m_s",
         "zupt_speed_std_m_s", "gate_probability", "suspect_probability", "quiet_probability",
         "rest_speed_m_s", "rest_accel_m_s2", "end_updates", "max_event_s", "p0_diag")
@@ -105,7 +106,8 @@ def design(tables: Mapping, wheel_base_m: float, dt_s: float, control_dt_s: floa
         q_head_rad2=(s_g * dt_s) ** 2, q_bias_rad2_s2=s_bw * s_bw * dt_s,
         q_accel_bias_m2_s4=s_ab * s_ab * dt_s, r_wheel=r_wheel,
         r_mag_rad2=r_mag, r_zupt_m2_s2=s_z * s_z, r_zaru_rad2_s2=s_g * s_g,
-        gate_chi2=float(chi2.ppf(p_gate, 3)), suspect_chi2=float(chi2.ppf(p_sus, 3)), quiet_chi2=float(chi2.ppf(p_q, 3)),
+        gate_chi2=float(chi2.ppf(p_gate, 3)), suspect_chi2=float(chi2.ppf(p_sus, 3)),
+        quiet_chi2=float(chi2.ppf(p_q, 3)),
         rest_speed_m_s=num("rest_speed_m_s", minimum=0.0, maximum=1.0),
         rest_accel_m_s2=num("rest_accel_m_s2", minimum=0.0, maximum=10.0),
         half_base_m=hb, p0_diag=p0, end_updates=end, max_event_updates=max(1, max_updates))

@@ -223,8 +223,8 @@ def test_shipped_config_loads_with_thesis_defaults():
     assert cfg.lqr.q_diag == (1.0, 50.0, 0.0) and cfg.lqr.r_diag == (1.0, 1.0)
     assert (cfg.klancar.zeta, cfg.klancar.g) == (0.6, 40.0)
     assert (cfg.yaw_kf.q, cfg.yaw_kf.r) == (0.01, 0.025)
-    assert [t.name for t in cfg.trajectories] == ["l-curves", "square", "s-curve"]
-    assert [t.ident for t in cfg.trajectories] == ["L_CURVES", "SQUARE", "S_CURVE"]
+    assert [t.name for t in cfg.trajectories] == ["l-curves", "square", "s-curve", "l-curves-exp"]
+    assert [t.ident for t in cfg.trajectories] == ["L_CURVES", "SQUARE", "S_CURVE", "L_CURVES_EXP"]
     assert len(cfg.input_hash) == 16 and int(cfg.input_hash, 16) >= 0
     # The hash is of the file bytes: one changed byte changes it.
     raw = DEFAULT.read_bytes()

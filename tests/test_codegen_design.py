@@ -267,4 +267,4 @@ def test_build_design_from_shipped_config():
     np.testing.assert_allclose(d.lqr.K, [[1.0, 0.0, 0.0], [0.0, 7.0711, 1.1892]], atol=5e-5)
     np.testing.assert_allclose(d.yaw_kf.K[:, 0], [0.05869, -0.08678], atol=1e-5)
     assert d.accel_kf.solution is None
-    assert [t.index for t in d.trajectories] == [0, 1, 2]
+    assert [t.index for t in d.trajectories] == [0, 1, 2, 3]

@@ -210,7 +210,7 @@ def test_header_values(texts, design):
     assert "#define ROBOT_ENCODER_COUNTS_PER_REV 4800.0f" in r
     assert "#define RATE_CONTROL_DECIMATION 5" in r
     t = texts["trajectories.h"]
-    assert "#define TRAJ_COUNT 3" in t
+    assert "#define TRAJ_COUNT 4" in t
     assert "#define FIRMWARE_DEFAULT_TRAJECTORY TRAJ_ID_L_CURVES" in t
     assert "#define FIRMWARE_DEFAULT_FEEDBACK 2" in t
 
@@ -391,7 +391,7 @@ def test_json_schema(capsys, design):
     assert np.shape(j["tilt_kf"]["K"]) == (4, 2)
     assert j["accel_kf"]["K"] is None and j["accel_kf"]["observability_rank"] == 1
     assert j["input_hash"] == design.input_hash
-    assert list(j["trajectories"]) == ["l-curves", "square", "s-curve"]
+    assert list(j["trajectories"]) == ["l-curves", "square", "s-curve", "l-curves-exp"]
     assert j["trajectories"]["l-curves"]["segments"][1] == pytest.approx(
         [np.pi / 2, 9.0, 0.1, 0.0])
     assert j == json.loads(json.dumps(design_json(design)))

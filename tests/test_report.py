@@ -39,10 +39,12 @@ def test_report_writes_figures_metrics_and_markdown(report):
     assert "Thesis claims against this simulation" in md and "**Thesis:**" in md
     assert "x-io Fusion" in md and "Madgwick" in md and "Mahony" in md
     m = json.loads((out / "metrics.json").read_text())
-    assert m["seed"] == 2 and m["engine"] == "core" and len(m["runs"]) == 24
+    fbs = ("odometry", "gm", "agm", "truth", "ekf")
+    assert m["seed"] == 2 and m["engine"] == "core" and len(m["runs"]) == 3 * 2 * len(fbs)
     assert {(x["scenario"], x["controller"], x["feedback"]) for x in m["runs"]} == {
         (s, c, f) for s in ("l-curves", "square", "s-curve") for c in ("lqr", "klancar")
-        for f in ("odometry", "gm", "agm", "truth")}
+        for f in fbs}
+    assert "## The fused pose filter" in md and "Assumptions" in md
     # progress: one line per step on stderr, the last names the report
     lines = r.stderr.strip().splitlines()
     assert lines[0].startswith("[ 1/") and "report.md" in lines[-1]

@@ -118,9 +118,16 @@ def test_metrics_on_constructed_records(tmp_path):
     assert m["saturated_fraction"] == 0.0
     (k,) = m["kicks"]
     assert k["t"] == 3.0 and k["true_m"] == pytest.approx(0.5)
-    assert k["detected_m"] == pytest.approx(0.4, abs=1e-6)
-    assert k["detected_xy_m"] == pytest.approx([0.24, 0.32], abs=1e-6)
+    # the feedback pose moved with the robot's own (wheel) motion only: it registered nothing
+    # (but 1 % of its 0.2 m: the fake moves 0.01 rad off its heading, sideways for a wheel)
+    assert k["detected_m"] == pytest.approx(0.0, abs=2.5e-3)
+    assert k["accel_channel_m"] == pytest.approx(0.4, abs=1e-6)
     assert k["peak_accel_m_s2"] == pytest.approx(2 * math.pi * 0.5, abs=1e-5)
+    # a feedback pose that registered 60 % of the kick beside the wheel motion reads 0.3 m
+    res.rec["pose_fb"][i:, :2] += [0.18, 0.24]
+    (k,) = M.compute(res)["kicks"]
+    assert k["detected_m"] == pytest.approx(0.3, abs=2.5e-3)
+    assert k["detected_xy_m"] == pytest.approx([0.18, 0.24], abs=2.5e-3)
     res.rec["saturated"][::10] = 1
     assert M.compute(res)["saturated_fraction"] == pytest.approx(0.5, abs=0.01)
     json.dumps(m)                                                   # JSON-ready

@@ -168,7 +168,8 @@ class PoseEkfRef:
         self.quiet = accept and not self.event and self.d2 <= d.quiet_chi2
         if accept:
             dx = self._kalman(H, y, R)
-            x[PX:PY + 1] += dx[0:2] * dt_c      # the step's displacement moves with its mean velocity
+            # the step's displacement moves with its mean velocity
+            x[PX:PY + 1] += dx[0:2] * dt_c
             self.undo = np.zeros(2) if self.quiet else self.undo + dx[0:2]
             if self.quiet:
                 self.acc_pos = x[PX:PY + 1].copy()

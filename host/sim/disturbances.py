@@ -161,13 +161,15 @@ def apply_disturbance_set(cfg, name: str):
         for i, ev in enumerate(cc.require_list(t, "kicks", w) if "kicks" in t else []):
             d = f"{w}.kicks[{i}]"
             if not isinstance(ev, dict):
-                raise ConfigError(d, "must be an inline table { t_s, dx_m, dy_m, duration_s, profile }")
+                raise ConfigError(d, "must be an inline table "
+                                  "{ t_s, dx_m, dy_m, duration_s, profile }")
             cc.reject_unknown(ev, ("t_s", "dx_m", "dy_m", "duration_s", "profile"), d)
             kicks.append(Pulse(cc.require_number(ev, "t_s", d, minimum=0.0),
                                cc.require_number(ev, "duration_s", d, exclusive_minimum=0.0,
                                                  maximum=10.0),
                                cc.require_string(ev, "profile", d, KICK_PROFILES),
-                               np.array([cc.require_number(ev, "dx_m", d, minimum=-10.0, maximum=10.0),
+                               np.array([cc.require_number(ev, "dx_m", d, minimum=-10.0,
+                                                           maximum=10.0),
                                          cc.require_number(ev, "dy_m", d, minimum=-10.0,
                                                            maximum=10.0)])))
         kicks.sort(key=lambda k: k.t_s)
@@ -179,7 +181,8 @@ def apply_disturbance_set(cfg, name: str):
         for i, ev in enumerate(cc.require_list(t, "turns", w) if "turns" in t else []):
             d = f"{w}.turns[{i}]"
             if not isinstance(ev, dict):
-                raise ConfigError(d, "must be an inline table { t_s, angle_rad, duration_s, profile }")
+                raise ConfigError(d, "must be an inline table "
+                                  "{ t_s, angle_rad, duration_s, profile }")
             cc.reject_unknown(ev, ("t_s", "angle_rad", "duration_s", "profile"), d)
             turns.append(Pulse(cc.require_number(ev, "t_s", d, minimum=0.0),
                                cc.require_number(ev, "duration_s", d, exclusive_minimum=0.0,
@@ -196,7 +199,8 @@ def apply_disturbance_set(cfg, name: str):
             slips.append(Pulse(cc.require_number(ev, "t_s", d, minimum=0.0),
                                cc.require_number(ev, "duration_s", d, exclusive_minimum=0.0,
                                                  maximum=60.0), "box",
-                               np.array([cc.require_number(ev, "right", d, minimum=0.0, maximum=1.0),
+                               np.array([cc.require_number(ev, "right", d, minimum=0.0,
+                                                           maximum=1.0),
                                          cc.require_number(ev, "left", d, minimum=0.0,
                                                            maximum=1.0)])))
         start_err = (np.array(cc.require_number_list(t, "start_pose_error", w, length=3,

@@ -4,14 +4,15 @@
  * State x = [p_x, p_y, v_x, v_y, phi, b, b_ax, b_ay] (nav position m, nav velocity m/s, heading
  * rad unwrapped, gyro z bias rad/s, accelerometer x/y bias m/s^2 in the body frame). No sensor
  * measures the position and it drives no other state, so it is the integral of the velocity and
- * the covariance P covers x[2..7] only (6 x 6; a velocity correction is not carried back into
- * the position integrated before it). Predict at the IMU rate with the gravity-free nav acceleration
- * (body accelerometer x/y turned by the filter's heading) and the gyro z rate (pose_ekf_predict); at the control rate correct with the wheel rim speeds
- * (right, left) plus the no-side-slip constraint, the mean magnetometer heading innovation and,
- * at rest, zero velocity and zero turn rate (pose_ekf_update). A chi-square gate on the wheel
- * innovation detects a push or a wheel slip: while it trips the wheels are not used (the
- * inertial side is trusted), and the event's start, end and the displacement the wheels did
- * not explain are kept. Matrices and noise figures: firmware/generated/pose_ekf_params.h
+ * the covariance P covers x[2..7] only (6 x 6; a wheel update moves the step's displacement
+ * with its mean velocity). Predict at the IMU rate with the body accelerometer x/y turned into
+ * nav by the filter's heading and the gyro z rate (pose_ekf_predict); at the control rate correct
+ * with the wheel rim speeds (as their mean and half difference) plus the no-side-slip constraint
+ * (tighter at rest: the zero-velocity update, with zero turn rate), then with the step's mean
+ * magnetometer heading innovation (pose_ekf_update). A chi-square gate on the wheel innovation
+ * detects a push or a wheel slip: while it trips the wheels are not used (the inertial side is
+ * trusted), and the event's start, end and the displacement the wheels did not explain are
+ * kept. Matrices and noise figures: firmware/generated/pose_ekf_params.h
  * (codegen/pose_ekf.py). Static, no malloc, fw_math only. */
 #ifndef POSE_EKF_H
 #define POSE_EKF_H
@@ -23,7 +24,7 @@
 
 typedef struct {
     float dt_s;                 /* IMU period */
-    float q_vel_m2_s2;          /* process noise added per predict: velocity (accelerometer noise) */
+    float q_vel_m2_s2;          /* process noise per predict: velocity (accelerometer noise) */
     float q_head_rad2;          /* heading (gyro noise) */
     float q_bias_rad2_s2;       /* gyro bias random walk */
     float q_accel_bias_m2_s4;   /* accelerometer bias random walk */
@@ -65,7 +66,8 @@ typedef struct {
     uint8_t event;              /* 1 while a push/slip event is open */
     float d2;                   /* last wheel innovation's Mahalanobis distance squared */
     uint8_t quiet;              /* the update being applied is quiet */
-    float undo[2];              /* velocity corrections of the wheel updates since the last quiet one */
+    float undo[2];              /* velocity corrections of the wheel updates since the last
+                                 * quiet one */
     float acc_pos[2];           /* position after the last quiet wheel update */
     float odo_since[2];         /* wheel displacement since then */
     float ev_start_pos[2];

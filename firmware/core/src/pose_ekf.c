@@ -215,8 +215,9 @@ static int decide(pose_ekf_t *ekf, float d2, uint32_t tick)
 
 /* Wheel update: z = [v, w L/2, 0] (mean and half difference of the rim speeds, no side slip),
  * h = [v_f, (w_gyro - b) L/2, v_lat] at the step's mean velocity and rate, applied when decide()
- * accepts it; s, c = sin, cos of the mid-step heading (its Jacobian taken as the end heading's); at rest the speed rows have the zero-velocity
- * variance (the zero-velocity update). Returns -1 when S is singular (nothing changed), else the accept flag. */
+ * accepts it; s, c = sin, cos of the mid-step heading (the Jacobian takes it as the state's);
+ * at rest the speed rows have the zero-velocity variance (the zero-velocity update). Returns -1
+ * when S is singular (nothing changed), else the accept flag. */
 static int wheel_update(pose_ekf_t *ekf, const float z[2], float s, float c, int rest,
                         float dt_s, uint32_t tick)
 {
