@@ -237,9 +237,13 @@ def test_design_gate_is_the_chi_square_quantile(design):
     t = load_config().tables["pose_ekf"]
     assert abs(cdf(design.gate_chi2) - t["gate_probability"]) < 1e-9
     assert abs(cdf(design.suspect_chi2) - t["suspect_probability"]) < 1e-9
+    # the header the firmware is built with carries the same numbers (as float32)
+    import re
     hdr = (ROOT / "firmware" / "generated" / "pose_ekf_params.h").read_text()
-    assert f"#define POSE_EKF_GATE_CHI2 {np.float32(design.gate_chi2)!r}".replace(
-        "np.float32(", "").rstrip(")") in hdr or "POSE_EKF_GATE_CHI2" in hdr
+    for name, want in (("GATE_CHI2", design.gate_chi2), ("SUSPECT_CHI2", design.suspect_chi2),
+                       ("QUIET_CHI2", design.quiet_chi2)):
+        got = float(re.search(rf"#define POSE_EKF_{name} ([0-9.e+-]+)f", hdr).group(1))
+        assert got == pytest.approx(want, rel=1e-6), name
 
 
 def test_bad_pose_ekf_value_names_the_key(tmp_path):
