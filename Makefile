@@ -17,7 +17,7 @@ CORE_FP     := $(shell cat firmware/core/core.flags)
 CORE_INC    := -Ifirmware/core/include -I$(GEN)
 CORE_SRCS   := $(wildcard firmware/core/src/*.c)
 
-.PHONY: all main venv generate core-check core test report fuzz clean help firmware-skipped arm-toolchain
+.PHONY: all main venv generate check-generated core-check core test test-fast twin-test report evaluate fuzz clean help firmware-skipped arm-toolchain
 
 all: main
 
@@ -43,13 +43,35 @@ endif
 # Before firmware.mk's own prerequisites, so the check runs first.
 flash-ready flash mps2 qemu-test bench: arm-toolchain
 
-report: $(GEN_STAMP)
-	$(PY) -m host report --out build/report
+# The report is a file with real prerequisites: `make` reruns the ~27 s simulation only when the
+# headers, the config, the C core or the host code changed.
+REPORT     := build/report/report.md
+REPORT_IN  := $(GEN_STAMP) $(CONFIG) $(CORE_SRCS) $(wildcard firmware/core/include/*.h) \
+              $(wildcard $(GEN)/*.h) firmware/core/core.flags $(wildcard host/cdef/*.h) \
+              $(shell find host codegen -name '*.py' -not -path '*/__pycache__/*' 2>/dev/null) \
+              $(wildcard host/simc/*) $(wildcard build/evaluate/evaluate.json)
+
+# REPORT_SWEEP=full: the report's sweep section on the full grid with 20 seeds (default reduced)
+REPORT_SWEEP ?= reduced
+$(REPORT): $(REPORT_IN)
+	NWMR_EVAL_DATA=$(EVAL_DATA) $(PY) -m host report --out build/report --sweep $(REPORT_SWEEP)
+
+# Every estimator and baseline on the recordings with truth (a few minutes; not part of `make`):
+# writes build/evaluate/evaluate.json, which the next `make report` shows as a table.
+EVAL_DATA ?= ../shared/data/broad-dev
+evaluate: $(GEN_STAMP)
+	$(PY) -m host evaluate $(EVAL_DATA) --out build/evaluate/evaluate.json
+
+report: $(REPORT)
 
 help:
 	@echo "make            main job: codegen, firmware image, closed-loop demo and report"
-	@echo "make report     only the closed-loop simulation report (build/report/)"
-	@echo "make test       all tests (pytest)"
+	@echo "make report     only the closed-loop simulation report (build/report/);"
+	@echo "                REPORT_SWEEP=full for the full sweep section (default reduced)"
+	@echo "make evaluate   score every estimator and baseline on EVAL_DATA (default ../shared/data/broad-dev)"
+	@echo "make test       all tests (pytest; first checks firmware/generated/ is what the config renders)"
+	@echo "make test-fast  the quick subset: no slow, QEMU or socket tests (under a minute)"
+	@echo "make twin-test  the K64F image on the board twin (python -m host twin)"
 	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
 	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"
 	@echo "make flash-ready / flash / mps2 / qemu-test / bench   firmware targets"
@@ -65,11 +87,18 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 # Regenerate the headers when the config or the generator changed.
-$(GEN_STAMP): $(STAMP) $(CONFIG) $(wildcard codegen/*.py) $(wildcard codegen/templates/*.j2)
+$(GEN_STAMP): $(STAMP) $(CONFIG) $(wildcard codegen/*.py) $(wildcard codegen/templates/*.j2) $(wildcard $(GEN)/*.h)
 	$(PY) -m codegen --config $(CONFIG) --out $(GEN)
 	touch $@
 
 generate: $(GEN_STAMP)
+
+# Fails when firmware/generated/ is not byte for byte what the config renders (a hand edit, or a
+# config change without `make generate`), and overwrites nothing: `make test` and CI run it
+# before anything could regenerate (when it passes, a later regeneration rewrites no file).
+check-generated: $(STAMP)
+	@$(PY) -m codegen --config $(CONFIG) --out $(GEN) --check || { \
+	  echo "make: $(GEN)/ is not what $(CONFIG) renders (hand-edited or stale headers; nothing was overwritten): run 'make generate' (python -m codegen) to regenerate them, then commit" >&2; exit 1; }
 
 core-check: $(GEN_STAMP)
 	@mkdir -p build/core-check
@@ -83,8 +112,17 @@ core: $(GEN_STAMP)
 
 # The emulated-target tests (QEMU replay, PIL) run against build/mps2/*.elf: build them first
 # whenever the ARM toolchain is there, so a C change never meets a stale image.
-test: $(GEN_STAMP) $(if $(HAVE_ARM_GCC),flash-ready mps2,firmware-skipped)
+test: check-generated $(if $(HAVE_ARM_GCC),flash-ready mps2,firmware-skipped)
 	$(PY) -m pytest
+
+# The board twin: build/k64f/firmware.elf run unchanged on the emulated FRDM-K64F (host/twin;
+# needs unicorn, in the dev extras). `make test` runs the same tests (they skip without unicorn).
+twin-test: $(GEN_STAMP) flash-ready
+	$(PY) -m pytest tests/test_twin.py
+
+# The quick subset (pytest markers in tests/conftest.py): no slow, QEMU or socket tests.
+test-fast: check-generated
+	$(PY) -m pytest -m "not slow and not qemu and not socket"
 
 # libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang): two
 # harnesses (whole streams; fuzzed payloads in valid frames), branch coverage of protocol.c,

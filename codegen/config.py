@@ -17,9 +17,9 @@ board) report errors in the same style::
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -27,6 +27,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .errors import ConfigError
+from .tomlcompat import tomllib
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "robot.toml"
 
@@ -292,6 +293,7 @@ RANGES: dict[str, Range] = {
     "lqr.r_diag[i]": Range(1e-6, 1e6, "", "LQR input weight"),
     "lqr.v_r_m_s": Range(-5.0, 5.0, "m/s", "operating-point speed"),
     "lqr.w_r_rad_s": Range(-20.0, 20.0, "rad/s", "operating-point turn rate"),
+    "lqr.schedule_v_min_m_s": Range(1e-3, 5.0, "m/s", "lowest speed of the gain schedule"),
     "klancar.zeta": Range(0.01, 10.0, "", "damping ratio"),
     "klancar.g": Range(0.001, 1e4, "", "gain g of (3.16)"),
     "yaw_kf.q": _VAR, "yaw_kf.r": _VAR_MEAS, "yaw_kf.p0_diag[i]": _VAR,
@@ -415,6 +417,11 @@ class LqrCfg:
     v_r_m_s: float
     w_r_rad_s: float
     discrete: bool
+    # gain scheduling over (v_r, w_r) (codegen/lqr.design_schedule); optional keys, off by default
+    schedule: bool = False
+    schedule_v_min_m_s: float = 0.02
+    schedule_v_points: int = 5
+    schedule_w_points: int = 9
 
 
 @dataclass(frozen=True)
@@ -498,12 +505,12 @@ class Config:
     trajectories: tuple[TrajectoryCfg, ...]
     firmware: FirmwareCfg
     source_name: str = "robot.toml"     # file name only: the banner must not depend on the path
-    sha256: str = ""                    # of the config bytes, full hex
+    sha256: str = ""                    # of the canonical design tables (design_hash), full hex
     tables: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def input_hash(self) -> str:
-        """First 16 hex digits of the sha256 of the config bytes (DESIGN_INPUT_HASH)."""
+        """First 16 hex digits of :func:`design_hash` (DESIGN_INPUT_HASH, the boot hash)."""
         return self.sha256[:16]
 
     def trajectory(self, name: str) -> TrajectoryCfg:
@@ -559,7 +566,8 @@ def _limits(data: Mapping) -> LimitsCfg:
 
 def _lqr(data: Mapping) -> LqrCfg:
     t = require_table(data, "lqr")
-    reject_unknown(t, ("q_diag", "r_diag", "v_r_m_s", "w_r_rad_s", "discrete"), "lqr")
+    reject_unknown(t, ("q_diag", "r_diag", "v_r_m_s", "w_r_rad_s", "discrete", "schedule",
+                       "schedule_v_min_m_s", "schedule_v_points", "schedule_w_points"), "lqr")
     q = require_number_list(t, "q_diag", "lqr", length=3)
     for i, v in enumerate(q):
         if v < 0.0:
@@ -575,7 +583,17 @@ def _lqr(data: Mapping) -> LqrCfg:
     return LqrCfg(q_diag=q, r_diag=r,  # type: ignore[arg-type]
                   v_r_m_s=_ranged(t, "v_r_m_s", "lqr"),
                   w_r_rad_s=_ranged(t, "w_r_rad_s", "lqr"),
-                  discrete=require_bool(t, "discrete", "lqr"))
+                  discrete=require_bool(t, "discrete", "lqr"),
+                  schedule=require_bool(t, "schedule", "lqr") if "schedule" in t else False,
+                  schedule_v_min_m_s=(_ranged(t, "schedule_v_min_m_s", "lqr",
+                                              exclusive_minimum=0.0)
+                                      if "schedule_v_min_m_s" in t else 0.02),
+                  schedule_v_points=(require_int(t, "schedule_v_points", "lqr", minimum=2,
+                                                 maximum=16)
+                                     if "schedule_v_points" in t else 5),
+                  schedule_w_points=(require_int(t, "schedule_w_points", "lqr", minimum=2,
+                                                 maximum=32)
+                                     if "schedule_w_points" in t else 9))
 
 
 def _klancar(data: Mapping) -> KlancarCfg:
@@ -786,11 +804,34 @@ def _firmware(data: Mapping, trajectories: Sequence[TrajectoryCfg]) -> FirmwareC
 
 
 OWNED_TABLES = ("robot", "rates", "limits", "lqr", "klancar", "yaw_kf", "tilt_kf", "accel_kf",
-                "calibration", "trajectories", "firmware")
+                "fusion", "calibration", "trajectories", "firmware")
+
+
+#: Top-level tables only the host reads (simulation, the host side of the link): not part of the
+#: design hash, so a new seed or a host timeout neither marks the headers stale nor changes the
+#: firmware's boot hash.
+HOST_ONLY_TABLES = ("sim", "link")
+
+
+def design_hash(data: Mapping) -> str:
+    """sha256 (hex) of the canonical form of the tables the firmware is built from: every
+    top-level table except :data:`HOST_ONLY_TABLES`, as compact JSON with sorted keys. Comments,
+    key order, whitespace and number spelling (``1e3`` / ``1000.0``) do not change it; every
+    value the firmware's headers come from does (an integer and a float are kept apart)."""
+    def plain(v: Any) -> Any:
+        if hasattr(v, "isoformat"):                 # TOML dates and times
+            return {"toml-datetime": v.isoformat()}
+        raise TypeError(f"cannot hash a {type(v).__name__}")
+
+    tables = {k: v for k, v in data.items() if k not in HOST_ONLY_TABLES}
+    blob = json.dumps(tables, sort_keys=True, separators=(",", ":"), ensure_ascii=False,
+                      default=plain)
+    return hashlib.sha256(blob.encode("utf-8")).hexdigest()
 
 
 def parse_config(data: Mapping, *, source_name: str = "robot.toml", raw: bytes = b"") -> Config:
-    """Validate a parsed TOML document; ``raw`` are the file bytes the input hash is taken of.
+    """Validate a parsed TOML document (``raw``, the file bytes, is accepted for the callers that
+    have them; the input hash is :func:`design_hash` of ``data``).
 
     Raises
     ------
@@ -804,7 +845,7 @@ def parse_config(data: Mapping, *, source_name: str = "robot.toml", raw: bytes =
         klancar=_klancar(data), yaw_kf=_yaw_kf(data), tilt_kf=_tilt_kf(data),
         accel_kf=_accel_kf(data), calibration=_calibration(data), trajectories=trajectories,
         firmware=_firmware(data, trajectories), source_name=source_name,
-        sha256=hashlib.sha256(raw).hexdigest(), tables=dict(data))
+        sha256=design_hash(data), tables=dict(data))
 
 
 def load_config(path: str | Path | None = None) -> Config:

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__, kalman, klancar, lqr
+from . import __version__, attitude, kalman, klancar, lqr
 from .config import Config, check_soft_iron
 from .errors import ConfigError
 from .trajectories import Trajectory, normalise
@@ -24,6 +24,7 @@ class Design:
     accel_kf: kalman.KfDesign
     trajectories: tuple[Trajectory, ...]
     generator_version: str = __version__
+    lqr_schedule: lqr.LqrSchedule | None = None   # gain table over (v_r, w_r), lqr.schedule
 
     @property
     def input_hash(self) -> str:
@@ -50,6 +51,7 @@ def build_design(cfg: Config) -> Design:
         tilt_kf=kalman.design_tilt(cfg.tilt_kf, dt),
         accel_kf=kalman.design_accel(cfg.accel_kf, dt),
         trajectories=tuple(normalise(t, i) for i, t in enumerate(cfg.trajectories)),
+        lqr_schedule=lqr.schedule_from_config(cfg),
     )
     validate_design(d)
     return d
@@ -70,6 +72,7 @@ def validate_design(d: Design) -> None:
             if not np.all(np.abs(e) < 1.0):
                 raise ConfigError(f"{name}.q", "steady-state filter error dynamics unstable")
     check_soft_iron(d.config.calibration.mag_soft_iron_inv, "calibration.mag_soft_iron_inv")
+    attitude.design_from_config(d.config)       # [fusion]: raises ConfigError on a bad key
     arrays = [d.lqr.K, d.yaw_kf.K, d.tilt_kf.K]
     if not all(np.all(np.isfinite(a)) for a in arrays):
         raise ConfigError("lqr", "a designed gain is not finite")
@@ -164,4 +167,12 @@ def design_json(d: Design) -> dict[str, Any]:
         "firmware": {"default_trajectory": cfg.firmware.default_trajectory,
                      "default_controller": cfg.firmware.default_controller,
                      "default_feedback": cfg.firmware.default_feedback},
+        "fusion": _fusion_json(cfg),
     }
+
+
+def _fusion_json(cfg: Config) -> dict[str, Any]:
+    """[fusion]: the estimator and qkf's design at the IMU rate (codegen/attitude.py)."""
+    from dataclasses import asdict
+    q = attitude.design_from_config(cfg)
+    return {"estimator": attitude.fusion_config(cfg).estimator, "qkf": asdict(q)}

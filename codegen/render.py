@@ -2,7 +2,8 @@
 
 Rules the headers follow (see STYLE.md):
 
-* a banner first: generator version, config file name, sha256 of the config bytes (16 hex),
+* a banner first: generator version, config file name, the design hash (16 hex of the sha256 of
+  the canonical firmware tables, codegen.config.design_hash),
   template name, "do not edit"; no timestamp, so rendering twice gives identical bytes;
 * floats as float32 literals that round-trip exactly (:func:`fmt_f32`): the shortest
   ``%.<p>g`` (p <= 9) of the float32 value that a C compiler reads back to the same float32,
@@ -28,6 +29,7 @@ import jinja2
 import numpy as np
 
 from .config import CONTROLLERS, FEEDBACKS
+from . import attitude
 from .design import Design
 from .kalman import KfDesign
 from . import pose_ekf
@@ -118,7 +120,7 @@ def robot_context(d: Design) -> dict[str, Any]:
 
 
 def lqr_context(d: Design) -> dict[str, Any]:
-    return {"lqr": d.lqr, "cfg": d.config}
+    return {"lqr": d.lqr, "cfg": d.config, "sched": d.lqr_schedule}
 
 
 def klancar_context(d: Design) -> dict[str, Any]:
@@ -196,6 +198,7 @@ RENDERERS: tuple[Renderer, ...] = (
     from_template("trajectories.h", "trajectories.h.j2", trajectories_context),
     from_template("design_info.h", "design_info.h.j2", design_info_context),
     from_template("pose_ekf_params.h", "pose_ekf_params.h.j2", lambda d: pose_ekf.context(d)),
+    from_template("qkf_params.h", "qkf_params.h.j2", attitude.qkf_context),
     _protocol,
 )
 

@@ -53,7 +53,8 @@ def register(sub) -> None:
         "sensor models and disturbances around the C core (or its float64 reference).",
         epilog=SIM_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenario", default="l-curves", metavar="NAME",
-                   help="l-curves | square | s-curve | l-curves-exp (6.2's experiment) "
+                   help="a trajectory of the config: l-curves | square | s-curve (the "
+                   "thesis's) | figure-eight | s-curve-fast | l-curves-exp (6.2's experiment) "
                    "(default l-curves)")
     p.add_argument("--controller", default="lqr", metavar="NAME",
                    help="lqr | klancar (default lqr)")
@@ -85,6 +86,9 @@ def register(sub) -> None:
         "results.", epilog=REPORT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("--out", metavar="DIR", default="build/report",
                    help="output folder (default build/report)")
+    r.add_argument("--sweep", default="reduced", metavar="LEVEL",
+                   help="sweep section (Fig. 4 Q-tuning, fixed vs scheduled LQR vs Klancar): "
+                   "reduced (default, a few seeds) | full (20 seeds, larger grid) | none")
     _common(r)
     r.set_defaults(func=run_report)
 
@@ -109,7 +113,6 @@ def check_run_args(args):
     from host.sim import config as C
     from host.sim import runner as R
 
-    R.check_choice(args.scenario, C.ALL_SCENARIOS, "scenario")
     R.check_choice(args.controller, C.CONTROLLERS, "controller")
     R.check_choice(args.feedback, C.FEEDBACKS, "feedback")
     if args.seed is not None and args.seed < 0:
@@ -118,6 +121,7 @@ def check_run_args(args):
     if getattr(args, "disturbance_set", None) is not None:
         from host.sim.disturbances import apply_disturbance_set
         cfg = apply_disturbance_set(cfg, args.disturbance_set)
+    R.check_choice(args.scenario, C.scenario_names(cfg), "scenario")
     plot_dir = None
     if args.plot is not None:
         from host.report import ensure_dir
@@ -197,5 +201,11 @@ def _check_log_path(path):
 def run_report(args) -> int:
     from host import report
 
+    from host import report_sweep
+
+    if args.sweep not in report_sweep.LEVELS:
+        raise UserError(f"--sweep must be one of {', '.join(report_sweep.LEVELS)}, "
+                        f"got {args.sweep!r}")
     report.build(args.config, args.out, args.seed)
+    report_sweep.append_to_report(args.config, args.out, args.sweep)
     return 0

@@ -25,6 +25,7 @@ def _enum_names(enum: str, prefix: str) -> tuple[str, ...]:
 
 CONTROLLERS = _enum_names("controller_kind_t", "CONTROLLER_")     # index = controller_kind_t
 FEEDBACKS = _enum_names("feedback_mode_t", "FEEDBACK_")           # index = feedback_mode_t
+ESTIMATORS = _enum_names("estimator_kind_t", "ESTIMATOR_")        # index = estimator_kind_t
 APP_IDLE, APP_RUNNING, APP_DONE, APP_FAULT = (
     _enum_names("app_state_t", "APP_").index(s) for s in ("idle", "running", "done", "fault"))
 _FAULT = {name: bit for bit, name in _names.fault_bits().items()}
@@ -37,7 +38,7 @@ FAULT_ENCODER, FAULT_MOTOR, FAULT_LINK, FAULT_INPUT = (
 OUTPUT_FIELDS = (
     ("tick", "u4", ()), ("t_s", "f", ()), ("control_ran", "u1", ()), ("state", "u1", ()),
     ("feedback", "u1", ()), ("controller", "u1", ()), ("faults", "u4", ()),
-    ("roll_rad", "f", ()), ("pitch_rad", "f", ()), ("yaw_rad", "f", ()),
+    ("roll_rad", "f", ()), ("pitch_rad", "f", ()), ("yaw_rad", "f", ()), ("quat", "f", (4,)),
     ("gyro_bias_rad_s", "f", ()), ("mag_yaw_rad", "f", ()), ("gyro_yaw_rad", "f", ()),
     ("gyro_cal_rad_s", "f", (3,)), ("accel_cal_m_s2", "f", (3,)), ("mag_cal", "f", (3,)),
     ("accel_nav_m_s2", "f", (2,)), ("accel_disp_m", "f", (2,)),
@@ -102,6 +103,9 @@ class ParamSet:
     trajectory: str
     trajectory_start: np.ndarray
     trajectory_segments: np.ndarray  # N x 4: turn_rad, duration_s, v_m_s, w_rad_s
+    estimator: str = "qkf"          # "thesis" | "qkf" (ESTIMATORS)
+    qkf: dict | None = None         # qkf_params_t fields at imu_dt_s (codegen.attitude)
+    lqr_schedule: object | None = None   # codegen.lqr.LqrSchedule when lqr.schedule, else None
 
     def with_(self, **kw) -> "ParamSet":
         return replace(self, **kw)
@@ -116,25 +120,39 @@ def _choice(value, options, what):
 def load(config_path: str | Path | None = None, *, controller: str | None = None,
          feedback: str | None = None, trajectory: str | None = None,
          yaw_mode: str | None = None, tilt_mode: str | None = None,
-         imu_dt_s: float | None = None) -> ParamSet:
+         imu_dt_s: float | None = None, control: bool = True,
+         estimator: str | None = None) -> ParamSet:
     """ParamSet from a config file (default: the shipped codegen/robot.toml).
 
     Overrides: controller, feedback ('truth' allowed), trajectory name, yaw/tilt KF mode
-    ('steady' | 'recursive'), and the IMU sample time (filter matrices re-derived for it).
-    Config mistakes raise UserError with the dotted key."""
+    ('steady' | 'recursive'), the IMU sample time (filter matrices and the qkf gains
+    re-derived for it) and the attitude estimator ('thesis' | 'qkf'; None: [fusion]).
+    control=False skips the LQR design and the python-control import (about 1.3 s) for tools
+    that never run the controller (replay, evaluate): K is then zero (feedforward only; the
+    core evaluates the controller even when idle, so NaN would fault it): never start a run
+    with such a ParamSet. Config mistakes raise UserError with the dotted key."""
     from codegen.config import load_config
     from codegen.errors import CodegenError
-    from codegen import kalman, lqr
+    from codegen import attitude, kalman
     from codegen.trajectories import normalise
 
     dt = None if imu_dt_s is None else float(imu_dt_s)
     try:
         cfg = load_config(config_path)
         dt = cfg.rates.imu_dt_s if dt is None else dt
-        lqr_design = lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s)
+        if control:
+            from codegen import lqr
+
+            K = np.asarray(lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s).K, float)
+            lqr_sched = lqr.schedule_from_config(cfg) if cfg.lqr.schedule else None
+        else:
+            K = np.zeros((2, 3))
+            lqr_sched = None
         yaw_d = kalman.design_yaw(cfg.yaw_kf, dt)
         tilt_d = kalman.design_tilt(cfg.tilt_kf, dt)
         accel_d = kalman.design_accel(cfg.accel_kf, dt)
+        fusion = attitude.fusion_config(cfg)
+        qkf_d = attitude.design_qkf(fusion, dt, cfg.robot.gravity_m_s2)
     except CodegenError as exc:
         raise UserError(str(exc)) from None
     except OSError as exc:
@@ -162,7 +180,7 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
         v_max_m_s=cfg.limits.v_max_m_s, w_max_rad_s=cfg.limits.w_max_rad_s,
         controller=_choice(controller or cfg.firmware.default_controller, CONTROLLERS, "controller"),
         feedback=_choice(feedback or cfg.firmware.default_feedback, FEEDBACKS, "feedback"),
-        K=np.asarray(lqr_design.K, float), klancar_zeta=cfg.klancar.zeta, klancar_g=cfg.klancar.g,
+        K=K, klancar_zeta=cfg.klancar.zeta, klancar_g=cfg.klancar.g,
         yaw_model=kf(yaw_d, yaw_mode == "steady"),
         tilt_model=kf(tilt_d, tilt_mode == "steady"),
         accel_model=kf(accel_d, False),
@@ -174,4 +192,7 @@ def load(config_path: str | Path | None = None, *, controller: str | None = None
         mag_heading_offset_rad=cal.mag_heading_offset_rad,
         trajectory=traj, trajectory_start=np.asarray(tr.start, float),
         trajectory_segments=np.asarray(tr.segments, float).reshape(-1, 4),
+        estimator=_choice(estimator or fusion.estimator, ESTIMATORS, "estimator"),
+        qkf=qkf_d.c_params(),
+        lqr_schedule=lqr_sched,
     )

@@ -69,8 +69,14 @@ def cfg(tmp_path):
 # ---- magnetometer ---------------------------------------------------------------------------
 
 def test_mag_near_1e202_is_refused_not_written(cfg, tmp_path):
-    """The case seen: hard iron 1.5e201 written with exit 0 (field inf, residual NaN)."""
+    """The case seen: hard iron 1.5e201 written with exit 0 (field inf, residual NaN). The shared
+    CSV reader (codegen.csvlog) now refuses such cells; values inside float32 but far beyond the
+    sensor still reach the fit and its check."""
     csv = write_csv(tmp_path / "huge.csv", "mx,my,mz", spin(1e202 / 22))
+    for argv in (["--write-config"], ["--json"], []):
+        refused(host_main, ["calibrate", "mag", "--csv", str(csv), "--config", str(cfg), *argv],
+                cfg, "float32 range")
+    csv = write_csv(tmp_path / "large.csv", "mx,my,mz", spin(1e30 / 22))
     for argv in (["--write-config"], ["--json"], []):
         refused(host_main, ["calibrate", "mag", "--csv", str(csv), "--config", str(cfg), *argv],
                 cfg, "magnetometer")
@@ -202,7 +208,11 @@ def test_non_finite_offsets_are_refused_even_without_write(cfg, tmp_path):
                                     "--config", str(cfg)])):
         rc, out, err = run(main, argv)
         assert rc == 2 and out == "" and len(err.splitlines()) == 1, (out, err)
-        assert "not finite" in err
+        assert "float32 range" in err          # the shared CSV reader refuses such cells first
+    with np.errstate(over="ignore"):
+        fit = cal.fit_gyro_offset(rows)         # the fit itself, fed directly: its check refuses
+    with pytest.raises(CalibrationError, match="not finite"):
+        cal.check_gyro_offset(fit)
 
 
 def test_check_functions_return_the_forced_warning():

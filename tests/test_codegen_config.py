@@ -223,14 +223,21 @@ def test_shipped_config_loads_with_thesis_defaults():
     assert cfg.lqr.q_diag == (1.0, 50.0, 0.0) and cfg.lqr.r_diag == (1.0, 1.0)
     assert (cfg.klancar.zeta, cfg.klancar.g) == (0.6, 40.0)
     assert (cfg.yaw_kf.q, cfg.yaw_kf.r) == (0.01, 0.025)
-    assert [t.name for t in cfg.trajectories] == ["l-curves", "square", "s-curve", "l-curves-exp"]
-    assert [t.ident for t in cfg.trajectories] == ["L_CURVES", "SQUARE", "S_CURVE", "L_CURVES_EXP"]
+    # the [trajectories.*] tables in file order: the thesis's three first, then issue 11's and
+    # 6.2's experiment (read from the TOML itself, so a trajectory added to the config is counted)
+    names = list(C.load_toml(DEFAULT)[0]["trajectories"])
+    assert names[:3] == ["l-curves", "square", "s-curve"]
+    assert {"figure-eight", "s-curve-fast", "l-curves-exp"} <= set(names)
+    assert [t.name for t in cfg.trajectories] == names
+    assert [t.ident for t in cfg.trajectories] == [n.upper().replace("-", "_") for n in names]
     assert len(cfg.input_hash) == 16 and int(cfg.input_hash, 16) >= 0
-    # The hash is of the file bytes: one changed byte changes it.
+    # The hash is of the canonical design tables (tests/test_design_hash.py), not the bytes: a
+    # trailing newline keeps it, a changed firmware value changes it.
     raw = DEFAULT.read_bytes()
     data, _ = C.load_toml(DEFAULT)
-    other = C.parse_config(data, raw=raw + b"\n")
-    assert other.input_hash != cfg.input_hash
+    assert C.parse_config(data, raw=raw + b"\n").input_hash == cfg.input_hash
+    data["lqr"] = dict(data["lqr"], v_r_m_s=0.2)
+    assert C.parse_config(data, raw=raw).input_hash != cfg.input_hash
 
 
 def test_trajectory_name_clash_in_c(tmp_path):

@@ -51,6 +51,18 @@ def feedback_displacement(pose_fb: np.ndarray, pose_odo: np.ndarray, ctl: np.nda
     return (pose_fb[k[-1], :2] - pose_fb[k[0], :2]) - own
 
 
+_PEAK: dict[tuple, float] = {}
+
+
+def _peak_accel(p) -> float:
+    """dist.peak_accel(p), cached by the pulse (a sweep meets the same kicks every run)."""
+    key = (p.t_s, p.duration_s, p.profile, tuple(np.asarray(p.amount, float).tolist()))
+    v = _PEAK.get(key)
+    if v is None:
+        v = _PEAK[key] = round(dist.peak_accel(p), 6)
+    return v
+
+
 def compute(res) -> dict:
     """Metrics of a host.sim.runner.SimResult as a JSON-ready dict."""
     cfg = res.cfg
@@ -109,7 +121,7 @@ def compute(res) -> dict:
                       "detected_m": None if diverged else _finite(d @ u),
                       "detected_xy_m": None if diverged else [_finite(d[0]), _finite(d[1])],
                       "accel_channel_m": None if diverged else _finite(a @ u),
-                      "peak_accel_m_s2": round(dist.peak_accel(p), 6)})
+                      "peak_accel_m_s2": _peak_accel(p)})
     out["kicks"] = kicks
 
     ang = None
