@@ -223,10 +223,13 @@ def test_shipped_config_loads_with_thesis_defaults():
     assert cfg.lqr.q_diag == (1.0, 50.0, 0.0) and cfg.lqr.r_diag == (1.0, 1.0)
     assert (cfg.klancar.zeta, cfg.klancar.g) == (0.6, 40.0)
     assert (cfg.yaw_kf.q, cfg.yaw_kf.r) == (0.01, 0.025)
-    assert [t.name for t in cfg.trajectories][:3] == ["l-curves", "square", "s-curve"]  # thesis
-    assert [t.name for t in cfg.trajectories][3:] == ["figure-eight", "s-curve-fast"]  # issue 11
-    assert [t.ident for t in cfg.trajectories] == ["L_CURVES", "SQUARE", "S_CURVE", "FIGURE_EIGHT",
-                                                   "S_CURVE_FAST"]
+    # the [trajectories.*] tables in file order: the thesis's three first, then issue 11's and
+    # 6.2's experiment (read from the TOML itself, so a trajectory added to the config is counted)
+    names = list(C.load_toml(DEFAULT)[0]["trajectories"])
+    assert names[:3] == ["l-curves", "square", "s-curve"]
+    assert {"figure-eight", "s-curve-fast", "l-curves-exp"} <= set(names)
+    assert [t.name for t in cfg.trajectories] == names
+    assert [t.ident for t in cfg.trajectories] == [n.upper().replace("-", "_") for n in names]
     assert len(cfg.input_hash) == 16 and int(cfg.input_hash, 16) >= 0
     # The hash is of the canonical design tables (tests/test_design_hash.py), not the bytes: a
     # trailing newline keeps it, a changed firmware value changes it.

@@ -35,6 +35,7 @@ def elfs():
     ("s-curve", "lqr", "odometry", None),
     ("l-curves", "lqr", "agm", "thesis"),
     ("square", "klancar", "gm", "qkf"),
+    ("l-curves", "lqr", "ekf", None),   # the fused pose filter (issue 10) drives the robot
 ])
 def test_whole_scenario_is_bit_identical(elfs, scenario, controller, feedback, estimator):
     """None: the compiled default ([fusion] estimator, qkf); else selected in the replay input."""

@@ -62,6 +62,27 @@ def test_fast_loop_on_the_general_sensor_path(tmp_path):
         _compare(cfg, "l-curves", "lqr", fb, seed=7)
 
 
+@pytest.mark.parametrize("dset,scenario,feedback", [
+    ("pushes", "l-curves", "ekf"), ("slip", "s-curve", "ekf"),
+    ("exp-l-curves", "l-curves-exp", "agm"), ("exp-s-curve", "s-curve", "ekf"),
+    ("far-start", "square", "ekf")])
+def test_fast_loop_on_the_disturbance_sets(dset, scenario, feedback):
+    """The pose EKF's disturbance sets (trapezoid / impulse pushes, wheel slip windows, extra
+    turns, a known far start) through the C plant equal the NumPy plant's."""
+    from host.sim.disturbances import apply_disturbance_set
+
+    cfg = apply_disturbance_set(C.load(), dset)
+    if dset == "pushes":
+        assert {k.profile for k in cfg.kicks} >= {"trapezoid", "impulse"}
+    if dset == "slip":
+        assert cfg.slips
+    if dset == "exp-s-curve":
+        assert cfg.turn is not None and cfg.extra_turns
+    fast, slow = _compare(cfg, scenario, "lqr", feedback, seed=5)
+    for f in ("pose_ekf", "ekf_events", "ekf_event"):
+        np.testing.assert_allclose(fast.rec[f], slow.rec[f], err_msg=f, **F32)
+
+
 def test_fast_loop_without_disturbances(tmp_path):
     cfg = load_with(tmp_path, {"sim.kicks.enabled": False,
                                "sim.angular_disturbance.enabled": False})

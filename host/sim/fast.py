@@ -8,7 +8,9 @@ increments (host/sim/disturbances.DisturbanceTable, cached: it does not depend o
 C plant follows host/sim/plant.Plant.advance and SensorSet.imu operation for operation, slope
 and motor field included (its general path reduces to the level one by exact zeros and ones),
 so the truth and sensor streams equal the Python plant's to libm rounding and the core sees the
-same float32 samples. host/sim/runner.simulate(..., plant="python") keeps the Python plant as
+same float32 samples. A disturbance set's extra turns and trapezoid / impulse pushes arrive as
+DisturbanceTable increments like the others; its wheel slip windows as the table's grip arrays
+(any_slip); its start_known starts the core from the true pose as runner.simulate does. host/sim/runner.simulate(..., plant="python") keeps the Python plant as
 the reference this path is checked against (tests/test_sim_fast.py).
 
 Designs are cached by their inputs (config text, controller, feedback, trajectory, overrides):
@@ -97,13 +99,15 @@ _DIST: dict[tuple, DisturbanceTable] = {}
 
 def disturbances(cfg: C.SimConfig, n: int) -> DisturbanceTable:
     """The run's DisturbanceTable, shared by every run with the same pulses and length."""
-    key = (_pulse_key(cfg.turn), tuple(_pulse_key(k) for k in cfg.kicks), n, cfg.substeps,
-           cfg.imu_dt_s)
+    key = (_pulse_key(cfg.turn), tuple(_pulse_key(k) for k in cfg.kicks),
+           tuple(_pulse_key(t) for t in cfg.extra_turns), tuple(_pulse_key(s) for s in cfg.slips),
+           n, cfg.substeps, cfg.imu_dt_s)
     tb = _DIST.get(key)
     if tb is None:
         if len(_DIST) >= 64:
             _DIST.pop(next(iter(_DIST)))
-        tb = _DIST[key] = DisturbanceTable(cfg.turn, cfg.kicks, n, cfg.substeps, cfg.imu_dt_s)
+        tb = _DIST[key] = DisturbanceTable(cfg.turn, cfg.kicks, n, cfg.substeps, cfg.imu_dt_s,
+                                           extra_turns=cfg.extra_turns, slips=cfg.slips)
     return tb
 
 
@@ -179,10 +183,15 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
     kick_vel = np.ascontiguousarray(dist.kick_vel)
     turn_inc = np.ascontiguousarray(dist.turn_inc)
     kick_inc = np.ascontiguousarray(dist.kick_inc)
+    grip_sub = np.ascontiguousarray(dist.grip)          # slip windows (a disturbance set's)
+    grip_smp = np.ascontiguousarray(dist.grip_smp)
 
     _, prm, cseg, nseg, start = _prepared(params)
     app = ffi.new("app_t *")
-    if lib.app_init(app, prm, ffi.new("float[3]", [float(v) for v in ref0])) != 0:
+    # the core starts from the trajectory start unless the disturbance set says it knows the
+    # true start (runner.simulate's rule)
+    core0 = pose0 if getattr(cfg, "start_known", False) else ref0
+    if lib.app_init(app, prm, ffi.new("float[3]", [float(v) for v in core0])) != 0:
         raise ValueError("app_init rejected the parameters")
     if lib.app_load_trajectory(app, start, cseg, nseg) != 0:
         raise ValueError("app_load_trajectory rejected the trajectory")
@@ -191,12 +200,15 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
     p.n = n
     p.use_truth = 1 if feedback == "truth" else 0
     p.any_turn, p.any_kick = int(dist.any_turn), int(dist.any_kick)
+    p.any_slip = int(dist.any_slip)
     keep = (mean_fac, t_smp, e_smp, ang_fac, turn_inc, kick_inc, kick_vel, gyro_err,
-            accel_err, mag_err, z)
+            accel_err, mag_err, z, grip_sub, grip_smp)
     p.mean_fac, p.t_smp, p.e_smp, p.ang_fac = (_dbl(ffi, a) for a in keep[:4])
     p.turn_inc = _dbl(ffi, turn_inc) if dist.any_turn else ffi.NULL
     p.kick_inc = _dbl(ffi, kick_inc) if dist.any_kick else ffi.NULL
     p.kick_vel = _dbl(ffi, kick_vel)
+    p.grip_sub = _dbl(ffi, grip_sub) if dist.any_slip else ffi.NULL
+    p.grip_smp = _dbl(ffi, grip_smp) if dist.any_slip else ffi.NULL
     p.gyro_err, p.accel_err, p.mag_err = (_dbl(ffi, a) for a in keep[7:10])
 
     imu = np.zeros((n, 9))

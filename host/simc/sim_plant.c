@@ -74,11 +74,16 @@ static void plant_advance(const sim_plant_t *p, const sim_buffers_t *b, const do
     uint32_t j, q;
 
     for (j = 0; j < M; j++) {
-        const double rim0 = (c[0] + p->mean_fac[j] * dw[0]) * p->rgrip[0];
-        const double rim1 = (c[1] + p->mean_fac[j] * dw[1]) * p->rgrip[1];
-        const double v = 0.5 * (rim0 + rim1);
-        double dphi = (rim0 - rim1) * p->h_over_L;
+        double rim0 = (c[0] + p->mean_fac[j] * dw[0]) * p->rgrip[0];
+        double rim1 = (c[1] + p->mean_fac[j] * dw[1]) * p->rgrip[1];
+        double v, dphi;
         double phi_end, phi_mid, chord, dx, dy;
+        if (p->any_slip) {      /* Plant.advance: rim * dist.grip (slip windows) */
+            rim0 = rim0 * p->grip_sub[2u * (j0 + j)];
+            rim1 = rim1 * p->grip_sub[2u * (j0 + j) + 1u];
+        }
+        v = 0.5 * (rim0 + rim1);
+        dphi = (rim0 - rim1) * p->h_over_L;
         if (p->any_turn) {
             dphi = dphi + p->turn_inc[j0 + j];
         }
@@ -111,7 +116,12 @@ static void plant_advance(const sim_plant_t *p, const sim_buffers_t *b, const do
         wa[1] = wa0[1] + p->t_smp[q] * c[1] + p->ang_fac[q] * dw[1];
         ws[0] = c[0] + p->e_smp[q] * dw[0];
         ws[1] = c[1] + p->e_smp[q] * dw[1];
-        gv = p->half_r * (ws[0] * p->grip[0] + ws[1] * p->grip[1]);
+        if (p->any_slip) {      /* Plant.advance: sum(wsm * grip * dist.grip_smp) */
+            gv = p->half_r * (ws[0] * p->grip[0] * p->grip_smp[2u * i] +
+                              ws[1] * p->grip[1] * p->grip_smp[2u * i + 1u]);
+        } else {
+            gv = p->half_r * (ws[0] * p->grip[0] + ws[1] * p->grip[1]);
+        }
         b->trig[2u * i] = cos(phi);          /* kept for the sensors of sample i */
         b->trig[2u * i + 1u] = sin(phi);
         vn[0] = gv * b->trig[2u * i];

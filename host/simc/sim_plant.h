@@ -17,7 +17,7 @@ typedef struct {
     uint32_t substeps;          /* plant sub-steps per IMU sample */
     uint32_t decimation;        /* IMU samples per control period */
     uint8_t use_truth;          /* feedback "truth": app_set_truth before each step */
-    uint8_t any_turn, any_kick;
+    uint8_t any_turn, any_kick, any_slip;
     double dt, h, h_over_L;     /* s, s, s/m */
     double half_r;              /* 0.5 * wheel radius, m */
     double grip[2], rgrip[2];   /* 1 - slip, r (1 - slip): right, left */
@@ -33,6 +33,8 @@ typedef struct {
     const double *turn_inc;     /* (n - 1) * substeps, rad (NULL if !any_turn) */
     const double *kick_inc;     /* (n - 1) * substeps x 2, m (NULL if !any_kick) */
     const double *kick_vel;     /* n x 2, m/s */
+    const double *grip_sub;     /* (n - 1) * substeps x 2: slip windows' grip per sub-step (NULL if !any_slip) */
+    const double *grip_smp;     /* n x 2: the same at the samples (NULL if !any_slip) */
     const double *gyro_err;     /* n x 3: bias (with walk) + noise, rad/s */
     const double *accel_err;    /* n x 3: bias + noise, m/s^2 */
     const double *mag_err;      /* n x 3: hard iron + noise, uT */

@@ -1,0 +1,369 @@
+/* pose_ekf.c - the fused pose filter (see pose_ekf.h). The Jacobians are sparse and written out:
+ * predict touches three rows and columns of P, the wheel update three columns of H. P covers the
+ * states from VX on (index k - VX). */
+#include <string.h>
+#include "pose_ekf.h"
+#include "fw_math.h"
+#include "pose_ekf_params.h"
+
+#define N POSE_EKF_N
+#define M POSE_EKF_M
+#define PX 0
+#define PY 1
+#define VX 2
+#define VY 3
+#define PHI 4
+#define BIAS 5
+#define BAX 6
+#define BAY 7
+/* covariance indices */
+#define CVX 0
+#define CVY 1
+#define CPHI 2
+#define CB 3
+#define CBX 4
+#define CBY 5
+/* the updates below are written out for M = 6 */
+typedef char pose_ekf_m_is_6[(M == 6) ? 1 : -1];
+
+void pose_ekf_default_params(pose_ekf_params_t *prm)
+{
+    static const float r_wheel[3] = POSE_EKF_R_WHEEL_INIT;
+    static const float p0[M] = POSE_EKF_P0_DIAG_INIT;
+    prm->dt_s = POSE_EKF_DT_S;
+    prm->q_vel_m2_s2 = POSE_EKF_Q_VEL_M2_S2;
+    prm->q_head_rad2 = POSE_EKF_Q_HEAD_RAD2;
+    prm->q_bias_rad2_s2 = POSE_EKF_Q_BIAS_RAD2_S2;
+    prm->q_accel_bias_m2_s4 = POSE_EKF_Q_ACCEL_BIAS_M2_S4;
+    memcpy(prm->r_wheel, r_wheel, sizeof(prm->r_wheel));
+    prm->r_mag_rad2 = POSE_EKF_R_MAG_RAD2;
+    prm->r_zupt_m2_s2 = POSE_EKF_R_ZUPT_M2_S2;
+    prm->r_zaru_rad2_s2 = POSE_EKF_R_ZARU_RAD2_S2;
+    prm->gate_chi2 = POSE_EKF_GATE_CHI2;
+    prm->suspect_chi2 = POSE_EKF_SUSPECT_CHI2;
+    prm->quiet_chi2 = POSE_EKF_QUIET_CHI2;
+    prm->rest_speed_m_s = POSE_EKF_REST_SPEED_M_S;
+    prm->rest_accel_m_s2 = POSE_EKF_REST_ACCEL_M_S2;
+    prm->half_base_m = POSE_EKF_HALF_BASE_M;
+    memcpy(prm->p0_diag, p0, sizeof(prm->p0_diag));
+    prm->end_updates = POSE_EKF_END_UPDATES;
+    prm->max_event_updates = POSE_EKF_MAX_EVENT_UPDATES;
+}
+
+static void clear_step(pose_ekf_t *e)
+{
+    e->sum_v[0] = 0.0f;
+    e->sum_v[1] = 0.0f;
+    e->sum_gyro = 0.0f;
+    e->sum_mag = 0.0f;
+    e->max_a2 = 0.0f;
+    e->n_acc = 0u;
+}
+
+void pose_ekf_init(pose_ekf_t *ekf, const pose_ekf_params_t *prm, const float pose0[3])
+{
+    int i;
+    memset(ekf, 0, sizeof(*ekf));
+    ekf->prm = *prm;
+    ekf->x[PX] = pose0[0];
+    ekf->x[PY] = pose0[1];
+    ekf->x[PHI] = pose0[2];
+    for (i = 0; i < M; i++) {
+        ekf->P[i * M + i] = prm->p0_diag[i];
+    }
+    ekf->acc_pos[0] = pose0[0];
+    ekf->acc_pos[1] = pose0[1];
+}
+
+void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_body_m_s2[2],
+                      float mag_yaw_rad)
+{
+    const float dt = ekf->prm.dt_s;
+    float *x = ekf->x;
+    float *P = ekf->P;
+    float s, c, a_nav[2], f_vx_phi, f_vy_phi, dtc, dts;
+    int i;
+
+    /* body -> nav with the filter's own heading, the accelerometer bias states removed */
+    const float abx = accel_body_m_s2[0] - x[BAX];
+    const float aby = accel_body_m_s2[1] - x[BAY];
+    fw_sincosf(x[PHI], &s, &c);
+    a_nav[0] = c * abx - s * aby;
+    a_nav[1] = s * abx + c * aby;
+    f_vx_phi = -dt * a_nav[1];      /* d v_x+ / d phi */
+    f_vy_phi = dt * a_nav[0];
+    dtc = dt * c;                   /* d v+ / d b_a = -dt R(phi) */
+    dts = dt * s;
+
+    /* x+ = f(x, u): constant acceleration over the sample, heading from the unbiased rate. */
+    x[PX] += dt * x[VX] + 0.5f * dt * dt * a_nav[0];
+    x[PY] += dt * x[VY] + 0.5f * dt * dt * a_nav[1];
+    x[VX] += dt * a_nav[0];
+    x[VY] += dt * a_nav[1];
+    x[PHI] += dt * (gyro_z_rad_s - x[BIAS]);
+
+    /* P+ = F P F' + Q over x[2..7]: F = I + (f_vx_phi e_vx + f_vy_phi e_vy) e_phi'
+     * - dt R(phi) on the accelerometer bias columns - dt e_phi e_b'. Rows, then columns. */
+    for (i = 0; i < M; i++) {
+        float *r = &P[0];
+        const float pphi = r[CPHI * M + i], pbx = r[CBX * M + i], pby = r[CBY * M + i];
+        r[CVX * M + i] += f_vx_phi * pphi - dtc * pbx + dts * pby;
+        r[CVY * M + i] += f_vy_phi * pphi - dts * pbx - dtc * pby;
+        r[CPHI * M + i] = pphi - dt * r[CB * M + i];
+    }
+    for (i = 0; i < M; i++) {
+        float *r = &P[i * M];
+        const float pphi = r[CPHI], pbx = r[CBX], pby = r[CBY];
+        r[CVX] += f_vx_phi * pphi - dtc * pbx + dts * pby;
+        r[CVY] += f_vy_phi * pphi - dts * pbx - dtc * pby;
+        r[CPHI] = pphi - dt * r[CB];
+    }
+    P[CVX * M + CVX] += ekf->prm.q_vel_m2_s2;
+    P[CVY * M + CVY] += ekf->prm.q_vel_m2_s2;
+    P[CPHI * M + CPHI] += ekf->prm.q_head_rad2;
+    P[CB * M + CB] += ekf->prm.q_bias_rad2_s2;
+    P[CBX * M + CBX] += ekf->prm.q_accel_bias_m2_s4;
+    P[CBY * M + CBY] += ekf->prm.q_accel_bias_m2_s4;
+
+    ekf->sum_v[0] += x[VX];
+    ekf->sum_v[1] += x[VY];
+    ekf->sum_gyro += gyro_z_rad_s;
+    ekf->sum_mag += fw_wrap_pi(mag_yaw_rad - x[PHI]);
+    {
+        const float a2 = a_nav[0] * a_nav[0] + a_nav[1] * a_nav[1];
+        if (a2 > ekf->max_a2) {
+            ekf->max_a2 = a2;
+        }
+    }
+    ekf->n_acc++;
+}
+
+/* Update with one state observed directly: H = e_k' (k a covariance index), innovation y,
+ * variance r. */
+static int scalar_update(pose_ekf_t *ekf, int k, float y, float r)
+{
+    float *P = ekf->P;
+    float pk[M], kk[M], s, inv, v;
+    int i;
+    s = P[k * M + k] + r;
+    if (!(s > 0.0f)) {
+        return -1;
+    }
+    inv = 1.0f / s;
+    for (i = 0; i < M; i++) {
+        pk[i] = P[i * M + k];
+        kk[i] = pk[i] * inv;
+        ekf->x[VX + i] += kk[i] * y;
+    }
+    /* P -= K pk', upper triangle written out (M = 6) and mirrored */
+#define SU(i, j) v = P[(i) * M + (j)] - kk[i] * pk[j]; P[(i) * M + (j)] = v; P[(j) * M + (i)] = v
+    SU(0, 0); SU(0, 1); SU(0, 2); SU(0, 3); SU(0, 4); SU(0, 5);
+    SU(1, 1); SU(1, 2); SU(1, 3); SU(1, 4); SU(1, 5);
+    SU(2, 2); SU(2, 3); SU(2, 4); SU(2, 5);
+    SU(3, 3); SU(3, 4); SU(3, 5);
+    SU(4, 4); SU(4, 5);
+    SU(5, 5);
+#undef SU
+    return 0;
+}
+
+/* The gate: opens/closes the push/slip events; returns 1 when the wheel update is applied. */
+static int decide(pose_ekf_t *ekf, float d2, uint32_t tick)
+{
+    const pose_ekf_params_t *prm = &ekf->prm;
+    int accept;
+    ekf->d2 = d2;
+    if (ekf->event) {
+        ekf->event_updates++;
+        ekf->pass_run = (uint16_t)(d2 <= prm->suspect_chi2 ? ekf->pass_run + 1u : 0u);
+        accept = ekf->pass_run >= prm->end_updates || ekf->event_updates >= prm->max_event_updates;
+        if (accept) {
+            ekf->last.start_tick = ekf->ev_start_tick;
+            ekf->last.end_tick = tick;
+            ekf->last.disp_m[0] = (ekf->x[PX] - ekf->ev_start_pos[0]) - ekf->odo_since[0];
+            ekf->last.disp_m[1] = (ekf->x[PY] - ekf->ev_start_pos[1]) - ekf->odo_since[1];
+            ekf->event = 0u;
+            ekf->n_events++;
+        }
+    } else if (d2 > prm->gate_chi2) {
+        /* The event began after the last quiet update: undo the wheel corrections applied
+         * since then (they pulled the push's first part out of the inertial velocity) and
+         * count from there. */
+        ekf->x[VX] -= ekf->undo[0];
+        ekf->x[VY] -= ekf->undo[1];
+        ekf->undo[0] = 0.0f;
+        ekf->undo[1] = 0.0f;
+        ekf->event = 1u;
+        ekf->ev_start_tick = tick;
+        ekf->ev_start_pos[0] = ekf->acc_pos[0];
+        ekf->ev_start_pos[1] = ekf->acc_pos[1];
+        ekf->pass_run = 0u;
+        ekf->event_updates = 0u;
+        ekf->suspect_run = 0u;
+        accept = 0;
+    } else if (d2 > prm->suspect_chi2 && ekf->suspect_run < prm->end_updates) {
+        ekf->suspect_run++;
+        accept = 0;
+    } else {
+        ekf->suspect_run = 0u;
+        accept = 1;
+    }
+    ekf->quiet = (uint8_t)(accept && !ekf->event && d2 <= prm->quiet_chi2);
+
+    return accept;
+}
+
+/* Wheel update: z = [v, w L/2, 0] (mean and half difference of the rim speeds, no side slip),
+ * h = [v_f, (w_gyro - b) L/2, v_lat] at the step's mean velocity and rate, applied when decide()
+ * accepts it; s, c = sin, cos of the mid-step heading (the Jacobian takes it as the state's);
+ * at rest the speed rows have the zero-velocity variance (the zero-velocity update). Returns -1
+ * when S is singular (nothing changed), else the accept flag. */
+static int wheel_update(pose_ekf_t *ekf, const float z[2], float s, float c, int rest,
+                        float dt_s, uint32_t tick)
+{
+    const pose_ekf_params_t *prm = &ekf->prm;
+    const float inv_n = 1.0f / (float)ekf->n_acc;
+    const float hb = prm->half_base_m;
+    float *x = ekf->x;
+    float *P = ekf->P;
+    const float r_v = rest ? prm->r_zupt_m2_s2 : prm->r_wheel[0];
+    const float r_lat = rest ? prm->r_zupt_m2_s2 : prm->r_wheel[2];
+    float vxm, vym, vf, vlat;
+    float PHt[M][3], S[6], Si[9], y[3], det;
+    int i;
+
+    vxm = ekf->sum_v[0] * inv_n;
+    vym = ekf->sum_v[1] * inv_n;
+    vf = c * vxm + s * vym;
+    vlat = c * vym - s * vxm;
+    y[0] = z[0] - vf;
+    y[1] = z[1] - hb * (ekf->sum_gyro * inv_n - x[BIAS]);
+    y[2] = -vlat;
+    /* H rows: [c, s, vlat, 0 ...], [0, 0, 0, -hb, 0, 0], [-s, c, -vf, 0 ...] */
+    for (i = 0; i < M; i++) {
+        const float *r = &P[i * M];
+        PHt[i][0] = c * r[CVX] + s * r[CVY] + vlat * r[CPHI];
+        PHt[i][1] = -hb * r[CB];
+        PHt[i][2] = c * r[CVY] - s * r[CVX] - vf * r[CPHI];
+    }
+    S[0] = c * PHt[CVX][0] + s * PHt[CVY][0] + vlat * PHt[CPHI][0] + r_v;
+    S[1] = -hb * PHt[CB][0];
+    S[2] = c * PHt[CVX][2] + s * PHt[CVY][2] + vlat * PHt[CPHI][2];
+    S[3] = -hb * PHt[CB][1] + prm->r_wheel[1];
+    S[4] = -hb * PHt[CB][2];
+    S[5] = c * PHt[CVY][2] - s * PHt[CVX][2] - vf * PHt[CPHI][2] + r_lat;
+    /* S = [[S0 S1 S2] [S1 S3 S4] [S2 S4 S5]]: inverse by cofactors */
+    Si[0] = S[3] * S[5] - S[4] * S[4];
+    Si[1] = S[2] * S[4] - S[1] * S[5];
+    Si[2] = S[1] * S[4] - S[2] * S[3];
+    Si[4] = S[0] * S[5] - S[2] * S[2];
+    Si[5] = S[1] * S[2] - S[0] * S[4];
+    Si[8] = S[0] * S[3] - S[1] * S[1];
+    det = S[0] * Si[0] + S[1] * Si[1] + S[2] * Si[2];
+    if (!(det > 0.0f) || !fw_isfinite(det)) {
+        return -1;
+    }
+    det = 1.0f / det;
+    Si[0] *= det; Si[1] *= det; Si[2] *= det; Si[4] *= det; Si[5] *= det; Si[8] *= det;
+    Si[3] = Si[1]; Si[6] = Si[2]; Si[7] = Si[5];
+    {
+        /* t = S^-1 y: the gain is then K = PHt S^-1, so x += PHt t and P -= K PHt' */
+        const float t0 = Si[0] * y[0] + Si[1] * y[1] + Si[2] * y[2];
+        const float t1 = Si[3] * y[0] + Si[4] * y[1] + Si[5] * y[2];
+        const float t2 = Si[6] * y[0] + Si[7] * y[1] + Si[8] * y[2];
+        if (!decide(ekf, y[0] * t0 + y[1] * t1 + y[2] * t2, tick)) {
+            return 0;
+        }
+        for (i = 0; i < M; i++) {
+            const float dx = PHt[i][0] * t0 + PHt[i][1] * t1 + PHt[i][2] * t2;
+            x[VX + i] += dx;
+            if (i <= CVY) {
+                /* the step's mean velocity moves with the state's: so does its displacement */
+                x[PX + i] += dx * dt_s;
+                ekf->undo[i] = ekf->quiet ? 0.0f : ekf->undo[i] + dx;
+            }
+        }
+    }
+    {
+        float K[M][3], v;
+        for (i = 0; i < M; i++) {
+            K[i][0] = PHt[i][0] * Si[0] + PHt[i][1] * Si[3] + PHt[i][2] * Si[6];
+            K[i][1] = PHt[i][0] * Si[1] + PHt[i][1] * Si[4] + PHt[i][2] * Si[7];
+            K[i][2] = PHt[i][0] * Si[2] + PHt[i][1] * Si[5] + PHt[i][2] * Si[8];
+        }
+        /* P -= K PHt', upper triangle written out (M = 6) and mirrored */
+#define WU(i, j) v = P[(i) * M + (j)] - (K[i][0] * PHt[j][0] + K[i][1] * PHt[j][1] + \
+                                         K[i][2] * PHt[j][2]); \
+                 P[(i) * M + (j)] = v; P[(j) * M + (i)] = v
+        WU(0, 0); WU(0, 1); WU(0, 2); WU(0, 3); WU(0, 4); WU(0, 5);
+        WU(1, 1); WU(1, 2); WU(1, 3); WU(1, 4); WU(1, 5);
+        WU(2, 2); WU(2, 3); WU(2, 4); WU(2, 5);
+        WU(3, 3); WU(3, 4); WU(3, 5);
+        WU(4, 4); WU(4, 5);
+        WU(5, 5);
+#undef WU
+    }
+    return 1;
+}
+
+int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uint32_t tick)
+{
+    const pose_ekf_params_t *prm = &ekf->prm;
+    float z[2], s, c, inv_n, phi0;
+    int accept, rest, rc = 0;
+
+    if (ekf->n_acc == 0u) {
+        return 0;
+    }
+    inv_n = 1.0f / (float)ekf->n_acc;
+    z[0] = v_m_s;
+    z[1] = prm->half_base_m * w_rad_s;
+    /* The heading halfway through the step (the mean velocity's direction): the end heading
+     * turned back by half the step's rotation d, cos/sin of d to second/first order. */
+    fw_sincosf(ekf->x[PHI], &s, &c);
+    {
+        const float d = -0.5f * dt_s * (ekf->sum_gyro * inv_n - ekf->x[BIAS]);
+        const float cd = 1.0f - 0.5f * d * d;
+        const float s_mid = s * cd + c * d;
+        c = c * cd - s * d;
+        s = s_mid;
+    }
+    /* the wheels' own displacement over the step */
+    ekf->odo_since[0] += v_m_s * dt_s * c;
+    ekf->odo_since[1] += v_m_s * dt_s * s;
+
+    rest = fw_fabsf(z[0]) + fw_fabsf(z[1]) < prm->rest_speed_m_s &&
+           ekf->max_a2 < prm->rest_accel_m_s2 * prm->rest_accel_m_s2;
+    phi0 = ekf->x[PHI];
+    accept = wheel_update(ekf, z, s, c, rest, dt_s, tick);
+    if (accept < 0) {
+        clear_step(ekf);
+        return -1;
+    }
+    if (accept) {
+        if (ekf->quiet) {
+            ekf->acc_pos[0] = ekf->x[PX];
+            ekf->acc_pos[1] = ekf->x[PY];
+            ekf->odo_since[0] = 0.0f;
+            ekf->odo_since[1] = 0.0f;
+        }
+        /* at rest: zero turn rate too (the gyro then reads its bias) */
+        if (rest) {
+            rc |= scalar_update(ekf, CB, ekf->sum_gyro * inv_n - ekf->x[BIAS],
+                                prm->r_zaru_rad2_s2 * inv_n);
+        }
+    }
+    /* magnetometer heading: the mean innovation of the step, less what the wheel update has
+     * moved the heading since, variance r / n */
+    rc |= scalar_update(ekf, CPHI, ekf->sum_mag * inv_n - (ekf->x[PHI] - phi0),
+                        prm->r_mag_rad2 * inv_n);
+    clear_step(ekf);
+    return rc;
+}
+
+void pose_ekf_pose(const pose_ekf_t *ekf, float pose[3])
+{
+    pose[0] = ekf->x[PX];
+    pose[1] = ekf->x[PY];
+    pose[2] = ekf->x[PHI];
+}
