@@ -271,3 +271,29 @@ def test_simulate_disturbance_set_cli():
     d = json.loads(p.stdout)
     assert d["feedback"] == "ekf" and len(d["kicks"]) == 2
     assert all(abs(k["detected_m"] - k["true_m"]) < 0.05 for k in d["kicks"])
+
+
+@pytest.mark.parametrize("feedback", ["agm", "ekf"])
+def test_a_failed_pose_ekf_faults_only_when_it_is_the_feedback(feedback):
+    """The EKF runs in every mode. Seen on a real hand-held IMU log (BROAD trial 21, thesis
+    estimator, no wheel data): it diverged until its update failed, and that latched a KF fault
+    although the feedback was not ekf. Now it restarts at the pose in use unless it drives."""
+    from host import params as P
+    from host.coreapp import CoreApp
+
+    ps = P.load(feedback=feedback, trajectory="square")
+    app = CoreApp(ps)
+    imu = np.tile(np.array([0.0, 0.0, 0.0, 0.0, 0.0, 9.81, 20.0, 0.0, -40.0], np.float32), (10, 1))
+    out = app.run(imu, np.zeros((10, 2), np.int32))
+    assert not out["faults"].any()
+    ekf = app._app.ekf
+    for i in range(len(ekf.P)):                         # a singular, non-finite covariance
+        ekf.P[i] = float("nan")
+    out = app.run(imu, np.zeros((10, 2), np.int32))
+    kf_fault = int(np.bitwise_or.reduce(out["faults"])) & P.FAULT_KF
+    if feedback == "ekf":
+        assert kf_fault
+    else:
+        assert not out["faults"].any()
+        assert all(np.isfinite(ffi.unpack(ekf.P, len(ekf.P))))      # restarted
+        assert np.all(np.isfinite(out["pose_ekf"][-1]))

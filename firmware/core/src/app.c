@@ -276,7 +276,14 @@ static void control_tick(app_t *app, const encoder_sample_t *enc, uint32_t tick)
     odometry_step(&app->odo, enc, dt_s, NULL);
     odometry_step(&app->odo_gm, enc, dt_s, &yaw);
     if (pose_ekf_update(&app->ekf, app->odo.v_m_s, app->odo.w_rad_s, dt_s, tick) != 0) {
-        app_report_fault(app, APP_FAULT_KF);
+        /* A failed EKF faults the robot only when it is the feedback in use; otherwise it is
+         * restarted at the pose in use (it runs in every mode for telemetry, and free 3-D motion
+         * without wheel data, e.g. a hand-held IMU log in replay, can drive it singular). */
+        if (prm->feedback == FEEDBACK_EKF) {
+            app_report_fault(app, APP_FAULT_KF);
+        } else {
+            pose_ekf_init(&app->ekf, &prm->ekf, app->pose_fb);
+        }
     }
 
     switch (prm->feedback) {
