@@ -109,11 +109,7 @@ def run_pil(args) -> int:
     print(f"{args.scenario}, {args.controller}, feedback {args.feedback}, PIL on "
           f"{m['pil']['target']}, seed {res.seed}: {m['duration_s']:.1f} s simulated, "
           f"{app.round_trips} samples, {m['pil']['round_trip_ms']:.2f} ms per sample")
-    if m["diverged"]:
-        print(f"  DIVERGED: {m['diverged_reason']}")
-    for k in M.METRIC_KEYS:
-        v = m[k]
-        print(f"  {k:28s} {'null' if v is None else f'{v:.4f}'}")
+    print("\n".join(M.summary_lines(m)))
     if args.compare:
         c = m["compare_host_core"]
         if c["all_bit_identical"]:

@@ -99,14 +99,6 @@ def _estimator_names() -> tuple[str, ...]:
     return estimator_names()
 
 
-def _fmt(v) -> str:
-    if v is None:
-        return "null"
-    if isinstance(v, float):
-        return f"{v:.4f}"
-    return str(v)
-
-
 def check_run_args(args):
     """The checks `simulate` and `pil` share: scenario, controller, feedback, seed, config and
     --plot folder. Returns (sim config, plot folder or None); UserError on a bad value."""
@@ -166,17 +158,14 @@ def run_simulate(args) -> int:
         k = cfg.motor_field_uT_per_rad_s
         print(f"  motor field (sim.motor_field), uT per rad/s: right {k[:, 0].tolist()}, "
               f"left {k[:, 1].tolist()}")
-    if m["diverged"]:
-        print(f"  DIVERGED: {m['diverged_reason']}")
-    for k in M.METRIC_KEYS:
-        print(f"  {k:28s} {_fmt(m[k])}")
+    print("\n".join(M.summary_lines(m)))
     for k in m["kicks"]:
         print(f"  kick at {k['t']:5.1f} s: true {k['true_m']:.3f} m, detected "
-              f"{_fmt(k['detected_m'])} m")
+              f"{M.fmt(k['detected_m'])} m")
     a = m["angular_disturbance"]
     if a:
         print(f"  turn at {a['t']:5.1f} s ({a['true_rad']:.2f} rad): heading estimate error "
-              f"after it {_fmt(a['heading_estimate_error_after_rad'])} rad")
+              f"after it {M.fmt(a['heading_estimate_error_after_rad'])} rad")
     for p in m.get("plots", []):
         print(f"  wrote {p}")
     if log_path is not None:

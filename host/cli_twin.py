@@ -112,11 +112,7 @@ def _run(args) -> int:
     print(f"{args.scenario}, {args.controller}, feedback {args.feedback} on the K64F twin "
           f"(seed {res.seed}): boot {app.boot_s:.3f} s, {m['duration_s']:.1f} s simulated in "
           f"{wall:.1f} s wall ({m['duration_s'] / wall:.2f} simulated s per wall s)")
-    if m["diverged"]:
-        print(f"  DIVERGED: {m['diverged_reason']}")
-    for k in M.METRIC_KEYS:
-        v = m[k]
-        print(f"  {k:28s} {'null' if v is None else f'{v:.4f}'}")
+    print("\n".join(M.summary_lines(m)))
     print(f"  instructions executed      {b.m.stats.instructions}")
     if b.m.violations:
         print("  twin reports:")

@@ -21,6 +21,21 @@ METRIC_KEYS = ("rms_tracking_error_m", "max_tracking_error_m", "final_error_m", 
                "position_estimate_rmse_m", "saturated_fraction")
 
 
+def fmt(v) -> str:
+    """A metric value as the run commands print it: null, 4 decimals for a float."""
+    if v is None:
+        return "null"
+    if isinstance(v, float):
+        return f"{v:.4f}"
+    return str(v)
+
+
+def summary_lines(m: dict) -> list[str]:
+    """The lines simulate, pil and twin print for a run's metrics (DIVERGED first if so)."""
+    head = [f"  DIVERGED: {m['diverged_reason']}"] if m["diverged"] else []
+    return head + [f"  {k:28s} {fmt(m[k])}" for k in METRIC_KEYS]
+
+
 def wrap(a):
     """Angle(s) to [-pi, pi)."""
     return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
