@@ -40,7 +40,8 @@ ifeq ($(HAVE_ARM_GCC),)
 	@echo "error: $(ARM_PREFIX)gcc not found (the firmware targets need it); install the ARM toolchain with: $(ARM_INSTALL)" >&2; exit 2
 endif
 
-# Before firmware.mk's own prerequisites, so the check runs first.
+# firmware.mk also lists it first in these goals' own rules and as an order-only prerequisite of
+# every ARM compile and link (a prerequisite named only here is worked through after those).
 flash-ready flash mps2 qemu-test bench: arm-toolchain
 
 # The report is a file with real prerequisites: `make` reruns the ~27 s simulation only when the

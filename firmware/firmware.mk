@@ -48,17 +48,21 @@ $(FW_BOARDCFG): $(CONFIG) firmware/board/board_config.py $(STAMP)
 	$(PY) firmware/board/board_config.py --config $(CONFIG) --out $@
 
 # --- FRDM-K64F ---------------------------------------------------------------------------
-build/k64f/obj/%.o: %.c $(GEN_STAMP) $(FW_BOARDCFG) firmware/core/core.flags
+# `| arm-toolchain` (Makefile): every ARM compile and link waits for the toolchain check, so
+# without arm-none-eabi-gcc no target (also a direct `make build/mps2/...elf`, also with -j)
+# reaches the compiler; the goals below also list it first (make works through a rule's
+# prerequisites in order, the recipe rule's own first: the Makefile's line alone came too late).
+build/k64f/obj/%.o: %.c $(GEN_STAMP) $(FW_BOARDCFG) firmware/core/core.flags | arm-toolchain
 	@mkdir -p $(dir $@)
 	@echo "  CC [k64f] $<"
 	$(Q)$(ARM_CC) $(FW_CFLAGS) -DPROTO_BOARD_ID=PROTO_BOARD_K64F $(FW_INC) -c $< -o $@
 
-build/k64f/obj/startup_k64f.o: firmware/startup/startup_k64f.S
+build/k64f/obj/startup_k64f.o: firmware/startup/startup_k64f.S | arm-toolchain
 	@mkdir -p $(dir $@)
 	@echo "  AS [k64f] $<"
 	$(Q)$(ARM_CC) $(ARM_ARCH) -c $< -o $@
 
-$(K64F_ELF): $(K64F_OBJS) firmware/linker/k64f.ld
+$(K64F_ELF): $(K64F_OBJS) firmware/linker/k64f.ld | arm-toolchain
 	@echo "  LD $@"
 	$(Q)$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/k64f.ld -Wl,-Map=build/k64f/firmware.map \
 	  $(K64F_OBJS) $(FW_LIBS) -o $@
@@ -69,45 +73,45 @@ build/k64f/firmware.bin: $(K64F_ELF)
 build/k64f/firmware.hex: $(K64F_ELF)
 	$(Q)$(ARM_OBJCOPY) -O ihex $< $@
 
-flash-ready: $(K64F_ELF) build/k64f/firmware.bin build/k64f/firmware.hex
+flash-ready: arm-toolchain $(K64F_ELF) build/k64f/firmware.bin build/k64f/firmware.hex
 	@$(PY) firmware/board/fw_size.py $(K64F_ELF) --size $(ARM_SIZE)
 
-flash: flash-ready
+flash: arm-toolchain flash-ready
 	@sh firmware/board/k64f/flash.sh build/k64f/firmware.hex
 
 # --- QEMU mps2-an386 -----------------------------------------------------------------------
-build/mps2/obj/%.o: %.c $(GEN_STAMP) $(FW_BOARDCFG) firmware/core/core.flags
+build/mps2/obj/%.o: %.c $(GEN_STAMP) $(FW_BOARDCFG) firmware/core/core.flags | arm-toolchain
 	@mkdir -p $(dir $@)
 	@echo "  CC [mps2] $<"
 	$(Q)$(ARM_CC) $(FW_CFLAGS) -DPROTO_BOARD_ID=PROTO_BOARD_MPS2 $(FW_INC) -Ifirmware/board/mps2 -c $< -o $@
 
-build/mps2/obj/startup_mps2.o: firmware/startup/startup_mps2.S
+build/mps2/obj/startup_mps2.o: firmware/startup/startup_mps2.S | arm-toolchain
 	@mkdir -p $(dir $@)
 	@echo "  AS [mps2] $<"
 	$(Q)$(ARM_CC) $(ARM_ARCH) -c $< -o $@
 
-build/mps2/firmware-pil.elf: $(MPS2_PIL_OBJS) firmware/linker/mps2.ld
+build/mps2/firmware-pil.elf: $(MPS2_PIL_OBJS) firmware/linker/mps2.ld | arm-toolchain
 	@echo "  LD $@"
 	$(Q)$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/mps2.ld -Wl,-Map=build/mps2/firmware-pil.map \
 	  $(MPS2_PIL_OBJS) $(FW_LIBS) -o $@
 
-build/mps2/firmware-replay.elf: $(MPS2_REPLAY_OBJS) firmware/linker/mps2.ld
+build/mps2/firmware-replay.elf: $(MPS2_REPLAY_OBJS) firmware/linker/mps2.ld | arm-toolchain
 	@echo "  LD $@"
 	$(Q)$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/mps2.ld -Wl,-Map=build/mps2/firmware-replay.map \
 	  $(MPS2_REPLAY_OBJS) $(FW_LIBS) -o $@
 
 # The robot in a box: fw_app streaming over a simulated robot (monitor / calibrate over QEMU).
-build/mps2/firmware-sim.elf: $(MPS2_SIM_OBJS) firmware/linker/mps2.ld
+build/mps2/firmware-sim.elf: $(MPS2_SIM_OBJS) firmware/linker/mps2.ld | arm-toolchain
 	@echo "  LD $@"
 	$(Q)$(ARM_CC) $(FW_LDFLAGS) -T firmware/linker/mps2.ld -Wl,-Map=build/mps2/firmware-sim.map \
 	  $(MPS2_SIM_OBJS) $(FW_LIBS) -o $@
 
-mps2: build/mps2/firmware-replay.elf build/mps2/firmware-pil.elf build/mps2/firmware-sim.elf
+mps2: arm-toolchain build/mps2/firmware-replay.elf build/mps2/firmware-pil.elf build/mps2/firmware-sim.elf
 
-qemu-test: build/mps2/firmware-replay.elf
+qemu-test: arm-toolchain build/mps2/firmware-replay.elf
 	$(PY) tests/firmware_helpers/qemu_compare.py --elf build/mps2/firmware-replay.elf --qemu $(QEMU)
 
-bench: flash-ready build/mps2/firmware-replay.elf
+bench: arm-toolchain flash-ready build/mps2/firmware-replay.elf
 	$(PY) bench/bench_firmware.py --elf build/mps2/firmware-replay.elf --image $(K64F_ELF) \
 	  --objdir build/k64f/obj --qemu $(QEMU) --out build/bench.json
 
