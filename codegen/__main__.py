@@ -157,15 +157,17 @@ def cmd_calibrate_mag(args: argparse.Namespace) -> int:
         json.dump(result, sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
     else:
+        from .calibration import MAG_UNIT as u
         rel = 100.0 * fit.residual_rms / fit.field_strength if fit.field_strength else 0.0
         print(f"method          {fit.method} ({fit.n} points from {args.csv})")
-        unc = "" if fit.hard_iron_std is None else f" +- {_fmt_vec(fit.hard_iron_std)} (1 sigma)"
-        print(f"hard_iron       {_fmt_vec(fit.hard_iron)}{unc}")
-        print(f"soft_iron       {_fmt_mat(fit.soft_iron)}")
-        print(f"soft_iron_inv   {_fmt_mat(fit.soft_iron_inv)}")
-        unc = "" if fit.field_strength_std is None else f" +- {fit.field_strength_std:.3g}"
-        print(f"field_strength  {fit.field_strength:.6g}{unc}")
-        print(f"residual_rms    {fit.residual_rms:.4g} ({rel:.2f} % of the field strength)")
+        unc = ("" if fit.hard_iron_std is None
+               else f" +- {_fmt_vec(fit.hard_iron_std)} {u} (1 sigma)")
+        print(f"hard_iron       {_fmt_vec(fit.hard_iron)} {u}{unc}")
+        print(f"soft_iron       {_fmt_mat(fit.soft_iron)} (dimensionless)")
+        print(f"soft_iron_inv   {_fmt_mat(fit.soft_iron_inv)} (dimensionless)")
+        unc = "" if fit.field_strength_std is None else f" +- {fit.field_strength_std:.3g} {u}"
+        print(f"field_strength  {fit.field_strength:.6g} {u}{unc}")
+        print(f"residual_rms    {fit.residual_rms:.4g} {u} ({rel:.2f} % of the field strength)")
         if args.plot:
             print(f"plot            {args.plot}")
     _report_written(args, note)
@@ -210,32 +212,9 @@ def _cmd_offset(args: argparse.Namespace, kind: str) -> int:
 
 
 def _plot_mag(pts: np.ndarray, fit: Any, path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .calibration import plot_mag
 
-    cal = fit.apply(pts)
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.5))
-    t = np.linspace(0.0, 2.0 * np.pi, 200)
-    for ax, (i, j, lab) in zip(axes, ((0, 1, "xy"), (0, 2, "xz"), (1, 2, "yz"))):
-        ax.plot(pts[:, i], pts[:, j], ".", ms=3, alpha=0.6, label="raw")
-        ax.plot(cal[:, i], cal[:, j], ".", ms=3, alpha=0.6, label="calibrated")
-        ax.plot(fit.field_strength * np.cos(t), fit.field_strength * np.sin(t), "k--", lw=1,
-                label=f"|B| = {fit.field_strength:.3g}")
-        ax.set_xlabel(f"m{lab[0]}")
-        ax.set_ylabel(f"m{lab[1]}")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8)
-    fig.suptitle(f"magnetometer calibration ({fit.method}, {fit.n} points, residual RMS "
-                 f"{fit.residual_rms:.3g})")
-    fig.tight_layout()
-    try:
-        fig.savefig(path, dpi=110)
-    except OSError as exc:
-        raise CalibrationError(f"{path}: cannot write plot: {exc.strerror or exc}") from None
-    finally:
-        plt.close(fig)
+    plot_mag(pts, fit, path)
 
 
 # --------------------------------------------------------------------------------------------

@@ -41,6 +41,10 @@ import numpy as np
 
 from .errors import CalibrationError
 
+# the units every printed number and plot axis of a calibration carries
+MAG_UNIT = "µT"
+GYRO_UNIT = "rad/s"
+ACCEL_UNIT = "m/s^2"
 MIN_POINTS = {"minmax": 10, "sphere": 10, "ellipsoid": 20}
 MIN_STILL_SAMPLES = 10
 METHODS = ("ellipsoid", "sphere", "minmax")
@@ -574,3 +578,98 @@ def check_mag_fit(fit: MagFit, *, full_scale_uT: float = MAG_FULL_SCALE_UT) -> N
         raise CalibrationError(
             f"{what}: soft-iron correction with eigenvalues {_vec(eig)} is implausible "
             f"(expected {elo:.3g} .. {ehi:g}): a magnet or steel next to the sensor, or a bad fit")
+
+
+# --------------------------------------------------------------------------------------------
+# figure (both calibrate entry points draw this one)
+# --------------------------------------------------------------------------------------------
+
+RAW_COLOR, CAL_COLOR = "tab:red", "tab:blue"          # the samples, in both panels
+RAW_FIT_COLOR, CAL_FIT_COLOR = "darkred", "navy"      # the fitted model of each, in both
+PLOT_MAX_POINTS = 4000
+
+
+def fitted_surface(fit: MagFit, n_u: int = 30, n_v: int = 15):
+    """The fitted model in raw coordinates, as an (n_v, n_u) wireframe grid X, Y, Z: the points
+    B_m = V + W b with |b| = B (4.26), i.e. the ellipsoid (a sphere for W = I) the raw samples
+    should lie on, centred at the fitted hard iron V."""
+    u, v = np.meshgrid(np.linspace(0.0, 2.0 * np.pi, n_u), np.linspace(0.0, np.pi, n_v))
+    b = float(fit.field_strength)
+    unit = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], axis=-1)
+    pts = np.asarray(fit.hard_iron, float) + b * unit @ np.asarray(fit.soft_iron, float).T
+    return pts[..., 0], pts[..., 1], pts[..., 2]
+
+
+def _drawn(points: np.ndarray, limit: int) -> np.ndarray:
+    """Every k-th point so that at most `limit` are drawn (a scatter of 100,000 points costs
+    seconds and shows nothing more)."""
+    k = max(1, -(-len(points) // limit))
+    return points[::k]
+
+
+def mag_figure(points, fit: MagFit, max_points: int = PLOT_MAX_POINTS):
+    """Before/after figure of a magnetometer fit (Figs. 13-16): left in 3-D, right the XY plane.
+    Raw samples (red) with the fitted ellipsoid / sphere drawn at the fitted centre (the hard
+    iron), calibrated samples (blue) with the sphere |B_c| = B at the origin; the same colours
+    in both panels, axes in µT. Returns a matplotlib Figure (Agg canvas, no pyplot state)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    pts = np.asarray(points, float)
+    cal = fit.apply(pts)
+    shown_raw, shown_cal = _drawn(pts, max_points), _drawn(cal, max_points)
+    u = MAG_UNIT
+    fig = Figure(figsize=(13, 5.5))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.scatter(shown_raw[:, 0], shown_raw[:, 1], shown_raw[:, 2], s=3, color=RAW_COLOR,
+               label="raw")
+    ax.scatter(shown_cal[:, 0], shown_cal[:, 1], shown_cal[:, 2], s=3, color=CAL_COLOR,
+               label="calibrated")
+    X, Y, Z = fitted_surface(fit)
+    ax.plot_wireframe(X, Y, Z, color=RAW_FIT_COLOR, lw=0.4, alpha=0.6,
+                      label="fit at the hard iron (raw)")
+    ident = MagFit(fit.method, np.zeros(3), np.eye(3), np.eye(3), fit.field_strength,
+                   fit.residual_rms, fit.n)
+    X, Y, Z = fitted_surface(ident)
+    ax.plot_wireframe(X, Y, Z, color=CAL_FIT_COLOR, lw=0.4, alpha=0.6,
+                      label=f"|B| = {fit.field_strength:.3g} {u} (calibrated)")
+    ax.set_xlabel(f"mx ({u})")
+    ax.set_ylabel(f"my ({u})")
+    ax.set_zlabel(f"mz ({u})")
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title("XYZ (Fig. 14 / 16)")
+    a2 = fig.add_subplot(1, 2, 2)
+    a2.plot(shown_raw[:, 0], shown_raw[:, 1], ".", ms=3, color=RAW_COLOR, label="raw")
+    a2.plot(shown_cal[:, 0], shown_cal[:, 1], ".", ms=3, color=CAL_COLOR, label="calibrated")
+    t = np.linspace(0.0, 2.0 * np.pi, 200)
+    # the fitted model's section through the centre, and the calibrated circle |B_c| = B
+    ring = fit.field_strength * np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], 1)
+    raw_ring = fit.hard_iron + ring @ np.asarray(fit.soft_iron, float).T
+    a2.plot(raw_ring[:, 0], raw_ring[:, 1], "--", lw=1.5, color=RAW_FIT_COLOR, zorder=3,
+            label="fit at the hard iron")
+    a2.plot(ring[:, 0], ring[:, 1], "--", lw=1.5, color=CAL_FIT_COLOR, zorder=3,
+            label=f"|B| = {fit.field_strength:.3g} {u} about the origin")
+    a2.plot(*fit.hard_iron[:2], "x", ms=10, mew=2, color=RAW_FIT_COLOR, zorder=4,
+            label="hard iron (fitted centre)")
+    a2.set_xlabel(f"mx ({u})")
+    a2.set_ylabel(f"my ({u})")
+    a2.set_aspect("equal", adjustable="datalim")
+    a2.grid(alpha=0.3)
+    a2.legend(loc="upper right", fontsize=8)
+    a2.set_title("XY plane (Fig. 13 / 15)")
+    drawn = "" if len(shown_raw) == len(pts) else f", {len(shown_raw)} drawn"
+    fig.suptitle(f"magnetometer calibration: {fit.method}, {fit.n} points{drawn}, hard iron "
+                 f"[{fit.hard_iron[0]:.3g}, {fit.hard_iron[1]:.3g}, {fit.hard_iron[2]:.3g}] "
+                 f"{u}, residual RMS {fit.residual_rms:.3g} {u}")
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.1, top=0.88, wspace=0.1)
+    return fig
+
+
+def plot_mag(points, fit: MagFit, path) -> None:
+    """mag_figure written to path (PNG); CalibrationError naming the file if it cannot be."""
+    fig = mag_figure(points, fit)
+    try:
+        fig.savefig(path, dpi=110)
+    except OSError as exc:
+        raise CalibrationError(f"{path}: cannot write plot: {exc.strerror or exc}") from None

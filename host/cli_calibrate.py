@@ -181,49 +181,14 @@ def fit_mag_points(pts: np.ndarray, method: str, config_z: float) -> tuple[objec
 
 
 def plot_mag(pts: np.ndarray, fit, path: Path) -> None:
-    """Before/after: the raw samples and the calibrated ones with the fitted sphere."""
-    import matplotlib
+    """Before/after figure (codegen.calibration.plot_mag: both calibrate commands draw it)."""
+    from codegen.calibration import plot_mag as draw
+    from codegen.errors import CodegenError
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cal = fit.apply(pts)
-    fig = plt.figure(figsize=(13, 5.5))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
-    ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=3, color="tab:red", label="raw")
-    ax.scatter(cal[:, 0], cal[:, 1], cal[:, 2], s=3, color="tab:blue", label="calibrated")
-    u, v = np.mgrid[0:2 * np.pi:30j, 0:np.pi:15j]
-    b = fit.field_strength
-    ax.plot_wireframe(b * np.cos(u) * np.sin(v), b * np.sin(u) * np.sin(v), b * np.cos(v),
-                      color="0.7", lw=0.4)
-    ax.set_xlabel("mx")
-    ax.set_ylabel("my")
-    ax.set_zlabel("mz")
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title("XYZ (Fig. 14 / 16)")
-    a2 = fig.add_subplot(1, 2, 2)
-    t = np.linspace(0, 2 * np.pi, 200)
-    a2.plot(pts[:, 0], pts[:, 1], ".", ms=3, color="tab:red", label="raw")
-    a2.plot(cal[:, 0], cal[:, 1], ".", ms=3, color="tab:blue", label="calibrated")
-    r_xy = float(np.median(np.hypot(cal[:, 0], cal[:, 1])))
-    a2.plot(r_xy * np.cos(t), r_xy * np.sin(t), "k--", lw=1, label="circle about the origin")
-    a2.plot(*fit.hard_iron[:2], "rx", ms=10, label="hard iron")
-    a2.set_xlabel("mx")
-    a2.set_ylabel("my")
-    a2.set_aspect("equal", adjustable="datalim")
-    a2.grid(alpha=0.3)
-    a2.legend(loc="best", fontsize=8)
-    a2.set_title("XY plane (Fig. 13 / 15)")
-    fig.suptitle(f"magnetometer calibration: {fit.method}, {fit.n} points, hard iron "
-                 f"[{fit.hard_iron[0]:.3g}, {fit.hard_iron[1]:.3g}, {fit.hard_iron[2]:.3g}], "
-                 f"residual RMS {fit.residual_rms:.3g}")
-    fig.tight_layout()
     try:
-        fig.savefig(path, dpi=110)
-    except OSError as exc:
-        raise UserError(f"cannot write plot {path}: {exc.strerror or exc}") from None
-    finally:
-        plt.close(fig)
+        draw(pts, fit, path)
+    except CodegenError as exc:
+        raise _codegen_error(exc) from None
 
 
 def write_config(config, **values) -> str:
@@ -325,11 +290,13 @@ def run_mag(args) -> int:
     else:
         if note:
             print(f"note: {note}")
+        u = cal.MAG_UNIT
         print(f"method          {fit.method} ({fit.n} points from {result['source']})")
-        print("hard_iron       [" + ", ".join(f"{x:.6g}" for x in fit.hard_iron) + "]")
-        print("soft_iron_inv   " + json.dumps(np.round(fit.soft_iron_inv, 6).tolist()))
-        print(f"field_strength  {fit.field_strength:.6g}")
-        print(f"residual_rms    {fit.residual_rms:.4g}")
+        print("hard_iron       [" + ", ".join(f"{x:.6g}" for x in fit.hard_iron) + f"] {u}")
+        print("soft_iron_inv   " + json.dumps(np.round(fit.soft_iron_inv, 6).tolist())
+              + " (dimensionless)")
+        print(f"field_strength  {fit.field_strength:.6g} {u}")
+        print(f"residual_rms    {fit.residual_rms:.4g} {u}")
         if args.plot:
             print(f"plot            {args.plot}")
     for line in filter(None, [written, "applied to the running firmware (SET_CALIBRATION)"

@@ -20,6 +20,12 @@ from host.sim.metrics import wrap  # noqa: E402
 
 FB_LABEL = {"odometry": "Odometry", "gm": "Odometry$_{GM}$", "agm": "Odometry$_{AGM}$",
             "truth": "true pose", "ekf": "pose EKF"}
+# one colour per pose source, in every panel of every figure: a source's estimate and the true
+# path driven with it as the feedback share it (the run whose estimates are drawn: black, "actual
+# robot", in both panels of fig_xy)
+FB_COLOR = {"odometry": "tab:purple", "gm": "tab:green", "agm": "tab:blue", "truth": "tab:gray",
+            "ekf": "tab:red"}
+TRUE_COLOR = "k"
 DPI = 110
 
 
@@ -31,12 +37,18 @@ def _save(fig, path) -> Path:
     return path
 
 
+TURN_LABEL = "angular disturbance (start)"
+KICK_LABEL = "kick (start)"
+
+
 def _events(ax, res):
+    """Vertical markers at the disturbances' starts, each kind once in the legend."""
     cfg = res.cfg
-    if cfg.turn is not None:
-        ax.axvline(cfg.turn.t_s, color="0.6", ls=":", lw=1)
-    for k in cfg.kicks:
-        ax.axvline(k.t_s, color="0.8", ls="--", lw=1)
+    turns = ([cfg.turn] if cfg.turn is not None else []) + list(getattr(cfg, "extra_turns", ()))
+    for i, p in enumerate(turns):
+        ax.axvline(p.t_s, color="0.6", ls=":", lw=1, label=TURN_LABEL if i == 0 else None)
+    for i, k in enumerate(cfg.kicks):
+        ax.axvline(k.t_s, color="0.8", ls="--", lw=1, label=KICK_LABEL if i == 0 else None)
 
 
 def _title(res, what):
@@ -96,15 +108,20 @@ def fig_xy(results: dict, path, main_feedback: str = "agm") -> Path:
     r = main.rec
     ctl = r["control_ran"] != 0
     a.plot(r["pose_ref"][ctl, 0], r["pose_ref"][ctl, 1], "k--", lw=1.2, label="reference")
-    a.plot(main.truth[:, 0], main.truth[:, 1], "k", lw=1.5, label="actual robot")
-    for f, c in (("pose_odo", "tab:purple"), ("pose_gm", "tab:green"), ("pose_agm", "tab:blue")):
-        lab = {"pose_odo": "Odometry", "pose_gm": "Odometry$_{GM}$",
-               "pose_agm": "Odometry$_{AGM}$"}[f]
-        a.plot(r[f][ctl, 0], r[f][ctl, 1], color=c, lw=1.0, label=f"{lab} estimate")
+    a.plot(main.truth[:, 0], main.truth[:, 1], color=TRUE_COLOR, lw=1.5,
+           label=f"actual robot ({FB_LABEL[main.feedback]} feedback)")
+    for f, fb in (("pose_odo", "odometry"), ("pose_gm", "gm"), ("pose_agm", "agm")):
+        a.plot(r[f][ctl, 0], r[f][ctl, 1], color=FB_COLOR[fb], lw=1.0,
+               label=f"{FB_LABEL[fb]} estimate")
     a.set_title(f"{main.scenario}, {main.controller.upper()}, feedback {main.feedback}")
     b.plot(r["pose_ref"][ctl, 0], r["pose_ref"][ctl, 1], "k--", lw=1.2, label="reference")
     for fb, res in results.items():
-        b.plot(res.truth[:, 0], res.truth[:, 1], lw=1.2, label=f"true path, {FB_LABEL[fb]} feedback")
+        if res is main:
+            b.plot(res.truth[:, 0], res.truth[:, 1], color=TRUE_COLOR, lw=1.5,
+                   label=f"actual robot ({FB_LABEL[fb]} feedback)")
+        else:
+            b.plot(res.truth[:, 0], res.truth[:, 1], color=FB_COLOR.get(fb), lw=1.2,
+                   label=f"true path, {FB_LABEL[fb]} feedback")
     b.set_title(f"{main.scenario}, {main.controller.upper()}: true path per feedback")
     for ax in (a, b):
         ax.set_xlabel("X (m)")

@@ -373,7 +373,8 @@ def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
         "vs true position; kicks = accelerometer displacement change along the push, from its "
         f"start to {cfg.kick_settle_s:g} s after its end. `null` = the run diverged.\n")
     add("| scenario | controller | feedback | RMS track (m) | max track (m) | final (m) | "
-        "yaw RMSE (rad) | pos. est. RMSE (m) | kicks detected (m) | saturated | diverged |")
+        "yaw RMSE (rad) | pos. est. RMSE (m) | kicks detected (m) | saturated (fraction) | "
+        "diverged |")
     add("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in summary["runs"]:
         kd = ", ".join(_f(k["detected_m"]) for k in r["kicks"]) or "-"
@@ -469,7 +470,7 @@ def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
     add(report_pose.section(cfg.path, seeds=(summary["seed"],)))
     add("## LQR vs Klancar\n")
     add("| scenario | feedback | LQR RMS (m) | Klancar RMS (m) | LQR final (m) | Klancar final (m) "
-        "| LQR saturated | Klancar saturated |")
+        "| LQR saturated (fraction) | Klancar saturated (fraction) |")
     add("|---|---|---|---|---|---|---|---|")
     for sc in C.SCENARIOS:
         for fb in C.FEEDBACKS:

@@ -46,6 +46,11 @@ def test_report_writes_figures_metrics_and_markdown(report):
         (s, c, f) for s in ("l-curves", "square", "s-curve") for c in ("lqr", "klancar")
         for f in fbs}
     assert "## The fused pose filter" in md and "Assumptions" in md
+    # every table column a person reads a number from names its unit (issue #12 item 12)
+    heads = [c.strip() for ln in md.splitlines() if ln.startswith("| scenario |")
+             for c in ln.strip("|").split("|")]
+    sat = [h for h in heads if "saturated" in h]
+    assert sat and all(h.endswith("(fraction)") for h in sat), sat
     # progress: one line per step on stderr, the last names the report
     lines = r.stderr.strip().splitlines()
     assert lines[0].startswith("[ 1/") and "report.md" in lines[-1]
