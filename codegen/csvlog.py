@@ -28,6 +28,7 @@ import gzip
 import io
 import itertools
 import math
+import operator
 import sys
 import zlib
 from pathlib import Path
@@ -38,6 +39,8 @@ import numpy as np
 FLOAT32_MAX = 3.4028234663852886e38
 CHUNK_ROWS = 1 << 16
 _SPECIAL_START = frozenset("#\r\n \t,\"'\ufeff") | {""}
+_first = operator.itemgetter(0)    # a line read from a file is never empty (it has its newline
+#                                    or is the last one, with text)
 
 
 def show_cell(cell: str, limit: int = 40) -> str:
@@ -187,15 +190,20 @@ class CsvReader:
                 return
             base = self._lineno + 1
             self._lineno += len(raw)
-            nums, keep = [], []
-            for i, ln in enumerate(raw):
-                if ln[:1] in _SPECIAL_START and _skip(ln):
+            if _SPECIAL_START.isdisjoint(map(_first, raw)):
+                # no line of the chunk can be blank or a comment (the usual case): no loop
+                keep = raw
+                lines = np.arange(base, base + len(raw), dtype=np.int64)
+            else:
+                nums, keep = [], []
+                for i, ln in enumerate(raw):
+                    if ln[:1] in _SPECIAL_START and _skip(ln):
+                        continue
+                    nums.append(base + i)
+                    keep.append(ln)
+                if not keep:
                     continue
-                nums.append(base + i)
-                keep.append(ln)
-            if not keep:
-                continue
-            lines = np.asarray(nums, np.int64)
+                lines = np.asarray(nums, np.int64)
             data = self._parse(lines, keep)
             self.rows += len(data)
             yield lines, data

@@ -344,13 +344,8 @@ def imu_dt_s(config) -> float:
 
 def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     """Figures of one telemetry log: xy, errors, velocities, yaw, faults. Returns the PNGs."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from .outfile import write_via_temp
-    from .plots import LOG_VALUE_LIMIT, check_log_values, thin
+    from .plots import LOG_VALUE_LIMIT, PNG_KW, check_log_values, log_figures
 
     d = read_csv(csv_path, PLOT_COLUMNS)
     for w in check_log_values(d, PLOT_COLUMNS, csv_path):
@@ -364,109 +359,11 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     except OSError as exc:
         raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
     stem = Path(csv_path).stem
-    t = (d["tick"] - d["tick"][0]) * dt_s
-    ctl = d["control_ran"] != 0
-    if not ctl.any():
-        ctl = np.ones(len(t), bool)
-    paths = []
-    every = np.ones(len(t), bool)
-    # long logs: draw each figure's curves through their min/max envelope (plots.thin)
-    ix = thin(ctl, [d[c] for c in ("pose_ref_x_m", "pose_ref_y_m", "pose_fb_x_m", "pose_fb_y_m",
-                                   "pose_odo_x_m", "pose_odo_y_m")])
 
-    def save(fig, name):
-        p = out / f"{stem}_{name}.png"
-        fig.tight_layout()
-        try:        # whole PNG or none: a temporary in the folder, renamed when complete
-            write_via_temp(p, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-        finally:
-            plt.close(fig)
-        paths.append(p)
+    def save(fig, p):   # whole PNG or none: a temporary in the folder, renamed when complete
+        write_via_temp(p, lambda tmp: fig.savefig(tmp, dpi=110, format="png", pil_kwargs=PNG_KW))
 
-    fig, ax = plt.subplots(figsize=(7, 6))
-    ax.plot(d["pose_ref_x_m"][ix], d["pose_ref_y_m"][ix], "k--", lw=1.2, label="reference")
-    ax.plot(d["pose_fb_x_m"][ix], d["pose_fb_y_m"][ix], color="tab:blue", lw=1.4,
-            label="estimate used by the controller")
-    ax.plot(d["pose_odo_x_m"][ix], d["pose_odo_y_m"][ix], color="tab:purple", lw=1.0,
-            ls=":", label="odometry alone")
-    ax.set_xlabel("X (m)")
-    ax.set_ylabel("Y (m)")
-    ax.axis("equal")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"{stem}: reference and estimated path")
-    save(fig, "xy")
-
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    ix = thin(ctl, [d[c] for c in ("e_x_m", "e_y_m", "e_phi_rad")])
-    for ax, col, lab in zip(axes, ("e_x_m", "e_y_m", "e_phi_rad"),
-                            ("$e_x$ (m)", "$e_y$ (m)", "$e_\\phi$ (rad)")):
-        ax.plot(t[ix], d[col][ix], color="tab:blue", lw=1.0)
-        ax.set_ylabel(lab)
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("time (s)")
-    axes[0].set_title(f"{stem}: tracking errors in the robot frame (2.12)")
-    save(fig, "errors")
-
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    ctl = thin(ctl, [d[c] for c in ("v_m_s", "v_ref_m_s", "w_rad_s", "w_ref_rad_s",
-                                   "wheel_r_rad_s", "wheel_l_rad_s")])
-    axes[0].step(t[ctl], d["v_m_s"][ctl], where="post", color="tab:blue", label="command v")
-    axes[0].step(t[ctl], d["v_ref_m_s"][ctl], where="post", color="k", ls="--", lw=1,
-                 label="reference $v_r$")
-    axes[0].set_ylabel("v (m/s)")
-    axes[1].step(t[ctl], d["w_rad_s"][ctl], where="post", color="tab:blue", label="command $\\omega$")
-    axes[1].step(t[ctl], d["w_ref_rad_s"][ctl], where="post", color="k", ls="--", lw=1,
-                 label="reference $\\omega_r$")
-    axes[1].set_ylabel("$\\omega$ (rad/s)")
-    axes[2].step(t[ctl], d["wheel_r_rad_s"][ctl], where="post", label="right")
-    axes[2].step(t[ctl], d["wheel_l_rad_s"][ctl], where="post", label="left")
-    axes[2].set_ylabel("wheel (rad/s)")
-    axes[2].set_xlabel("time (s)")
-    for ax in axes:
-        ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    axes[0].set_title(f"{stem}: velocity commands (after saturation)")
-    save(fig, "velocities")
-
-    fig, ax = plt.subplots(figsize=(9, 4.5))
-    yaws = {c: np.unwrap(d[c]) for c in ("mag_yaw_rad", "gyro_yaw_rad", "pose_odo_phi_rad",
-                                         "yaw_rad")}
-    ix = thin(every, list(yaws.values()))
-    ax.plot(t[ix], yaws["mag_yaw_rad"][ix], color="tab:orange", lw=0.6, alpha=0.7,
-            label="magnetometer only (4.23)")
-    ax.plot(t[ix], yaws["gyro_yaw_rad"][ix], color="tab:green", lw=1.2, label="gyro only")
-    ax.plot(t[ix], yaws["pose_odo_phi_rad"][ix], color="tab:purple", ls="--", lw=1.0,
-            label="odometry")
-    ax.plot(t[ix], yaws["yaw_rad"][ix], color="tab:blue", lw=1.4, label="fused KF (5.19)")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("yaw (rad)")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(f"{stem}: yaw estimates")
-    save(fig, "yaw")
-
-    bits = names.fault_bits()
-    faults = np.nan_to_num(d["faults"]).astype(np.int64)      # a NaN cell: no fault drawn
-    ix = thin(every, [(faults & bit) != 0 for bit in bits] + [d["state"]])
-    t, faults, state = t[ix], faults[ix], d["state"][ix]
-    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 5), sharex=True,
-                               gridspec_kw={"height_ratios": [2, 1]})
-    for i, (bit, name) in enumerate(sorted(bits.items())):
-        on = (faults & bit) != 0
-        a.fill_between(t, i - 0.4, i + 0.4, where=on, step="post", color="tab:red", alpha=0.8)
-    a.set_yticks(range(len(bits)))
-    a.set_yticklabels([n for _, n in sorted(bits.items())], fontsize=8)
-    a.set_ylim(-0.6, len(bits) - 0.4)
-    a.set_title(f"{stem}: latched faults (red = set)")
-    a.grid(alpha=0.3, axis="x")
-    b.step(t, state, where="post", color="k")
-    b.set_yticks(range(4))
-    b.set_yticklabels([names.state_name(i) for i in range(4)], fontsize=8)
-    b.set_xlabel("time (s)")
-    b.grid(alpha=0.3)
-    save(fig, "faults")
-    return paths
+    return log_figures(d, out, stem, stem, dt_s, save=save)
 
 
 def run_plot(args) -> int:

@@ -284,3 +284,146 @@ def thin(mask, series, bins: int = 1500) -> np.ndarray:
     """envelope_index over the rows selected by mask (bool array), as indices of all rows."""
     rows = np.flatnonzero(mask)
     return rows[envelope_index([np.asarray(s)[rows] for s in series], bins)]
+
+
+# ------------------------------------------------------------------ figures of a telemetry log
+# `python -m host plot`: five figures of a `monitor --log` CSV. Drawn for speed on long logs
+# (issue #14): no pyplot (a bare Figure on an Agg canvas), each curve through its min/max
+# envelope (thin), fixed margins instead of tight_layout (which draws every figure twice to
+# measure its labels), legends at a fixed corner instead of "best" (which tests every drawn
+# point against every corner), and PNGs compressed at zlib level 1 (a few % larger, 3-4x
+# quicker to encode).
+
+PNG_KW = {"compress_level": 1}
+LOG_MARGINS = {"left": 0.1, "right": 0.98, "bottom": 0.09, "top": 0.93}
+
+
+def _log_figure(figsize, rows=1, **kw):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, 1, squeeze=False, **kw)[:, 0]
+    return fig, axes
+
+
+def log_figures(d: dict, out_dir, title: str, file_stem: str, dt_s: float = 0.02,
+                save=None) -> list[Path]:
+    """The figures of one telemetry log (columns of host.cli_monitor.PLOT_COLUMNS in d, out-of-
+    range values already NaN): xy, errors, velocities, yaw, faults, as
+    out_dir/{file_stem}_{name}.png. save(fig, path) writes one (default: savefig to path);
+    title: what the figure titles call the log. Returns the paths."""
+    from host.link import names
+
+    out = Path(out_dir)
+    t = (d["tick"] - d["tick"][0]) * dt_s
+    ctl = d["control_ran"] != 0
+    if not ctl.any():
+        ctl = np.ones(len(t), bool)
+    every = np.ones(len(t), bool)
+    paths = []
+
+    def done(fig, name, **margins):
+        fig.subplots_adjust(**{**LOG_MARGINS, **margins})
+        p = out / f"{file_stem}_{name}.png"
+        if save is None:
+            fig.savefig(p, dpi=DPI, format="png", pil_kwargs=PNG_KW)
+        else:
+            save(fig, p)
+        paths.append(p)
+
+    # XY: reference, the estimate the controller used, odometry alone
+    ix = thin(ctl, [d[c] for c in ("pose_ref_x_m", "pose_ref_y_m", "pose_fb_x_m", "pose_fb_y_m",
+                                   "pose_odo_x_m", "pose_odo_y_m")])
+    fig, (ax,) = _log_figure((7, 6))
+    ax.plot(d["pose_ref_x_m"][ix], d["pose_ref_y_m"][ix], "k--", lw=1.2, label="reference")
+    ax.plot(d["pose_fb_x_m"][ix], d["pose_fb_y_m"][ix], color="tab:blue", lw=1.4,
+            label="estimate used by the controller")
+    ax.plot(d["pose_odo_x_m"][ix], d["pose_odo_y_m"][ix], color="tab:purple", lw=1.0,
+            ls=":", label="odometry alone")
+    ax.set_xlabel("X (m)")
+    ax.set_ylabel("Y (m)")
+    ax.axis("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"{title}: reference and estimated path")
+    done(fig, "xy", left=0.12)
+
+    # tracking errors
+    fig, axes = _log_figure((9, 7), 3, sharex=True)
+    ix = thin(ctl, [d[c] for c in ("e_x_m", "e_y_m", "e_phi_rad")])
+    for ax, col, lab in zip(axes, ("e_x_m", "e_y_m", "e_phi_rad"),
+                            ("$e_x$ (m)", "$e_y$ (m)", "$e_\\phi$ (rad)")):
+        ax.plot(t[ix], d[col][ix], color="tab:blue", lw=1.0)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title(f"{title}: tracking errors in the robot frame (2.12)")
+    done(fig, "errors", bottom=0.07, top=0.95)
+
+    # velocity commands: the command in blue and the reference in black in both panels
+    fig, axes = _log_figure((9, 7), 3, sharex=True)
+    ix = thin(ctl, [d[c] for c in ("v_m_s", "v_ref_m_s", "w_rad_s", "w_ref_rad_s",
+                                   "wheel_r_rad_s", "wheel_l_rad_s")])
+    tc = t[ix]
+    axes[0].step(tc, d["v_m_s"][ix], where="post", color="tab:blue", label="command v")
+    axes[0].step(tc, d["v_ref_m_s"][ix], where="post", color="k", ls="--", lw=1,
+                 label="reference $v_r$")
+    axes[0].set_ylabel("v (m/s)")
+    axes[1].step(tc, d["w_rad_s"][ix], where="post", color="tab:blue",
+                 label="command $\\omega$")
+    axes[1].step(tc, d["w_ref_rad_s"][ix], where="post", color="k", ls="--", lw=1,
+                 label="reference $\\omega_r$")
+    axes[1].set_ylabel("$\\omega$ (rad/s)")
+    axes[2].step(tc, d["wheel_r_rad_s"][ix], where="post", color="tab:orange", label="right")
+    axes[2].step(tc, d["wheel_l_rad_s"][ix], where="post", color="tab:green", label="left")
+    axes[2].set_ylabel("wheel (rad/s)")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[0].set_title(f"{title}: velocity commands (after saturation)")
+    done(fig, "velocities", bottom=0.07, top=0.95)
+
+    # yaw estimates (colours as in fig_yaw)
+    fig, (ax,) = _log_figure((9, 4.5))
+    yaws = {c: np.unwrap(d[c]) for c in ("mag_yaw_rad", "gyro_yaw_rad", "pose_odo_phi_rad",
+                                         "yaw_rad")}
+    ix = thin(every, list(yaws.values()))
+    ax.plot(t[ix], yaws["mag_yaw_rad"][ix], color="tab:orange", lw=0.6, alpha=0.7,
+            label="magnetometer only (4.23)")
+    ax.plot(t[ix], yaws["gyro_yaw_rad"][ix], color="tab:green", lw=1.2, label="gyro only")
+    ax.plot(t[ix], yaws["pose_odo_phi_rad"][ix], color="tab:purple", ls="--", lw=1.0,
+            label="odometry")
+    ax.plot(t[ix], yaws["yaw_rad"][ix], color="tab:blue", lw=1.4, label="fused KF (5.19)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("yaw (rad)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(f"{title}: yaw estimates")
+    done(fig, "yaw", bottom=0.12, top=0.9)
+
+    # latched faults and the state
+    bits = names.fault_bits()
+    faults = np.nan_to_num(d["faults"]).astype(np.int64)      # a NaN cell: no fault drawn
+    ix = thin(every, [(faults & bit) != 0 for bit in bits] + [d["state"]])
+    tf, faults, state = t[ix], faults[ix], d["state"][ix]
+    fig, (a, b) = _log_figure((9, 5), 2, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    for i, (bit, name) in enumerate(sorted(bits.items())):
+        on = (faults & bit) != 0
+        if on.any():
+            a.fill_between(tf, i - 0.4, i + 0.4, where=on, step="post", color="tab:red",
+                           alpha=0.8)
+    a.set_yticks(range(len(bits)))
+    a.set_yticklabels([n for _, n in sorted(bits.items())], fontsize=8)
+    a.set_ylim(-0.6, len(bits) - 0.4)
+    a.set_title(f"{title}: latched faults (red = set)")
+    a.grid(alpha=0.3, axis="x")
+    b.step(tf, state, where="post", color="k")
+    b.set_yticks(range(4))
+    b.set_yticklabels([names.state_name(i) for i in range(4)], fontsize=8)
+    b.set_xlabel("time (s)")
+    b.grid(alpha=0.3)
+    done(fig, "faults", left=0.16, bottom=0.1)
+    return paths
