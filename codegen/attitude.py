@@ -34,9 +34,9 @@ from dataclasses import dataclass, asdict
 from typing import Any, Mapping
 
 import numpy as np
-import scipy.linalg
 
 from .config import (Config, reject_unknown, require_number, require_string)
+from .dare import solve_discrete_are
 from .errors import ConfigError
 
 ESTIMATORS = ("thesis", "qkf")      # index = estimator_kind_t (app.h); checked by tests
@@ -107,7 +107,7 @@ def steady_gain(dt_s: float, angle_density: float, bias_walk: float, meas_densit
     C = np.array([[1.0, 0.0]])
     Q = np.diag([angle_density ** 2 * dt_s, bias_walk ** 2 * dt_s])
     R = np.array([[meas_density ** 2 / dt_s]])
-    P = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)
+    P = solve_discrete_are(A.T, C.T, Q, R)
     K = P @ C.T / float((C @ P @ C.T + R)[0, 0])
     return float(K[0, 0]), float(K[1, 0])
 

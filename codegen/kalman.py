@@ -33,9 +33,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from .config import AccelKfCfg, TiltKfCfg, YawKfCfg
+from .dare import solve_discrete_are
 from .errors import ConfigError
 from .numeric import clean_roundoff
 
@@ -157,7 +157,7 @@ def tilt_model(q: float, r_diag, dt_s: float) -> KfModel:
     """
     ts = _check_dt(dt_s)
     a1 = np.array([[1.0, -ts], [0.0, 1.0]])
-    A = scipy.linalg.block_diag(a1, a1)
+    A = np.block([[a1, np.zeros((2, 2))], [np.zeros((2, 2)), a1]])
     B = np.array([[ts, 0.0], [0.0, 0.0], [0.0, ts], [0.0, 0.0]])
     C = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])
     Q = q * np.diag([ts * ts / 2.0, ts, ts * ts / 2.0, ts])
@@ -211,7 +211,7 @@ def steady_state(model: KfModel) -> SteadyState:
         raise ValueError(f"observability matrix has rank {rank} < {model.n}: no steady state")
     try:
         # The filter DARE is the control DARE of the dual system (A^T, C^T).
-        P = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)
+        P = solve_discrete_are(A.T, C.T, Q, R)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise ValueError(f"the Riccati equation (5.15) has no stabilizing solution: {exc}"
                          ) from None

@@ -261,7 +261,8 @@ def _params_key(config, dt: float, estimator: str | None) -> str | None:
 def load_params(config, dt: float, estimator: str | None):
     """ParamSet at the log's sample time, the controller left undesigned (never run here).
 
-    The design (codegen's DAREs, which import scipy.linalg: about 0.2 s of CPU) is memoised in
+    The design (codegen's DAREs, solved in NumPy by codegen.dare: about 0.03 s of CPU with its
+    imports; with scipy.linalg it was about 0.5 s) is memoised in
     build/cache/replay-params/, keyed by the hash of the config and of the design sources, so
     a replay at a rate seen before starts without it; no cache (unwritable build/) is fine."""
     import inspect
