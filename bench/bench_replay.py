@@ -1,21 +1,25 @@
-"""CPU seconds of `python -m host replay` on a 100,000-sample log, split into import (with the
-filter design), parse, filter and write, before (a git revision, default the commit before
-issue 14's replay work) and after (this tree); plus the whole `plot` and `calibrate gyro --csv`
-commands on the same log. Prints figures, asserts nothing (speed goals are printed, not
-tested).
+"""CPU seconds of the log tools on a 100,000-sample log, before (a git revision, default the
+commit before issue 14's replay work) and after (this tree), side by side: `replay` (with a
+warm and with a cleared design cache), `plot` (5 PNGs), `calibrate gyro|mag --csv`, the
+interpreter + import floor under them, and replay's in-process phases. Prints figures, asserts
+nothing (speed goals are printed, not tested).
 
-    .venv/bin/python bench/bench_replay.py [--before REV] [--n 100000] [--repeat 3]
+    .venv/bin/python bench/bench_replay.py [--before REV] [--n 100000] [--repeat 5]
 
 "before" runs REV's own tree, extracted with `git archive` into a temporary folder (its C core
 is compiled there on the first run, ~30 s); without git or with --before none, only "after".
-CPU = user + system time of the child process (os.wait4), the minimum of --repeat runs: the
-figure least disturbed by other load on a shared machine.
+CPU = user + system time of the child process (os.wait4). Every figure is the median of
+--repeat interleaved runs (before, after, before, after, ... command by command), so load from
+other work on a shared machine falls on both trees alike. Children run with the bytecode cache
+on (PYTHONDONTWRITEBYTECODE removed), as a user's Python does.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -78,10 +82,6 @@ def cpu(cmd, cwd, env=None) -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def best(fn, repeat):
-    return min(fn() for _ in range(repeat))
-
-
 def make_log(path: Path, n: int) -> Path:
     """A robot turning slowly on a level floor, with every column replay, plot and calibrate
     read (t_s, gx..mz, the telemetry columns plot draws)."""
@@ -124,38 +124,63 @@ def tree_for(rev: str, tmp: Path) -> Path | None:
     return d
 
 
-def measure(tree: Path, log: Path, tmp: Path, repeat: int) -> dict:
+def child_env(tree: Path) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree), MPLBACKEND="Agg")
-    out = tmp / "est.csv"
-    # warm-up: builds the C core of that tree, fills caches (font cache, design cache)
-    cpu([PY, "-m", "host", "replay", str(log), "--out", str(out)], tree, env)
-    res = {}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
+def commands(tree: Path, log: Path, tmp: Path) -> dict:
+    """name -> (argv, callable run before it or None), for one tree."""
+    out = tmp / f"est-{tree.name}.csv"
     cache = tree / "build" / "cache" / "replay-params"
-    if cache.is_dir():
-        def cold():
-            shutil.rmtree(cache, ignore_errors=True)
-            return cpu([PY, "-m", "host", "replay", str(log), "--out", str(out)], tree, env)
-        res["replay_cold"] = best(cold, repeat)
-        cpu([PY, "-m", "host", "replay", str(log), "--out", str(out)], tree, env)
-    res["replay"] = best(lambda: cpu([PY, "-m", "host", "replay", str(log), "--out", str(out)],
-                                     tree, env), repeat)
-    res["startup"] = best(lambda: cpu([PY, "-c", "import numpy, host.__main__ as m; "
-                                       "m.build_parser()"], tree, env), repeat)
+    replay = [PY, "-m", "host", "replay", str(log), "--out", str(out)]
+    return {
+        "replay": (replay, None),
+        "replay_cold": (replay, lambda: shutil.rmtree(cache, ignore_errors=True)),
+        "plot": ([PY, "-m", "host", "plot", str(log), "--out", str(tmp / f"plots-{tree.name}")],
+                 None),
+        "calibrate_gyro": ([PY, "-m", "host", "calibrate", "gyro", "--csv", str(log)], None),
+        "calibrate_mag": ([PY, "-m", "host", "calibrate", "mag", "--csv", str(log)], None),
+        "python": ([PY, "-c", "pass"], None),
+        "numpy": ([PY, "-c", "import numpy"], None),
+        "startup": ([PY, "-c", "import numpy, host.__main__ as m; m.build_parser()"], None),
+        "matplotlib": ([PY, "-c", "import numpy, matplotlib; matplotlib.use('Agg'); "
+                        "import matplotlib.pyplot"], None),
+    }
+
+
+def phases(tree: Path, log: Path, tmp: Path) -> dict:
     script = tmp / "phases.py"
     script.write_text(PHASES)
-    import json
+    p = subprocess.run([PY, str(script), str(log), str(tmp / "est-phases.csv")], cwd=tree,
+                       env=child_env(tree), capture_output=True, text=True, check=True)
+    return json.loads(p.stdout.strip().splitlines()[-1])
 
-    runs = []
-    for _ in range(repeat):
-        p = subprocess.run([PY, str(script), str(log), str(out)], cwd=tree, env=env,
-                           capture_output=True, text=True, check=True)
-        runs.append(json.loads(p.stdout.strip().splitlines()[-1]))
-    res["phases"] = {k: min(r[k] for r in runs)
-                     for k in ("import", "design", "parse", "filter", "write")}
-    res["plot"] = best(lambda: cpu([PY, "-m", "host", "plot", str(log), "--out",
-                                    str(tmp / "plots")], tree, env), repeat)
-    res["calibrate"] = best(lambda: cpu([PY, "-m", "host", "calibrate", "gyro", "--csv",
-                                         str(log)], tree, env), repeat)
+
+def measure(trees: dict, log: Path, tmp: Path, repeat: int) -> dict:
+    """{tree label: {command: median CPU s, "phases": {phase: median s}}}."""
+    cmds = {k: commands(v, log, tmp) for k, v in trees.items()}
+    for k, tree in trees.items():           # warm-up: builds the C core, fills the caches
+        cpu(cmds[k]["replay"][0], tree, child_env(tree))
+        cpu(cmds[k]["plot"][0], tree, child_env(tree))
+    runs = {k: {c: [] for c in cmds[k]} for k in trees}
+    ph = {k: [] for k in trees}
+    names = list(next(iter(cmds.values())))
+    for i in range(repeat):
+        print(f"  round {i + 1}/{repeat}", file=sys.stderr)
+        for c in names:
+            for k, tree in trees.items():
+                argv, before = cmds[k][c]
+                if before is not None:
+                    before()
+                runs[k][c].append(cpu(argv, tree, child_env(tree)))
+        for k, tree in trees.items():
+            ph[k].append(phases(tree, log, tmp))
+    res = {}
+    for k in trees:
+        res[k] = {c: statistics.median(v) for c, v in runs[k].items()}
+        res[k]["phases"] = {p: statistics.median(r[p] for r in ph[k]) for p in ph[k][0]}
     return res
 
 
@@ -163,7 +188,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--before", default=DEFAULT_BEFORE, help="git revision, or 'none'")
     ap.add_argument("--n", type=int, default=100_000, help="samples in the log")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5, help="interleaved runs per figure")
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as td:
         tmp = Path(td)
@@ -174,30 +199,41 @@ def main() -> int:
         old = tree_for(a.before, tmp)
         if old is not None:
             trees = {f"before ({a.before})": old, "after": ROOT}
-        res = {k: measure(v, log, tmp, a.repeat) for k, v in trees.items()}
+        res = measure(trees, log, tmp, a.repeat)
     cols = list(res)
-    print(f"CPU seconds (user + system, best of {a.repeat}) for a {a.n:,}-sample log "
-          f"({size_mb:.1f} MB, {ncols} columns)")
+    print(f"CPU seconds (user + system, median of {a.repeat} interleaved runs) for a "
+          f"{a.n:,}-sample log ({size_mb:.1f} MB, {ncols} columns)")
+    ph = lambda k: (lambda r: r["phases"][k])       # noqa: E731
     rows = [
         ("replay --out, whole command", lambda r: r["replay"]),
-        ("replay, design cache cleared", lambda r: r.get("replay_cold")),
-        ("  python + numpy + CLI parser alone", lambda r: r["startup"]),
-        ("  in-process: import", lambda r: r["phases"]["import"]),
-        ("  in-process: filter design + core set-up", lambda r: r["phases"]["design"]),
-        ("  in-process: parse (read + check)", lambda r: r["phases"]["parse"]),
-        ("  in-process: filter (C core)", lambda r: r["phases"]["filter"]),
-        ("  in-process: write (format + file)", lambda r: r["phases"]["write"]),
+        ("replay, design cache cleared (new IMU rate)", lambda r: r["replay_cold"]),
         ("plot (5 PNGs)", lambda r: r["plot"]),
-        ("calibrate gyro --csv", lambda r: r["calibrate"]),
+        ("calibrate gyro --csv", lambda r: r["calibrate_gyro"]),
+        ("calibrate mag --csv", lambda r: r["calibrate_mag"]),
+        ("floor: python alone", lambda r: r["python"]),
+        ("floor: python + numpy", lambda r: r["numpy"]),
+        ("floor: python + numpy + CLI parser", lambda r: r["startup"]),
+        ("floor: python + numpy + matplotlib (Agg)", lambda r: r["matplotlib"]),
+        ("replay in-process: import", ph("import")),
+        ("replay in-process: filter design + core set-up", ph("design")),
+        ("replay in-process: parse (read + check)", ph("parse")),
+        ("replay in-process: filter (C core)", ph("filter")),
+        ("replay in-process: write (format + file)", ph("write")),
     ]
     w = max(len(r[0]) for r in rows)
-    print(f"{'':<{w}}  " + "  ".join(f"{c:>16s}" for c in cols))
+    head = f"{'':<{w}}  " + "  ".join(f"{c:>16s}" for c in cols)
+    print(head + (f"  {'before/after':>12s}" if len(cols) == 2 else ""))
     for name, f in rows:
         vals = [f(res[c]) for c in cols]
-        print(f"{name:<{w}}  " + "  ".join(f"{v:>14.3f} s" if v is not None else f"{'-':>16s}"
-                                           for v in vals))
-    print("(in-process phases exclude the interpreter start; 'design' after is with a warm "
-          "design cache, before it includes the LQR design; target: whole replay < 0.5 s)")
+        line = f"{name:<{w}}  " + "  ".join(f"{v:>14.3f} s" for v in vals)
+        if len(vals) == 2 and vals[1] > 0:
+            line += f"  {vals[0] / vals[1]:>11.2f}x"
+        print(line)
+    print("(in-process phases exclude the interpreter start; 'design' is with a warm design "
+          "cache where the tree has one. Targets of issue #14: replay < 0.5 s; plot and "
+          "calibrate --csv by replay's ratio. The floor rows are what any run of the command "
+          "pays before reading the log: plot cannot go below python + numpy + matplotlib, "
+          "calibrate not below python + numpy)")
     return 0
 
 
