@@ -215,3 +215,28 @@ def test_xy_figure_same_series_same_colour_in_both_panels(captured, tmp_path):
         col_right = next(c for c, lab in right.values() if lab.startswith("true path")
                          and plots.FB_LABEL[fb] + " feedback" in lab)
         assert col_left == col_right, fb
+
+
+def test_log_figures_label_every_axis_with_its_unit(tmp_path):
+    import re
+
+    from host.cli_monitor import PLOT_COLUMNS
+    n = 500
+    d = {c: np.zeros(n) for c in PLOT_COLUMNS}
+    d["tick"] = np.arange(n, dtype=float)
+    d["control_ran"] = (np.arange(n) % 5 == 0).astype(float)
+    d["pose_fb_x_m"] = np.cos(np.arange(n) / 50)
+    figs = []
+    paths = plots.log_figures(d, tmp_path, "log", "log", 0.02,
+                              save=lambda fig, p: figs.append((p.name, fig)))
+    assert [p.name for p in paths] == [f"log_{k}.png" for k in
+                                       ("xy", "errors", "velocities", "yaw", "faults")]
+    unit = re.compile(r"\((m|rad|s|m/s|rad/s)\)$")
+    for name, fig in figs:
+        for ax in fig.axes:
+            if ax.get_xlabel():
+                assert unit.search(ax.get_xlabel()), (name, ax.get_xlabel())
+            if ax.get_ylabel():
+                assert unit.search(ax.get_ylabel()), (name, ax.get_ylabel())
+            elif name != "log_faults.png":  # the faults panels have named categories
+                raise AssertionError(f"{name}: an axis without a label")
