@@ -47,7 +47,7 @@ flash-ready flash mps2 qemu-test bench: arm-toolchain
 # headers, the config, the C core or the host code changed.
 REPORT     := build/report/report.md
 REPORT_IN  := $(GEN_STAMP) $(CONFIG) $(CORE_SRCS) $(wildcard firmware/core/include/*.h) \
-              $(wildcard $(GEN)/*.h) firmware/core/core.flags $(wildcard host/cdef/*.h) \
+              $(wildcard $(GEN)/*.h) firmware/core/core.flags $(wildcard host/core/cdef/*.h) \
               $(shell find host codegen -name '*.py' -not -path '*/__pycache__/*' 2>/dev/null) \
               $(wildcard host/simc/*) $(wildcard build/evaluate/evaluate.json)
 
@@ -108,7 +108,7 @@ core-check: $(GEN_STAMP)
 	@echo "core-check: $(words $(CORE_SRCS)) files clean with $(HOST_CC) $(CORE_WARN)"
 
 core: $(GEN_STAMP)
-	$(PY) -m host.corebuild
+	$(PY) -m host.core.build
 
 # The emulated-target tests (QEMU replay, PIL) run against build/mps2/*.elf: build them first
 # whenever the ARM toolchain is there, so a C change never meets a stale image.

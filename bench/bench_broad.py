@@ -29,7 +29,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from host.scoring import orientation_errors  # noqa: E402
+from host.tools.scoring import orientation_errors  # noqa: E402
 
 DEFAULT_DIR = ROOT.parent.parent / "shared" / "data" / "broad-dev"
 METHODS = ("qkf", "thesis", "vqf", "madgwick", "fusion", "mahony")
@@ -45,8 +45,8 @@ def load_trial(path: Path) -> dict:
 
 
 def run_core(tr: dict, estimator: str) -> np.ndarray:
-    from host import params as P
-    from host.coreapp import CoreApp
+    from host.core import params as P
+    from host.core.app import CoreApp
     app = CoreApp(P.load(imu_dt_s=tr["dt"], estimator=estimator))
     imu = np.hstack([tr["gyr"], tr["acc"], tr["mag"]])
     out = app.run(imu, np.zeros((len(imu), 2)))

@@ -89,7 +89,7 @@ def systick_run(elf, tmp, qemu):
     recs, source, fin = run_inputs(elf, None, tmp, qemu)
     fout, ftim = tmp / "out.bin", tmp / "tim.bin"
     qc.run_replay(elf, fin, fout, ftim, qemu=qemu, icount=True)
-    from host.coreapp import OUTPUT_DTYPE
+    from host.core.app import OUTPUT_DTYPE
     out = np.frombuffer(qc.read_output(fout, len(recs)), OUTPUT_DTYPE)
     ticks = np.frombuffer(ftim.read_bytes(), "<u4").astype(np.int64)
     ctrl = out["control_ran"].astype(bool)
@@ -108,7 +108,7 @@ def trace_run(elf, tmp, qemu, steps):
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     if p.returncode != 0:
         raise SystemExit(f"error: traced QEMU run failed ({p.returncode}): {p.stderr.strip()}")
-    from host.coreapp import OUTPUT_DTYPE
+    from host.core.app import OUTPUT_DTYPE
     out = np.frombuffer(qc.read_output(fout, len(recs)), OUTPUT_DTYPE)
     starts, funcs = symbols(elf)
     step_addr = next(a for a, _, n in funcs if n == "app_step")

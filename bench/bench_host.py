@@ -39,7 +39,7 @@ def stream(n: int):
 
 
 def run_core(params, imu, enc):
-    from host.coreapp import CoreApp
+    from host.core.app import CoreApp
     app = CoreApp(params)
     app.start()
     t0 = time.process_time()
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --samples >= 1000, --repeat >= 1, --imufusion-samples >= 100",
               file=sys.stderr)
         return 2
-    from host import params as P
+    from host.core import params as P
     params = P.load()
     imu, enc, dt = stream(args.samples)
     run_core(params, imu[:2000], enc[:2000])            # warm-up (cffi module load)

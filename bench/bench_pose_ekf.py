@@ -16,7 +16,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from host import report_pose as RP  # noqa: E402
+from host.tools import report_pose as RP  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -36,7 +36,10 @@ t0 = T()
 import numpy as np
 import host.__main__ as M
 M.build_parser()
-import host.cli_replay as R
+try:
+    import host.cli.replay as R          # host layout of #12
+except ImportError:
+    import host.cli_replay as R
 ti = T()
 new = hasattr(R, "LogReader")
 if new:
@@ -86,7 +89,7 @@ def make_log(path: Path, n: int) -> Path:
     """A robot turning slowly on a level floor, with every column replay, plot and calibrate
     read (t_s, gx..mz, the telemetry columns plot draws)."""
     sys.path.insert(0, str(ROOT))
-    from host.cli_monitor import PLOT_COLUMNS
+    from host.cli.monitor import PLOT_COLUMNS
 
     rng = np.random.default_rng(0)
     t = np.arange(n) * 0.02

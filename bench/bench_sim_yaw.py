@@ -36,9 +36,9 @@ import tomlkit
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from host import baselines as BL  # noqa: E402
-from host import params as P  # noqa: E402
-from host.cli_replay import read_log  # noqa: E402
+from host.tools import baselines as BL  # noqa: E402
+from host.core import params as P  # noqa: E402
+from host.cli.replay import read_log  # noqa: E402
 from host.errors import UserError  # noqa: E402
 from host.sim import config as C  # noqa: E402
 from host.sim import log as L  # noqa: E402

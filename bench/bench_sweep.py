@@ -113,7 +113,7 @@ def main() -> int:
               "per control step (added to the control step's ~770 of `make bench`; budget "
               "2,000)")
 
-    from host import sweep as S
+    from host.tools import sweep as S
 
     seeds = max(1, args.sweep_runs // 10)
     grid = ["yaw_kf.q=" + ",".join(f"{0.002 * (i + 1):g}" for i in range(10))]

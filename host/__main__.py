@@ -16,25 +16,25 @@ from .link.safety import Terminated
 
 # module name -> subcommand(s) it registers
 COMMAND_MODULES = [
-    "host.cli_simulate",    # simulate
-    "host.cli_replay",      # replay
-    "host.cli_evaluate",    # evaluate
-    "host.cli_monitor",     # monitor, plot
-    "host.cli_calibrate",   # calibrate
-    "host.cli_pil",         # pil
-    "host.cli_twin",        # twin (the K64F image on the board twin)
-    "host.cli_sweep",       # sweep
+    "host.cli.simulate",    # simulate
+    "host.cli.replay",      # replay
+    "host.cli.evaluate",    # evaluate
+    "host.cli.monitor",     # monitor, plot
+    "host.cli.calibrate",   # calibrate
+    "host.cli.pil",         # pil
+    "host.cli.twin",        # twin (the K64F image on the board twin)
+    "host.cli.sweep",       # sweep
 ]
 
 
 # subcommand -> the module registering it, so `python -m host replay ...` imports only what
 # replay needs (the link and calibration modules cost ~60 ms); any other argv (--help, a
 # command not listed here) builds the whole parser
-COMMAND_OF = {"simulate": "host.cli_simulate", "report": "host.cli_simulate",
-              "replay": "host.cli_replay", "evaluate": "host.cli_evaluate",
-              "monitor": "host.cli_monitor", "plot": "host.cli_monitor",
-              "calibrate": "host.cli_calibrate", "pil": "host.cli_pil",
-              "twin": "host.cli_twin", "sweep": "host.cli_sweep"}
+COMMAND_OF = {"simulate": "host.cli.simulate", "report": "host.cli.simulate",
+              "replay": "host.cli.replay", "evaluate": "host.cli.evaluate",
+              "monitor": "host.cli.monitor", "plot": "host.cli.monitor",
+              "calibrate": "host.cli.calibrate", "pil": "host.cli.pil",
+              "twin": "host.cli.twin", "sweep": "host.cli.sweep"}
 
 
 def build_parser(command: str | None = None,

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from host import baselines as B
-from host import params as P
+from host.tools import baselines as B
+from host.core import params as P
 from host.sim.sensors import SensorSet
 from sim_helpers import load_with
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from codegen.tomlcompat import tomllib
-from host import corebuild
+from host.core import build as corebuild
 from host.console import main
 
 ROOT = Path(__file__).resolve().parent.parent

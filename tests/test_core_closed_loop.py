@@ -11,8 +11,8 @@ have no kick and check tracking only."""
 import numpy as np
 import pytest
 
-from host import params as P
-from host.coreapp import CoreApp
+from host.core import params as P
+from host.core.app import CoreApp
 from host.reference import RefApp
 from core_plant import closed_loop
 

@@ -4,9 +4,9 @@ KF's flush of subnormals, and the app's output record without the per-tick memse
 import numpy as np
 import pytest
 
-from host import params as P
+from host.core import params as P
 from host.core import ffi, lib
-from host.coreapp import CoreApp, OUTPUT_DTYPE, fill_app_params
+from host.core.app import CoreApp, OUTPUT_DTYPE, fill_app_params
 
 FLT_MIN = np.finfo(np.float32).tiny
 DEG = np.pi / 180.0

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from host import params as P
+from host.core import params as P
 from host.core import ffi, lib
-from host.coreapp import fill_app_params
+from host.core.app import fill_app_params
 from host.reference import fusion as rf, motion as rm
 
 finite = st.floats(-50.0, 50.0, allow_nan=False, width=32)

@@ -16,7 +16,7 @@ import pytest
 from codegen import csvlog
 from codegen.__main__ import main as codegen_main
 from host.__main__ import main as host_main
-from host.cli_monitor import PLOT_COLUMNS
+from host.cli.monitor import PLOT_COLUMNS
 from sim_helpers import ROOT
 
 IMU = ("gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz")
@@ -256,7 +256,7 @@ def test_out_onto_a_mount_point_is_copied_in_place(tmp_path, monkeypatch, capsys
 
 
 def test_plot_thinning_keeps_extremes_steps_and_gaps():
-    from host.plots import envelope_index, thin
+    from host.tools.plots import envelope_index, thin
 
     n = 100_000
     rng = np.random.default_rng(2)

@@ -11,9 +11,9 @@ import sys
 import numpy as np
 import pytest
 
-from host import report
-from host import scoring as S
-from host.scoring import quat_about_z
+from host.tools import report
+from host.tools import scoring as S
+from host.tools.scoring import quat_about_z
 from host.sim import config as C
 from host.sim import runner as R
 from sim_helpers import ROOT
@@ -66,7 +66,7 @@ def test_replay_scores_against_the_truth_and_writes_quaternions(logs, sim, tmp_p
     est = np.loadtxt(out, delimiter=",", skiprows=1)
     assert out.read_text().splitlines()[0] == "t_s,roll,pitch,yaw,qw,qx,qy,qz"
     # the quaternion columns are the roll/pitch/yaw columns (Z-Y-X), unit norm
-    from host.baselines import euler_quat
+    from host.tools.baselines import euler_quat
     qe = est[:, 4:8]
     np.testing.assert_allclose(np.linalg.norm(qe, axis=1), 1.0, atol=1e-6)
     dots = np.abs(np.sum(qe * euler_quat(est[:, 1], est[:, 2], est[:, 3]), axis=1))

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from host.__main__ import main
-from host.cli_pil import compare_records
+from host.cli.pil import compare_records
 from host.link import Link
 from host.link.fake_firmware import FakeFirmware
 from host.link.pil import DEFAULT_ELF, PilApp, record_dtype, telemetry_to_record
@@ -35,7 +35,7 @@ def short_cfg(tmp_path):
 
 
 def run_both(cfg_path, scenario, controller, feedback, app_factory, seed=3):
-    from host import params as P
+    from host.core import params as P
     from host.sim import config as C
     from host.sim import runner as R
 

@@ -210,8 +210,8 @@ def test_slip_opens_an_event_and_the_error_grows_slowly():
 
 def test_thesis_feedbacks_do_not_depend_on_the_filter():
     """Changing every EKF figure leaves an AGM run bit-identical except the EKF's own fields."""
-    from host import params as P
-    from host.coreapp import CoreApp
+    from host.core import params as P
+    from host.core.app import CoreApp
 
     cfg = apply_disturbance_set(C.load(), "thesis")
     ps = P.load(controller="lqr", feedback="agm", trajectory="l-curves")
@@ -278,8 +278,8 @@ def test_a_failed_pose_ekf_faults_only_when_it_is_the_feedback(feedback):
     """The EKF runs in every mode. Seen on a real hand-held IMU log (BROAD trial 21, thesis
     estimator, no wheel data): it diverged until its update failed, and that latched a KF fault
     although the feedback was not ekf. Now it restarts at the pose in use unless it drives."""
-    from host import params as P
-    from host.coreapp import CoreApp
+    from host.core import params as P
+    from host.core.app import CoreApp
 
     ps = P.load(feedback=feedback, trajectory="square")
     app = CoreApp(ps)

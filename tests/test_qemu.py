@@ -123,7 +123,7 @@ def test_pil_answers_sensor_frames_with_the_host_core_numbers(elfs):
         cli.close()
     assert [p.name for p in tel] == ["TELEMETRY"] * len(recs)
     host = np.frombuffer(qc.host_outputs(recs, 1, qc.DEFAULT, qc.DEFAULT),
-                         __import__("host.coreapp", fromlist=["OUTPUT_DTYPE"]).OUTPUT_DTYPE)
+                         __import__("host.core.app", fromlist=["OUTPUT_DTYPE"]).OUTPUT_DTYPE)
     for k, p in enumerate(tel):
         assert p["tick"] == host["tick"][k]
         for f in ("yaw_rad", "roll_rad", "pitch_rad", "t_s", "v_m_s", "w_rad_s"):

@@ -63,7 +63,7 @@ def test_tilt_start_recovery_and_fault_path_are_bit_identical(tmp_path, estimato
     rep = qc.compare(fw, host, len(recs))
     assert rep["bit_exact"], rep
     # and the stream did take those paths
-    from host.coreapp import OUTPUT_DTYPE
+    from host.core.app import OUTPUT_DTYPE
     out = np.frombuffer(host, OUTPUT_DTYPE)
     assert out["faults"][700] and out["roll_rad"][700] == 0.0       # the cleared record
     assert abs(out["roll_rad"][10] - 30.0 * DEG) < 1.0 * DEG        # started at the tilt

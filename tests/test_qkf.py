@@ -16,11 +16,11 @@ import scipy.linalg
 from scipy.spatial.transform import Rotation
 
 from codegen import attitude as design
-from host import params as P
+from host.core import params as P
 from host.core import ffi, lib
-from host.coreapp import CoreApp
+from host.core.app import CoreApp
 from host.reference import attitude as ref
-from host.scoring import orientation_errors, quat_conj, quat_mul
+from host.tools.scoring import orientation_errors, quat_conj, quat_mul
 
 DATA = Path(__file__).resolve().parent / "data" / "broad"
 EXCERPTS = sorted(DATA.glob("*_excerpt.csv.gz"))

@@ -13,8 +13,8 @@ from scipy.interpolate import RegularGridInterpolator
 from codegen import lqr
 from codegen.config import load_config
 from codegen.errors import ConfigError
-from host import params as P
-from host import schedule as HS
+from host.core import params as P
+from host.core import schedule as HS
 from host.core import ffi, lib
 from host.sim import config as C
 from host.sim import metrics as M
@@ -119,6 +119,6 @@ def test_a_table_larger_than_the_core_holds_is_a_user_error(tmp_path):
 
     ps = P.load(write_config(tmp_path, {"lqr.schedule": True, "lqr.schedule_w_points": 31}))
     prm = ffi.new("app_params_t *")
-    from host.coreapp import fill_app_params
+    from host.core.app import fill_app_params
     with pytest.raises(UserError, match="python -m codegen"):
         fill_app_params(prm, ps)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from host import scoring as S
+from host.tools import scoring as S
 
 
 def _wxyz(r: Rotation) -> np.ndarray:

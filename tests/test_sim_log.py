@@ -292,8 +292,8 @@ def test_baselines_track_a_noise_free_simulated_log_on_a_slope(tmp_path):
     truth yaw of a logged noise-free slope run (a frame slip gives errors of ~1 rad)."""
     import importlib.util
 
-    from host import baselines as BL
-    from host.cli_replay import read_log
+    from host.tools import baselines as BL
+    from host.cli.replay import read_log
 
     spec = importlib.util.spec_from_file_location("bench_sim_yaw",
                                                   ROOT / "bench" / "bench_sim_yaw.py")
@@ -418,7 +418,7 @@ def test_estimator_flag_thesis_is_the_default_and_unknown_is_exit_2():
 
 
 def test_estimator_names_come_from_host_params(monkeypatch):
-    from host import params as P
+    from host.core import params as P
 
     if hasattr(P, "ESTIMATORS"):
         monkeypatch.delattr(P, "ESTIMATORS")

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from host.errors import UserError
-from host.params import output_dtype
+from host.core.params import output_dtype
 from host.sim import config as C
 from host.sim import metrics as M
 from host.sim import runner as R

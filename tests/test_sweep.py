@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from host import sweep as S
+from host.tools import sweep as S
 from host.__main__ import main
 from host.errors import UserError
 from sim_helpers import ROOT
@@ -129,7 +129,7 @@ def test_diverged_and_failed_runs_are_rows(tmp_path, monkeypatch):
 
 
 def test_summary_statistics_and_plots(tmp_path):
-    from host import sweep_summary as SS
+    from host.tools import sweep_summary as SS
 
     assert main(["sweep", "--scenario", "square", "--grid", "lqr.q_diag[1]=10,50",
                  "--grid", "lqr.q_diag[0]=0.5,1", "--seeds", "1-3", "--workers", "2",
@@ -154,7 +154,7 @@ def test_summary_statistics_and_plots(tmp_path):
 
 
 def test_pareto_front_against_brute_force():
-    from host.sweep_summary import pareto
+    from host.tools.sweep_summary import pareto
 
     rng = np.random.default_rng(0)
     pts = rng.random((40, 2))

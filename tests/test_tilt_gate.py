@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from host import params as P
+from host.core import params as P
 from host.core import ffi, lib
-from host.coreapp import CoreApp, fill_app_params
+from host.core.app import CoreApp, fill_app_params
 from host.reference import fusion as rf
 
 from cli_helpers import run_json

@@ -69,7 +69,7 @@ def run_ticks(b, n, imu=None, enc=None):
 
 def running_app(**kw):
     """A TwinApp configured for the square, started, after a few running ticks."""
-    from host import params as P
+    from host.core import params as P
     from host.twin.app import TwinApp
     ps = P.load(None, controller="lqr", feedback="agm", trajectory="square")
     app = TwinApp(ps, board=new_board(**kw))
@@ -326,7 +326,7 @@ def test_core_on_the_twin_equals_the_host_core_bit_for_bit():
     from host.sim import config as C
     from host.sim import runner as R
     from host.twin.app import TwinApp
-    from host import params as P
+    from host.core import params as P
     cfg = C.load(None)
     res = R.simulate(cfg, "square", "lqr", "agm")
     ps = P.load(cfg.path, controller="lqr", feedback="agm", trajectory="square")

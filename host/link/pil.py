@@ -47,7 +47,7 @@ FIELD_MAP = {
 
 
 def record_dtype() -> np.dtype:
-    from host import params as P
+    from host.core import params as P
 
     return P.output_dtype("f4")
 

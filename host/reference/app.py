@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..params import ParamSet, APP_IDLE, APP_RUNNING, APP_DONE, APP_FAULT, FAULT_NONFINITE, \
+from ..core.params import ParamSet, APP_IDLE, APP_RUNNING, APP_DONE, APP_FAULT, FAULT_NONFINITE, \
     FAULT_INPUT, FEEDBACKS, CONTROLLERS, output_dtype
 from .fusion import (AccelAxis, TiltFusion, YawFusion, calibrate, level_accel, mag_yaw, wrap_pi)
 from .motion import Odometry, Trajectory, control

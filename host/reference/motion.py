@@ -94,7 +94,7 @@ def control(prm, p_ref, v_r, w_r, p):
     else:
         sched = getattr(prm, "lqr_schedule", None)
         if sched is not None and sched.enabled:
-            from host.schedule import gain
+            from host.core.schedule import gain
             fb = gain(sched, v_r, w_r) @ e
         else:
             fb = np.asarray(prm.K, float) @ e

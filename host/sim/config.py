@@ -14,7 +14,7 @@ import numpy as np
 
 from codegen import config as cc
 from codegen.errors import ConfigError
-from host import params as P
+from host.core import params as P
 from host.errors import UserError
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -53,7 +53,7 @@ _PREPARED: dict[int, tuple] = {}
 def _prepared(params):
     """app_params_t and trajectory segments of a ParamSet, filled once (cached by identity;
     the ParamSet is kept alive with them)."""
-    from host.coreapp import fill_app_params
+    from host.core.app import fill_app_params
     from host.core import ffi
 
     hit = _PREPARED.get(id(params))
@@ -76,7 +76,7 @@ def design(cfg: C.SimConfig, scenario: str, controller: str, feedback: str,
            overrides: dict | None = None):
     """host.params.load for the run, cached by (config text, controller, feedback, scenario,
     overrides)."""
-    from host import params as P
+    from host.core import params as P
 
     ov = dict(overrides or {})
     key = (_config_digest(cfg.path), controller, feedback, scenario, tuple(sorted(ov.items())))
@@ -157,7 +157,7 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
                   seed: int, n: int, params, estimator: str | None = None):
     """One closed-loop run through the C core with the C plant. Arguments already checked by
     host.sim.runner.simulate (which calls this); returns a runner.SimResult (engine "core")."""
-    from host.coreapp import OUTPUT_DTYPE
+    from host.core.app import OUTPUT_DTYPE
     from host.core import ffi, lib
 
     from .runner import SimResult

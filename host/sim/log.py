@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from host.errors import UserError
-from host.scoring import quat_mul
+from host.tools.scoring import quat_mul
 
 from . import config as C
 

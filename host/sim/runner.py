@@ -55,7 +55,7 @@ def check_choice(value: str, options: tuple[str, ...], what: str) -> str:
 def estimator_names() -> tuple[str, ...]:
     """The attitude estimators the core offers: host.params.ESTIMATORS once the config has a
     [fusion] estimator switch (issue 8), else only the thesis filters (5.19, 5.21)."""
-    from host import params as P
+    from host.core import params as P
 
     return tuple(getattr(P, "ESTIMATORS", ("thesis",)))
 
@@ -64,7 +64,7 @@ def estimator_overrides(name: str | None) -> dict:
     """The host.params.load keyword selecting the estimator NAME (None: the config's own).
     UserError for a name the core does not offer. While host.params has no ESTIMATORS, only
     "thesis" (the one estimator there is) is accepted and nothing is passed on."""
-    from host import params as P
+    from host.core import params as P
 
     if name is None:
         return {}
@@ -75,12 +75,12 @@ def estimator_overrides(name: str | None) -> dict:
 def make_app(engine: str, config_path, scenario: str, controller: str, feedback: str,
              pose0: np.ndarray | None = None, **overrides):
     """A CoreApp or RefApp for the run (overrides: yaw_mode, tilt_mode)."""
-    from host import params as P
+    from host.core import params as P
 
     ps = P.load(config_path, controller=controller, feedback=feedback, trajectory=scenario,
                 **overrides)
     if engine == "core":
-        from host.coreapp import CoreApp
+        from host.core.app import CoreApp
         return CoreApp(ps, pose0=pose0)
     from host.reference import RefApp
     return RefApp(ps, pose0=pose0)

@@ -58,7 +58,7 @@ class TwinPort:
 
 class TwinApp:
     def __init__(self, params, pose0=None, board: Board | None = None, config=None, **board_kw):
-        from host.coreapp import OUTPUT_DTYPE
+        from host.core.app import OUTPUT_DTYPE
         from host.link import names
         from host.link.link import Link
 
@@ -178,7 +178,7 @@ class TwinApp:
     def replay_on_host(self, pose0=None):
         """The host cffi core fed the samples the image's core got (as the drivers decoded
         them), with START at the same tick: its records, for a bit-for-bit comparison."""
-        from host.coreapp import CoreApp
+        from host.core.app import CoreApp
 
         app = CoreApp(self.params, pose0=pose0)
         out = np.zeros(len(self.log_imu), self.dtype)

@@ -182,7 +182,7 @@ def _digest(extra: list[Path]) -> str:
 
 def load():
     sys.path.insert(0, str(ROOT))
-    from host import corebuild
+    from host.core import build as corebuild
     cfg_h = board_config_header()
     digest = _digest([cfg_h])
     BUILD.mkdir(parents=True, exist_ok=True)

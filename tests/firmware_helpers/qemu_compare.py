@@ -37,7 +37,7 @@ def estimator_id(name: str | None) -> int:
     """estimator_kind_t of a [fusion] estimator name (host.params.ESTIMATORS), DEFAULT for None."""
     if name is None:
         return DEFAULT
-    from host.params import ESTIMATORS
+    from host.core.params import ESTIMATORS
     if name not in ESTIMATORS:
         raise ReplayError(f"unknown estimator {name!r} (one of {', '.join(ESTIMATORS)})")
     return ESTIMATORS.index(name)
@@ -235,7 +235,7 @@ def compare(fw: bytes, host: bytes, n: int) -> dict:
     report = {"steps": n, "bytes_per_step": size, "bit_exact": len(diff_rows) == 0,
               "steps_differing": int(len(diff_rows)), "first_difference": None, "max_abs_diff": {}}
     if len(diff_rows):
-        from host.coreapp import OUTPUT_DTYPE
+        from host.core.app import OUTPUT_DTYPE
         fa = np.frombuffer(fw, OUTPUT_DTYPE)
         fb = np.frombuffer(host, OUTPUT_DTYPE)
         for name in OUTPUT_DTYPE.names:
@@ -255,7 +255,7 @@ def compare(fw: bytes, host: bytes, n: int) -> dict:
 def default_estimator() -> str:
     """The attitude estimator both builds run (app_default_params: [fusion] estimator)."""
     from host.core import ffi, lib
-    from host.params import ESTIMATORS
+    from host.core.params import ESTIMATORS
     prm = ffi.new("app_params_t *")
     lib.app_default_params(prm)
     return ESTIMATORS[int(prm.estimator)]
@@ -289,7 +289,7 @@ def run_scenario(elf: Path, scenario: str = "l-curves", controller: str = "lqr",
         rep.update({"scenario": scenario, "controller": controller, "feedback": feedback,
                     "seed": seed, "source": source, "qemu_s": round(t_qemu, 2),
                     "total_s": round(time.perf_counter() - t0, 2)})
-        from host.coreapp import OUTPUT_DTYPE
+        from host.core.app import OUTPUT_DTYPE
         final = np.frombuffer(fw, OUTPUT_DTYPE)[-1]
         rep["final_state"] = int(final["state"])
         rep["final_faults"] = int(final["faults"])

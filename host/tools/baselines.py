@@ -90,7 +90,7 @@ def euler_quat(roll, pitch, yaw) -> np.ndarray:
 
 def rotate_heading(q: np.ndarray, angle_rad: float) -> np.ndarray:
     """Quaternions of the same attitudes in a nav frame turned by -angle about z (yaw - angle)."""
-    from host.scoring import quat_about_z, quat_mul
+    from host.tools.scoring import quat_about_z, quat_mul
 
     return quat_mul(quat_about_z(-angle_rad), q)
 

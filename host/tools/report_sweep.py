@@ -25,7 +25,7 @@ VARIANTS = (("fixed LQR", "lqr", "false"), ("scheduled LQR", "lqr", "true"),
 
 
 def _run(config, out: Path, scenario, controller, feedback, grid, seeds, workers, stream):
-    from host import sweep as S
+    from host.tools import sweep as S
 
     import shutil
 
@@ -84,7 +84,7 @@ def schedule_figure(results: dict, path: Path) -> Path:
 def section(config, out_dir, level: str = "reduced", workers: int | None = None,
             stream=None) -> str:
     """Runs the sweeps and returns the markdown section (figures written into out_dir)."""
-    from host import sweep_summary as SS
+    from host.tools import sweep_summary as SS
 
     stream = stream or sys.stderr
     if level == "none":

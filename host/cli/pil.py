@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 COMPARE_FIELDS = ("pose_fb", "pose_ref", "pose_odo", "yaw_rad", "mag_yaw_rad", "gyro_yaw_rad",
                   "roll_rad", "pitch_rad", "accel_disp_m", "e", "v_m_s", "w_rad_s", "wheel_rad_s",
                   "state", "faults", "saturated", "control_ran", "tick")
@@ -40,19 +40,19 @@ def compare_records(pil: np.ndarray, host: np.ndarray) -> dict:
 
 
 def design_hash_local() -> int | None:
-    from .cli_monitor import design_hash_local as d
+    from .monitor import design_hash_local as d
 
     return d()
 
 
 def run_pil(args) -> int:
-    from host import params as P
+    from host.core import params as P
     from host.sim import metrics as M
     from host.sim import runner as R
 
-    from .cli_simulate import check_run_args
-    from .link.pil import PilApp, Qemu
-    from .link.safety import MotionGuard
+    from .simulate import check_run_args
+    from ..link.pil import PilApp, Qemu
+    from ..link.safety import MotionGuard
 
     cfg, plot_dir = check_run_args(args)
     ps = P.load(args.config, controller=args.controller, feedback=args.feedback,
@@ -61,7 +61,7 @@ def run_pil(args) -> int:
     qemu = None
     try:
         if args.port:
-            from .link import Link
+            from ..link import Link
 
             link = Link(args.port, config=args.config)
         else:
@@ -101,7 +101,7 @@ def run_pil(args) -> int:
                               engine="core")
         m["compare_host_core"] = compare_records(res.rec, host_res.rec)
     if plot_dir is not None:
-        from host import plots
+        from host.tools import plots
         m["plots"] = [str(p) for p in plots.run_figures(res, plot_dir)]
     if args.json:
         print(json.dumps(m))

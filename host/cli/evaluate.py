@@ -56,7 +56,7 @@ def register(sub) -> None:
 
 
 def _estimators() -> tuple[str, ...]:
-    from host.cli_replay import estimator_names
+    from host.cli.replay import estimator_names
 
     return estimator_names()
 
@@ -84,8 +84,8 @@ def log_files(paths) -> list[Path]:
 
 
 def evaluate(files, methods=None, config=None, stream=sys.stderr) -> dict:
-    from host.cli_replay import LogReader, replay
-    from host.corebuild import source_hash
+    from host.cli.replay import LogReader, replay
+    from host.core.build import source_hash
 
     methods = list(methods or all_methods())
     ests = set(_estimators())

@@ -10,17 +10,17 @@ import importlib
 import sys
 import time
 
-from . import corebuild
-from .errors import UserError
-
-# One stamp per interpreter: build/cffi/ of a checkout may hold extensions of several Pythons.
-_STAMP = corebuild.BUILD_DIR / f"{corebuild.MODULE}.{sys.implementation.cache_tag}.hash"
+from ..errors import UserError
 
 
 def _load():
+    from . import build as corebuild   # imported here: `python -m host.core.build` runs it as main
+
+    # One stamp per interpreter: build/cffi/ of a checkout may hold extensions of several Pythons.
+    stamp = corebuild.BUILD_DIR / f"{corebuild.MODULE}.{sys.implementation.cache_tag}.hash"
     want = corebuild.source_hash()
     if corebuild.MODULE not in sys.modules:
-        have = _STAMP.read_text().strip() if _STAMP.exists() else ""
+        have = stamp.read_text().strip() if stamp.exists() else ""
         if have != want:
             loud = not corebuild.IN_CHECKOUT     # an installed package says what it does once
             if loud:
@@ -32,7 +32,7 @@ def _load():
                 corebuild.build()
             except corebuild.CoreBuildError as exc:
                 raise UserError(str(exc)) from None
-            _STAMP.write_text(want + "\n")
+            stamp.write_text(want + "\n")
             if loud:
                 print(f"nwmr-fusion: C core built in {time.monotonic() - t0:.0f} s",
                       file=sys.stderr, flush=True)
@@ -45,6 +45,11 @@ def _load():
     return mod
 
 
-_mod = _load()
-ffi = _mod.ffi
-lib = _mod.lib
+def __getattr__(name):
+    # ffi/lib load (and if need be build) the extension on first use, so importing a submodule
+    # (host.core.params, host.core.build) costs no compile
+    if name in ("ffi", "lib"):
+        mod = _load()
+        globals().update(ffi=mod.ffi, lib=mod.lib)
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -71,7 +71,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from host import sweep as S
+    from host.tools import sweep as S
 
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers must be >= 1, got {args.workers}")
@@ -83,7 +83,7 @@ def run(args) -> int:
     sw = S.build(args.config, args.scenario, args.controller, args.feedback, args.grid,
                  args.random, args.samples, args.sample_seed, args.seeds, args.estimator)
     path = S.execute(sw, out, workers=args.workers, dask=args.dask, quiet=args.quiet)
-    from host import sweep_summary as SS
+    from host.tools import sweep_summary as SS
 
     table = S.read_table(out)
     written = [path, *SS.write_summary(table, out)]

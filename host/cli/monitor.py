@@ -17,15 +17,15 @@ import numpy as np
 
 from codegen import protocol as spec
 
-from .errors import UserError
-from .link import CommandRejected, Link, LinkTimeout
-from .link import names
-from .link.link import board_baud, board_name, load_settings
-from .link.integrity import SeqCounter, impossible
-from .link.logfile import TelemetryLog, read_csv
-from .link.safety import MotionGuard, check_faults
+from ..errors import UserError
+from ..link import CommandRejected, Link, LinkTimeout
+from ..link import names
+from ..link.link import board_baud, board_name, load_settings
+from ..link.integrity import SeqCounter, impossible
+from ..link.logfile import TelemetryLog, read_csv
+from ..link.safety import MotionGuard, check_faults
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 REFRESH_S = 0.2           # tty view refresh period
 LINE_S = 1.0              # one plain line per second when stdout is not a tty
 
@@ -186,7 +186,7 @@ class View:
 
 def trajectory_segments(config, name: str):
     """(start pose, N x 4 segments) of a trajectory of the config, as the firmware loads it."""
-    from . import params as P
+    from ..core import params as P
 
     ps = P.load(config, trajectory=name)
     return [float(v) for v in ps.trajectory_start], [tuple(map(float, s))
@@ -349,8 +349,8 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .outfile import write_via_temp
-    from .plots import LOG_VALUE_LIMIT, check_log_values, thin
+    from ..outfile import write_via_temp
+    from ..tools.plots import LOG_VALUE_LIMIT, check_log_values, thin
 
     d = read_csv(csv_path, PLOT_COLUMNS)
     for w in check_log_values(d, PLOT_COLUMNS, csv_path):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from host.sweep import SUMMARY_METRICS
+from host.tools.sweep import SUMMARY_METRICS
 
 UNITS = {"rms_tracking_error_m": "m", "max_tracking_error_m": "m", "final_error_m": "m",
          "yaw_rmse_rad": "rad", "position_estimate_rmse_m": "m", "control_effort_rad_s": "rad/s"}

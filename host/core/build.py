@@ -17,14 +17,14 @@ import os
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 CORE_SRC = ROOT / "firmware" / "core" / "src"
 CORE_INC = ROOT / "firmware" / "core" / "include"
 GEN_INC = ROOT / "firmware" / "generated"
 CDEF_DIR = Path(__file__).resolve().parent / "cdef"
 # Host-only closed-loop plant and sensors (host/sim/fast.py), compiled into the same extension
 # next to the core but not part of the firmware core sources.
-SIM_DIR = Path(__file__).resolve().parent / "simc"
+SIM_DIR = Path(__file__).resolve().parents[1] / "simc"
 MODULE = "_fwcore"
 #: A source checkout (pyproject.toml beside the packages) builds into build/cffi/ as before; an
 #: installed package (site-packages is neither writable nor per user) into the user's cache.

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import params as P
-from .core import ffi, lib
+from . import ffi, lib
 
 
 def _c_output_dtype() -> np.dtype:

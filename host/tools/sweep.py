@@ -232,12 +232,12 @@ def code_fingerprint() -> str:
     """Hash of what decides a run's numbers: the C core and C plant sources (the cffi build's
     input hash) and the Python simulation (host/sim, host/params.py, codegen). A resumed sweep
     must have been started with the same code, or its old shards would mix in."""
-    from host import corebuild
+    from host.core import build as corebuild
 
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     h = hashlib.sha256(corebuild.source_hash().encode())
-    for f in sorted([*(root / "host" / "sim").glob("*.py"), root / "host" / "params.py",
-                     root / "host" / "coreapp.py", root / "host" / "schedule.py",
+    for f in sorted([*(root / "host" / "sim").glob("*.py"), root / "host" / "core" / "params.py",
+                     root / "host" / "core" / "app.py", root / "host" / "core" / "schedule.py",
                      *(root / "codegen").glob("*.py")]):
         h.update(f.name.encode())
         h.update(f.read_bytes())

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from host import baselines as BL
-from host import plots
-from host import report_pose
+from host.tools import baselines as BL
+from host.tools import plots
+from host.tools import report_pose
 from host.errors import UserError
 from host.sim import config as C
 from host.sim import metrics as M
@@ -53,7 +53,7 @@ def ideal_level_disp(res) -> np.ndarray:
     """The core's accelerometer KF + discriminator + ZVU (float64 reference) fed with the
     specific force de-rotated by the *true* tilt (zero unless sim.mount is set) and the true
     yaw: what the kicks would give if the tilt filter did not absorb them."""
-    from host import params as P
+    from host.core import params as P
     from host.reference.fusion import AccelAxis
 
     ps = P.load(res.cfg.path, trajectory=res.scenario)
@@ -106,7 +106,7 @@ class Progress:
               flush=True)
 
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 # `make evaluate` (python -m host evaluate DATA --out ...) writes it; the report only reads it,
 # so `make` stays as fast as before and builds without the recordings.
 EVALUATION = ROOT / "build" / "evaluate" / "evaluate.json"
@@ -124,7 +124,7 @@ def eval_data_dir() -> Path:
 def evaluation_md(path: Path | None = None) -> list[str]:
     """The report's section on real recordings: the cached `evaluate` table, or why there is
     none (no results yet, and whether the data folder is there)."""
-    from host.cli_evaluate import table_lines
+    from host.cli.evaluate import table_lines
 
     path = EVALUATION if path is None else Path(path)
     L = ["## Attitude on real recordings (evaluate)\n"]
@@ -145,7 +145,7 @@ def evaluation_md(path: Path | None = None) -> list[str]:
     except (OSError, ValueError, KeyError, TypeError) as exc:
         L.append(f"The evaluation results `{path}` could not be read ({exc}).\n")
         return L
-    from host.corebuild import source_hash
+    from host.core.build import source_hash
 
     stale = res.get("core_source_hash") != source_hash()
     L.append(f"RMS orientation error in degrees, total / heading / inclination, of every "
@@ -190,7 +190,7 @@ def build(config_path=None, out_dir: str | Path = "build/report", seed: int | No
     prog("l-curves lqr agm (recursive yaw KF)")
 
     # baselines on each scenario's LQR/AGM stream
-    from host import params as P
+    from host.core import params as P
     base = {}
     for sc in C.SCENARIOS:
         res = runs[(sc, "lqr", "agm")]

@@ -54,7 +54,7 @@ disk): one line on stderr, exit status 2."""
 
 
 def estimator_names() -> tuple[str, ...]:
-    from host import params as P
+    from host.core import params as P
 
     return tuple(getattr(P, "ESTIMATORS", ("thesis",)))
 
@@ -195,7 +195,7 @@ class CoreFilter:
     filter's state; an estimator that initialises itself from the first samples ignores it)."""
 
     def __init__(self, params, imu0: np.ndarray):
-        from host.coreapp import CoreApp
+        from host.core.app import CoreApp
         from host.reference.fusion import accel_roll_pitch, calibrate, mag_yaw, wrap_pi
 
         g, a, m = calibrate(params, imu0[0:3], imu0[3:6], imu0[6:9])
@@ -205,7 +205,7 @@ class CoreFilter:
         self.has_quat = "quat" in self.app.dtype.names
 
     def update(self, imu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        from host import baselines as BL
+        from host.tools import baselines as BL
 
         out = self.app.run(imu, np.zeros((len(imu), 2), np.int32))
         if np.any(out["faults"]):
@@ -222,7 +222,7 @@ class BaselineFilter:
     """A baseline on the calibrated stream; the heading offset applies to it too."""
 
     def __init__(self, name: str, params, dt: float, **settings):
-        from host import baselines as BL
+        from host.tools import baselines as BL
 
         self.BL, self.params = BL, params
         self.st = BL.stream(name, dt, **settings)
@@ -236,7 +236,7 @@ class BaselineFilter:
         return np.column_stack([r, p, y]), q
 
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 PARAMS_CACHE = ROOT / "build" / "cache" / "replay-params"
 
 
@@ -250,7 +250,7 @@ def _params_key(config, dt: float, estimator: str | None) -> str | None:
     h = hashlib.sha256()
     try:
         h.update(Path(config if config is not None else DEFAULT_CONFIG).read_bytes())
-        for f in sorted((ROOT / "codegen").glob("*.py")) + [ROOT / "host" / "params.py"]:
+        for f in sorted((ROOT / "codegen").glob("*.py")) + [ROOT / "host" / "core" / "params.py"]:
             h.update(f.name.encode() + b"\0" + f.read_bytes())
     except OSError:
         return None
@@ -267,7 +267,7 @@ def load_params(config, dt: float, estimator: str | None):
     import inspect
     import pickle
 
-    from host import params as P
+    from host.core import params as P
 
     if estimator is not None:
         names = estimator_names()
@@ -428,7 +428,7 @@ def replay(path, *, config=None, estimator: str | None = None, baseline: str | N
 
 
 def _replay(rd: LogReader, config, estimator, baseline, sink, keep, settings) -> dict:
-    from host.scoring import Scorer
+    from host.tools.scoring import Scorer
 
     filt = stats = None
     scorer = Scorer() if rd.has_truth else None

@@ -26,12 +26,12 @@ import numpy as np
 # Above these the robot was not still: one definition, in codegen.calibration.
 from codegen.calibration import STILL_ACCEL_STD_M_S2, STILL_GYRO_STD_RAD_S
 
-from .cli_monitor import add_link_args, connect, positive
-from .errors import UserError
-from .link import names
-from .link.safety import MotionGuard, check_faults
+from .monitor import add_link_args, connect, positive
+from ..errors import UserError
+from ..link import names
+from ..link.safety import MotionGuard, check_faults
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = ROOT / "codegen" / "robot.toml"
 MAG_METHODS = ("auto", "ellipsoid", "sphere", "minmax")
 

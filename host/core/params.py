@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UserError
+from ..errors import UserError
 
-from .link import names as _names
+from ..link import names as _names
 
 
 def _enum_names(enum: str, prefix: str) -> tuple[str, ...]:

@@ -116,7 +116,7 @@ def check_run_args(args):
     R.check_choice(args.scenario, C.scenario_names(cfg), "scenario")
     plot_dir = None
     if args.plot is not None:
-        from host.report import ensure_dir
+        from host.tools.report import ensure_dir
         plot_dir = ensure_dir(args.plot, "--plot")
     return cfg, plot_dir
 
@@ -144,7 +144,7 @@ def run_simulate(args) -> int:
         from host.sim import log as L
         m["log"] = str(L.write_log(res, log_path))
     if plot_dir is not None:
-        from host import plots
+        from host.tools import plots
         m["plots"] = [str(p) for p in plots.run_figures(res, plot_dir)]
     if args.json:
         print(json.dumps(m))
@@ -188,9 +188,9 @@ def _check_log_path(path):
 
 
 def run_report(args) -> int:
-    from host import report
+    from host.tools import report
 
-    from host import report_sweep
+    from host.tools import report_sweep
 
     if args.sweep not in report_sweep.LEVELS:
         raise UserError(f"--sweep must be one of {', '.join(report_sweep.LEVELS)}, "

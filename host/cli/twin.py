@@ -84,11 +84,11 @@ def _run(args) -> int:
         if not 0 < args.serve < 65536:
             raise UserError(f"--serve needs a TCP port 1..65535, got {args.serve}")
         return serve(_board(args), args.serve, args.seconds)
-    from host.cli_simulate import check_run_args
+    from host.cli.simulate import check_run_args
     from host.sim import metrics as M
     from host.sim import runner as R
     from host.twin.app import TwinApp
-    from host import params as P
+    from host.core import params as P
     import numpy as np
 
     args.plot = None
