@@ -310,7 +310,7 @@ def _log_figure(figsize, rows=1, **kw):
 
 def log_figures(d: dict, out_dir, title: str, file_stem: str, dt_s: float = 0.02,
                 save=None) -> list[Path]:
-    """The figures of one telemetry log (columns of host.cli_monitor.PLOT_COLUMNS in d, out-of-
+    """The figures of one telemetry log (columns of host.cli.monitor.PLOT_COLUMNS in d, out-of-
     range values already NaN): xy, errors, velocities, yaw, faults, as
     out_dir/{file_stem}_{name}.png. save(fig, path) writes one (default: savefig to path);
     title: what the figure titles call the log. Returns the paths."""
