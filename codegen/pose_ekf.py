@@ -1,19 +1,39 @@
 """Design of the fused pose filter (feedback "ekf", issue 10; firmware/core/src/pose_ekf.c).
 
-State x = [p_x, p_y, v_x, v_y, phi, b, b_ax, b_ay]: nav position and velocity, heading, gyro z
-bias, body-frame accelerometer x/y bias. The
-config's [pose_ekf] table gives sensor noise figures in their own units; this module turns them
-into the per-step covariances the filter adds and the gate thresholds:
+State x = [p_x, p_y, v_x, v_y, phi, b, b_ax, b_ay, d]: nav position and velocity, heading, gyro z
+bias, body-frame accelerometer x/y bias, and d = the wheels' heading minus the true heading. No
+noise figure here is fitted to a simulated scenario: each comes from a sensor or robot figure the
+config already holds for another reason, or from a physical figure of [pose_ekf] stated with its
+source, and is turned into the per-step covariances the filter adds:
 
-* predict at T_s = rates.imu_dt_s with u = (body accel x/y, gyro z): the covariance covers
-  [v_x, v_y, phi, b, b_ax, b_ay] (the position is the velocity's integral, measured by nothing),
-  Q = diag((s_a T_s)^2, (s_a T_s)^2, (s_g T_s)^2, s_bw^2 T_s, s_ab^2 T_s, s_ab^2 T_s) (white
-  accelerometer and gyro noise per sample s_a, s_g, bias random walks s_bw, s_ab);
-* wheel update at the control period T_c from the rim speeds v_right, v_left (std s_w each) as
-  z = [v, w L/2, 0] (mean, half difference, no side slip): R = diag(s_w^2/2, s_w^2/2 + g,
-  s_lat^2), uncorrelated, where g = L^2/4 s_g^2 / n is the gyro noise of the mean turn rate (n =
-  T_c / T_s samples) that enters h;
-* the magnetometer heading with yaw_kf.r, the thesis's var(v^m), per sample;
+* gyro: [fusion] gyro_noise_density (FXAS21002C datasheet, 0.025 dps/sqrt(Hz)) as angle random
+  walk, heading variance N^2 T_s per sample, and [fusion] gyro_bias_walk as the bias random walk,
+  b^2 T_s per sample (the same convention as the qkf design, codegen/attitude.py);
+* accelerometer: the thesis's own accelerometer noise variance accel_kf.r (5.24) per sample, so
+  the velocity gains (r T_s^2) per sample. The datasheet density ([fusion] accel_noise_density)
+  is the sensor alone at rest; what the filter integrates on the moving robot also carries the
+  body's vibration and the level-floor assumption (pose_ekf.h), which the thesis's figure covers;
+  [pose_ekf] accel_bias_walk (a generic MEMS bias instability) is the bias states' random walk;
+* encoders (robot.encoder_ppr x encoder_quadrature counts per turn of a wheel of robot.
+  wheel_radius_m: one count is c = 2 pi r / counts of rim travel): each cumulative count is off by
+  a uniform fraction of a count, variance c^2 / 12. A rim speed over the control step T_c is the
+  difference of two counts, variance c^2 / (6 T_c^2); the wheels' heading (right - left) / L from
+  the cumulative counts has variance 2 c^2 / (12 L^2) = c^2 / (6 L^2) and, unlike the speed's
+  error, it does not accumulate: that is why the heading is measured, not its rate;
+* slip: [pose_ekf] wheel_slip_std, the fraction of each rim's travel lost to slip per control
+  step (1 sigma, the wheels independently; the config's slip model: ground = (1 - s) r w). At run
+  time it adds s^2 (v_r^2 + v_l^2) / 4 to the mean-speed and side-speed variances and a random
+  walk s^2 (v_r^2 + v_l^2) T_c^2 / L^2 to d (the core computes it from the step's wheel speeds);
+* magnetometer: yaw_kf.r, the thesis's var(v^m), per sample as white noise (the step's mean: r /
+  n), plus the direction error of the local field, which no averaging removes: the qkf's gate
+  ([fusion]) takes a field within mag_dip_tol_rad of the reference's dip as the Earth's and
+  follows it with the time constant mag_ref_tau_s, so an error of that size (1 sigma) correlated
+  over that time is what an accepted field may carry: one independent heading of variance dip^2
+  per tau. The filter so updates once per tau (mag_steps control steps) with the mean innovation
+  of the samples since, variance r / n + dip^2 (the core's cost per step drops too). Without it the
+  filter would take 10 s of samples for a 7 mrad absolute heading, and a robot whose wheels hold
+  the heading to 0.5 mrad would be pulled off by the field (and, with qkf, by the tilt error it
+  compensates the field with while the robot accelerates: 10-90 mrad measured on far-start);
 * a chi-square gate at probability gate_probability for 3 degrees of freedom (scipy.stats.chi2)
   opens a push/slip event; updates between suspect_probability and the gate are held back, and
   an event closes after end_updates in a row below suspect_probability; the event is counted
@@ -21,6 +41,7 @@ into the per-step covariances the filter adds and the gate thresholds:
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -30,11 +51,8 @@ from scipy.stats import chi2
 from . import config as cc
 from .errors import ConfigError
 
-KEYS = ("accel_noise_std_m_s2", "gyro_noise_std_rad_s", "gyro_bias_walk_rad_s_sqrt_s",
-        "accel_bias_walk_m_s2_sqrt_s",
-        "wheel_speed_std_m_s", "lateral_speed_std_m_s",
-        "zupt_speed_std_m_s", "gate_probability", "suspect_probability", "quiet_probability",
-        "rest_speed_m_s", "rest_accel_m_s2", "end_updates", "max_event_s", "p0_diag")
+KEYS = ("accel_bias_walk_m_s2_sqrt_s", "wheel_slip_std", "gate_probability",
+        "suspect_probability", "quiet_probability", "end_updates", "max_event_s", "p0_diag")
 
 
 @dataclass(frozen=True)
@@ -45,27 +63,42 @@ class PoseEkfDesign:
     q_head_rad2: float
     q_bias_rad2_s2: float
     q_accel_bias_m2_s4: float
-    r_wheel: np.ndarray          # variances of z = [v, w L/2, v_lat]
+    r_speed_m2_s2: float         # quantisation variance of one rim speed over a control step
+    r_head_rad2: float           # quantisation variance of the wheels' heading
+    slip_var: float              # wheel_slip_std^2
     r_mag_rad2: float
-    r_zupt_m2_s2: float
-    r_zaru_rad2_s2: float
+    r_mag_field_rad2: float      # per update: the local field's direction error
+    mag_steps: int               # control steps per magnetometer update
     gate_chi2: float
     suspect_chi2: float
     quiet_chi2: float
-    rest_speed_m_s: float
-    rest_accel_m_s2: float
     half_base_m: float
     p0_diag: np.ndarray
     end_updates: int
     max_event_updates: int
+    count_m: float               # rim travel of one encoder count (documentation)
 
     def as_dict(self) -> dict[str, Any]:
         return {k: (v.tolist() if isinstance(v, np.ndarray) else v)
                 for k, v in self.__dict__.items()}
 
+    def r_speed_rows(self, v_m_s: float, w_rad_s: float) -> float:
+        """Variance of the mean-speed and side-speed rows at the step's wheel speeds (what the
+        core computes at run time): quantisation of the mean of two rims plus their slip."""
+        hw = self.half_base_m * w_rad_s
+        rim2 = self.slip_var * 2.0 * (v_m_s * v_m_s + hw * hw)
+        return 0.5 * self.r_speed_m2_s2 + 0.25 * rim2
 
-def design(tables: Mapping, wheel_base_m: float, dt_s: float, control_dt_s: float) -> PoseEkfDesign:
-    """The design from the [pose_ekf] table; ConfigError naming the key on a bad value."""
+    def q_wheel_heading(self, v_m_s: float, w_rad_s: float, dt_c: float) -> float:
+        """The random walk of d over one step from the slip of both rims."""
+        hw = self.half_base_m * w_rad_s
+        rim2 = self.slip_var * 2.0 * (v_m_s * v_m_s + hw * hw)
+        return rim2 * dt_c * dt_c / (4.0 * self.half_base_m * self.half_base_m)
+
+
+def design(tables: Mapping, wheel_base_m: float, dt_s: float, control_dt_s: float,
+           wheel_radius_m: float = 0.07, counts_per_rev: int = 4800) -> PoseEkfDesign:
+    """The design from the config's tables; ConfigError naming the key on a bad value."""
     w = "pose_ekf"
     t = cc.require_table(tables, "pose_ekf")
     cc.reject_unknown(t, KEYS, w)
@@ -73,15 +106,17 @@ def design(tables: Mapping, wheel_base_m: float, dt_s: float, control_dt_s: floa
     def num(key, **b):
         return cc.require_number(t, key, w, **b)
 
-    s_a = num("accel_noise_std_m_s2", minimum=0.0, maximum=10.0)
-    s_g = num("gyro_noise_std_rad_s", minimum=0.0, maximum=1.0)
-    s_bw = num("gyro_bias_walk_rad_s_sqrt_s", minimum=0.0, maximum=1.0)
-    s_ab = num("accel_bias_walk_m_s2_sqrt_s", minimum=0.0, maximum=1.0)
-    s_w = num("wheel_speed_std_m_s", exclusive_minimum=0.0, maximum=10.0)
-    s_lat = num("lateral_speed_std_m_s", exclusive_minimum=0.0, maximum=10.0)
+    fu = cc.require_table(tables, "fusion")
+    n_g = cc.require_number(fu, "gyro_noise_density_rad_s_sqrt_hz", "fusion", minimum=0.0)
+    n_bw = cc.require_number(fu, "gyro_bias_walk_rad_s_sqrt_s", "fusion", minimum=0.0)
+    r_acc = cc.require_number(cc.require_table(tables, "accel_kf"), "r", "accel_kf",
+                              exclusive_minimum=0.0)
     r_mag = cc.require_number(cc.require_table(tables, "yaw_kf"), "r", "yaw_kf",
                               exclusive_minimum=0.0)
-    s_z = num("zupt_speed_std_m_s", exclusive_minimum=0.0, maximum=10.0)
+    dip = cc.require_number(fu, "mag_dip_tol_rad", "fusion", exclusive_minimum=0.0)
+    tau_f = cc.require_number(fu, "mag_ref_tau_s", "fusion", exclusive_minimum=0.0)
+    s_ab = num("accel_bias_walk_m_s2_sqrt_s", minimum=0.0, maximum=1.0)
+    s_slip = num("wheel_slip_std", minimum=0.0, maximum=0.5)
     p_gate = num("gate_probability", exclusive_minimum=0.5, exclusive_maximum=1.0)
     p_sus = num("suspect_probability", exclusive_minimum=0.5, exclusive_maximum=1.0)
     p_q = num("quiet_probability", exclusive_minimum=0.0, exclusive_maximum=1.0)
@@ -92,30 +127,30 @@ def design(tables: Mapping, wheel_base_m: float, dt_s: float, control_dt_s: floa
     end = cc.require_int(t, "end_updates", w, minimum=1, maximum=100)
     max_s = num("max_event_s", exclusive_minimum=0.0, maximum=600.0)
     p0 = np.array(cc.require_number_list(t, "p0_diag", w, length=6, minimum=0.0, maximum=1e4))
-    n = max(1, int(round(control_dt_s / dt_s)))
-    hb = 0.5 * wheel_base_m
-    g = hb * hb * s_g * s_g / n          # mean-rate gyro noise through L/2
-    # z = [v, w L/2] = T [v_right, v_left], T = [[1/2, 1/2], [1/2, -1/2]]: T diag(s_w^2) T' =
-    # diag(s_w^2 / 2, s_w^2 / 2); the gyro noise of h's turn rate adds g to the second
-    r_wheel = np.array([0.5 * s_w * s_w, 0.5 * s_w * s_w + g, s_lat * s_lat])
     max_updates = int(round(max_s / control_dt_s))
     if max_updates > 65535:
         raise ConfigError(f"{w}.max_event_s", "too long for the 16-bit update counter")
+    count_m = 2.0 * math.pi * wheel_radius_m / counts_per_rev
+    mag_steps = max(1, int(round(tau_f / control_dt_s)))
+    if mag_steps > 65535:
+        raise ConfigError("fusion.mag_ref_tau_s", "too long for the pose EKF's 16-bit counter")
     return PoseEkfDesign(
-        dt_s=dt_s, control_dt_s=control_dt_s, q_vel_m2_s2=(s_a * dt_s) ** 2,
-        q_head_rad2=(s_g * dt_s) ** 2, q_bias_rad2_s2=s_bw * s_bw * dt_s,
-        q_accel_bias_m2_s4=s_ab * s_ab * dt_s, r_wheel=r_wheel,
-        r_mag_rad2=r_mag, r_zupt_m2_s2=s_z * s_z, r_zaru_rad2_s2=s_g * s_g,
+        dt_s=dt_s, control_dt_s=control_dt_s, q_vel_m2_s2=r_acc * dt_s * dt_s,
+        q_head_rad2=n_g * n_g * dt_s, q_bias_rad2_s2=n_bw * n_bw * dt_s,
+        q_accel_bias_m2_s4=s_ab * s_ab * dt_s,
+        r_speed_m2_s2=count_m * count_m / (6.0 * control_dt_s * control_dt_s),
+        r_head_rad2=count_m * count_m / (6.0 * wheel_base_m * wheel_base_m),
+        slip_var=s_slip * s_slip, r_mag_rad2=r_mag,
+        r_mag_field_rad2=dip * dip, mag_steps=mag_steps,
         gate_chi2=float(chi2.ppf(p_gate, 3)), suspect_chi2=float(chi2.ppf(p_sus, 3)),
-        quiet_chi2=float(chi2.ppf(p_q, 3)),
-        rest_speed_m_s=num("rest_speed_m_s", minimum=0.0, maximum=1.0),
-        rest_accel_m_s2=num("rest_accel_m_s2", minimum=0.0, maximum=10.0),
-        half_base_m=hb, p0_diag=p0, end_updates=end, max_event_updates=max(1, max_updates))
+        quiet_chi2=float(chi2.ppf(p_q, 3)), half_base_m=0.5 * wheel_base_m, p0_diag=p0,
+        end_updates=end, max_event_updates=max(1, max_updates), count_m=count_m)
 
 
 def design_from_config(cfg: "cc.Config", dt_s: float | None = None) -> PoseEkfDesign:
     return design(cfg.tables, cfg.robot.wheel_base_m,
-                  cfg.rates.imu_dt_s if dt_s is None else dt_s, cfg.rates.control_dt_s)
+                  cfg.rates.imu_dt_s if dt_s is None else dt_s, cfg.rates.control_dt_s,
+                  cfg.robot.wheel_radius_m, cfg.robot.counts_per_rev)
 
 
 def context(d) -> dict[str, Any]:

@@ -79,9 +79,11 @@ def test_c_filter_matches_float64_reference_over_a_whole_scenario(set_name, scen
     assert a.rec["ekf_events"][-1] >= 2
 
 
-def _c_filter(design, pose0, P=None, x_extra=None):
+def _c_filter(design, pose0, P=None, x_extra=None, mag_steps=None):
     prm = ffi.new("pose_ekf_params_t *")
     lib.pose_ekf_default_params(prm)
+    if mag_steps is not None:
+        prm.mag_steps = mag_steps
     e = ffi.new("pose_ekf_t *")
     lib.pose_ekf_init(e, prm, ffi.new("float[3]", list(pose0)))
     if P is not None:
@@ -95,22 +97,24 @@ def _c_filter(design, pose0, P=None, x_extra=None):
 
 def test_one_predict_and_update_match_filterpy(design):
     """filterpy's ExtendedKalmanFilter with our f, F, h, H: the same x and P after a predict
-    and a wheel update (+ the magnetometer heading), to float32 precision."""
+    and a wheel update (+ the magnetometer heading, made to update every step), to float32
+    precision."""
     from filterpy.kalman import ExtendedKalmanFilter
 
+    nx, m = ref.N, ref.M
     rng = np.random.default_rng(4)
-    A = rng.normal(size=(6, 6)) * 0.01
-    P0 = A @ A.T + np.diag(np.asarray(design.p0_diag))
+    A = rng.normal(size=(m, m)) * 0.01
+    P0 = A @ A.T + np.diag(list(design.p0_diag) + [design.p0_diag[2]])
     pose0 = (0.3, -0.2, 0.4)
-    extra = {2: 0.12, 3: 0.05, 5: 0.003, 6: 0.02, 7: -0.01}
-    e = _c_filter(design, pose0, P0, extra)
-    x0 = np.array([e.x[i] for i in range(8)], float)
-    P0 = np.array([e.P[i] for i in range(36)], float).reshape(6, 6)
+    extra = {2: 0.12, 3: 0.05, 5: 0.003, 6: 0.02, 7: -0.01, 8: 0.004}
+    e = _c_filter(design, pose0, P0, extra, mag_steps=1)
+    x0 = np.array([e.x[i] for i in range(nx)], float)
+    P0 = np.array([e.P[i] for i in range(m * m)], float).reshape(m, m)
     gyro, acc, mag = 0.21, (0.4, -0.3), 0.47
     lib.pose_ekf_predict(e, gyro, ffi.new("float[2]", list(acc)), mag)
 
     # filterpy over the covariance states x[2:] (the position is integrated beside it)
-    kf = ExtendedKalmanFilter(dim_x=6, dim_z=3)
+    kf = ExtendedKalmanFilter(dim_x=m, dim_z=3)
     kf.x = x0[2:].copy()
     kf.P = P0.copy()
     xn, F, _ = ref.transition(design, x0, gyro, acc)
@@ -119,22 +123,24 @@ def test_one_predict_and_update_match_filterpy(design):
     kf.predict_x = lambda u=0: None          # f is ours: set x after the covariance step
     kf.predict()
     kf.x = xn[2:].copy()
-    cx = np.array([e.x[i] for i in range(8)])
-    cP = np.array([e.P[i] for i in range(36)]).reshape(6, 6)
+    cx = np.array([e.x[i] for i in range(nx)])
+    cP = np.array([e.P[i] for i in range(m * m)]).reshape(m, m)
     assert np.allclose(cx, xn, rtol=1e-6, atol=1e-6)
     assert np.allclose(cP, kf.P, rtol=1e-5, atol=1e-9)
 
-    # wheel update: the robot drives at 0.13 m/s turning 0.2 rad/s (accepted: small innovation)
-    v, w = 0.13, 0.2
-    z = np.array([v, design.half_base_m * w, 0.0])
+    # wheel update: the robot drives at 0.13 m/s turning 0.2 rad/s (accepted: small innovation);
+    # the wheels' heading has turned by w T_c since pose0, and d random-walks with the slip
+    v, w, dt_c = 0.13, 0.2, 0.1
+    z = np.array([v, pose0[2] + w * dt_c, 0.0])
     full = xn.copy()
+    kf.P[m - 1, m - 1] += design.q_wheel_heading(v, w, dt_c)
 
     def model(xs):
         # one sample in the step: its mean velocity is the state's, projected on the heading
         # half a control step back
         xx = full.copy()
         xx[2:] = xs
-        return ref.wheel_model(design, xx, xx[2:4], gyro, ref.mid_heading(xx, gyro, 0.1))
+        return ref.wheel_model(design, xx, xx[2:4], ref.mid_heading(xx, gyro, dt_c))
 
     def h(xs):
         return model(xs)[0]
@@ -142,17 +148,56 @@ def test_one_predict_and_update_match_filterpy(design):
     def HJ(xs):
         return model(xs)[1]
 
-    kf.update(z, HJ, h, R=np.diag(design.r_wheel))
-    # then the magnetometer heading: mean innovation of the one sample, variance r / 1
+    kf.update(z, HJ, h, R=ref.wheel_noise(design, v, w))
+    # then the magnetometer heading: mean innovation of the one sample, variance r / 1 plus the
+    # local field's
     ymag = (mag - kf.x[2] + math.pi) % (2 * math.pi) - math.pi
-    kf.update(np.array([kf.x[2] + ymag]), lambda xs: np.eye(6)[[2]], lambda xs: xs[[2]],
-              R=np.array([[design.r_mag_rad2]]))
-    assert lib.pose_ekf_update(e, v, w, 0.1, 5) == 0
+    kf.update(np.array([kf.x[2] + ymag]), lambda xs: np.eye(m)[[2]], lambda xs: xs[[2]],
+              R=np.array([[design.r_mag_rad2 + design.r_mag_field_rad2]]))
+    assert lib.pose_ekf_update(e, v, w, dt_c, 5) == 0
     assert e.event == 0
-    cx = np.array([e.x[i] for i in range(2, 8)])
-    cP = np.array([e.P[i] for i in range(36)]).reshape(6, 6)
+    cx = np.array([e.x[i] for i in range(2, nx)])
+    cP = np.array([e.P[i] for i in range(m * m)]).reshape(m, m)
     assert np.allclose(cx, kf.x, rtol=1e-5, atol=1e-6)
     assert np.allclose(cP, kf.P, rtol=1e-4, atol=1e-8)
+
+
+def test_design_derives_the_noise_from_sensor_and_robot_figures(design):
+    """Issue 10 (3): the noise figures come from the config's sensor and robot figures, not
+    from [pose_ekf] numbers fitted to the simulator. Recomputed here from the raw tables."""
+    cfg = load_config()
+    t = cfg.tables
+    dt, tc = cfg.rates.imu_dt_s, cfg.rates.control_dt_s
+    count = 2 * math.pi * cfg.robot.wheel_radius_m / (cfg.robot.encoder_ppr
+                                                     * cfg.robot.encoder_quadrature)
+    assert design.q_head_rad2 == pytest.approx(
+        t["fusion"]["gyro_noise_density_rad_s_sqrt_hz"] ** 2 * dt)
+    assert design.q_bias_rad2_s2 == pytest.approx(
+        t["fusion"]["gyro_bias_walk_rad_s_sqrt_s"] ** 2 * dt)
+    assert design.q_vel_m2_s2 == pytest.approx(t["accel_kf"]["r"] * dt * dt)
+    # a rim speed is the difference of two counts, each off by a uniform fraction of a count
+    assert design.r_speed_m2_s2 == pytest.approx(2 * count ** 2 / 12 / tc ** 2)
+    assert design.r_head_rad2 == pytest.approx(2 * count ** 2 / 12 / cfg.robot.wheel_base_m ** 2)
+    assert design.slip_var == pytest.approx(t["pose_ekf"]["wheel_slip_std"] ** 2)
+    assert design.r_mag_rad2 == t["yaw_kf"]["r"]
+    assert design.r_mag_field_rad2 == pytest.approx(t["fusion"]["mag_dip_tol_rad"] ** 2)
+    assert design.mag_steps == round(t["fusion"]["mag_ref_tau_s"] / tc)
+    # none of the simulator's figures is read: [pose_ekf] names no sensor noise
+    for key in t["pose_ekf"]:
+        assert "noise" not in key and "zupt" not in key and "lateral" not in key, key
+    # the quantisation variance against a Monte-Carlo draw of two floor()ed counts
+    rng = np.random.default_rng(1)
+    x = rng.uniform(0, 1000, size=(200000, 2))
+    err = np.diff(x - np.floor(x), axis=1)[:, 0] * count / tc
+    assert np.var(err) == pytest.approx(design.r_speed_m2_s2, rel=0.02)
+
+
+def test_the_wheel_heading_holds_the_heading_where_the_wheels_grip():
+    """Without disturbance the filter's heading stays with the wheels' (0.1 mrad in the
+    simulation) instead of drifting with the gyro and the magnetometer (2-10 mrad before)."""
+    res = sim("none", scenario="s-curve", seed=3)
+    err = res.rec["pose_ekf"][:, 2] - res.truth[:, 2]
+    assert np.max(np.abs(err)) < 2e-3
 
 
 # ------------------------------------------------------------------------------ behaviour

@@ -3,9 +3,11 @@
 #define POSE_EKF_M ...
 typedef struct {
     float dt_s; float q_vel_m2_s2; float q_head_rad2; float q_bias_rad2_s2; float q_accel_bias_m2_s4;
-    float r_wheel[3]; float r_mag_rad2; float r_zupt_m2_s2; float r_zaru_rad2_s2;
-    float gate_chi2; float suspect_chi2; float quiet_chi2; float rest_speed_m_s; float rest_accel_m_s2;
+    float r_speed_m2_s2; float r_head_rad2; float slip_var; float r_mag_rad2;
+    float r_mag_field_rad2;
+    float gate_chi2; float suspect_chi2; float quiet_chi2;
     float half_base_m; float p0_diag[...]; uint16_t end_updates; uint16_t max_event_updates;
+    uint16_t mag_steps;
 } pose_ekf_params_t;
 typedef struct { uint32_t start_tick; uint32_t end_tick; float disp_m[2]; } pose_ekf_event_t;
 typedef struct {

@@ -3,8 +3,9 @@ model in codegen/pose_ekf.py with dense NumPy matrices: x+ = f(x, u), P+ = F P F
 textbook EKF update K = P H' S^-1, x += K y, P = (I - K H) P. The C code exploits the sparsity
 of F and H; this one does not, so the two agree only if both implement the same math.
 
-State x = [p_x, p_y, v_x, v_y, phi, b, b_ax, b_ay]; the covariance covers x[2:] (the position
-is the velocity's integral and no sensor measures it).
+State x = [p_x, p_y, v_x, v_y, phi, b, b_ax, b_ay, d] (d: the wheels' heading minus the true
+heading); the covariance covers x[2:] (the position is the velocity's integral and no sensor
+measures it).
 
     ekf = PoseEkfRef(codegen.pose_ekf.design_from_config(cfg), pose0)
     ekf.predict(gyro_z, accel_body_xy, mag_yaw)   # every IMU sample
@@ -16,8 +17,8 @@ import math
 
 import numpy as np
 
-PX, PY, VX, VY, PHI, BIAS, BAX, BAY = range(8)
-N, M = 8, 6
+PX, PY, VX, VY, PHI, BIAS, BAX, BAY, DW = range(9)
+N, M = 9, 7
 C0 = VX                     # covariance index = state index - C0
 
 
@@ -49,8 +50,9 @@ def transition(d, x, gyro_z, accel_body):
 
 
 def process_noise(d) -> np.ndarray:
+    """Q per predict (d's random walk comes with the wheel update: it depends on the wheels)."""
     return np.diag([d.q_vel_m2_s2, d.q_vel_m2_s2, d.q_head_rad2, d.q_bias_rad2_s2,
-                    d.q_accel_bias_m2_s4, d.q_accel_bias_m2_s4])
+                    d.q_accel_bias_m2_s4, d.q_accel_bias_m2_s4, 0.0])
 
 
 def mid_heading(x, mean_gyro, dt_c):
@@ -58,20 +60,25 @@ def mid_heading(x, mean_gyro, dt_c):
     return x[PHI] - 0.5 * dt_c * (mean_gyro - x[BIAS])
 
 
-def wheel_model(d, x, mean_v, mean_gyro, phi_mid=None):
-    """h of z = [v, w L/2, v_lat] at the step's mean velocity and turn rate, and H (3 x M);
-    the velocity projected on phi_mid (default: the state's heading)."""
-    hb = d.half_base_m
+def wheel_model(d, x, mean_v, phi_mid=None):
+    """h of z = [v, phi_w, v_lat] at the step's mean velocity, and H (3 x M); the velocity
+    projected on phi_mid (default: the state's heading)."""
     phi = x[PHI] if phi_mid is None else phi_mid
     c, s = math.cos(phi), math.sin(phi)
     vf = c * mean_v[0] + s * mean_v[1]
     vlat = c * mean_v[1] - s * mean_v[0]
-    h = np.array([vf, hb * (mean_gyro - x[BIAS]), vlat])
+    h = np.array([vf, x[PHI] + x[DW], vlat])
     H = np.zeros((3, M))
     H[0, [VX - C0, VY - C0, PHI - C0]] = [c, s, vlat]
-    H[1, BIAS - C0] = -hb
+    H[1, [PHI - C0, DW - C0]] = [1.0, 1.0]
     H[2, [VX - C0, VY - C0, PHI - C0]] = [-s, c, -vf]
     return h, H
+
+
+def wheel_noise(d, v: float, w: float) -> np.ndarray:
+    """R of z = [v, phi_w, v_lat]: quantisation plus slip (codegen/pose_ekf.py)."""
+    r = d.r_speed_rows(v, w)
+    return np.diag([r, d.r_head_rad2, r])
 
 
 class PoseEkfRef:
@@ -79,9 +86,16 @@ class PoseEkfRef:
         self.d = d
         self.x = np.zeros(N)
         self.x[[PX, PY, PHI]] = pose0
-        self.P = np.diag(np.asarray(d.p0_diag, float))
+        self.phi_w = float(pose0[2])
+        self.P = np.zeros((M, M))
+        self.P[:M - 1, :M - 1] = np.diag(np.asarray(d.p0_diag, float))
+        k = PHI - C0
+        self.P[M - 1, M - 1] = d.p0_diag[k]
+        self.P[M - 1, k] = self.P[k, M - 1] = -d.p0_diag[k]
         self.Q = process_noise(d)
-        self.R = np.diag(np.asarray(d.r_wheel, float))
+        self.sum_mag = 0.0          # since the last magnetometer update
+        self.n_mag = 0
+        self.mag_run = 0
         self._clear()
         self.event = False
         self.quiet = False
@@ -98,17 +112,15 @@ class PoseEkfRef:
     def _clear(self):
         self.sum_v = np.zeros(2)
         self.sum_gyro = 0.0
-        self.sum_mag = 0.0
-        self.max_a2 = 0.0
         self.n = 0
 
     def predict(self, gyro_z: float, accel_body, mag_yaw: float) -> None:
-        self.x, F, a = transition(self.d, self.x, gyro_z, accel_body)
+        self.x, F, _ = transition(self.d, self.x, gyro_z, accel_body)
         self.P = F @ self.P @ F.T + self.Q
         self.sum_v += self.x[VX:VY + 1]
         self.sum_gyro += gyro_z
         self.sum_mag += _wrap(mag_yaw - self.x[PHI])
-        self.max_a2 = max(self.max_a2, float(a @ a))
+        self.n_mag += 1
         self.n += 1
 
     def _kalman(self, H, y, R):
@@ -119,6 +131,15 @@ class PoseEkfRef:
         self.P = (np.eye(M) - K @ H) @ self.P
         self.P = 0.5 * (self.P + self.P.T)
         return dx
+
+    def _reanchor(self):
+        """d := phi_w - phi while an event is open: d's error is minus the heading's."""
+        k, j = PHI - C0, DW - C0
+        self.x[DW] = self.phi_w - self.x[PHI]
+        row = -self.P[k].copy()
+        row[j] = self.P[k, k]
+        self.P[j, :] = row
+        self.P[:, j] = row
 
     def _decide(self, d2: float, tick: int) -> bool:
         d = self.d
@@ -153,15 +174,15 @@ class PoseEkfRef:
             return
         n = self.n
         x = self.x
-        z = np.array([v, d.half_base_m * w, 0.0])
         mid = mid_heading(x, self.sum_gyro / n, dt_c)
         self.odo_since += v * dt_c * np.array([math.cos(mid), math.sin(mid)])
-        h, H = wheel_model(d, x, self.sum_v / n, self.sum_gyro / n, mid)
+        self.phi_w += w * dt_c
+        self.P[DW - C0, DW - C0] += d.q_wheel_heading(v, w, dt_c)
+        z = np.array([v, self.phi_w, 0.0])
+        h, H = wheel_model(d, x, self.sum_v / n, mid)
         y = z - h
-        rest = abs(z[0]) + abs(z[1]) < d.rest_speed_m_s and self.max_a2 < d.rest_accel_m_s2 ** 2
-        R = self.R.copy()
-        if rest:                        # zero-velocity update: the speed rows tighten
-            R[0, 0] = R[2, 2] = d.r_zupt_m2_s2
+        y[1] = _wrap(y[1])
+        R = wheel_noise(d, v, w)
         S = H @ self.P @ H.T + R
         phi0 = x[PHI]
         accept = self._decide(float(y @ np.linalg.solve(S, y)), tick)
@@ -174,12 +195,18 @@ class PoseEkfRef:
             if self.quiet:
                 self.acc_pos = x[PX:PY + 1].copy()
                 self.odo_since = np.zeros(2)
-            if rest:                    # zero turn rate: the gyro reads its bias
-                self._kalman(self._e(BIAS), np.array([self.sum_gyro / n - x[BIAS]]),
-                             np.array([[d.r_zaru_rad2_s2 / n]]))
-        # magnetometer: the step's mean innovation, less the wheel update's heading change
-        self._kalman(self._e(PHI), np.array([self.sum_mag / n - (x[PHI] - phi0)]),
-                     np.array([[d.r_mag_rad2 / n]]))
+        elif self.event:
+            self._reanchor()
+        # magnetometer, once per mag_steps: the mean innovation of its samples, each less the
+        # wheel updates' heading changes since; white noise r / n plus the local field's
+        # direction error (codegen/pose_ekf.py)
+        self.sum_mag -= self.n_mag * (x[PHI] - phi0)
+        self.mag_run += 1
+        if self.mag_run >= d.mag_steps:
+            m = self.n_mag
+            self._kalman(self._e(PHI), np.array([self.sum_mag / m]),
+                         np.array([[d.r_mag_rad2 / m + d.r_mag_field_rad2]]))
+            self.sum_mag, self.n_mag, self.mag_run = 0.0, 0, 0
         self._clear()
 
     @staticmethod

@@ -1,26 +1,30 @@
 /* pose_ekf.h - the fused pose filter (feedback "ekf", issue 10): one extended Kalman filter over
  * odometry and inertial data, the fix the thesis names as future work (6.1.2, 7.1).
  *
- * State x = [p_x, p_y, v_x, v_y, phi, b, b_ax, b_ay] (nav position m, nav velocity m/s, heading
- * rad unwrapped, gyro z bias rad/s, accelerometer x/y bias m/s^2 in the body frame). No sensor
- * measures the position and it drives no other state, so it is the integral of the velocity and
- * the covariance P covers x[2..7] only (6 x 6; a wheel update moves the step's displacement
- * with its mean velocity). Predict at the IMU rate with the body accelerometer x/y turned into
- * nav by the filter's heading and the gyro z rate (pose_ekf_predict); at the control rate correct
- * with the wheel rim speeds (as their mean and half difference) plus the no-side-slip constraint
- * (tighter at rest: the zero-velocity update, with zero turn rate), then with the step's mean
- * magnetometer heading innovation (pose_ekf_update). A chi-square gate on the wheel innovation
- * detects a push or a wheel slip: while it trips the wheels are not used (the inertial side is
- * trusted), and the event's start, end and the displacement the wheels did not explain are
- * kept. Matrices and noise figures: firmware/generated/pose_ekf_params.h
- * (codegen/pose_ekf.py). Static, no malloc, fw_math only. */
+ * State x = [p_x, p_y, v_x, v_y, phi, b, b_ax, b_ay, d] (nav position m, nav velocity m/s, heading
+ * rad unwrapped, gyro z bias rad/s, accelerometer x/y bias m/s^2 in the body frame, and d = the
+ * wheels' heading minus the true heading, rad). No sensor measures the position and it drives no
+ * other state, so it is the integral of the velocity and the covariance P covers x[2..8] only
+ * (7 x 7; a wheel update moves the step's displacement with its mean velocity). Predict at the
+ * IMU rate with the body accelerometer x/y turned into nav by the filter's heading and the gyro z
+ * rate (pose_ekf_predict); at the control rate correct with the wheels (pose_ekf_update): the
+ * mean rim speed, the wheels' own heading (their cumulative counts: phi_w = phi + d) and the
+ * no-side-slip constraint, then with the step's mean magnetometer heading innovation. The wheel
+ * heading is a measurement of the heading itself, not of its rate: cumulative counts carry only
+ * their quantisation and the slip, so where the wheels grip the heading does not random-walk
+ * with the gyro; d absorbs what the wheels did not see (a push's turn, a slip) and drifts with the
+ * slip model. A chi-square gate on the wheel innovation detects a push, a turn or a wheel slip:
+ * while it trips the wheels are not used (the inertial side is trusted; d is re-anchored at
+ * every step, so the heading row then tests the step's turn only), and the event's start, end
+ * and the displacement the wheels did not explain are kept. Matrices and noise figures:
+ * firmware/generated/pose_ekf_params.h (codegen/pose_ekf.py). Static, no malloc, fw_math only. */
 #ifndef POSE_EKF_H
 #define POSE_EKF_H
 
 #include <stdint.h>
 
-#define POSE_EKF_N 8     /* state */
-#define POSE_EKF_M 6     /* covariance: the state without the position (see above) */
+#define POSE_EKF_N 9     /* state */
+#define POSE_EKF_M 7     /* covariance: the state without the position (see above) */
 
 typedef struct {
     float dt_s;                 /* IMU period */
@@ -28,22 +32,23 @@ typedef struct {
     float q_head_rad2;          /* heading (gyro noise) */
     float q_bias_rad2_s2;       /* gyro bias random walk */
     float q_accel_bias_m2_s4;   /* accelerometer bias random walk */
-    float r_wheel[3];           /* variances of z = [v, w L/2, v_lat] from the wheel rim speeds
-                                 * (v = mean, w L/2 = half difference: uncorrelated) */
-    float r_mag_rad2;           /* magnetometer heading variance per sample */
-    float r_zupt_m2_s2;         /* zero-velocity variance at rest */
-    float r_zaru_rad2_s2;       /* zero turn rate variance per sample at rest */
+    float r_speed_m2_s2;        /* encoder quantisation variance of one rim speed over a step */
+    float r_head_rad2;          /* encoder quantisation variance of the wheels' heading */
+    float slip_var;             /* variance of the fraction of rim travel lost to slip per step */
+    float r_mag_rad2;           /* magnetometer heading variance per sample (white) */
+    float r_mag_field_rad2;     /* plus this per update: the local field's direction error,
+                                 * which averaging the samples does not remove */
     float gate_chi2;            /* 3-dof chi-square: above it a push/slip event starts */
     float suspect_chi2;         /* above it (below the gate) the wheel update is held back; an
                                  * event closes after end_updates in a row below it */
     float quiet_chi2;           /* below it an update is "quiet": an event starting later is
                                  * counted from here and the corrections since are undone */
-    float rest_speed_m_s;       /* |v| + |w| L/2 below this ... */
-    float rest_accel_m_s2;      /* ... and |a_nav| below this over the step: at rest */
     float half_base_m;          /* wheel base / 2 */
-    float p0_diag[POSE_EKF_M];  /* initial covariance of x[2..7] */
+    float p0_diag[POSE_EKF_M - 1]; /* initial covariance of x[2..7] (d starts as -(phi's error)) */
     uint16_t end_updates;       /* consecutive passing updates that end an event */
     uint16_t max_event_updates; /* an event longer than this is ended (the wheels trusted again) */
+    uint16_t mag_steps;         /* control steps per magnetometer update (the field's
+                                 * correlation time: one independent heading per update) */
 } pose_ekf_params_t;
 
 typedef struct {
@@ -57,8 +62,12 @@ typedef struct {
     float P[POSE_EKF_M * POSE_EKF_M];  /* of x[2..7] */
     float sum_v[2];             /* predicted nav velocity summed over the control step */
     float sum_gyro;             /* gyro z summed over the step */
-    float sum_mag;              /* wrapped magnetometer heading innovations summed */
-    float max_a2;               /* largest |a_nav|^2 over the step */
+    float sum_mag;              /* wrapped magnetometer heading innovations summed since the
+                                 * last magnetometer update, less the wheel updates' turns */
+    uint16_t n_mag;             /* samples in sum_mag */
+    uint16_t mag_run;           /* control steps since the last magnetometer update */
+    float phi_w;                /* the wheels' heading: pose0's plus every step's w dt */
+    float sc_last[3];           /* sin, cos of the heading before the last predict, and it */
     uint16_t n_acc;             /* predicts since the last update */
     uint16_t pass_run;          /* passing updates in a row during an event */
     uint16_t suspect_run;

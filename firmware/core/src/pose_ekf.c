@@ -16,6 +16,7 @@
 #define BIAS 5
 #define BAX 6
 #define BAY 7
+#define DW 8
 /* covariance indices */
 #define CVX 0
 #define CVY 1
@@ -23,31 +24,31 @@
 #define CB 3
 #define CBX 4
 #define CBY 5
-/* the updates below are written out for M = 6 */
-typedef char pose_ekf_m_is_6[(M == 6) ? 1 : -1];
+#define CD 6
+/* the updates below are written out for M = 7 */
+typedef char pose_ekf_m_is_7[(M == 7) ? 1 : -1];
 
 void pose_ekf_default_params(pose_ekf_params_t *prm)
 {
-    static const float r_wheel[3] = POSE_EKF_R_WHEEL_INIT;
-    static const float p0[M] = POSE_EKF_P0_DIAG_INIT;
+    static const float p0[M - 1] = POSE_EKF_P0_DIAG_INIT;
     prm->dt_s = POSE_EKF_DT_S;
     prm->q_vel_m2_s2 = POSE_EKF_Q_VEL_M2_S2;
     prm->q_head_rad2 = POSE_EKF_Q_HEAD_RAD2;
     prm->q_bias_rad2_s2 = POSE_EKF_Q_BIAS_RAD2_S2;
     prm->q_accel_bias_m2_s4 = POSE_EKF_Q_ACCEL_BIAS_M2_S4;
-    memcpy(prm->r_wheel, r_wheel, sizeof(prm->r_wheel));
+    prm->r_speed_m2_s2 = POSE_EKF_R_SPEED_M2_S2;
+    prm->r_head_rad2 = POSE_EKF_R_HEAD_RAD2;
+    prm->slip_var = POSE_EKF_SLIP_VAR;
     prm->r_mag_rad2 = POSE_EKF_R_MAG_RAD2;
-    prm->r_zupt_m2_s2 = POSE_EKF_R_ZUPT_M2_S2;
-    prm->r_zaru_rad2_s2 = POSE_EKF_R_ZARU_RAD2_S2;
+    prm->r_mag_field_rad2 = POSE_EKF_R_MAG_FIELD_RAD2;
     prm->gate_chi2 = POSE_EKF_GATE_CHI2;
     prm->suspect_chi2 = POSE_EKF_SUSPECT_CHI2;
     prm->quiet_chi2 = POSE_EKF_QUIET_CHI2;
-    prm->rest_speed_m_s = POSE_EKF_REST_SPEED_M_S;
-    prm->rest_accel_m_s2 = POSE_EKF_REST_ACCEL_M_S2;
     prm->half_base_m = POSE_EKF_HALF_BASE_M;
     memcpy(prm->p0_diag, p0, sizeof(prm->p0_diag));
     prm->end_updates = POSE_EKF_END_UPDATES;
     prm->max_event_updates = POSE_EKF_MAX_EVENT_UPDATES;
+    prm->mag_steps = POSE_EKF_MAG_STEPS;
 }
 
 static void clear_step(pose_ekf_t *e)
@@ -55,8 +56,6 @@ static void clear_step(pose_ekf_t *e)
     e->sum_v[0] = 0.0f;
     e->sum_v[1] = 0.0f;
     e->sum_gyro = 0.0f;
-    e->sum_mag = 0.0f;
-    e->max_a2 = 0.0f;
     e->n_acc = 0u;
 }
 
@@ -68,9 +67,14 @@ void pose_ekf_init(pose_ekf_t *ekf, const pose_ekf_params_t *prm, const float po
     ekf->x[PX] = pose0[0];
     ekf->x[PY] = pose0[1];
     ekf->x[PHI] = pose0[2];
-    for (i = 0; i < M; i++) {
+    ekf->phi_w = pose0[2];
+    for (i = 0; i < M - 1; i++) {
         ekf->P[i * M + i] = prm->p0_diag[i];
     }
+    /* the wheels start from the same heading: d's error is the heading's, negated */
+    ekf->P[CD * M + CD] = prm->p0_diag[CPHI];
+    ekf->P[CD * M + CPHI] = -prm->p0_diag[CPHI];
+    ekf->P[CPHI * M + CD] = -prm->p0_diag[CPHI];
     ekf->acc_pos[0] = pose0[0];
     ekf->acc_pos[1] = pose0[1];
 }
@@ -88,6 +92,9 @@ void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_bod
     const float abx = accel_body_m_s2[0] - x[BAX];
     const float aby = accel_body_m_s2[1] - x[BAY];
     fw_sincosf(x[PHI], &s, &c);
+    ekf->sc_last[0] = s;            /* the update turns these to the mid-step heading */
+    ekf->sc_last[1] = c;
+    ekf->sc_last[2] = x[PHI];
     a_nav[0] = c * abx - s * aby;
     a_nav[1] = s * abx + c * aby;
     f_vx_phi = -dt * a_nav[1];      /* d v_x+ / d phi */
@@ -102,7 +109,7 @@ void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_bod
     x[VY] += dt * a_nav[1];
     x[PHI] += dt * (gyro_z_rad_s - x[BIAS]);
 
-    /* P+ = F P F' + Q over x[2..7]: F = I + (f_vx_phi e_vx + f_vy_phi e_vy) e_phi'
+    /* P+ = F P F' + Q over x[2..8] (d is constant: F's row for it is the identity): F = I + (f_vx_phi e_vx + f_vy_phi e_vy) e_phi'
      * - dt R(phi) on the accelerometer bias columns - dt e_phi e_b'. Rows, then columns. */
     for (i = 0; i < M; i++) {
         float *r = &P[0];
@@ -129,12 +136,7 @@ void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_bod
     ekf->sum_v[1] += x[VY];
     ekf->sum_gyro += gyro_z_rad_s;
     ekf->sum_mag += fw_wrap_pi(mag_yaw_rad - x[PHI]);
-    {
-        const float a2 = a_nav[0] * a_nav[0] + a_nav[1] * a_nav[1];
-        if (a2 > ekf->max_a2) {
-            ekf->max_a2 = a2;
-        }
-    }
+    ekf->n_mag++;
     ekf->n_acc++;
 }
 
@@ -155,14 +157,15 @@ static int scalar_update(pose_ekf_t *ekf, int k, float y, float r)
         kk[i] = pk[i] * inv;
         ekf->x[VX + i] += kk[i] * y;
     }
-    /* P -= K pk', upper triangle written out (M = 6) and mirrored */
+    /* P -= K pk', upper triangle written out (M = 7) and mirrored */
 #define SU(i, j) v = P[(i) * M + (j)] - kk[i] * pk[j]; P[(i) * M + (j)] = v; P[(j) * M + (i)] = v
-    SU(0, 0); SU(0, 1); SU(0, 2); SU(0, 3); SU(0, 4); SU(0, 5);
-    SU(1, 1); SU(1, 2); SU(1, 3); SU(1, 4); SU(1, 5);
-    SU(2, 2); SU(2, 3); SU(2, 4); SU(2, 5);
-    SU(3, 3); SU(3, 4); SU(3, 5);
-    SU(4, 4); SU(4, 5);
-    SU(5, 5);
+    SU(0, 0); SU(0, 1); SU(0, 2); SU(0, 3); SU(0, 4); SU(0, 5); SU(0, 6);
+    SU(1, 1); SU(1, 2); SU(1, 3); SU(1, 4); SU(1, 5); SU(1, 6);
+    SU(2, 2); SU(2, 3); SU(2, 4); SU(2, 5); SU(2, 6);
+    SU(3, 3); SU(3, 4); SU(3, 5); SU(3, 6);
+    SU(4, 4); SU(4, 5); SU(4, 6);
+    SU(5, 5); SU(5, 6);
+    SU(6, 6);
 #undef SU
     return 0;
 }
@@ -213,21 +216,32 @@ static int decide(pose_ekf_t *ekf, float d2, uint32_t tick)
     return accept;
 }
 
-/* Wheel update: z = [v, w L/2, 0] (mean and half difference of the rim speeds, no side slip),
- * h = [v_f, (w_gyro - b) L/2, v_lat] at the step's mean velocity and rate, applied when decide()
- * accepts it; s, c = sin, cos of the mid-step heading (the Jacobian takes it as the state's);
- * at rest the speed rows have the zero-velocity variance (the zero-velocity update). Returns -1
- * when S is singular (nothing changed), else the accept flag. */
-static int wheel_update(pose_ekf_t *ekf, const float z[2], float s, float c, int rest,
-                        float dt_s, uint32_t tick)
+/* While an event is open the wheels' heading is not the robot's: d is set to phi_w - phi (its
+ * error then is minus the heading's, P's row for it minus the heading's), so the next heading
+ * innovation is the turn of one step that the wheels and the gyro disagree on. */
+static void reanchor(pose_ekf_t *ekf)
+{
+    float *P = ekf->P;
+    int i;
+    ekf->x[DW] = ekf->phi_w - ekf->x[PHI];
+    for (i = 0; i < M - 1; i++) {
+        P[CD * M + i] = -P[CPHI * M + i];
+        P[i * M + CD] = -P[CPHI * M + i];
+    }
+    P[CD * M + CD] = P[CPHI * M + CPHI];
+}
+
+/* Wheel update: z = [v, phi_w, 0] (mean rim speed, the wheels' heading, no side slip), h = [v_f,
+ * phi + d, v_lat] at the step's mean velocity, applied when decide() accepts it; s, c = sin, cos
+ * of the mid-step heading (the Jacobian takes it as the state's); r_v: variance of the speed and
+ * side-speed rows. Returns -1 when S is singular (nothing changed), else the accept flag. */
+static int wheel_update(pose_ekf_t *ekf, float v, float s, float c, float r_v, float dt_s,
+                        uint32_t tick)
 {
     const pose_ekf_params_t *prm = &ekf->prm;
     const float inv_n = 1.0f / (float)ekf->n_acc;
-    const float hb = prm->half_base_m;
     float *x = ekf->x;
     float *P = ekf->P;
-    const float r_v = rest ? prm->r_zupt_m2_s2 : prm->r_wheel[0];
-    const float r_lat = rest ? prm->r_zupt_m2_s2 : prm->r_wheel[2];
     float vxm, vym, vf, vlat;
     float PHt[M][3], S[6], Si[9], y[3], det;
     int i;
@@ -236,22 +250,22 @@ static int wheel_update(pose_ekf_t *ekf, const float z[2], float s, float c, int
     vym = ekf->sum_v[1] * inv_n;
     vf = c * vxm + s * vym;
     vlat = c * vym - s * vxm;
-    y[0] = z[0] - vf;
-    y[1] = z[1] - hb * (ekf->sum_gyro * inv_n - x[BIAS]);
+    y[0] = v - vf;
+    y[1] = fw_wrap_pi(ekf->phi_w - x[PHI] - x[DW]);
     y[2] = -vlat;
-    /* H rows: [c, s, vlat, 0 ...], [0, 0, 0, -hb, 0, 0], [-s, c, -vf, 0 ...] */
+    /* H rows: [c, s, vlat, 0 ...], [0, 0, 1, 0, 0, 0, 1], [-s, c, -vf, 0 ...] */
     for (i = 0; i < M; i++) {
         const float *r = &P[i * M];
         PHt[i][0] = c * r[CVX] + s * r[CVY] + vlat * r[CPHI];
-        PHt[i][1] = -hb * r[CB];
+        PHt[i][1] = r[CPHI] + r[CD];
         PHt[i][2] = c * r[CVY] - s * r[CVX] - vf * r[CPHI];
     }
     S[0] = c * PHt[CVX][0] + s * PHt[CVY][0] + vlat * PHt[CPHI][0] + r_v;
-    S[1] = -hb * PHt[CB][0];
+    S[1] = PHt[CPHI][0] + PHt[CD][0];
     S[2] = c * PHt[CVX][2] + s * PHt[CVY][2] + vlat * PHt[CPHI][2];
-    S[3] = -hb * PHt[CB][1] + prm->r_wheel[1];
-    S[4] = -hb * PHt[CB][2];
-    S[5] = c * PHt[CVY][2] - s * PHt[CVX][2] - vf * PHt[CPHI][2] + r_lat;
+    S[3] = PHt[CPHI][1] + PHt[CD][1] + prm->r_head_rad2;
+    S[4] = PHt[CPHI][2] + PHt[CD][2];
+    S[5] = c * PHt[CVY][2] - s * PHt[CVX][2] - vf * PHt[CPHI][2] + r_v;
     /* S = [[S0 S1 S2] [S1 S3 S4] [S2 S4 S5]]: inverse by cofactors */
     Si[0] = S[3] * S[5] - S[4] * S[4];
     Si[1] = S[2] * S[4] - S[1] * S[5];
@@ -272,6 +286,9 @@ static int wheel_update(pose_ekf_t *ekf, const float z[2], float s, float c, int
         const float t1 = Si[3] * y[0] + Si[4] * y[1] + Si[5] * y[2];
         const float t2 = Si[6] * y[0] + Si[7] * y[1] + Si[8] * y[2];
         if (!decide(ekf, y[0] * t0 + y[1] * t1 + y[2] * t2, tick)) {
+            if (ekf->event) {
+                reanchor(ekf);
+            }
             return 0;
         }
         for (i = 0; i < M; i++) {
@@ -285,22 +302,23 @@ static int wheel_update(pose_ekf_t *ekf, const float z[2], float s, float c, int
         }
     }
     {
-        float K[M][3], v;
+        float K[M][3], v2;
         for (i = 0; i < M; i++) {
             K[i][0] = PHt[i][0] * Si[0] + PHt[i][1] * Si[3] + PHt[i][2] * Si[6];
             K[i][1] = PHt[i][0] * Si[1] + PHt[i][1] * Si[4] + PHt[i][2] * Si[7];
             K[i][2] = PHt[i][0] * Si[2] + PHt[i][1] * Si[5] + PHt[i][2] * Si[8];
         }
-        /* P -= K PHt', upper triangle written out (M = 6) and mirrored */
-#define WU(i, j) v = P[(i) * M + (j)] - (K[i][0] * PHt[j][0] + K[i][1] * PHt[j][1] + \
-                                         K[i][2] * PHt[j][2]); \
-                 P[(i) * M + (j)] = v; P[(j) * M + (i)] = v
-        WU(0, 0); WU(0, 1); WU(0, 2); WU(0, 3); WU(0, 4); WU(0, 5);
-        WU(1, 1); WU(1, 2); WU(1, 3); WU(1, 4); WU(1, 5);
-        WU(2, 2); WU(2, 3); WU(2, 4); WU(2, 5);
-        WU(3, 3); WU(3, 4); WU(3, 5);
-        WU(4, 4); WU(4, 5);
-        WU(5, 5);
+        /* P -= K PHt', upper triangle written out (M = 7) and mirrored */
+#define WU(i, j) v2 = P[(i) * M + (j)] - (K[i][0] * PHt[j][0] + K[i][1] * PHt[j][1] + \
+                                          K[i][2] * PHt[j][2]); \
+                 P[(i) * M + (j)] = v2; P[(j) * M + (i)] = v2
+        WU(0, 0); WU(0, 1); WU(0, 2); WU(0, 3); WU(0, 4); WU(0, 5); WU(0, 6);
+        WU(1, 1); WU(1, 2); WU(1, 3); WU(1, 4); WU(1, 5); WU(1, 6);
+        WU(2, 2); WU(2, 3); WU(2, 4); WU(2, 5); WU(2, 6);
+        WU(3, 3); WU(3, 4); WU(3, 5); WU(3, 6);
+        WU(4, 4); WU(4, 5); WU(4, 6);
+        WU(5, 5); WU(5, 6);
+        WU(6, 6);
 #undef WU
     }
     return 1;
@@ -309,54 +327,63 @@ static int wheel_update(pose_ekf_t *ekf, const float z[2], float s, float c, int
 int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uint32_t tick)
 {
     const pose_ekf_params_t *prm = &ekf->prm;
-    float z[2], s, c, inv_n, phi0;
-    int accept, rest, rc = 0;
+    float s, c, inv_n, phi0, r_v, rim2;
+    int accept, rc = 0;
 
     if (ekf->n_acc == 0u) {
         return 0;
     }
     inv_n = 1.0f / (float)ekf->n_acc;
-    z[0] = v_m_s;
-    z[1] = prm->half_base_m * w_rad_s;
     /* The heading halfway through the step (the mean velocity's direction): the end heading
-     * turned back by half the step's rotation d, cos/sin of d to second/first order. */
-    fw_sincosf(ekf->x[PHI], &s, &c);
+     * turned back by half the step's rotation, reached from the last predict's sin/cos by the
+     * angle d (the last sample's turn less half the step's), cos/sin of d to second/first
+     * order (|d| < 0.1 rad: error < 2e-4). */
     {
-        const float d = -0.5f * dt_s * (ekf->sum_gyro * inv_n - ekf->x[BIAS]);
+        const float d = (ekf->x[PHI] - ekf->sc_last[2]) -
+                        0.5f * dt_s * (ekf->sum_gyro * inv_n - ekf->x[BIAS]);
         const float cd = 1.0f - 0.5f * d * d;
-        const float s_mid = s * cd + c * d;
-        c = c * cd - s * d;
-        s = s_mid;
+        s = ekf->sc_last[0] * cd + ekf->sc_last[1] * d;
+        c = ekf->sc_last[1] * cd - ekf->sc_last[0] * d;
     }
-    /* the wheels' own displacement over the step */
+    /* the wheels' own displacement and heading over the step */
     ekf->odo_since[0] += v_m_s * dt_s * c;
     ekf->odo_since[1] += v_m_s * dt_s * s;
+    ekf->phi_w += w_rad_s * dt_s;
+    /* slip: each rim loses a random fraction (variance slip_var) of its travel. The mean speed
+     * and the side speed get (v_r^2 + v_l^2) / 4 of it, the wheels' heading a random walk of
+     * (v_r^2 + v_l^2) dt^2 / L^2; the quantisation of the counts adds r_speed / 2 (the mean of
+     * two rims) to the speed rows. v_r^2 + v_l^2 = 2 (v^2 + (w L/2)^2). */
+    {
+        const float hw = prm->half_base_m * w_rad_s;
+        rim2 = prm->slip_var * 2.0f * (v_m_s * v_m_s + hw * hw);
+    }
+    r_v = 0.5f * prm->r_speed_m2_s2 + 0.25f * rim2;
+    ekf->P[CD * M + CD] += rim2 * dt_s * dt_s / (4.0f * prm->half_base_m * prm->half_base_m);
 
-    rest = fw_fabsf(z[0]) + fw_fabsf(z[1]) < prm->rest_speed_m_s &&
-           ekf->max_a2 < prm->rest_accel_m_s2 * prm->rest_accel_m_s2;
     phi0 = ekf->x[PHI];
-    accept = wheel_update(ekf, z, s, c, rest, dt_s, tick);
+    accept = wheel_update(ekf, v_m_s, s, c, r_v, dt_s, tick);
     if (accept < 0) {
         clear_step(ekf);
         return -1;
     }
-    if (accept) {
-        if (ekf->quiet) {
-            ekf->acc_pos[0] = ekf->x[PX];
-            ekf->acc_pos[1] = ekf->x[PY];
-            ekf->odo_since[0] = 0.0f;
-            ekf->odo_since[1] = 0.0f;
-        }
-        /* at rest: zero turn rate too (the gyro then reads its bias) */
-        if (rest) {
-            rc |= scalar_update(ekf, CB, ekf->sum_gyro * inv_n - ekf->x[BIAS],
-                                prm->r_zaru_rad2_s2 * inv_n);
-        }
+    if (accept && ekf->quiet) {
+        ekf->acc_pos[0] = ekf->x[PX];
+        ekf->acc_pos[1] = ekf->x[PY];
+        ekf->odo_since[0] = 0.0f;
+        ekf->odo_since[1] = 0.0f;
     }
-    /* magnetometer heading: the mean innovation of the step, less what the wheel update has
-     * moved the heading since, variance r / n */
-    rc |= scalar_update(ekf, CPHI, ekf->sum_mag * inv_n - (ekf->x[PHI] - phi0),
-                        prm->r_mag_rad2 * inv_n);
+    /* magnetometer heading, once per mag_steps: the mean innovation of its samples, each less
+     * what the wheel updates have turned the heading since, variance r / n plus the local
+     * field's direction error */
+    ekf->sum_mag -= (float)ekf->n_mag * (ekf->x[PHI] - phi0);
+    if (++ekf->mag_run >= prm->mag_steps) {
+        const float inv_m = 1.0f / (float)ekf->n_mag;
+        rc |= scalar_update(ekf, CPHI, ekf->sum_mag * inv_m,
+                            prm->r_mag_rad2 * inv_m + prm->r_mag_field_rad2);
+        ekf->sum_mag = 0.0f;
+        ekf->n_mag = 0u;
+        ekf->mag_run = 0u;
+    }
     clear_step(ekf);
     return rc;
 }
