@@ -226,7 +226,29 @@ def test_no_event_and_no_drift_without_disturbance(scenario, seed):
     res = sim("none", scenario=scenario, seed=seed)
     assert res.rec["ekf_events"][-1] == 0 and not np.any(res.rec["ekf_event"])
     err = np.hypot(*(res.rec["pose_ekf"][:, :2] - res.truth[:, :2]).T)
-    assert err.max() < 0.02
+    assert err.max() < 0.01
+
+
+def test_invented_is_the_kick_metric_over_a_run_without_push():
+    """report_pose.invented_m is item 4's metric (metrics.feedback_displacement) from the start
+    to every control tick: the truth pose invents nothing on the far start (its transient is the
+    robot's own wheel motion), a pose that drifts off the wheels does, by exactly its drift."""
+    from host import report_pose as RP
+
+    res = sim("far-start", feedback="truth", seed=2)
+    rec = res.rec
+    ctl = np.flatnonzero(rec["control_ran"] != 0)
+    assert RP.invented_m(res, "pose_fb") < 2e-3
+    ekf = sim("far-start", seed=2)
+    want = max(np.linalg.norm(M.feedback_displacement(ekf.rec["pose_ekf"], ekf.rec["pose_odo"],
+                                                      ctl, ctl[0], i)) for i in ctl[1:])
+    assert RP.invented_m(ekf) == pytest.approx(want, rel=1e-4, abs=1e-6)
+    assert RP.invented_m(ekf) < 0.02
+    # a pose that slides 5 cm along nav x over the run, beside the wheels: 5 cm invented
+    drift = rec.copy()
+    drift["pose_fb"][:, 0] += np.linspace(0.0, 0.05, len(rec))
+    res.rec = drift
+    assert RP.invented_m(res, "pose_fb") == pytest.approx(0.05, abs=2e-3)
 
 
 def test_odometry_feedback_does_not_see_pushes_and_truth_sees_all():
