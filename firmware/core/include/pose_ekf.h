@@ -9,7 +9,8 @@
  * IMU rate with the body accelerometer x/y turned into nav by the filter's heading and the gyro z
  * rate (pose_ekf_predict); at the control rate correct with the wheels (pose_ekf_update): the
  * mean rim speed, the wheels' own heading (their cumulative counts: phi_w = phi + d) and the
- * no-side-slip constraint, then with the step's mean magnetometer heading innovation. The wheel
+ * no-side-slip constraint, and every mag_steps steps with the mean magnetometer heading
+ * innovation of the samples since (one per correlation time of the local field). The wheel
  * heading is a measurement of the heading itself, not of its rate: cumulative counts carry only
  * their quantisation and the slip, so where the wheels grip the heading does not random-walk
  * with the gyro; d absorbs what the wheels did not see (a push's turn, a slip) and drifts with the
