@@ -214,6 +214,11 @@ def assumptions(config_path=None) -> list[str]:
 
 def section(config_path=None, seeds=(1, 2, 3), engine: str = "core", log=None) -> str:
     """The report's markdown section on the pose EKF."""
+    from codegen import pose_ekf as PE
+    from codegen.config import load_config
+
+    d = PE.design_from_config(load_config(config_path) if config_path else load_config())
+    mag_s = d.mag_steps * d.control_dt_s
     ev = evaluate(seeds, config_path=config_path, engine=engine, log=log)
     lines = summarise(ev)
     out = [
@@ -224,7 +229,7 @@ def section(config_path=None, seeds=(1, 2, 3), engine: str = "core", log=None) -
         "from the config): state nav position, velocity, heading, gyro bias, accelerometer "
         "bias and the wheels' heading offset; predicted with the body accelerometer and gyro at "
         "50 Hz, corrected at 10 Hz with the mean wheel speed, the wheels' own heading (from the "
-        "cumulative counts), no side slip and, once per 10 s, the magnetometer heading. A "
+        f"cumulative counts), no side slip and, once per {mag_s:g} s, the magnetometer heading. A "
         "chi-square gate on the wheel innovation opens a push/slip event: the wheels are not "
         "used while it lasts and the displacement they did not explain is reported.\n",
         "Noise figures, none fitted to a scenario (codegen/pose_ekf.py): gyro angle random walk "
@@ -232,7 +237,8 @@ def section(config_path=None, seeds=(1, 2, 3), engine: str = "core", log=None) -
         "accel_kf.r, the magnetometer from yaw_kf.r plus the local field's direction error the "
         "qkf's gate accepts ([fusion] mag_dip_tol_rad, correlated over mag_ref_tau_s), the "
         "wheels from the encoder resolution (a count's quantisation, c^2/6 per difference) and "
-        "[pose_ekf] wheel_slip_std (0.3 %, a rubber tyre's slip ratio at a/g = 0.05). Two causes "
+        f"[pose_ekf] wheel_slip_std ({math.sqrt(d.slip_var):.1%}, a rubber tyre's slip ratio at "
+        "a/g = 0.05). Two causes "
         "of the earlier misses were measured and removed: (1) the wheel turn rate was a rate "
         "measurement with white noise, so the heading random-walked with the gyro (2-10 mrad "
         "over a run, 1-3 cm of position over metres) although the cumulative counts hold it to "
