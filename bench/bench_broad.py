@@ -5,11 +5,11 @@ error, deg) of the core's estimators and the open-source filters people use inst
 
 DIR: the development set (default ../shared/data/broad-dev beside the repository; 12 BROAD
 trials at 285.7 Hz with optical truth, README there). When it is absent the script says so and
-exits 0. Scoring: host.scoring.orientation_errors (BROAD's definition: one heading offset
+exits 0. Scoring: host.tools.scoring.orientation_errors (BROAD's definition: one heading offset
 removed, RMS over the movement phase).
 
-Methods: qkf and thesis = the C core through cffi (host.coreapp, [fusion] estimator switched,
-filter figures re-derived for the log's rate by host.params.load(imu_dt_s=...)); VQF 9-D with
+Methods: qkf and thesis = the C core through cffi (host.core.app, [fusion] estimator switched,
+filter figures re-derived for the log's rate by host.core.params.load(imu_dt_s=...)); VQF 9-D with
 magnetic rejection (PyPI vqf, defaults); Madgwick gain 0.12 and Mahony (ahrs defaults k_P = 1,
 k_I = 0.3), both started from the first sample's accelerometer tilt and magnetometer heading;
 x-io Fusion (PyPI imufusion, defaults, NWU).

@@ -37,7 +37,7 @@ import numpy as np
 import host.__main__ as M
 M.build_parser()
 try:
-    import host.cli.replay as R          # host layout of #12
+    import host.tools.replay as R        # host layout of #12
 except ImportError:
     import host.cli_replay as R
 ti = T()
@@ -89,7 +89,7 @@ def make_log(path: Path, n: int) -> Path:
     """A robot turning slowly on a level floor, with every column replay, plot and calibrate
     read (t_s, gx..mz, the telemetry columns plot draws)."""
     sys.path.insert(0, str(ROOT))
-    from host.cli.monitor import PLOT_COLUMNS
+    from host.tools.monitor import PLOT_COLUMNS
 
     rng = np.random.default_rng(0)
     t = np.arange(n) * 0.02

@@ -4,7 +4,7 @@ Madgwick and Mahony (ahrs) and VQF (vqf), all run on the same logged sensor stre
 Two conditions, both the l-curves scenario with the thesis disturbances (the 0.5 rad angular
 disturbance at 10 s and the 0.5 m kicks): the shipped config (level floor, no motor field), and
 the same on a slope (default 5 deg rising towards nav 30 deg) with a motor-induced magnetic
-field proportional to the wheel speeds. For every estimator the core offers (host.params, via
+field proportional to the wheel speeds. For every estimator the core offers (host.core.params, via
 host.sim.runner.estimator_names) one closed-loop run is made with it in the loop; its stream is
 written with `simulate --log`'s writer, read back with `replay`'s reader, and the baselines run
 on exactly those samples (calibrated with the config's [calibration] as the core does), all
@@ -17,7 +17,7 @@ over t >= --skip-s (x-io Fusion ramps its gain for its first seconds) against th
 yaw, for every method over the same window; a second table splits it over --windows-s (start-up
 transient, the disturbance at 10 s, steady state). Every method starts from the same
 information, the stream's first samples: the core from the first accelerometer tilt and
-tilt-compensated magnetometer heading, Madgwick and Mahony likewise (host.baselines with
+tilt-compensated magnetometer heading, Madgwick and Mahony likewise (host.tools.baselines with
 yaw0 None, not the true heading), Fusion and VQF by their own initialisation. Prints the
 tables; asserts nothing.
 
@@ -38,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from host.tools import baselines as BL  # noqa: E402
 from host.core import params as P  # noqa: E402
-from host.cli.replay import read_log  # noqa: E402
+from host.tools.replay import read_log  # noqa: E402
 from host.errors import UserError  # noqa: E402
 from host.sim import config as C  # noqa: E402
 from host.sim import log as L  # noqa: E402
@@ -47,7 +47,7 @@ from host.sim import runner as R  # noqa: E402
 
 def vqf_yaw(imu: np.ndarray, dt_s: float, **params) -> np.ndarray:
     """VQF's yaw (rad, NWU) with its defaults unless params (VQFParams names) say otherwise.
-    Uses host.baselines' VQF where it has one (issue 8 item 4); else the same call here: VQF's
+    Uses host.tools.baselines' VQF where it has one (issue 8 item 4); else the same call here: VQF's
     online 9-D quaternion, whose nav frame is ENU (north = +Y), turned by -pi/2 about Z."""
     if "vqf" in BL.BASELINES:
         return BL.quat_yaw(BL.quaternions("vqf", imu, dt_s, **params))
@@ -95,7 +95,7 @@ def run_condition(label: str, cfg_path: Path, args, tmp: Path) -> list[tuple]:
         off = ps.mag_heading_offset_rad
         # every method starts from the same information: the stream's first samples (qkf:
         # accelerometer tilt + tilt-compensated magnetometer heading; Madgwick/Mahony: the same
-        # start via host.baselines, yaw0 None; Fusion and VQF initialise themselves)
+        # start via host.tools.baselines, yaw0 None; Fusion and VQF initialise themselves)
         est_yaw = {
             f"core: {est}": res.rec["yaw_rad"],
             "x-io Fusion (imufusion)": BL.wrap(BL.yaw_imufusion(cal, dt) - off),

@@ -132,10 +132,15 @@ def _report_written(args: argparse.Namespace, note: str | None) -> None:
 
 
 def cmd_calibrate_mag(args: argparse.Namespace) -> int:
-    from .calibration import check_mag_fit, fit_mag, read_csv_columns
+    from .calibration import check_mag_fit, fit_mag_auto, read_csv_columns
+    from .config import load_config
 
     pts = read_csv_columns(args.csv, ("mx", "my", "mz"))
-    fit = fit_mag(pts, args.method)
+    config_z = 0.0
+    if args.method == "auto":           # a flat spin keeps the config's z hard iron
+        config_z = float(load_config(_config_path(args)).calibration.mag_hard_iron[2])
+    with np.errstate(all="ignore"):     # huge values: refused by check_mag_fit, not warned
+        fit, auto_note = fit_mag_auto(pts, args.method, config_z)
     check_mag_fit(fit)                  # nothing implausible is printed or written
     if args.plot:
         _plot_mag(pts, fit, Path(args.plot))
@@ -158,6 +163,8 @@ def cmd_calibrate_mag(args: argparse.Namespace) -> int:
         sys.stdout.write("\n")
     else:
         rel = 100.0 * fit.residual_rms / fit.field_strength if fit.field_strength else 0.0
+        if auto_note:
+            print(f"note: {auto_note}")
         print(f"method          {fit.method} ({fit.n} points from {args.csv})")
         unc = "" if fit.hard_iron_std is None else f" +- {_fmt_vec(fit.hard_iron_std)} (1 sigma)"
         print(f"hard_iron       {_fmt_vec(fit.hard_iron)}{unc}")
@@ -299,10 +306,12 @@ def build_parser(prog: str = "python -m codegen") -> argparse.ArgumentParser:
         "gives a flat circle, which the sphere and ellipsoid fits refuse (use --method minmax "
         "for that).")
     p.add_argument("csv", metavar="FILE.csv", help="samples with columns mx,my,mz")
-    p.add_argument("--method", choices=("ellipsoid", "sphere", "minmax"), default="ellipsoid",
+    p.add_argument("--method", choices=("auto", "ellipsoid", "sphere", "minmax"), default="auto",
                    help="ellipsoid: V, W, B (4.26-4.30, >= 20 points); sphere: V, B with W = I "
                         "(4.31-4.37, >= 10 points); minmax: V from per-axis extremes "
-                        "(4.38-4.40). Default: ellipsoid")
+                        "(4.38-4.40); auto (default, as `python -m host calibrate mag`): "
+                        "ellipsoid when the points span 3-D, else min/max in x, y keeping the "
+                        "config's z hard iron (a spin in place)")
     p.add_argument("--plot", metavar="PNG", default=None,
                    help="save raw and calibrated samples (three projections) to this PNG")
     _add_calibrate_common(p)

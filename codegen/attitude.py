@@ -12,7 +12,7 @@ noise. The firmware propagates this covariance per loop (the two horizontal axes
 vertical has one) from P0 = diag(one measurement, p0_bias); it settles on the steady-state
 update gain K = P C^T (C P C^T + R)^-1 of the DARE solution (tau_* below, and the
 tests check it). Because every term is a density, the filter's time constants do not change
-with the sample rate: host.params.load(imu_dt_s=...) re-derives the figures for a log's own
+with the sample rate: host.core.params.load(imu_dt_s=...) re-derives the figures for a log's own
 rate.
 
 Measurement densities:
@@ -39,7 +39,7 @@ import scipy.linalg
 from .config import (Config, reject_unknown, require_number, require_string)
 from .errors import ConfigError
 
-ESTIMATORS = ("thesis", "qkf")      # index = estimator_kind_t (app.h); checked by tests
+from .enums import ESTIMATORS  # noqa: E402  index = estimator_kind_t (codegen/enums.py)
 
 _NUMBERS = (
     "gyro_noise_density_rad_s_sqrt_hz", "gyro_bias_walk_rad_s_sqrt_s", "gyro_scale_noise_sqrt_hz",

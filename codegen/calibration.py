@@ -432,6 +432,38 @@ def fit_mag(points, method: str = "ellipsoid") -> MagFit:
     return fits[method](points)
 
 
+#: Methods of :func:`fit_mag_auto` and both calibrate entry points (`python -m codegen
+#: calibrate-mag --method`, `python -m host calibrate mag --method`); "auto" is the default of both.
+MAG_METHODS = ("auto", "ellipsoid", "sphere", "minmax")
+
+
+def fit_mag_auto(points, method: str = "auto", config_z: float = 0.0) -> tuple[MagFit, str]:
+    """(MagFit, note). method "auto": the ellipsoid fit (4.26-4.30) when the points span 3-D;
+    points in a plane (a spin in place) get min/max (4.38, 4.39) for x and y, z kept at the
+    config's hard iron ``config_z`` (a flat spin does not observe it) and an identity soft iron;
+    field_strength is then the horizontal field. Any other method: :func:`fit_mag`, no note."""
+    if method != "auto":
+        return fit_mag(points, method), ""
+    pts = np.asarray(points, dtype=float)
+    try:
+        check_spread(_points(pts, MIN_POINTS["ellipsoid"], "magnetometer"), "magnetometer")
+        return fit_mag(pts, "ellipsoid"), "the points span 3-D: ellipsoid fit (4.26-4.30)"
+    except CalibrationError as exc:
+        if "plane" not in str(exc):
+            raise
+    fit = fit_minmax(pts)
+    v = np.array([fit.hard_iron[0], fit.hard_iron[1], config_z])
+    r = np.linalg.norm(pts[:, :2] - v[:2], axis=1)
+    b = float(np.mean(r))
+    eye = np.eye(3)
+    resid = float(np.sqrt(np.mean((r - b) ** 2)))
+    fit = MagFit("minmax-xy", v, eye, eye.copy(), b, resid, len(pts))
+    note = (f"the points lie in a plane (a spin in place): hard iron x, y by min/max "
+            f"(4.38, 4.39); z is not observable from a flat spin and keeps its config value "
+            f"{config_z:g}; soft iron identity; field_strength is the horizontal field")
+    return fit, note
+
+
 # --------------------------------------------------------------------------------------------
 # plausibility of a result (before it is printed or written into the config)
 # --------------------------------------------------------------------------------------------

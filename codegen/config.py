@@ -31,15 +31,12 @@ from .tomlcompat import tomllib
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "robot.toml"
 
-#: Mirrors TRAJ_MAX_SEGMENTS of firmware/core/include/trajectory.h.
-TRAJ_MAX_SEGMENTS = 32
-#: Mirrors ACCEL_ZVU_MAX of firmware/core/include/accel_integrator.h.
-ACCEL_ZVU_MAX = 32
+# The core's enums and capacities: one definition (codegen/enums.py, rendered into core_enums.h).
+from .enums import ACCEL_ZVU_MAX, CONTROLLERS, FEEDBACKS, TRAJ_MAX_SEGMENTS  # noqa: E402
 
 KF_MODES = ("steady", "recursive")
-CONTROLLERS = ("lqr", "klancar")            # index = FIRMWARE_DEFAULT_CONTROLLER value
-# index = feedback_mode_t = FIRMWARE_DEFAULT_FEEDBACK value; "truth" (3) is never a default
-FEEDBACKS = ("odometry", "gm", "agm", "truth", "ekf")
+# CONTROLLERS / FEEDBACKS index = FIRMWARE_DEFAULT_CONTROLLER / _FEEDBACK value; "truth" is
+# never a default
 DEFAULT_FEEDBACKS = tuple(f for f in FEEDBACKS if f != "truth")
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
@@ -207,6 +204,31 @@ def reject_unknown(table: Mapping, allowed: Sequence[str], where: str) -> None:
         if key not in allowed:
             raise ConfigError(dotted(where, key), f"unknown key (expected one of "
                               f"{', '.join(allowed)})")
+
+
+_TABLES_CACHE: dict = {}
+
+
+def read_tables(path: str | Path | None = None) -> dict:
+    """The config's TOML tables, unvalidated: the one reader of the file for every layer (the
+    link settings, the board twin, the monitor, the design; #12 "one config loader"). Parsed
+    once per file version (path, mtime, size) in a process; a copy is returned. ConfigError
+    (naming the file) for an unreadable file or invalid TOML, as load_config."""
+    import copy
+
+    p = Path(path) if path is not None else DEFAULT_CONFIG
+    try:
+        st = p.stat()
+        key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:
+        key = None                          # load_toml names the error
+    if key is None or key not in _TABLES_CACHE:
+        data, _raw = load_toml(p)
+        if key is None:
+            return data
+        _TABLES_CACHE.clear()               # one config in use at a time, usually
+        _TABLES_CACHE[key] = data
+    return copy.deepcopy(_TABLES_CACHE[key])
 
 
 def load_toml(path: str | Path) -> tuple[dict, bytes]:

@@ -31,7 +31,7 @@ from pathlib import Path
 
 PROTO_VERSION = 2           # 2: leading delimiter on every frame, HEARTBEAT, command limits
 MAX_PAYLOAD = 250           # PROTO_MAX_PAYLOAD in protocol.h
-TRAJ_MAX_SEGMENTS = 32      # TRAJ_MAX_SEGMENTS in trajectory.h (the core's table size)
+from .enums import TRAJ_MAX_SEGMENTS  # noqa: E402  (the core's table size, core_enums.h)
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CONFIG = Path(__file__).resolve().parent / "robot.toml"
@@ -342,13 +342,14 @@ def link_settings(config_path: str | Path | None = None) -> dict:
     Unknown keys and bad values raise :class:`LinkConfigError` naming ``link.<key>``.
     A config without a [link] table gives the defaults.
     """
-    from codegen.tomlcompat import tomllib
+    from codegen.config import read_tables
+    from codegen.errors import ConfigError
 
     path = Path(config_path) if config_path else DEFAULT_CONFIG
     try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise LinkConfigError(f"{path}: {exc}") from None
+        data = read_tables(path)            # the one config reader
+    except ConfigError as exc:
+        raise LinkConfigError(str(exc)) from None
     table = data.get("link", {})
     if not isinstance(table, dict):
         raise LinkConfigError("link: must be a table")
@@ -384,11 +385,12 @@ def link_settings(config_path: str | Path | None = None) -> dict:
 
 def board_link_timeout_ms(config_path: str | Path | None = None) -> int | None:
     """board.link_timeout_ms of the config (the firmware's link watchdog), None when absent."""
-    from codegen.tomlcompat import tomllib
+    from codegen.config import read_tables
+    from codegen.errors import ConfigError
 
     try:
-        data = tomllib.loads(Path(config_path or DEFAULT_CONFIG).read_text())
-    except (OSError, tomllib.TOMLDecodeError):
+        data = read_tables(config_path or DEFAULT_CONFIG)
+    except ConfigError:
         return None
     v = data.get("board", {}).get("link_timeout_ms") if isinstance(data.get("board"), dict) else None
     return v if isinstance(v, int) and not isinstance(v, bool) else None

@@ -188,6 +188,12 @@ def _protocol(d: Design, env: jinja2.Environment) -> dict[str, str]:
     return protocol.render(env)
 
 
+def _enums(d: Design, env: jinja2.Environment) -> dict[str, str]:
+    # The core's enums, fault bits and capacities: one Python definition, config-independent.
+    from . import enums
+    return enums.render(env)
+
+
 #: Every header ``python -m codegen`` writes. Adding a header is one line here.
 RENDERERS: tuple[Renderer, ...] = (
     from_template("robot_params.h", "robot_params.h.j2", robot_context),
@@ -200,6 +206,7 @@ RENDERERS: tuple[Renderer, ...] = (
     from_template("pose_ekf_params.h", "pose_ekf_params.h.j2", lambda d: pose_ekf.context(d)),
     from_template("qkf_params.h", "qkf_params.h.j2", attitude.qkf_context),
     _protocol,
+    _enums,
 )
 
 

@@ -362,7 +362,7 @@ def test_update_calibration_refuses_invalid_result(config_copy):
 @pytest.mark.parametrize("argv,fragment", [
     (["calibrate-mag", "DATA/mag_text.csv"], "is not a number"),
     (["calibrate-mag", "DATA/mag_missing_column.csv"], "missing column 'mz'"),
-    (["calibrate-mag", "DATA/mag_spin.csv"], "on a plane"),
+    (["calibrate-mag", "DATA/mag_spin.csv", "--method", "ellipsoid"], "on a plane"),
     (["calibrate-mag", "DATA/mag_spin.csv", "--method", "sphere"], "on a plane"),
     (["calibrate-mag", "DATA/absent.csv"], "cannot read"),
     (["calibrate-accel", "DATA/mag_tumble.csv"], "missing column 'ax'"),

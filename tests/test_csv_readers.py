@@ -16,7 +16,7 @@ import pytest
 from codegen import csvlog
 from codegen.__main__ import main as codegen_main
 from host.__main__ import main as host_main
-from host.cli.monitor import PLOT_COLUMNS
+from host.tools.monitor import PLOT_COLUMNS
 from sim_helpers import ROOT
 
 IMU = ("gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz")

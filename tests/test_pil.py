@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from host.__main__ import main
-from host.cli.pil import compare_records
+from host.tools.pil import compare_records
 from host.link import Link
 from host.link.fake_firmware import FakeFirmware
 from host.link.pil import DEFAULT_ELF, PilApp, record_dtype, telemetry_to_record

@@ -291,7 +291,7 @@ def test_a_terminated_tool_stops_the_robot(sig, tool):
 
 
 def test_an_exception_in_the_monitor_loop_still_stops_the_robot(monkeypatch):
-    from host.cli import monitor as cli_monitor
+    from host.tools import monitor as cli_monitor
 
     def boom(self, p):
         raise RuntimeError("a bug in the view")

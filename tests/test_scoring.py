@@ -1,4 +1,4 @@
-"""BROAD-style orientation scoring (host.scoring) against scipy's Rotation as the reference."""
+"""BROAD-style orientation scoring (host.tools.scoring) against scipy's Rotation as the reference."""
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation

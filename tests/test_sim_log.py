@@ -293,7 +293,7 @@ def test_baselines_track_a_noise_free_simulated_log_on_a_slope(tmp_path):
     import importlib.util
 
     from host.tools import baselines as BL
-    from host.cli.replay import read_log
+    from host.tools.replay import read_log
 
     spec = importlib.util.spec_from_file_location("bench_sim_yaw",
                                                   ROOT / "bench" / "bench_sim_yaw.py")

@@ -40,7 +40,7 @@ assert tomllib.__name__ == "tomli", tomllib.__name__
 from codegen.config import load_config
 from codegen import protocol
 from host.link import link
-from host.cli import monitor as cli_monitor
+from host.tools import monitor as cli_monitor
 cfg = load_config()
 print("hash", cfg.input_hash)
 print("baud", link.board_baud())

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from host.errors import UserError
 
+from . import _common as A
+
 EPILOG = """\
 examples:
   python -m host sweep --scenario square --grid yaw_kf.q=0.005,0.01,0.02 --seeds 1-3 \\
@@ -39,11 +41,9 @@ def register(sub) -> None:
         description="Design exploration at scale: the closed loop of `simulate` (C core and C "
         "plant) over a grid or random sample of config keys times noise seeds, in parallel.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenario", default="l-curves", metavar="NAME",
-                   help="trajectory of the config (default l-curves)")
-    p.add_argument("--controller", default="lqr", metavar="NAME", help="lqr | klancar")
-    p.add_argument("--feedback", default="agm", metavar="NAME",
-                   help="odometry | gm | agm | truth (default agm)")
+    A.add_scenario_arg(p)
+    A.add_controller_arg(p)
+    A.add_feedback_arg(p)
     p.add_argument("--estimator", metavar="NAME", default=None,
                    help="the core's attitude estimator (as for simulate; default: the "
                    "config's). yaw_kf.* and tilt_kf.* act through the thesis filters")
@@ -63,8 +63,7 @@ def register(sub) -> None:
                    help="run on the Dask cluster whose scheduler is at ADDRESS "
                    "(tcp://host:8786) instead of local workers")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
-    p.add_argument("--config", metavar="FILE", default=None,
-                   help="base config (default codegen/robot.toml)")
+    A.add_config_arg(p, help_="base config (default codegen/robot.toml)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=run)

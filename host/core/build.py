@@ -4,7 +4,7 @@ API mode, out of line: the very C sources the firmware links are compiled into o
 module, ``_fwcore``, under ``build/cffi/`` of a source checkout, or, for an installed package
 (``pip install .``: the C sources, headers and cdefs are package data), on first use into a
 per-user cache (:func:`cache_dir`; ``NWMR_CACHE_DIR`` overrides it) with a message on stderr. The cdef is the concatenation of the curated
-headers in ``host/cdef/*.h`` (one per core module), so Python never retypes a constant.
+headers in ``host/core/cdef/*.h`` (one per core module), so Python never retypes a constant.
 
 Floating point: the core is compiled with ``-ffp-contract=off`` and uses its own polynomial
 ``fw_sinf``/``fw_cosf``/``fw_atan2f`` (fw_math.c), so host and Cortex-M4F compute the same
@@ -60,6 +60,7 @@ def inputs() -> list[Path]:
     """Every file whose change requires a rebuild."""
     files = sources() + sorted(CORE_INC.glob("*.h")) + sorted(GEN_INC.glob("*.h"))
     files += sorted(CDEF_DIR.glob("*.h")) + [CORE_FLAGS_FILE, Path(__file__).resolve()]
+    files += [ROOT / "codegen" / "enums.py"]     # rendered into the cdef (cdef_text)
     files += sorted(SIM_DIR.glob("*.[ch]")) + sorted(SIM_DIR.glob("*.cdef"))
     return files
 
@@ -73,7 +74,11 @@ def source_hash() -> str:
 
 
 def cdef_text() -> str:
-    return "\n".join(p.read_text() for p in sorted(CDEF_DIR.glob("*.h")))
+    # the enums, fault bits and capacities from their one definition (codegen/enums.py), then
+    # the curated declarations
+    from codegen import enums
+
+    return enums.cdef() + "\n".join(p.read_text() for p in sorted(CDEF_DIR.glob("*.h")))
 
 
 def make_ffi():

@@ -1,6 +1,6 @@
 """Parameters of one run of the core, derived from the config by the codegen design functions.
 
-The same ParamSet feeds the cffi build of the C core (host.coreapp.CoreApp fills app_params_t
+The same ParamSet feeds the cffi build of the C core (host.core.app.CoreApp fills app_params_t
 from it) and the float64 reference (host.reference.RefApp), so a config other than the shipped
 one, or a log at another IMU rate, needs no regenerated headers.
 """
@@ -13,22 +13,13 @@ import numpy as np
 
 from ..errors import UserError
 
-from ..link import names as _names
+from . import enums as _E
 
-
-def _enum_names(enum: str, prefix: str) -> tuple[str, ...]:
-    """'lqr', 'klancar' ... in value order, read from the C header (never retyped here)."""
-    values = _names._enums()[enum]
-    assert sorted(values) == list(range(len(values))), enum
-    return tuple(values[v][len(prefix):].lower() for v in range(len(values)))
-
-
-CONTROLLERS = _enum_names("controller_kind_t", "CONTROLLER_")     # index = controller_kind_t
-FEEDBACKS = _enum_names("feedback_mode_t", "FEEDBACK_")           # index = feedback_mode_t
-ESTIMATORS = _enum_names("estimator_kind_t", "ESTIMATOR_")        # index = estimator_kind_t
-APP_IDLE, APP_RUNNING, APP_DONE, APP_FAULT = (
-    _enum_names("app_state_t", "APP_").index(s) for s in ("idle", "running", "done", "fault"))
-_FAULT = {name: bit for bit, name in _names.fault_bits().items()}
+CONTROLLERS = _E.CONTROLLERS     # index = controller_kind_t (codegen/enums.py)
+FEEDBACKS = _E.FEEDBACKS         # index = feedback_mode_t
+ESTIMATORS = _E.ESTIMATORS       # index = estimator_kind_t
+APP_IDLE, APP_RUNNING, APP_DONE, APP_FAULT = _E.APP_IDLE, _E.APP_RUNNING, _E.APP_DONE, _E.APP_FAULT
+_FAULT = _E.FAULT_BITS
 FAULT_NONFINITE, FAULT_KF, FAULT_DEADLINE, FAULT_IMU = (
     _FAULT[n] for n in ("NONFINITE", "KF", "DEADLINE", "IMU"))
 FAULT_ENCODER, FAULT_MOTOR, FAULT_LINK, FAULT_INPUT = (

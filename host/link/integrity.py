@@ -45,16 +45,18 @@ class SeqCounter:
                 f"{self.backwards} out of order")
 
 
-def _known(enum_name: str) -> set[int]:
-    return set(names._enums().get(enum_name, {}))
+def _known(kind: str) -> set[int]:
+    from ..core import enums as E
+
+    return set(range(len({"state": E.STATES, "feedback": E.FEEDBACKS,
+                          "controller": E.CONTROLLERS}[kind])))
 
 
 def impossible(p) -> str | None:
     """Why TELEMETRY packet ``p`` cannot have come from this firmware, or None when it can."""
     reasons = []
-    for field, enum in (("state", "app_state_t"), ("feedback", "feedback_mode_t"),
-                        ("controller", "controller_kind_t")):
-        known = _known(enum)
+    for field in ("state", "feedback", "controller"):
+        known = _known(field)
         if known and int(p[field]) not in known:
             reasons.append(f"{field} {p[field]}")
     unknown_bits = int(p["faults"]) & ~sum(names.fault_bits())

@@ -52,14 +52,14 @@ def load_settings(config=None) -> dict:
 
 def board_baud(config=None) -> int | None:
     """[board].hc06_baud of the config, when present (the firmware's side of the radio link)."""
-    from codegen.tomlcompat import tomllib
-    from pathlib import Path
+    from codegen.config import read_tables
+    from codegen.errors import ConfigError
 
     try:
-        data = tomllib.loads(Path(config or spec.DEFAULT_CONFIG).read_text())
+        data = read_tables(config or spec.DEFAULT_CONFIG)       # the one config reader
         v = data.get("board", {}).get("hc06_baud")
         return int(v) if isinstance(v, int) else None
-    except (OSError, ValueError):
+    except (ConfigError, ValueError, AttributeError):
         return None
 
 

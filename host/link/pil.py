@@ -84,7 +84,7 @@ class PilApp:
 
     On construction the firmware is stopped and configured for the run: REINIT at ``pose0``
     (default: the trajectory start), controller, feedback, calibration and trajectory of
-    ``params`` (a host.params.ParamSet). The filter and control parameters themselves are the
+    ``params`` (a host.core.params.ParamSet). The filter and control parameters themselves are the
     firmware's own (its generated headers): HELLO's design hash tells whether they were built
     from the same config (``design_matches``).
     """

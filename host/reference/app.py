@@ -1,5 +1,5 @@
 """Float64 reference of the application core (firmware/core/src/app.c), same interface as
-host.coreapp.CoreApp: step(imu, enc, truth) -> record of OUTPUT_DTYPE."""
+host.core.app.CoreApp: step(imu, enc, truth) -> record of OUTPUT_DTYPE."""
 from __future__ import annotations
 
 import numpy as np

@@ -109,7 +109,7 @@ def _wrap(a):
 
 
 class Qkf:
-    """One estimator; p: the qkf_params_t fields (host.params.ParamSet.qkf)."""
+    """One estimator; p: the qkf_params_t fields (host.core.params.ParamSet.qkf)."""
 
     def __init__(self, p: dict, heading_offset_rad: float = 0.0):
         self.p = dict(p)

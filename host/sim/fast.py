@@ -74,7 +74,7 @@ def _prepared(params):
 
 def design(cfg: C.SimConfig, scenario: str, controller: str, feedback: str,
            overrides: dict | None = None):
-    """host.params.load for the run, cached by (config text, controller, feedback, scenario,
+    """host.core.params.load for the run, cached by (config text, controller, feedback, scenario,
     overrides)."""
     from host.core import params as P
 

@@ -8,7 +8,7 @@ lines), so `python -m host replay` and `evaluate` read simulated and real record
   ax,ay,az            m/s^2    > [calibration], in the IMU's axes; written as the float32
   mx,my,mz            uT      /   values the C core received (float64 for --engine reference)
   qw,qx,qy,qz         truth: unit quaternion rotating IMU (sensor) coordinates into the nav
-                      frame, NWU: x = magnetic north, y west, z up (host/baselines.py's frame);
+                      frame, NWU: x = magnetic north, y west, z up (host/tools/baselines.py's frame);
                       q and -q are the same rotation, the log's q is continuous in time
   x_m,y_m,z_m         truth: position of the robot's axle midpoint in nav (z_m = 0 on a level
                       floor; on a slope R_s [x, y, 0] of the plant's in-plane position)

@@ -47,13 +47,13 @@ class SimResult:
 
 
 def check_choice(value: str, options: tuple[str, ...], what: str) -> str:
-    if value not in options:
-        raise UserError(f"unknown {what} {value!r}: choose one of {', '.join(options)}")
-    return value
+    from host.core.enums import check       # the one validation of a name (#12 item 11)
+
+    return check(what, value, options)
 
 
 def estimator_names() -> tuple[str, ...]:
-    """The attitude estimators the core offers: host.params.ESTIMATORS once the config has a
+    """The attitude estimators the core offers: host.core.params.ESTIMATORS once the config has a
     [fusion] estimator switch (issue 8), else only the thesis filters (5.19, 5.21)."""
     from host.core import params as P
 
@@ -61,8 +61,8 @@ def estimator_names() -> tuple[str, ...]:
 
 
 def estimator_overrides(name: str | None) -> dict:
-    """The host.params.load keyword selecting the estimator NAME (None: the config's own).
-    UserError for a name the core does not offer. While host.params has no ESTIMATORS, only
+    """The host.core.params.load keyword selecting the estimator NAME (None: the config's own).
+    UserError for a name the core does not offer. While host.core.params has no ESTIMATORS, only
     "thesis" (the one estimator there is) is accepted and nothing is passed on."""
     from host.core import params as P
 
@@ -103,7 +103,7 @@ def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
     plant: "c" (default) runs engine "core" with the plant and sensors in C next to the core
     (host/sim/fast.py, designs cached by their inputs); "python" with the NumPy plant and
     sensors of plant.py / sensors.py, the reference the C plant is checked against. The
-    reference engine and a given `app` always use the NumPy plant. params: a host.params
+    reference engine and a given `app` always use the NumPy plant. params: a host.core.params
     ParamSet to use instead of designing one from the config (the C plant only)."""
     check_choice(scenario, C.scenario_names(cfg), "scenario")
     check_choice(controller, C.CONTROLLERS, "controller")

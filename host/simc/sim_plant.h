@@ -1,7 +1,7 @@
 /* Closed-loop simulation plant and sensors for the host build only (host/sim/fast.py).
  *
  * NOT part of the portable firmware core (firmware/core): this file uses double precision and
- * libm and is compiled only into the host cffi extension (host/corebuild.py). It is the C twin
+ * libm and is compiled only into the host cffi extension (host/core/build.py). It is the C twin
  * of host/sim/plant.py (Plant.advance) and host/sim/sensors.py (SensorSet.imu, encoders),
  * operation for operation, so its truth and sensor streams equal the float64 Python reference
  * to rounding; the noise, bias walk and disturbance increments are drawn in NumPy up front and

@@ -1,6 +1,11 @@
-"""`python -m host calibrate mag|gyro|accel`: record calibration data from the robot's telemetry
-(or read it from a CSV), fit it with codegen.calibration (4.3) and write the result into the
-config so the next `python -m codegen` / `make flash-ready` carries it.
+"""The library behind `python -m host calibrate mag|gyro|accel` (argparse side:
+host/cli/calibrate.py): record calibration data from the robot's telemetry (or read it from a
+CSV), fit it with codegen.calibration (4.3) and write the result into the config so the next
+`python -m codegen` / `make flash-ready` carries it.
+
+    from host.tools import calibrate
+    res = calibrate.calibrate_mag(calibrate.CalibrateOptions(csv="spin.csv"))
+    print("\n".join(calibrate.result_lines(res)))
 
   mag    the robot turns in place (SPIN: one {0, duration, v = 0, w} segment from the current
          estimate, as the thesis calibrates, 6.2.3) while raw magnetometer samples are recorded;
@@ -9,7 +14,8 @@ config so the next `python -m codegen` / `make flash-ready` carries it.
   accel  still and level recording, a_o = [0, 0, g] - mean (4.24).
 
 A spin in place leaves the samples on a circle: the ellipsoid and sphere fits are undetermined
-there, so the default method ("auto") uses the ellipsoid fit when the points span 3-D and
+there, so the default method ("auto", codegen.calibration.fit_mag_auto, the default of
+`python -m codegen calibrate-mag` too) uses the ellipsoid fit when the points span 3-D and
 otherwise min/max (4.38, 4.39) for x and y, keeping the config's z hard iron and an identity
 soft iron (a flat spin does not observe them; the thesis neglects soft iron too).
 """
@@ -19,21 +25,42 @@ import json
 import math
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 # Above these the robot was not still: one definition, in codegen.calibration.
-from codegen.calibration import STILL_ACCEL_STD_M_S2, STILL_GYRO_STD_RAD_S
+from codegen.calibration import MAG_METHODS, STILL_ACCEL_STD_M_S2, STILL_GYRO_STD_RAD_S  # noqa: F401
 
-from .monitor import add_link_args, connect, positive
+from .monitor import connect
+from ..core.enums import APP_FAULT, APP_RUNNING
 from ..errors import UserError
 from ..link import names
 from ..link.safety import MotionGuard, check_faults
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = ROOT / "codegen" / "robot.toml"
-MAG_METHODS = ("auto", "ellipsoid", "sphere", "minmax")
+
+
+@dataclass
+class CalibrateOptions:
+    """One calibration (the flags of `python -m host calibrate SENSOR`, same names)."""
+    port: str | None = None             # record from the robot ...
+    csv: str | None = None              # ... or fit this recording
+    baud: int | None = None
+    config: str = str(DEFAULT_CONFIG)
+    duration: float = 30.0              # s of recording
+    write_config: bool | str | None = None   # True: into --config; a path: into that file
+    apply: bool = False                 # SET_CALIBRATION on the running firmware
+    force: bool = False                 # gyro/accel: use a recording that was not still
+    turn_rate: float = 0.4              # mag: rad/s of the spin in place
+    method: str = "auto"                # mag: MAG_METHODS
+    plot: str | None = None             # mag: PNG of raw and calibrated points
+
+    def target(self) -> str:
+        """The config --write-config writes (as in `python -m codegen calibrate-*`)."""
+        return self.write_config if isinstance(self.write_config, str) else self.config
 
 
 def _codegen_error(exc) -> UserError:
@@ -80,7 +107,7 @@ def load_config_calibration(config):
 
 def _first_telemetry(link):
     p = link.telemetry()
-    if p["state"] == 3:
+    if p["state"] == APP_FAULT:
         raise UserError("the firmware has latched faults " +
                         (",".join(names.fault_names(p["faults"])) or "?") +
                         ": fix the cause, then `python -m host monitor --port P --reset-fault`")
@@ -108,7 +135,7 @@ def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, di
             while time.monotonic() < deadline:
                 p = link.telemetry()
                 check_faults(p, int(first["faults"]), started=True, where="calibrate mag")
-                if p["state"] == 1:
+                if p["state"] == APP_RUNNING:
                     started = True
                     pts.append(p["imu_raw"][6:9])
                     yaw = p["pose_odo"][2]
@@ -119,7 +146,7 @@ def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, di
                     prog.update(p["t_s"], f"{len(pts)} samples, {turned / (2 * math.pi):.2f} rev")
                 elif started:
                     break               # DONE (or stopped): the spin is over
-                elif p["state"] == 3:
+                elif p["state"] == APP_FAULT:
                     raise UserError("the firmware latched faults during the spin: " +
                                     ",".join(names.fault_names(p["faults"])))
             prog.done()
@@ -157,25 +184,7 @@ def fit_mag_points(pts: np.ndarray, method: str, config_z: float) -> tuple[objec
     from codegen.errors import CalibrationError
 
     try:
-        if method != "auto":
-            return cal.fit_mag(pts, method), ""
-        try:
-            cal.check_spread(cal._points(pts, cal.MIN_POINTS["ellipsoid"], "magnetometer"),
-                             "magnetometer")
-            return cal.fit_mag(pts, "ellipsoid"), "the points span 3-D: ellipsoid fit (4.26-4.30)"
-        except CalibrationError as exc:
-            if "plane" not in str(exc):
-                raise
-        fit = cal.fit_minmax(pts)
-        v = np.array([fit.hard_iron[0], fit.hard_iron[1], config_z])
-        b = float(np.mean(np.linalg.norm(pts[:, :2] - v[:2], axis=1)))
-        eye = np.eye(3)
-        resid = float(np.sqrt(np.mean((np.linalg.norm(pts[:, :2] - v[:2], axis=1) - b) ** 2)))
-        fit = cal.MagFit("minmax-xy", v, eye, eye.copy(), b, resid, len(pts))
-        note = (f"the points lie in a plane (a spin in place): hard iron x, y by min/max "
-                f"(4.38, 4.39); z is not observable from a flat spin and keeps its config value "
-                f"{config_z:g}; soft iron identity; field_strength is the horizontal field")
-        return fit, note
+        return cal.fit_mag_auto(pts, method, config_z)
     except CalibrationError as exc:
         raise _codegen_error(exc) from None
 
@@ -279,24 +288,29 @@ def _checked(check):
         raise _codegen_error(exc) from None
 
 
-def run_mag(args) -> int:
+def calibrate_mag(args: CalibrateOptions) -> dict:
+    """Record a spin (args.port) or read args.csv, fit, check, optionally write/apply. Returns
+    the result (method, n_points, hard_iron, soft_iron(_inv), field_strength, residual_rms,
+    source, note, messages)."""
     from codegen import calibration as cal
 
     _source(args)
-    if args.w == 0 or not math.isfinite(args.w):
-        raise UserError("--w must be a non-zero turn rate in rad/s")
+    w = args.turn_rate
+    if w == 0 or not math.isfinite(w):
+        raise UserError("--turn-rate must be a non-zero turn rate in rad/s")
     cfg = load_config_calibration(args.config)
-    if abs(args.w) > cfg.limits.w_max_rad_s:
-        raise UserError(f"--w {args.w} exceeds limits.w_max_rad_s = {cfg.limits.w_max_rad_s}")
+    if abs(w) > cfg.limits.w_max_rad_s:
+        raise UserError(f"--turn-rate {w} exceeds limits.w_max_rad_s = {cfg.limits.w_max_rad_s}")
     link = None
     info = {}
     try:
         if args.port:
-            link, _hello = connect(args)
-            pts, info = record_spin(link, args.w, args.duration)
+            link, _hello = connect(args.port, args.baud, args.config)
+            pts, info = record_spin(link, w, args.duration)
             if info["turned_rev"] < 1.0:
                 print(f"warning: the robot turned only {info['turned_rev']:.2f} rev; a full turn "
-                      "or more gives a better fit (raise --duration or --w)", file=sys.stderr)
+                      "or more gives a better fit (raise --duration or --turn-rate)",
+                      file=sys.stderr)
         else:
             pts = _csv_points(args.csv, ("mx", "my", "mz"))
         with np.errstate(all="ignore"):     # huge values: refused by check_mag_fit, not warned
@@ -306,7 +320,7 @@ def run_mag(args) -> int:
             plot_mag(pts, fit, Path(args.plot))
         written = None
         if args.write_config:
-            written = write_config(args.config, mag_hard_iron=fit.hard_iron,
+            written = write_config(args.target(), mag_hard_iron=fit.hard_iron,
                                    mag_soft_iron_inv=fit.soft_iron_inv)
         if args.apply:
             if link is None:
@@ -315,30 +329,18 @@ def run_mag(args) -> int:
     finally:
         if link is not None:
             link.close()
-    result = {"method": fit.method, "n_points": fit.n, "hard_iron": fit.hard_iron.tolist(),
-              "soft_iron": fit.soft_iron.tolist(), "soft_iron_inv": fit.soft_iron_inv.tolist(),
-              "field_strength": fit.field_strength, "residual_rms": fit.residual_rms,
-              "source": args.port or str(args.csv), **info}
-    if args.json:
-        json.dump(result, sys.stdout, indent=2)
-        sys.stdout.write("\n")
-    else:
-        if note:
-            print(f"note: {note}")
-        print(f"method          {fit.method} ({fit.n} points from {result['source']})")
-        print("hard_iron       [" + ", ".join(f"{x:.6g}" for x in fit.hard_iron) + "]")
-        print("soft_iron_inv   " + json.dumps(np.round(fit.soft_iron_inv, 6).tolist()))
-        print(f"field_strength  {fit.field_strength:.6g}")
-        print(f"residual_rms    {fit.residual_rms:.4g}")
-        if args.plot:
-            print(f"plot            {args.plot}")
-    for line in filter(None, [written, "applied to the running firmware (SET_CALIBRATION)"
-                              if args.apply else None]):
-        print(line, file=sys.stderr if args.json else sys.stdout)
-    return 0
+    return {"method": fit.method, "n_points": fit.n, "hard_iron": fit.hard_iron.tolist(),
+            "soft_iron": fit.soft_iron.tolist(), "soft_iron_inv": fit.soft_iron_inv.tolist(),
+            "field_strength": fit.field_strength, "residual_rms": fit.residual_rms,
+            "source": args.port or str(args.csv), **info,
+            "note": note, "plot": args.plot,
+            "messages": [m for m in (written, "applied to the running firmware "
+                                     "(SET_CALIBRATION)" if args.apply else None) if m]}
 
 
-def run_offset(args, kind: str) -> int:
+def calibrate_offset(args: CalibrateOptions, kind: str) -> dict:
+    """Gyro (kind "gyro") or accelerometer ("accel") offset of a still recording. Returns the
+    result (KEY, mean, std, n_samples, moved, source, unit, messages)."""
     from codegen import calibration as cal
     from codegen.errors import CodegenError
 
@@ -348,7 +350,7 @@ def run_offset(args, kind: str) -> int:
     link = None
     try:
         if args.port:
-            link, _hello = connect(args)
+            link, _hello = connect(args.port, args.baud, args.config)
             raw = record_still(link, args.duration, kind)
             samples = raw[:, 3:6] if kind == "accel" else raw[:, 0:3]
         else:
@@ -366,7 +368,7 @@ def run_offset(args, kind: str) -> int:
                                                 full_scale_m_s2=fs_accel, force=args.force)
                  if kind == "accel" else
                  cal.check_gyro_offset(fit, full_scale_rad_s=fs_gyro, force=args.force))
-        written = write_config(args.config, **{key: fit.offset}) if args.write_config else None
+        written = write_config(args.target(), **{key: fit.offset}) if args.write_config else None
         if args.apply:
             if link is None:
                 raise UserError("--apply needs --port")
@@ -374,74 +376,36 @@ def run_offset(args, kind: str) -> int:
     finally:
         if link is not None:
             link.close()
-    unit = "m/s^2" if kind == "accel" else "rad/s"
-    if args.json:
-        out = {key: fit.offset.tolist(), "mean": fit.mean.tolist(), "std": fit.std.tolist(),
-               "n_samples": fit.n, "moved": moved, "source": args.port or str(args.csv)}
-        json.dump(out, sys.stdout, indent=2)
-        sys.stdout.write("\n")
-    else:
-        print(f"{key:18s} [" + ", ".join(f"{x:.6g}" for x in fit.offset) + f"] {unit} "
-              f"({fit.n} samples)")
-        print(f"{'mean':18s} [" + ", ".join(f"{x:.6g}" for x in fit.mean) + f"] {unit}")
-        print(f"{'std':18s} [" + ", ".join(f"{x:.3g}" for x in fit.std) + f"] {unit}")
-    for line in filter(None, [written, "applied to the running firmware (SET_CALIBRATION)"
-                              if args.apply else None]):
-        print(line, file=sys.stderr if args.json else sys.stdout)
-    return 0
+    return {key: fit.offset.tolist(), "mean": fit.mean.tolist(), "std": fit.std.tolist(),
+            "n_samples": fit.n, "moved": moved, "source": args.port or str(args.csv),
+            "key": key, "unit": "m/s^2" if kind == "accel" else "rad/s",
+            "messages": [m for m in (written, "applied to the running firmware "
+                                     "(SET_CALIBRATION)" if args.apply else None) if m]}
 
 
-def register(subparsers):
-    p = subparsers.add_parser(
-        "calibrate", help="calibrate the magnetometer, gyroscope or accelerometer (4.3)",
-        description="Record calibration data from the robot (--port) or read a CSV (--csv: a "
-        "`monitor --log` file or any CSV with mx,my,mz / gx,gy,gz / ax,ay,az columns), fit it "
-        "with codegen.calibration and, with --write-config, write the result into [calibration] "
-        "of the config for the next `python -m codegen` / `make flash-ready`.")
-    sub = p.add_subparsers(dest="sensor", metavar="SENSOR")
-    sub.required = True
+#: keys of a result that are not part of its JSON (they are printed as text or lines)
+_TEXT_ONLY = ("note", "plot", "messages", "key", "unit")
 
-    def common(q, duration):
-        add_link_args(q, port_required=False)
-        q.add_argument("--csv", metavar="LOG.csv", help="fit this recording instead of --port")
-        q.add_argument("--duration", type=positive, default=duration, metavar="S",
-                       help=f"recording length in seconds (default {duration:g})")
-        q.add_argument("--write-config", action="store_true",
-                       help="write the result into [calibration] of --config")
-        q.add_argument("--apply", action="store_true",
-                       help="also send it to the running firmware (SET_CALIBRATION; lost at reset)")
-        q.add_argument("--json", action="store_true", help="print the result as JSON")
 
-    def still(q):
-        q.add_argument("--force", action="store_true",
-                       help="use a recording that was not still instead of refusing it "
-                            "(a warning is printed)")
+def result_json(res: dict) -> dict:
+    """The result as `calibrate --json` prints it."""
+    return {k: v for k, v in res.items() if k not in _TEXT_ONLY}
 
-    m = sub.add_parser("mag", help="hard/soft iron from a spin in place (4.26-4.40)",
-                       description="Turn the robot in place (SPIN) at --w rad/s for --duration "
-                       "s while recording the raw magnetometer, then fit hard iron (and soft "
-                       "iron when the data span 3-D). Method auto: ellipsoid for 3-D data, "
-                       "otherwise min/max in x, y keeping the config's z (a flat spin does not "
-                       "observe z). The spin is stopped however the tool ends (Ctrl-C, SIGTERM, "
-                       "SIGHUP, an error); if it is killed, the firmware's link watchdog stops "
-                       "the robot after board.link_timeout_ms (exit status 2 names a LINK "
-                       "fault).")
-    common(m, 30.0)
-    m.add_argument("--w", type=float, default=0.4, metavar="RAD_S",
-                   help="turn rate of the spin (default 0.4 rad/s; 30 s is about 2 turns)")
-    m.add_argument("--method", choices=MAG_METHODS, default="auto", help="fit (default auto)")
-    m.add_argument("--plot", metavar="PNG", help="draw raw and calibrated points with the sphere")
-    m.set_defaults(func=run_mag)
-    g = sub.add_parser("gyro", help="gyroscope offset from a still recording (4.25)",
-                       description="Record the raw gyroscope of the still robot and compute "
-                       "w_o = -mean (4.25).")
-    common(g, 10.0)
-    still(g)
-    g.set_defaults(func=lambda a: run_offset(a, "gyro"))
-    a = sub.add_parser("accel", help="accelerometer offset from a still, level recording (4.24)",
-                       description="Record the raw accelerometer of the still robot on a level "
-                       "floor and compute a_o = [0, 0, g] - mean (4.24), g from robot.gravity_m_s2.")
-    common(a, 10.0)
-    still(a)
-    a.set_defaults(func=lambda a: run_offset(a, "accel"))
-    return p
+
+def result_lines(res: dict) -> list[str]:
+    """The result as `calibrate` prints it (without --json)."""
+    if "key" in res:
+        key, unit = res["key"], res["unit"]
+        return [f"{key:18s} [" + ", ".join(f"{x:.6g}" for x in res[key]) + f"] {unit} "
+                f"({res['n_samples']} samples)",
+                f"{'mean':18s} [" + ", ".join(f"{x:.6g}" for x in res["mean"]) + f"] {unit}",
+                f"{'std':18s} [" + ", ".join(f"{x:.3g}" for x in res["std"]) + f"] {unit}"]
+    out = [f"note: {res['note']}"] if res.get("note") else []
+    out += [f"method          {res['method']} ({res['n_points']} points from {res['source']})",
+            "hard_iron       [" + ", ".join(f"{x:.6g}" for x in res["hard_iron"]) + "]",
+            "soft_iron_inv   " + json.dumps(np.round(res["soft_iron_inv"], 6).tolist()),
+            f"field_strength  {res['field_strength']:.6g}",
+            f"residual_rms    {res['residual_rms']:.4g}"]
+    if res.get("plot"):
+        out.append(f"plot            {res['plot']}")
+    return out

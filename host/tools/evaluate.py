@@ -1,8 +1,9 @@
-"""`evaluate`: every core estimator and every baseline on every log with truth, scored as the BROAD
-benchmark defines it (host.scoring: RMS total / heading / inclination error in degrees after
+"""The library behind `evaluate` (argparse side: host/cli/evaluate.py): every core estimator
+and every baseline on every log with truth, scored as the BROAD
+benchmark defines it (host.tools.scoring: RMS total / heading / inclination error in degrees after
 removing one constant heading offset, over the `movement` samples that have truth).
 
-Each (log, method) pair is one `replay` (host.cli_replay.replay): the same reader, the same
+Each (log, method) pair is one `replay` (host.tools.replay.replay): the same reader, the same
 design at the log's median sample time, the config's [calibration] applied, the same
 quaternion output (body -> NWU); the truth may be in any z-up frame (BROAD's is ENU).
 Baselines with the settings of the data folder's reference table: VQF defaults (magnetic
@@ -14,8 +15,6 @@ ahrs; `replay --baseline madgwick` keeps ahrs' MARG default 0.041), Mahony ahrs 
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -33,30 +32,8 @@ SCORING = ("BROAD (Laidig et al., Data 6(7):72, 2021): error q_est * conj(q_ref)
            "the inclination (remaining swing), degrees")
 
 
-def register(sub) -> None:
-    p = sub.add_parser(
-        "evaluate", help="score every estimator and baseline on logs with truth quaternions",
-        description="Run every core estimator and every baseline AHRS over each log (a folder "
-        "of *.csv / *.csv.gz, or files) that has truth columns qw,qx,qy,qz (optional movement) "
-        "and print the RMS total / heading / inclination error in degrees per log and the mean "
-        "(BROAD scoring). Progress goes to stderr; 12 logs of 3 minutes take a minute or two.",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="Methods: the core's estimators (" + ", ".join(_estimators()) + ") and the "
-        "baselines vqf (defaults), imufusion (defaults), madgwick (gain 0.12), mahony "
-        "(defaults). Exit status 2 (one line) when a path is missing or no log has truth.")
-    p.add_argument("paths", nargs="+", metavar="DIR_OR_FILE", help="folder(s) or log file(s)")
-    p.add_argument("--json", action="store_true", help="print the table as JSON")
-    p.add_argument("--out", metavar="FILE.json", default=None,
-                   help="also write the JSON here (read by `python -m host report`)")
-    p.add_argument("--methods", metavar="A,B", default=None,
-                   help="comma-separated subset of the methods (default: all)")
-    p.add_argument("--config", metavar="FILE", default=None,
-                   help="config file (default: codegen/robot.toml)")
-    p.set_defaults(func=run)
-
-
 def _estimators() -> tuple[str, ...]:
-    from host.cli.replay import estimator_names
+    from host.tools.replay import estimator_names
 
     return estimator_names()
 
@@ -84,7 +61,7 @@ def log_files(paths) -> list[Path]:
 
 
 def evaluate(files, methods=None, config=None, stream=sys.stderr) -> dict:
-    from host.cli.replay import LogReader, replay
+    from host.tools.replay import LogReader, replay
     from host.core.build import source_hash
 
     methods = list(methods or all_methods())
@@ -171,18 +148,5 @@ def table_lines(res: dict, markdown: bool = False) -> list[str]:
     return out
 
 
-def run(args) -> int:
-    methods = None if args.methods is None else [m.strip() for m in args.methods.split(",")
-                                                 if m.strip()]
-    res = evaluate(log_files(args.paths), methods, args.config)
-    if args.out is not None:
-        from host.outfile import AtomicFile
-
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        with AtomicFile(args.out, "--out") as f:
-            f.write(json.dumps(res, indent=1) + "\n")
-    if args.json:
-        print(json.dumps(res))
-    else:
-        print("\n".join(table_lines(res)))
-    return 0
+#: the core estimators (host.tools.replay.estimator_names)
+estimator_names = _estimators

@@ -1,16 +1,21 @@
-"""`python -m host monitor` (live view and CSV log of the robot's telemetry) and
-`python -m host plot` (figures from such a log).
+"""The library behind `python -m host monitor` (live view and CSV log of the robot's telemetry)
+and `python -m host plot` (figures from such a log); the argparse side is host/cli/monitor.py.
+
+    from host.tools import monitor
+    link, hello = monitor.connect("socket://127.0.0.1:5555")
+    summary = monitor.monitor(monitor.MonitorOptions(port="/dev/rfcomm0", duration=10, log="run.csv"))
+    pngs = monitor.plot("run.csv")
 
 The figures here are drawn from a telemetry log alone: the robot has no ground truth, so the
-simulation figures of host/plots.py (which need the true pose and the simulation config) do not
+simulation figures of host/tools/plots.py (which need the true pose and the simulation config) do not
 apply; these are the log's own XY / errors / velocities / yaw / faults plots.
 """
 from __future__ import annotations
 
-import argparse
 import re
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +31,7 @@ from ..link.logfile import TelemetryLog, read_csv
 from ..link.safety import MotionGuard, check_faults
 
 ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIG = str(ROOT / "codegen" / "robot.toml")
 REFRESH_S = 0.2           # tty view refresh period
 LINE_S = 1.0              # one plain line per second when stdout is not a tty
 
@@ -40,47 +46,19 @@ def design_hash_local() -> int | None:
     return int(m.group(1), 16) if m else None
 
 
-def positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return v
+def open_link(port: str, baud: int | None = None, config=DEFAULT_CONFIG) -> Link:
+    """The link at ``port`` (baud: [link].baud of the config, else board.hc06_baud)."""
+    config = config or DEFAULT_CONFIG
+    settings = load_settings(config)
+    baud = baud or settings.get("baud") or board_baud(config) or 115200
+    return Link(port, baud, config=config)
 
 
-def baud_rate(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v not in spec.STANDARD_BAUDS:
-        raise argparse.ArgumentTypeError(f"{v} is not a standard baud rate "
-                                         f"({', '.join(map(str, spec.STANDARD_BAUDS))})")
-    return v
-
-
-def add_link_args(p: argparse.ArgumentParser, port_required: bool = True) -> None:
-    p.add_argument("--port", required=port_required, metavar="P",
-                   help="serial port or pyserial URL: /dev/ttyUSB0, /dev/rfcomm0 (HC-06 over "
-                        "Bluetooth), COM5, socket://host:port, loop://")
-    p.add_argument("--baud", type=baud_rate, metavar="N",
-                   help="baud rate (default: [link].baud of the config, else board.hc06_baud)")
-    p.add_argument("--config", metavar="FILE", default=str(ROOT / "codegen" / "robot.toml"),
-                   help="robot.toml: [link] settings, trajectories, calibration (default "
-                        "codegen/robot.toml)")
-
-
-def open_link(args) -> Link:
-    settings = load_settings(args.config)
-    baud = args.baud or settings.get("baud") or board_baud(args.config) or 115200
-    return Link(args.port, baud, config=args.config)
-
-
-def connect(args, quiet: bool = False) -> tuple[Link, object]:
-    """Opens the port and does the HELLO handshake; prints who answered."""
-    link = open_link(args)
+def connect(port: str, baud: int | None = None, config=DEFAULT_CONFIG,
+            quiet: bool = False) -> tuple[Link, object]:
+    """Opens the port and does the HELLO handshake; prints who answered (unless quiet).
+    Returns (link, hello)."""
+    link = open_link(port, baud, config)
     try:
         hello = link.hello()
     except BaseException:
@@ -92,7 +70,7 @@ def connect(args, quiet: bool = False) -> tuple[Link, object]:
         if local is not None and local != hello["design_hash"]:
             note = (f" (this tree's design is 0x{local:08X}: the firmware was built from another "
                     "config; run make flash-ready)")
-        print(f"connected to {args.port}: {board_name(hello['board_id'])} firmware, protocol "
+        print(f"connected to {port}: {board_name(hello['board_id'])} firmware, protocol "
               f"{hello['proto_version']}, design 0x{hello['design_hash']:08X}, generator "
               f"{hello['generator_version'] or '?'}{note}", file=sys.stderr)
     return link, hello
@@ -193,7 +171,37 @@ def trajectory_segments(config, name: str):
                                                       for s in ps.trajectory_segments]
 
 
-def prepare_run(link, args) -> bool:
+@dataclass
+class MonitorOptions:
+    """What `monitor` does (the flags of `python -m host monitor`, same names and defaults)."""
+    port: str
+    baud: int | None = None
+    config: str = DEFAULT_CONFIG
+    log: str | None = None              # CSV of every telemetry frame
+    duration: float | None = None       # s; None: until Ctrl-C
+    reset_fault: bool = False
+    feedback: str | None = None         # host.core.enums.FEEDBACKS
+    controller: str | None = None       # host.core.enums.CONTROLLERS
+    reinit: bool = False
+    scenario: str | None = None         # a trajectory of the config to load
+    start: bool = False
+    keep_running: bool = False
+
+    def check(self) -> None:
+        """Refuses bad values before the port opens (UserError, one line)."""
+        from ..core import enums as E
+
+        if self.duration is not None and self.duration <= 0:
+            raise UserError("--duration must be > 0")
+        if self.feedback is not None:
+            E.check("feedback", self.feedback)
+        if self.controller is not None:
+            E.check("controller", self.controller)
+        if self.scenario is not None:          # an unknown trajectory: refused before the port
+            trajectory_segments(self.config, self.scenario)
+
+
+def prepare_run(link, args: MonitorOptions) -> bool:
     """Applies the run options before monitoring; returns True when a run was started."""
     if args.reset_fault:
         link.command("RESET_FAULT")
@@ -211,16 +219,16 @@ def prepare_run(link, args) -> bool:
     except ValueError as exc:
         raise UserError(str(exc)) from None
     start_pose = None
-    if args.trajectory:
-        start_pose, segs = trajectory_segments(args.config, args.trajectory)
+    if args.scenario:
+        start_pose, segs = trajectory_segments(args.config, args.scenario)
         from codegen import protocol as spec_
 
         if len(segs) > spec_.BY_NAME["LOAD_TRAJECTORY"].tail_max:
-            raise UserError(f"trajectory {args.trajectory!r} has {len(segs)} segments; one "
+            raise UserError(f"trajectory {args.scenario!r} has {len(segs)} segments; one "
                             f"frame carries at most {spec_.BY_NAME['LOAD_TRAJECTORY'].tail_max}")
     if args.reinit:
         link.command("REINIT", pose0=start_pose or [0.0, 0.0, 0.0])
-    if args.trajectory:
+    if args.scenario:
         link.command("LOAD_TRAJECTORY", start_pose=start_pose, segments=segs)
     if args.start:
         link.command("START")
@@ -228,14 +236,14 @@ def prepare_run(link, args) -> bool:
     return False
 
 
-def run_monitor(args) -> int:
-    """Monitor (and optionally start) a run. Safety (README "Safety"): the tool that starts a
+def monitor(args: MonitorOptions) -> dict:
+    """Monitor (and optionally start) a run; returns the link summary (frames, lost, duplicated,
+    impossible, host decoder errors, rows logged). Safety (README "Safety"): the tool that starts a
     run keeps the link alive and sends STOP on every exit it can catch (host.link.safety.
     MotionGuard); the STOP goes out before the log is closed, so a failing disk cannot skip it;
     a LINK fault reported by the firmware ends the monitor with exit status 2."""
-    if args.duration is not None and args.duration <= 0:
-        raise UserError("--duration must be > 0")
-    link, hello = connect(args)
+    args.check()
+    link, hello = connect(args.port, args.baud, args.config)
     log = None
     guard = None
     view = View(link, hello)
@@ -321,7 +329,10 @@ def run_monitor(args) -> int:
           file=sys.stderr)
     if error is not None:
         raise error
-    return 0
+    return {"frames": view.frames, "lost": view.lost, "duplicates": view.seq.duplicates,
+            "impossible": view.impossible, "crc_errors": d.crc_errors,
+            "malformed": d.malformed, "overruns": d.overruns,
+            "logged_rows": log.rows if log is not None else 0, "last": view.last}
 
 
 # ---- plot -------------------------------------------------------------------------------------
@@ -334,11 +345,12 @@ PLOT_COLUMNS = ("tick", "state", "faults", "pose_fb_x_m", "pose_fb_y_m", "pose_f
 
 
 def imu_dt_s(config) -> float:
-    from codegen.tomlcompat import tomllib
+    from codegen.config import read_tables
+    from codegen.errors import ConfigError
 
     try:
-        return float(tomllib.loads(Path(config).read_text())["rates"]["imu_dt_s"])
-    except (OSError, KeyError, ValueError, tomllib.TOMLDecodeError):
+        return float(read_tables(config)["rates"]["imu_dt_s"])     # the one config reader
+    except (ConfigError, KeyError, ValueError, TypeError):
         return 0.02
 
 
@@ -469,61 +481,7 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     return paths
 
 
-def run_plot(args) -> int:
-    out = args.out or str(Path(args.csv).with_suffix("")) + "_plots"
-    paths = plot_log(args.csv, out, imu_dt_s(args.config))
-    for p in paths:
-        print(f"wrote {p}")
-    return 0
-
-
-def register(subparsers):
-    p = subparsers.add_parser(
-        "monitor", help="live view and CSV log of the robot's telemetry",
-        description="Connect to the firmware (HELLO handshake: protocol version and layout "
-        "check), decode its TELEMETRY stream and show pose, errors, commands, faults by name and "
-        "the link counters, refreshed in place on a terminal (one plain line per second when "
-        "stdout is not a terminal). --log writes every telemetry field to CSV (header row, units "
-        "in the names; gx..mz raw IMU columns usable by `host replay` and `calibrate --csv`). "
-        "Stops after --duration seconds (reading what has already arrived first) or on Ctrl-C; "
-        "the summary counts lost, duplicated and out-of-order frames (telemetry seq) and frames "
-        "with impossible content (logged as '# impossible frame' comments). Exit status 2 when "
-        "the port cannot be opened, the firmware speaks another protocol, the device stops "
-        "answering, the log cannot be written (the robot is stopped first) or the firmware "
-        "reports a LINK fault (or, for a run started here, any fault).")
-    add_link_args(p)
-    p.add_argument("--log", metavar="FILE.csv", help="write every telemetry frame to this CSV")
-    p.add_argument("--duration", type=positive, metavar="S",
-                   help="stop after S seconds (default: until Ctrl-C)")
-    run = p.add_argument_group("run control (applied in this order before monitoring)")
-    run.add_argument("--reset-fault", action="store_true", help="clear latched faults")
-    run.add_argument("--feedback", choices=("odometry", "gm", "agm", "truth", "ekf"),
-                     help="select the feedback (ekf: the fused odometry + inertial pose filter)")
-    run.add_argument("--controller", choices=("lqr", "klancar"), help="select the controller")
-    run.add_argument("--reinit", action="store_true",
-                     help="re-initialise the estimate at the trajectory's start pose (or the "
-                          "origin): place the robot there first")
-    run.add_argument("--trajectory", metavar="NAME",
-                     help="load a trajectory of the config (l-curves, square, s-curve, ...)")
-    run.add_argument("--start", action="store_true",
-                     help="start the run and keep the link alive (a HEARTBEAT every "
-                          "link.heartbeat_s); it is stopped when the monitor ends, however it "
-                          "ends (Ctrl-C, --duration, SIGTERM, SIGHUP, an error); if the monitor "
-                          "is killed, the firmware's link watchdog stops it after "
-                          "board.link_timeout_ms")
-    run.add_argument("--keep-running", action="store_true",
-                     help="with --start: do not send STOP when the monitor ends (the link "
-                          "watchdog still stops the robot board.link_timeout_ms later unless "
-                          "another `monitor --start` takes over)")
-    p.set_defaults(func=run_monitor)
-
-    q = subparsers.add_parser(
-        "plot", help="draw figures (PNG) from a telemetry CSV log",
-        description="Draw the figures of one run from a `monitor --log` CSV: XY reference and "
-        "estimate, tracking errors, velocity commands, yaw estimates, faults and state over time.")
-    q.add_argument("csv", metavar="FILE.csv", help="telemetry log written by monitor --log")
-    q.add_argument("--out", metavar="DIR", help="output folder (default: FILE_plots next to the log)")
-    q.add_argument("--config", metavar="FILE", default=str(ROOT / "codegen" / "robot.toml"),
-                   help="robot.toml for the sample period rates.imu_dt_s")
-    q.set_defaults(func=run_plot)
-    return p
+def plot(csv_path, out_dir=None, config=None) -> list[Path]:
+    """The figures of a `monitor --log` CSV into out_dir (default: FILE_plots beside it)."""
+    out = out_dir or str(Path(csv_path).with_suffix("")) + "_plots"
+    return plot_log(csv_path, out, imu_dt_s(config or DEFAULT_CONFIG))

@@ -1,4 +1,5 @@
-"""`python -m host pil`: processor-in-the-loop run of a thesis scenario. The plant, sensors and
+"""The library behind `python -m host pil` (argparse side: host/cli/pil.py): processor-in-the-
+loop run of a thesis scenario. The plant, sensors and
 disturbances are host/sim's (the same as `simulate`); the core is the firmware image running in
 QEMU (mps2-an386, Cortex-M4F), reached over the serial protocol: one SENSOR frame per 50 Hz
 sample, one TELEMETRY frame back. Prints the same metrics and writes the same figures as
@@ -7,10 +8,9 @@ far the two are apart (bit for bit when the firmware was built from this tree's 
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +45,25 @@ def design_hash_local() -> int | None:
     return d()
 
 
-def run_pil(args) -> int:
+@dataclass
+class PilOptions:
+    """One PIL run (the flags of `python -m host pil`, same names and defaults)."""
+    scenario: str = "l-curves"
+    controller: str = "lqr"
+    feedback: str = "agm"
+    seed: int | None = None
+    plot: str | None = None             # folder for the run's figures
+    qemu: str | None = None             # qemu-system-arm (default: from PATH)
+    elf: str = str(ROOT / "build" / "mps2" / "firmware-pil.elf")
+    port: str | None = None             # an already running target instead of QEMU
+    compare: bool = False               # also the host C core on the same streams
+    config: str | None = None
+    quiet: bool = False                 # no progress or warnings on stderr
+
+
+def pil(args: PilOptions) -> dict:
+    """Runs the scenario against the firmware image; returns the metrics of `pil --json`, plus
+    "text": the lines `pil` prints (not part of the JSON)."""
     from host.core import params as P
     from host.sim import metrics as M
     from host.sim import runner as R
@@ -70,13 +88,13 @@ def run_pil(args) -> int:
         try:
             t_boot = time.perf_counter()
             app = PilApp(link, ps, local_design_hash=design_hash_local(), config=args.config)
-            if not app.design_matches and not args.json:
+            if not app.design_matches and not args.quiet:
                 print(f"warning: the target was built from design 0x{app.hello['design_hash']:08X}"
                       f", this tree is 0x{design_hash_local():08X}: its gains and filters may "
                       "differ from `simulate` (make mps2)", file=sys.stderr)
 
             def progress(frac: float) -> None:
-                if not args.json:
+                if not args.quiet:
                     print(f"  pil {frac * 100:3.0f} %  ({app.round_trips} samples, "
                           f"{time.perf_counter() - t_boot:.1f} s)", file=sys.stderr, flush=True)
 
@@ -103,56 +121,19 @@ def run_pil(args) -> int:
     if plot_dir is not None:
         from host.tools import plots
         m["plots"] = [str(p) for p in plots.run_figures(res, plot_dir)]
-    if args.json:
-        print(json.dumps(m))
-        return 0
-    print(f"{args.scenario}, {args.controller}, feedback {args.feedback}, PIL on "
-          f"{m['pil']['target']}, seed {res.seed}: {m['duration_s']:.1f} s simulated, "
-          f"{app.round_trips} samples, {m['pil']['round_trip_ms']:.2f} ms per sample")
-    print("\n".join(M.summary_lines(m)))
+    text = []
+    text.append(f"{args.scenario}, {args.controller}, feedback {args.feedback}, PIL on "
+                f"{m['pil']['target']}, seed {res.seed}: {m['duration_s']:.1f} s simulated, "
+                f"{app.round_trips} samples, {m['pil']['round_trip_ms']:.2f} ms per sample")
+    text.extend(M.summary_lines(m))
     if args.compare:
         c = m["compare_host_core"]
         if c["all_bit_identical"]:
-            print("  host C core on the same streams: bit-identical in every compared field")
+            text.append("  host C core on the same streams: bit-identical in every compared field")
         else:
             worst = {k: v["max_abs_diff"] for k, v in c.items() if isinstance(v, dict)
                      and not v["bit_identical"]}
-            print(f"  host C core on the same streams: differs in {worst}")
+            text.append(f"  host C core on the same streams: differs in {worst}")
     for p in m.get("plots", []):
-        print(f"  wrote {p}")
-    return 0
-
-
-def register(subparsers):
-    p = subparsers.add_parser(
-        "pil", help="processor-in-the-loop run: the simulation drives the firmware in QEMU",
-        description="Run a thesis scenario with the firmware image in the loop: host/sim "
-        "computes the plant, sensors and disturbances, qemu-system-arm -M mps2-an386 runs "
-        "build/mps2/firmware-pil.elf, and the two talk the serial protocol over a TCP socket "
-        "(one SENSOR frame per 50 Hz sample, one TELEMETRY frame back). Prints the metrics of "
-        "`simulate`; --plot writes its figures. Fields telemetry does not carry (pose_gm, "
-        "pose_agm, accel_nav, feedforward) are NaN, so those curves are missing from the "
-        "figures. Exit status 2 when QEMU or the image is missing or the target stops answering.",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenario", default="l-curves", metavar="NAME",
-                   help="l-curves | square | s-curve (default l-curves)")
-    p.add_argument("--controller", default="lqr", metavar="NAME", help="lqr | klancar (default lqr)")
-    p.add_argument("--feedback", default="agm", metavar="NAME",
-                   help="odometry | gm | agm | truth | ekf (default agm)")
-    p.add_argument("--seed", type=int, default=None, metavar="N",
-                   help="noise seed (default: sim.seed of the config)")
-    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
-    p.add_argument("--plot", metavar="DIR", help="write the run's figures as PNG into DIR")
-    p.add_argument("--qemu", metavar="PATH", help="qemu-system-arm to use (default: from PATH)")
-    p.add_argument("--elf", metavar="FILE", default=str(ROOT / "build" / "mps2" / "firmware-pil.elf"),
-                   help="PIL image (default build/mps2/firmware-pil.elf; `make mps2` builds it)")
-    p.add_argument("--port", metavar="URL",
-                   help="talk to an already running PIL target at this pyserial URL instead of "
-                        "starting QEMU (e.g. socket://127.0.0.1:5555)")
-    p.add_argument("--compare", action="store_true",
-                   help="also run the host C core on the same sensor streams and report the "
-                        "largest difference per field")
-    p.add_argument("--config", metavar="FILE", default=None,
-                   help="config file (default: codegen/robot.toml)")
-    p.set_defaults(func=run_pil)
-    return p
+        text.append(f"  wrote {p}")
+    return dict(m, text=text)

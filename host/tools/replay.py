@@ -1,8 +1,9 @@
-"""`replay`: attitude of a recorded IMU log through one of the C core's estimators or a baseline,
+"""The library behind `replay` (argparse side: host/cli/replay.py): attitude of a recorded IMU
+log through one of the C core's estimators or a baseline,
 at the log's own sample rate, scored against the log's truth when it has one.
 
 The core's filters are re-derived for the log's median sample time with the codegen design
-functions (host.params.load(imu_dt_s=...)) and run through cffi by app_step itself:
+functions (host.core.params.load(imu_dt_s=...)) and run through cffi by app_step itself:
 calibration (4.24, 4.25, 4.30), then the configured estimator (`thesis`: tilt KF,
 tilt-compensated magnetometer yaw (4.23) minus the heading offset, yaw KF).
 
@@ -14,13 +15,11 @@ scored sample) keep per-sample data.
 
 Frames: the core and every baseline estimate body -> NWU (x magnetic north, z up); a log's
 truth (qw,qx,qy,qz) may be in any z-up frame (the BROAD recordings are ENU): the scoring
-(host.scoring, as the BROAD paper defines it) removes one constant heading offset, so only
+(host.tools.scoring, as the BROAD paper defines it) removes one constant heading offset, so only
 "z up" matters.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -38,45 +37,12 @@ OUT_COLUMNS = ("t_s", "roll", "pitch", "yaw", "qw", "qx", "qy", "qz")
 # a time step outside [median / STEP_FACTOR, median x STEP_FACTOR] is a gap or a glitch
 STEP_FACTOR = 3.0
 
-EPILOG = """\
-Input: CSV (or gzip-compressed CSV) with a header holding t_s,gx,gy,gz,ax,ay,az,mx,my,mz (any
-order, extra columns ignored): time in s, gyro in rad/s, accelerometer in m/s^2, magnetometer
-in any unit, raw (the config's [calibration] is applied). Optional truth: qw,qx,qy,qz (unit
-quaternion body -> any z-up frame, nan where missing) and movement (0/1: the samples scored).
-Any sample rate, uniform or not: the filters are designed for the median sample time; steps
-longer than 3x or shorter than 1/3 of it are reported on stderr (they are run as one median
-step). Output: CSV t_s,roll,pitch,yaw (rad, Z-Y-X) and qw,qx,qy,qz (body -> NWU) per sample,
-to --out (written whole or not at all) or standard output; --json prints a summary (and the
-estimates when there is no --out) with, when the log has truth, the RMS total / heading /
-inclination error in degrees (BROAD scoring: one constant heading offset removed).
-Errors (missing column, text or NaN in a cell, fewer than 2 rows, non-increasing time, a full
-disk): one line on stderr, exit status 2."""
 
 
 def estimator_names() -> tuple[str, ...]:
     from host.core import params as P
 
     return tuple(getattr(P, "ESTIMATORS", ("thesis",)))
-
-
-def register(sub) -> None:
-    p = sub.add_parser("replay", help="attitude of a recorded IMU log (C core or a baseline)",
-                       description="Replay a recorded IMU log through the C core's attitude "
-                       "estimator (or a baseline AHRS), write the attitude per sample and, when "
-                       "the log has truth quaternions, score it.",
-                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("file", metavar="FILE.csv[.gz]", help="IMU log (see below)")
-    p.add_argument("--out", metavar="EST.csv", default=None,
-                   help="write t_s,roll,pitch,yaw,qw,qx,qy,qz here (default: standard output)")
-    p.add_argument("--json", action="store_true", help="print a JSON summary")
-    p.add_argument("--estimator", metavar="NAME", default=None,
-                   help="core estimator (thesis, or another the core has; default: the "
-                        "config's [fusion] estimator)")
-    p.add_argument("--baseline", metavar="NAME", default=None,
-                   help="run " + " | ".join(BASELINE_CHOICES) + " instead of the core")
-    p.add_argument("--config", metavar="FILE", default=None,
-                   help="config file (default: codegen/robot.toml)")
-    p.set_defaults(func=run)
 
 
 # ---------------------------------------------------------------------------------- reading
@@ -242,7 +208,7 @@ PARAMS_CACHE = ROOT / "build" / "cache" / "replay-params"
 
 def _params_key(config, dt: float, estimator: str | None) -> str | None:
     """Hash of everything a ParamSet at this dt is derived from: the config file's bytes and
-    the sources of the design (codegen/*.py) and of host/params.py."""
+    the sources of the design (codegen/*.py) and of host/core/params.py."""
     import hashlib
 
     from codegen.config import DEFAULT_CONFIG
@@ -483,31 +449,3 @@ def _replay(rd: LogReader, config, estimator, baseline, sink, keep, settings) ->
                         "pitch": rpy[:, 1].tolist(), "yaw": rpy[:, 2].tolist()})
         summary.update({c: q[:, i].tolist() for i, c in enumerate(TRUTH)})
     return summary
-
-
-def run(args) -> int:
-    from host.outfile import AtomicFile
-
-    header = ",".join(OUT_COLUMNS) + "\n"
-    kw = dict(config=args.config, estimator=args.estimator, baseline=args.baseline)
-    if args.out is not None:
-        with AtomicFile(args.out, "--out") as f:
-            f.write(header)
-            summary = replay(args.file, sink=f.write, **kw)
-    elif args.json:
-        summary = replay(args.file, keep=True, **kw)
-    else:
-        sys.stdout.write(header)
-        summary = replay(args.file, sink=sys.stdout.write, **kw)
-    summary["out"] = args.out
-    if args.json:
-        print(json.dumps(summary))
-    elif args.out is not None:
-        err = summary.get("orientation_error", {})
-        score = (f"; error vs truth: total {err['total_deg']:.2f} deg, heading "
-                 f"{err['heading_deg']:.2f} deg, inclination {err['inclination_deg']:.2f} deg"
-                 if "total_deg" in err else "")
-        print(f"{summary['filter']}: {summary['n_samples']} samples at "
-              f"{summary['rate_hz']:.1f} Hz (median dt {summary['dt_s']:.4g} s) -> "
-              f"{args.out}{score}", file=sys.stderr)
-    return 0

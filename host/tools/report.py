@@ -124,7 +124,7 @@ def eval_data_dir() -> Path:
 def evaluation_md(path: Path | None = None) -> list[str]:
     """The report's section on real recordings: the cached `evaluate` table, or why there is
     none (no results yet, and whether the data folder is there)."""
-    from host.cli.evaluate import table_lines
+    from host.tools.evaluate import table_lines
 
     path = EVALUATION if path is None else Path(path)
     L = ["## Attitude on real recordings (evaluate)\n"]

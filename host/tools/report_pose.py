@@ -1,7 +1,7 @@
 """The fused pose filter (feedback "ekf", issue 10) judged against AGM and the truth: pushes of
 several sizes, durations and profiles, no disturbance, wheel slip, the thesis's disturbances and
 the 6.2 experiments, over several noise seeds. bench/bench_pose_ekf.py prints it for seeds 1-20;
-host/report.py adds section() to the report (fewer seeds).
+host/tools/report.py adds section() to the report (fewer seeds).
 
 Figures (per case and feedback, over the seeds):
 * pushes: kicks[].detected_m / true_m (the displacement the feedback pose registered over the

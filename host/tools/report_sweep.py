@@ -2,7 +2,7 @@
 the thesis's Fig. 4 (Q-tuning on the square: tracking error against control effort over
 alpha_x, alpha_y) with its Pareto front and robustness map, and fixed LQR vs scheduled LQR vs
 Klancar on trajectories whose speed and curvature vary. Every number comes from
-`python -m host sweep` runs (host/sweep.py) under DIR/sweeps/, so the tables there are the
+`python -m host sweep` runs (host/tools/sweep.py) under DIR/sweeps/, so the tables there are the
 report's sources. "reduced" (make's default) is a few seeds on a small grid; "full" the
 larger grid with 20 seeds.
 """

@@ -1,9 +1,9 @@
 """Design exploration: closed-loop runs over a grid or random sample of config keys times noise
-seeds (`python -m host sweep`, host/cli_sweep.py).
+seeds (`python -m host sweep`, host/cli/sweep.py).
 
 A sweep is a list of settings (one value per swept dotted key, e.g. ``yaw_kf.q`` or
 ``lqr.q_diag[1]``) times a list of seeds. Each setting is the config with those keys changed,
-validated by the same loaders as `simulate` (host.sim.config.load and host.params.load) before
+validated by the same loaders as `simulate` (host.sim.config.load and host.core.params.load) before
 any run. A run is host.sim.runner.simulate through the C core with the C plant (the path
 `simulate` takes), so the default config with seed 1 gives exactly `simulate --seed 1`.
 
@@ -230,7 +230,7 @@ class Sweep:
 
 def code_fingerprint() -> str:
     """Hash of what decides a run's numbers: the C core and C plant sources (the cffi build's
-    input hash) and the Python simulation (host/sim, host/params.py, codegen). A resumed sweep
+    input hash) and the Python simulation (host/sim, host/core/params.py, codegen). A resumed sweep
     must have been started with the same code, or its old shards would mix in."""
     from host.core import build as corebuild
 

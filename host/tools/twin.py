@@ -1,51 +1,28 @@
-"""`twin`: the FRDM-K64F flash image (build/k64f/firmware.elf) run unchanged on the board twin
+"""The library behind `twin` (argparse side: host/cli/twin.py): the FRDM-K64F flash image (build/k64f/firmware.elf) run unchanged on the board twin
 (emulated Cortex-M4F + peripheral models, host/twin), closed loop with host/sim's robot, or
 serving its HC-06 side on a TCP socket for monitor / calibrate."""
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 import time
+from dataclasses import dataclass
 
 from host.errors import UserError
 
-EPILOG = """\
-The image boots on the twin (clock to PEE 120 MHz, pins, PIT, UARTs, I2C, sensors, HC-06 and
-Roboteq set-up), then host/sim's plant closes the loop: the FXOS8700CQ/FXAS21002C models serve
-the simulated sensor samples in their register formats, the encoder edges drive FTM2 and the
-PTB2/PTB3 interrupts, and the wheel speeds are what the Roboteq model was commanded over UART3.
-The run is configured through the HC-06 model exactly as a host configures the robot.
---json prints the same object as `simulate --json` (engine "twin"). --serve PORT instead runs
-the robot standing on its wheels at real-time pace with the HC-06 on socket://127.0.0.1:PORT
-(e.g. `python -m host monitor --port socket://127.0.0.1:PORT`). Exit status 2 on bad input."""
 
-
-def register(sub) -> None:
-    p = sub.add_parser("twin", help="the K64F image on the board twin, closed loop",
-                       description="Runs build/k64f/firmware.elf unchanged on an emulated "
-                       "FRDM-K64F (unicorn Cortex-M4F + register models of SIM, MCG, PORT, "
-                       "PIT, FTM2, UART3/4, I2C1, the sensors, the Roboteq and the HC-06) in "
-                       "closed loop with the simulated robot.", epilog=EPILOG,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenario", default="l-curves", metavar="NAME",
-                   help="l-curves | square | s-curve (default l-curves)")
-    p.add_argument("--controller", default="lqr", metavar="NAME", help="lqr | klancar")
-    p.add_argument("--feedback", default="agm", metavar="NAME",
-                   help="odometry | gm | agm (truth does not exist on a robot)")
-    p.add_argument("--elf", default=None, metavar="FILE",
-                   help="image to run (default build/k64f/firmware.elf)")
-    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
-    p.add_argument("--serve", type=int, default=None, metavar="PORT",
-                   help="serve the HC-06 side on TCP PORT instead of a closed-loop run")
-    p.add_argument("--seconds", type=float, default=None, metavar="S",
-                   help="--serve: stop after S simulated seconds (default: until interrupted)")
-    p.add_argument("--config", metavar="FILE", default=None,
-                   help="config file (default: codegen/robot.toml)")
-    p.add_argument("--seed", type=int, default=None, metavar="N",
-                   help="noise seed (default: sim.seed of the config)")
-    p.set_defaults(func=run_twin)
+@dataclass
+class TwinOptions:
+    """A twin run (the flags of `python -m host twin`, same names and defaults)."""
+    scenario: str = "l-curves"
+    controller: str = "lqr"
+    feedback: str = "agm"               # a robot's feedback (truth does not exist on it)
+    elf: str | None = None              # default build/k64f/firmware.elf
+    serve: int | None = None            # serve the HC-06 side on this TCP port instead
+    seconds: float | None = None        # --serve: simulated seconds (None: until interrupted)
+    config: str | None = None
+    seed: int | None = None
+    plot: None = None                   # (no figures on the twin)
 
 
 def _need_unicorn():
@@ -68,15 +45,11 @@ def _board(args, **kw):
     return Board(elf, config=args.config, **kw)
 
 
-def run_twin(args) -> int:
+def twin(args: TwinOptions):
+    """A closed-loop run: the metrics of `twin --json` plus "text" (the printed lines); with
+    args.serve, serves until args.seconds and returns 0. TwinFault: exit status 1 (one line)."""
     _need_unicorn()
-    from host.twin.machine import TwinFault
-    try:
-        return _run(args)
-    except TwinFault as exc:
-        # the image misbehaved on the twin (not a usage error): one line, status 1
-        print(f"twin: {exc}", file=sys.stderr)
-        return 1
+    return _run(args)
 
 
 def _run(args) -> int:
@@ -84,14 +57,13 @@ def _run(args) -> int:
         if not 0 < args.serve < 65536:
             raise UserError(f"--serve needs a TCP port 1..65535, got {args.serve}")
         return serve(_board(args), args.serve, args.seconds)
-    from host.cli.simulate import check_run_args
+    from host.tools.simulate import check_run_args
     from host.sim import metrics as M
     from host.sim import runner as R
     from host.twin.app import TwinApp
     from host.core import params as P
     import numpy as np
 
-    args.plot = None
     if args.feedback == "truth":
         raise UserError("--feedback truth exists only in simulation: the robot (and its twin) "
                         "have no true pose; choose odometry, gm or agm")
@@ -105,20 +77,18 @@ def _run(args) -> int:
     res.engine = "twin"
     m = M.compute(res)
     wall = time.perf_counter() - t0
-    if args.json:
-        print(json.dumps(m))
-        return 0
+    text = []
     b = app.board
-    print(f"{args.scenario}, {args.controller}, feedback {args.feedback} on the K64F twin "
-          f"(seed {res.seed}): boot {app.boot_s:.3f} s, {m['duration_s']:.1f} s simulated in "
-          f"{wall:.1f} s wall ({m['duration_s'] / wall:.2f} simulated s per wall s)")
-    print("\n".join(M.summary_lines(m)))
-    print(f"  instructions executed      {b.m.stats.instructions}")
+    text.append(f"{args.scenario}, {args.controller}, feedback {args.feedback} on the K64F twin "
+                f"(seed {res.seed}): boot {app.boot_s:.3f} s, {m['duration_s']:.1f} s simulated in "
+                f"{wall:.1f} s wall ({m['duration_s'] / wall:.2f} simulated s per wall s)")
+    text.extend(M.summary_lines(m))
+    text.append(f"  instructions executed      {b.m.stats.instructions}")
     if b.m.violations:
-        print("  twin reports:")
+        text.append("  twin reports:")
         for v in b.m.violations[:20]:
-            print(f"    {v}")
-    return 0
+            text.append(f"    {v}")
+    return dict(m, text=text)
 
 
 def serve(board, port: int, seconds) -> int:

@@ -192,9 +192,9 @@ class Board:
 
     # -- config -------------------------------------------------------------------------------
     def _raw_toml(self) -> dict:
-        from codegen.tomlcompat import tomllib
-        with open(self.config_path, "rb") as fh:
-            return tomllib.load(fh)
+        from codegen.config import read_tables
+
+        return read_tables(self.config_path)        # the one config reader
 
     def _board_cfg(self) -> dict:
         return self._raw_toml().get("board", {})

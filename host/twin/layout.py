@@ -63,7 +63,7 @@ class FwApp:
         return self.m.read(self.base + self.mem["out"], self.out_size)
 
     def output(self, dtype: np.dtype):
-        """g_app.out as one record of host.coreapp.OUTPUT_DTYPE (same C layout: checked)."""
+        """g_app.out as one record of host.core.app.OUTPUT_DTYPE (same C layout: checked)."""
         if dtype.itemsize != self.out_size:
             raise RuntimeError(f"app_output_t is {self.out_size} bytes on the target, "
                                f"{dtype.itemsize} on the host")

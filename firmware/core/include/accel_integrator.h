@@ -6,7 +6,7 @@
 #include <stdint.h>
 #include "kf.h"
 
-#define ACCEL_ZVU_MAX 32
+#include "core_enums.h"   /* ACCEL_ZVU_MAX (codegen/enums.py) */
 
 typedef struct {
     float discriminator_m_s2;   /* |a| < d is taken as 0 */

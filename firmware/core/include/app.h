@@ -5,6 +5,7 @@
 #define APP_H
 
 #include <stdint.h>
+#include "core_enums.h"
 #include "imu_types.h"
 #include "imu_calib.h"
 #include "kf.h"
@@ -17,31 +18,8 @@
 #include "trajectory.h"
 #include "pose_ekf.h"
 
-typedef enum {
-    FEEDBACK_ODOMETRY = 0,      /* encoders only */
-    FEEDBACK_GM = 1,            /* encoders for distance, gyro+magnetometer fused yaw for heading */
-    FEEDBACK_AGM = 2,           /* GM plus the accelerometer displacement estimate */
-    FEEDBACK_TRUTH = 3,         /* pose supplied by app_set_truth (simulation only) */
-    FEEDBACK_EKF = 4            /* odometry + inertial fused pose filter (pose_ekf.h, issue 10) */
-} feedback_mode_t;
-
-/* Attitude estimator of the fusion step ([fusion] estimator). */
-typedef enum {
-    ESTIMATOR_THESIS = 0,       /* tilt (5.21) + yaw (5.19) steady-state filters */
-    ESTIMATOR_QKF = 1           /* 3-D quaternion estimator (qkf.c) */
-} estimator_kind_t;
-
-typedef enum { APP_IDLE = 0, APP_RUNNING = 1, APP_DONE = 2, APP_FAULT = 3 } app_state_t;
-
-/* Fault bits: latched until app_reset_fault; any fault forces zero wheel commands. */
-#define APP_FAULT_NONFINITE  (1u << 0)  /* an estimate or a command became NaN/Inf */
-#define APP_FAULT_KF         (1u << 1)  /* innovation covariance singular */
-#define APP_FAULT_DEADLINE   (1u << 2)  /* board: the control step missed its deadline */
-#define APP_FAULT_IMU        (1u << 3)  /* board: IMU not answering or invalid frame */
-#define APP_FAULT_ENCODER    (1u << 4)  /* board: encoder read failed */
-#define APP_FAULT_MOTOR      (1u << 5)  /* board: motor driver not answering */
-#define APP_FAULT_LINK       (1u << 6)  /* board: host link lost while running */
-#define APP_FAULT_INPUT      (1u << 7)  /* a sample handed to the core was not finite */
+/* feedback_mode_t, estimator_kind_t, app_state_t and the APP_FAULT_* bits: core_enums.h
+ * (generated from codegen/enums.py). */
 
 typedef struct {
     feedback_mode_t feedback;       /* the controller kind is ctrl.kind */

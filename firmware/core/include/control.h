@@ -6,9 +6,10 @@
 
 #include <stdint.h>
 
+#include "core_enums.h"
 #include "lqr_gain.h"
 
-typedef enum { CONTROLLER_LQR = 0, CONTROLLER_KLANCAR = 1 } controller_kind_t;
+/* controller_kind_t: core_enums.h (generated from codegen/enums.py) */
 
 /* LQR gains over a uniform (v_r, w_r) grid, interpolated bilinearly each control step when
  * enabled (lqr.schedule; capacity LQR_SCHED_NV x LQR_SCHED_NW from the config). Grid point

@@ -24,7 +24,7 @@
  *                      abs error <= 2e-7 (1.2e-7) against x mod 2 pi for |x| <= 1e5;
  *                      beyond, inf, NaN: NaN.
  * FMA: fw_atan2f's exact-product step (Dekker) and every rounding assume each * and + is
- * rounded on its own: build with -ffp-contract=off (host/corebuild.py and the firmware do).
+ * rounded on its own: build with -ffp-contract=off (host/core/build.py and the firmware do).
  */
 #ifndef FW_MATH_H
 #define FW_MATH_H

@@ -5,7 +5,7 @@
 
 #include <stdint.h>
 
-#define TRAJ_MAX_SEGMENTS 32
+#include "core_enums.h"   /* TRAJ_MAX_SEGMENTS (codegen/enums.py) */
 
 /* At the segment start the reference heading jumps by turn_rad; then for duration_s the
  * reference moves at v_m_s, w_rad_s (w = 0: straight line, otherwise a circular arc). */

@@ -1,0 +1,85 @@
+"""Argument helpers shared by the command modules (not a command itself): one spelling and one
+validation per concept (#12 item 11), old spellings kept as aliases.
+
+  --scenario NAME     a trajectory of the config ([trajectories.NAME]); alias --trajectory
+  --controller NAME   controller_kind_t names (codegen/enums.py)
+  --feedback NAME     feedback_mode_t names (validated by host.core.enums.check, the one place)
+  --port/--baud/--config   the serial link
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from ..core import enums as E
+
+# codegen.config.DEFAULT_CONFIG, without importing the design code into every command's start
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "codegen" / "robot.toml"
+
+
+def positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
+def baud_rate(text: str) -> int:
+    from codegen import protocol as spec
+
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v not in spec.STANDARD_BAUDS:
+        raise argparse.ArgumentTypeError(f"{v} is not a standard baud rate "
+                                         f"({', '.join(map(str, spec.STANDARD_BAUDS))})")
+    return v
+
+
+def add_config_arg(p, default=None, help_: str | None = None) -> None:
+    p.add_argument("--config", metavar="FILE", default=default,
+                   help=help_ or "config file (default: codegen/robot.toml)")
+
+
+def add_link_args(p: argparse.ArgumentParser, port_required: bool = True) -> None:
+    p.add_argument("--port", required=port_required, metavar="P",
+                   help="serial port or pyserial URL: /dev/ttyUSB0, /dev/rfcomm0 (HC-06 over "
+                        "Bluetooth), COM5, socket://host:port, loop://")
+    p.add_argument("--baud", type=baud_rate, metavar="N",
+                   help="baud rate (default: [link].baud of the config, else board.hc06_baud)")
+    add_config_arg(p, str(DEFAULT_CONFIG), "robot.toml: [link] settings, trajectories, "
+                   "calibration (default codegen/robot.toml)")
+
+
+def add_scenario_arg(p, default: str | None = "l-curves", help_: str | None = None) -> None:
+    """--scenario NAME (alias --trajectory): a trajectory of the config."""
+    p.add_argument("--scenario", "--trajectory", dest="scenario", default=default, metavar="NAME",
+                   help=help_ or ("a trajectory of the config: l-curves | square | s-curve ... "
+                                  f"(default {default})"))
+
+
+def add_controller_arg(p, default: str | None = "lqr", help_: str | None = None) -> None:
+    # validated by the library (host.core.enums.check: one place, one-line error, exit 2)
+    p.add_argument("--controller", default=default, metavar="NAME",
+                   help=help_ or (" | ".join(E.CONTROLLERS)
+                                  + (f" (default {default})" if default else "")))
+
+
+def add_feedback_arg(p, default: str | None = "agm", allowed=None,
+                     help_: str | None = None) -> None:
+    names = tuple(allowed) if allowed is not None else E.FEEDBACKS
+    p.add_argument("--feedback", default=default, metavar="NAME",
+                   help=help_ or (" | ".join(names) + ": the pose the controller uses"
+                                  + (f" (default {default})" if default else "")))
+
+
+def options(cls, ns: argparse.Namespace, **extra):
+    """The library's options dataclass ``cls`` filled from the parsed arguments."""
+    vals = {f.name: getattr(ns, f.name) for f in dataclasses.fields(cls) if hasattr(ns, f.name)}
+    vals.update(extra)
+    return cls(**vals)

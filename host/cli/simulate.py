@@ -1,0 +1,102 @@
+"""`python -m host simulate` and `python -m host report`: the argparse side; the work is
+host.tools.simulate (callable without argparse)."""
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..tools import simulate as T
+from . import _common as A
+
+SIM_EPILOG = """\
+The plant is the unicycle (2.4) with a first-order wheel lag; the sensors are the gyro,
+accelerometer and magnetometer models of 4.2 with the noise and bias of the config's [sim]
+section, the encoders x4 quadrature. The disturbances of 6.1 are applied: a 0.5 rad turn at
+10 s (seen by gyro and magnetometer, not by the wheels) and 0.5 m kicks along nav X at 20 s and
+nav Y at 30 s (seen by the accelerometer only). --json prints one object with
+rms_tracking_error_m, max_tracking_error_m, final_error_m, yaw_rmse_rad,
+position_estimate_rmse_m, kicks [{t, true_m, detected_m}], saturated_fraction and diverged
+(a diverged run has null metrics). Exit status 2 on bad input.
+
+--log FILE.csv (or FILE.csv.gz) writes the sensor stream the core was fed, one row per IMU
+sample, plain CSV with a header, so `python -m host replay FILE.csv` runs on it:
+  t_s                 s
+  gx,gy,gz ax,ay,az   rad/s, m/s^2: raw (before the config's [calibration]), IMU axes
+  mx,my,mz            uT, raw (hard/soft iron of [sim.magnetometer] included)
+  qw,qx,qy,qz         truth, unit quaternion IMU -> nav; nav is NWU: x = magnetic north,
+                      y west, z up (the frame of host/tools/baselines.py)
+  x_m,y_m,z_m         truth position in nav, m (z_m = 0 on a level floor)
+  yaw                 truth, rad: the Z-Y-X yaw of q (= the plant heading on a level floor)
+  movement            1 while the reference trajectory runs, 0 in the sim.tail_s after it
+The scenario's [sim.slope] (angle_deg, direction_deg) tilts the floor and [sim.motor_field]
+adds a magnetic field proportional to the wheel speeds (both off in the shipped config).
+--estimator NAME picks the core's attitude estimator (default: the config's)."""
+
+REPORT_EPILOG = """\
+Runs l-curves, square and s-curve with LQR and Klancar and all four feedbacks through the C core
+(24 runs), plus the recursive yaw KF for Fig. 40 and the yaw baselines (x-io Fusion, Madgwick,
+Mahony, gyro-only, magnetometer-only) on the same sensor streams, then writes DIR/report.md,
+DIR/metrics.json and the figures (Figs. 19-30 and 40) as PNG."""
+
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    A.add_config_arg(p)
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="noise seed (default: sim.seed of the config)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "simulate", help="one closed-loop simulation through the C core",
+        description="Closed-loop simulation of the thesis experiments (chapter 6): plant, "
+        "sensor models and disturbances around the C core (or its float64 reference).",
+        epilog=SIM_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    A.add_scenario_arg(p, help_="a trajectory of the config: l-curves | square | s-curve (the "
+                       "thesis's) | figure-eight | s-curve-fast | l-curves-exp (6.2's experiment) "
+                       "(default l-curves); --trajectory is the same")
+    A.add_controller_arg(p)
+    A.add_feedback_arg(p, help_=" | ".join(A.E.FEEDBACKS) + ": the pose the controller uses "
+                       "(default agm: odometry + gyro/magnetometer yaw + accelerometer)")
+    p.add_argument("--engine", default="core", metavar="NAME",
+                   help="core (C core via cffi, default) | reference (float64 NumPy)")
+    p.add_argument("--disturbance-set", metavar="NAME", default=None, dest="disturbance_set",
+                   help="replace the kicks and the turn of [sim] by the config's "
+                   "[sim.disturbance_sets.NAME] (pushes of several sizes, durations and profiles)")
+    p.add_argument("--estimator", metavar="NAME", default=None,
+                   help="the core's attitude estimator: "
+                   f"{' | '.join(T.estimator_names())} (default: the config's)")
+    p.add_argument("--log", metavar="FILE.csv", default=None,
+                   help="write the raw sensor stream fed to the core and the truth "
+                   "(quaternion IMU -> nav NWU, position, yaw, movement) as CSV, see below")
+    p.add_argument("--json", action="store_true", help="print the metrics as one JSON object")
+    p.add_argument("--plot", metavar="DIR", default=None,
+                   help="write the run's figures (yaw, accelerometer, XY, velocities, errors) "
+                   "as PNG into DIR")
+    _common(p)
+    p.set_defaults(func=run_simulate)
+
+    r = sub.add_parser(
+        "report", help="all scenarios, controllers and feedbacks: figures and report.md",
+        description="The main job: every thesis simulation through the C core, the figures "
+        "of chapter 6, yaw baselines and a markdown report with the thesis's claims beside the "
+        "results.", epilog=REPORT_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    r.add_argument("--out", metavar="DIR", default="build/report",
+                   help="output folder (default build/report)")
+    r.add_argument("--sweep", default="reduced", metavar="LEVEL",
+                   help="sweep section (Fig. 4 Q-tuning, fixed vs scheduled LQR vs Klancar): "
+                   "reduced (default, a few seeds) | full (20 seeds, larger grid) | none")
+    _common(r)
+    r.set_defaults(func=run_report)
+
+
+def run_simulate(args) -> int:
+    m = T.simulate(A.options(T.SimulateOptions, args, quiet=args.json))
+    text = m.pop("text")
+    print(json.dumps(m) if args.json else "\n".join(text))
+    return 0
+
+
+def run_report(args) -> int:
+    T.report(args.config, args.out, args.seed, args.sweep)
+    return 0
