@@ -233,7 +233,7 @@ def test_invented_is_the_kick_metric_over_a_run_without_push():
     """report_pose.invented_m is item 4's metric (metrics.feedback_displacement) from the start
     to every control tick: the truth pose invents nothing on the far start (its transient is the
     robot's own wheel motion), a pose that drifts off the wheels does, by exactly its drift."""
-    from host import report_pose as RP
+    from host.tools import report_pose as RP
 
     res = sim("far-start", feedback="truth", seed=2)
     rec = res.rec
