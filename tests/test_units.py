@@ -220,7 +220,7 @@ def test_xy_figure_same_series_same_colour_in_both_panels(captured, tmp_path):
 def test_log_figures_label_every_axis_with_its_unit(tmp_path):
     import re
 
-    from host.cli.monitor import PLOT_COLUMNS
+    from host.tools.monitor import PLOT_COLUMNS
     n = 500
     d = {c: np.zeros(n) for c in PLOT_COLUMNS}
     d["tick"] = np.arange(n, dtype=float)

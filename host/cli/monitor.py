@@ -1,375 +1,18 @@
-"""`python -m host monitor` (live view and CSV log of the robot's telemetry) and
-`python -m host plot` (figures from such a log).
-
-The figures here are drawn from a telemetry log alone: the robot has no ground truth, so the
-simulation figures of host/plots.py (which need the true pose and the simulation config) do not
-apply; these are the log's own XY / errors / velocities / yaw / faults plots.
-"""
+"""`python -m host monitor` and `python -m host plot`: the argparse side; the work is
+host.tools.monitor (callable without argparse)."""
 from __future__ import annotations
 
-import argparse
-import re
-import sys
-import time
-from pathlib import Path
-
-import numpy as np
-
-from codegen import protocol as spec
-
-from ..errors import UserError
-from ..link import CommandRejected, Link, LinkTimeout
-from ..link import names
-from ..link.link import board_baud, board_name, load_settings
-from ..link.integrity import SeqCounter, impossible
-from ..link.logfile import TelemetryLog, read_csv
-from ..link.safety import MotionGuard, check_faults
-
-ROOT = Path(__file__).resolve().parents[2]
-REFRESH_S = 0.2           # tty view refresh period
-LINE_S = 1.0              # one plain line per second when stdout is not a tty
-
-
-def design_hash_local() -> int | None:
-    """DESIGN_INPUT_HASH_U32 of this tree's firmware/generated/design_info.h."""
-    try:
-        text = (ROOT / "firmware" / "generated" / "design_info.h").read_text()
-    except OSError:
-        return None
-    m = re.search(r"DESIGN_INPUT_HASH_U32\s+(0x[0-9a-fA-F]+)", text)
-    return int(m.group(1), 16) if m else None
-
-
-def positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return v
-
-
-def baud_rate(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if v not in spec.STANDARD_BAUDS:
-        raise argparse.ArgumentTypeError(f"{v} is not a standard baud rate "
-                                         f"({', '.join(map(str, spec.STANDARD_BAUDS))})")
-    return v
-
-
-def add_link_args(p: argparse.ArgumentParser, port_required: bool = True) -> None:
-    p.add_argument("--port", required=port_required, metavar="P",
-                   help="serial port or pyserial URL: /dev/ttyUSB0, /dev/rfcomm0 (HC-06 over "
-                        "Bluetooth), COM5, socket://host:port, loop://")
-    p.add_argument("--baud", type=baud_rate, metavar="N",
-                   help="baud rate (default: [link].baud of the config, else board.hc06_baud)")
-    p.add_argument("--config", metavar="FILE", default=str(ROOT / "codegen" / "robot.toml"),
-                   help="robot.toml: [link] settings, trajectories, calibration (default "
-                        "codegen/robot.toml)")
-
-
-def open_link(args) -> Link:
-    settings = load_settings(args.config)
-    baud = args.baud or settings.get("baud") or board_baud(args.config) or 115200
-    return Link(args.port, baud, config=args.config)
-
-
-def connect(args, quiet: bool = False) -> tuple[Link, object]:
-    """Opens the port and does the HELLO handshake; prints who answered."""
-    link = open_link(args)
-    try:
-        hello = link.hello()
-    except BaseException:
-        link.close()
-        raise
-    if not quiet:
-        local = design_hash_local()
-        note = ""
-        if local is not None and local != hello["design_hash"]:
-            note = (f" (this tree's design is 0x{local:08X}: the firmware was built from another "
-                    "config; run make flash-ready)")
-        print(f"connected to {args.port}: {board_name(hello['board_id'])} firmware, protocol "
-              f"{hello['proto_version']}, design 0x{hello['design_hash']:08X}, generator "
-              f"{hello['generator_version'] or '?'}{note}", file=sys.stderr)
-    return link, hello
-
-
-# ---- monitor ----------------------------------------------------------------------------------
-
-class View:
-    """Formats the live state; counts lost, duplicated and out-of-order frames from the
-    telemetry seq and frames with impossible content (host.link.integrity)."""
-
-    def __init__(self, link: Link, hello):
-        self.link, self.hello = link, hello
-        self.seq = SeqCounter()
-        self.impossible = 0
-        self.last = None
-
-    @property
-    def frames(self) -> int:
-        return self.seq.frames
-
-    @property
-    def lost(self) -> int:
-        return self.seq.lost
-
-    def update(self, p) -> str | None:
-        """Counts p; returns why its content is impossible (then it is not shown), or None."""
-        self.seq.update(p["seq"])
-        why = impossible(p)
-        if why is not None:
-            self.impossible += 1
-            return why
-        self.last = p
-        return None
-
-    def link_summary(self) -> str:
-        return (f"{self.seq.summary()}, {self.impossible} impossible"
-                + (f", {self.link.queue_dropped} dropped by the host queue"
-                   if self.link.queue_dropped else ""))
-
-    def _faults(self, p) -> str:
-        return ",".join(names.fault_names(p["faults"])) or "none"
-
-    def lines(self) -> list[str]:
-        p = self.last
-        if p is None:
-            return ["waiting for telemetry..."]
-        d = self.link.decoder
-        fb, ref, e, odo = p["pose_fb"], p["pose_ref"], p["e"], p["pose_odo"]
-        imu = p["imu_raw"]
-        sat = {0: "-", 1: "v", 2: "w", 3: "v,w"}.get(p["saturated"], str(p["saturated"]))
-        return [
-            f"NWMR monitor  {self.link.url}  {board_name(self.hello['board_id'])}  "
-            f"design 0x{self.hello['design_hash']:08X}   t = {p['t_s']:8.2f} s   tick {p['tick']}",
-            f"state {names.state_name(p['state']):8s} feedback {names.feedback_name(p['feedback']):9s}"
-            f" controller {names.controller_name(p['controller']):8s} faults: {self._faults(p)}",
-            f"pose     x {fb[0]:+8.3f} m  y {fb[1]:+8.3f} m  phi {fb[2]:+7.3f} rad   "
-            f"ref x {ref[0]:+8.3f}  y {ref[1]:+8.3f}  phi {ref[2]:+7.3f}",
-            f"odometry x {odo[0]:+8.3f} m  y {odo[1]:+8.3f} m  phi {odo[2]:+7.3f} rad   "
-            f"accel disp {p['accel_disp_m'][0]:+7.3f} {p['accel_disp_m'][1]:+7.3f} m",
-            f"error    e_x {e[0]:+7.3f} m  e_y {e[1]:+7.3f} m  e_phi {e[2]:+7.3f} rad",
-            f"command  v {p['v_m_s']:+6.3f} m/s  w {p['w_rad_s']:+6.3f} rad/s  wheels R "
-            f"{p['wheel_rad_s'][0]:+6.2f} L {p['wheel_rad_s'][1]:+6.2f} rad/s  saturated {sat}",
-            f"yaw      fused {p['yaw_rad']:+7.3f}  mag {p['mag_yaw_rad']:+7.3f}  gyro "
-            f"{p['gyro_yaw_rad']:+7.3f} rad  bias {p['gyro_bias_rad_s']:+.4f} rad/s  roll "
-            f"{p['roll_rad']:+6.3f} pitch {p['pitch_rad']:+6.3f}",
-            f"imu raw  gyro {imu[0]:+.3f} {imu[1]:+.3f} {imu[2]:+.3f}  accel {imu[3]:+.2f} "
-            f"{imu[4]:+.2f} {imu[5]:+.2f}  mag {imu[6]:+.1f} {imu[7]:+.1f} {imu[8]:+.1f}  "
-            f"enc {p['enc'][0]} {p['enc'][1]}",
-            f"timing   fusion {p['fusion_us']} us  control {p['control_us']} us  max tick "
-            f"{p['max_tick_us']} us  deadline misses {p['deadline_misses']}",
-            f"link     frames {self.frames}  lost {self.lost}  dup {self.seq.duplicates}  "
-            f"impossible {self.impossible}  host decoder crc {d.crc_errors} "
-            f"malformed {d.malformed} overrun {d.overruns} | firmware rx ok {p['rx_frames_ok']} "
-            f"crc {p['rx_crc_errors']} malformed {p['rx_malformed']} overrun {p['rx_overruns']}",
-        ]
-
-    def line(self) -> str:
-        p = self.last
-        if p is None:
-            return "waiting for telemetry"
-        fb, e = p["pose_fb"], p["e"]
-        d = self.link.decoder
-        return (f"t={p['t_s']:.2f}s state={names.state_name(p['state'])} "
-                f"fb={names.feedback_name(p['feedback'])} ctl={names.controller_name(p['controller'])} "
-                f"pose=({fb[0]:.3f},{fb[1]:.3f},{fb[2]:.3f}) e=({e[0]:.3f},{e[1]:.3f},{e[2]:.3f}) "
-                f"v={p['v_m_s']:.3f} w={p['w_rad_s']:.3f} faults={self._faults(p)} "
-                f"frames={self.frames} lost={self.lost} dup={self.seq.duplicates} "
-                f"impossible={self.impossible} errors={d.errors}")
-
-
-def trajectory_segments(config, name: str):
-    """(start pose, N x 4 segments) of a trajectory of the config, as the firmware loads it."""
-    from ..core import params as P
-
-    ps = P.load(config, trajectory=name)
-    return [float(v) for v in ps.trajectory_start], [tuple(map(float, s))
-                                                      for s in ps.trajectory_segments]
-
-
-def prepare_run(link, args) -> bool:
-    """Applies the run options before monitoring; returns True when a run was started."""
-    if args.reset_fault:
-        link.command("RESET_FAULT")
-    try:
-        if args.feedback:
-            try:
-                link.command("SET_FEEDBACK", feedback=names.feedback_value(args.feedback))
-            except CommandRejected as exc:
-                if args.feedback == "truth" and exc.status == spec.STATUS["BAD_ARG"]:
-                    raise UserError("this firmware refuses feedback 'truth': it exists only in "
-                                    "simulation (the robot has no ground-truth pose)") from None
-                raise
-        if args.controller:
-            link.command("SET_CONTROLLER", controller=names.controller_value(args.controller))
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
-    start_pose = None
-    if args.trajectory:
-        start_pose, segs = trajectory_segments(args.config, args.trajectory)
-        from codegen import protocol as spec_
-
-        if len(segs) > spec_.BY_NAME["LOAD_TRAJECTORY"].tail_max:
-            raise UserError(f"trajectory {args.trajectory!r} has {len(segs)} segments; one "
-                            f"frame carries at most {spec_.BY_NAME['LOAD_TRAJECTORY'].tail_max}")
-    if args.reinit:
-        link.command("REINIT", pose0=start_pose or [0.0, 0.0, 0.0])
-    if args.trajectory:
-        link.command("LOAD_TRAJECTORY", start_pose=start_pose, segments=segs)
-    if args.start:
-        link.command("START")
-        return True
-    return False
+from ..tools import monitor as T
+from . import _common as A
 
 
 def run_monitor(args) -> int:
-    """Monitor (and optionally start) a run. Safety (README "Safety"): the tool that starts a
-    run keeps the link alive and sends STOP on every exit it can catch (host.link.safety.
-    MotionGuard); the STOP goes out before the log is closed, so a failing disk cannot skip it;
-    a LINK fault reported by the firmware ends the monitor with exit status 2."""
-    if args.duration is not None and args.duration <= 0:
-        raise UserError("--duration must be > 0")
-    link, hello = connect(args)
-    log = None
-    guard = None
-    view = View(link, hello)
-    tty = sys.stdout.isatty()
-    t0 = time.monotonic()
-    error = None
-    try:
-        if args.log:
-            log = TelemetryLog(args.log, hello, source=args.port, dt_s=imu_dt_s(args.config))
-        if args.start:
-            guard = MotionGuard(link, stop_on_exit=not args.keep_running).__enter__()
-        started = prepare_run(link, args)
-        faults0 = None
-        t0 = time.monotonic()
-        next_draw = t0
-
-        def handle(p) -> None:
-            nonlocal faults0
-            why = view.update(p)
-            if log is not None:
-                if why is None:
-                    log.write(time.monotonic() - t0, p)
-                else:
-                    log.write_flagged(time.monotonic() - t0, p, why)
-            if why is None:
-                if faults0 is None:
-                    faults0 = int(p["faults"])
-                check_faults(p, faults0, started=started, where="monitor")
-
-        try:
-            while True:
-                now = time.monotonic()
-                if args.duration is not None and now - t0 >= args.duration:
-                    # Drain what has already arrived: those frames are part of the run.
-                    link.drain()
-                    while link.queue:
-                        p = link.queue.popleft()
-                        if p.name == "TELEMETRY":
-                            handle(p)
-                    break
-                wait = None
-                if args.duration is not None:
-                    wait = max(min(link.rx_timeout_s, t0 + args.duration - now), 0.01)
-                try:
-                    p = link.telemetry(wait)
-                except LinkTimeout:
-                    if (args.duration is not None and time.monotonic() - t0 >= args.duration
-                            and time.monotonic() - link.last_rx_s < link.rx_timeout_s):
-                        continue            # the run ended while waiting: drain, then stop
-                    if tty:
-                        sys.stdout.write("\n")
-                    raise
-                handle(p)
-                now = time.monotonic()
-                if now >= next_draw:
-                    if tty:
-                        sys.stdout.write("\x1b[H\x1b[J" + "\n".join(view.lines()) + "\n")
-                    else:
-                        sys.stdout.write(view.line() + "\n")
-                    sys.stdout.flush()
-                    next_draw = now + (REFRESH_S if tty else LINE_S)
-        except KeyboardInterrupt:
-            pass
-    except UserError as exc:
-        error = exc
-    finally:
-        # STOP first (the run we started ends with us: motors to zero), then the log.
-        if guard is not None:
-            guard.__exit__(None, None, None)
-        if log is not None:
-            try:
-                log.close()
-            except UserError as exc:
-                error = error or exc
-        link.close()
-    d = link.decoder
-    print(f"monitor: {view.frames} telemetry frames in {time.monotonic() - t0:.1f} s, "
-          f"{view.link_summary()}; host decoder errors: {d.crc_errors} crc, {d.malformed} "
-          f"malformed, {d.overruns} overrun" + (f"; logged {log.rows} rows to {args.log}" if log
-                                                 else "")
-          + (f" ({log.flagged} impossible frames as '# impossible frame' comments)"
-             if log is not None and log.flagged else ""),
-          file=sys.stderr)
-    if error is not None:
-        raise error
+    T.monitor(A.options(T.MonitorOptions, args))
     return 0
 
 
-# ---- plot -------------------------------------------------------------------------------------
-
-PLOT_COLUMNS = ("tick", "state", "faults", "pose_fb_x_m", "pose_fb_y_m", "pose_fb_phi_rad",
-                "pose_ref_x_m", "pose_ref_y_m", "pose_ref_phi_rad", "pose_odo_x_m",
-                "pose_odo_y_m", "pose_odo_phi_rad", "e_x_m", "e_y_m", "e_phi_rad", "v_m_s",
-                "w_rad_s", "v_ref_m_s", "w_ref_rad_s", "wheel_r_rad_s", "wheel_l_rad_s",
-                "yaw_rad", "mag_yaw_rad", "gyro_yaw_rad", "control_ran")
-
-
-def imu_dt_s(config) -> float:
-    from codegen.tomlcompat import tomllib
-
-    try:
-        return float(tomllib.loads(Path(config).read_text())["rates"]["imu_dt_s"])
-    except (OSError, KeyError, ValueError, tomllib.TOMLDecodeError):
-        return 0.02
-
-
-def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
-    """Figures of one telemetry log: xy, errors, velocities, yaw, faults. Returns the PNGs."""
-    from ..outfile import write_via_temp
-    from ..tools.plots import LOG_VALUE_LIMIT, PNG_KW, check_log_values, log_figures
-
-    d = read_csv(csv_path, PLOT_COLUMNS)
-    for w in check_log_values(d, PLOT_COLUMNS, csv_path):
-        print(w, file=sys.stderr)
-    for c in PLOT_COLUMNS:              # out-of-range values are not drawn (they were warned)
-        v = d[c]
-        v[np.isfinite(v) & (np.abs(v) > LOG_VALUE_LIMIT)] = np.nan
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
-    stem = Path(csv_path).stem
-
-    def save(fig, p):   # whole PNG or none: a temporary in the folder, renamed when complete
-        write_via_temp(p, lambda tmp: fig.savefig(tmp, dpi=110, format="png", pil_kwargs=PNG_KW))
-
-    return log_figures(d, out, stem, stem, dt_s, save=save)
-
-
 def run_plot(args) -> int:
-    out = args.out or str(Path(args.csv).with_suffix("")) + "_plots"
-    paths = plot_log(args.csv, out, imu_dt_s(args.config))
-    for p in paths:
+    for p in T.plot(args.csv, args.out, args.config):
         print(f"wrote {p}")
     return 0
 
@@ -388,20 +31,21 @@ def register(subparsers):
         "the port cannot be opened, the firmware speaks another protocol, the device stops "
         "answering, the log cannot be written (the robot is stopped first) or the firmware "
         "reports a LINK fault (or, for a run started here, any fault).")
-    add_link_args(p)
+    A.add_link_args(p)
     p.add_argument("--log", metavar="FILE.csv", help="write every telemetry frame to this CSV")
-    p.add_argument("--duration", type=positive, metavar="S",
+    p.add_argument("--duration", type=A.positive, metavar="S",
                    help="stop after S seconds (default: until Ctrl-C)")
     run = p.add_argument_group("run control (applied in this order before monitoring)")
     run.add_argument("--reset-fault", action="store_true", help="clear latched faults")
-    run.add_argument("--feedback", choices=("odometry", "gm", "agm", "truth", "ekf"),
-                     help="select the feedback (ekf: the fused odometry + inertial pose filter)")
-    run.add_argument("--controller", choices=("lqr", "klancar"), help="select the controller")
+    A.add_feedback_arg(run, default=None, help_="select the feedback: " + " | ".join(
+        A.E.FEEDBACKS) + " (ekf: the fused odometry + inertial pose filter)")
+    A.add_controller_arg(run, default=None, help_="select the controller: "
+                         + " | ".join(A.E.CONTROLLERS))
     run.add_argument("--reinit", action="store_true",
                      help="re-initialise the estimate at the trajectory's start pose (or the "
                           "origin): place the robot there first")
-    run.add_argument("--trajectory", metavar="NAME",
-                     help="load a trajectory of the config (l-curves, square, s-curve, ...)")
+    A.add_scenario_arg(run, default=None,
+                       help_="load a trajectory of the config (l-curves, square, s-curve, ...)")
     run.add_argument("--start", action="store_true",
                      help="start the run and keep the link alive (a HEARTBEAT every "
                           "link.heartbeat_s); it is stopped when the monitor ends, however it "
@@ -420,7 +64,6 @@ def register(subparsers):
         "estimate, tracking errors, velocity commands, yaw estimates, faults and state over time.")
     q.add_argument("csv", metavar="FILE.csv", help="telemetry log written by monitor --log")
     q.add_argument("--out", metavar="DIR", help="output folder (default: FILE_plots next to the log)")
-    q.add_argument("--config", metavar="FILE", default=str(ROOT / "codegen" / "robot.toml"),
-                   help="robot.toml for the sample period rates.imu_dt_s")
+    A.add_config_arg(q, str(T.DEFAULT_CONFIG), "robot.toml for the sample period rates.imu_dt_s")
     q.set_defaults(func=run_plot)
     return p

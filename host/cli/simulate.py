@@ -1,12 +1,12 @@
-"""`simulate` (one closed-loop run of chapter 6) and `report` (every run, figures, report.md)."""
+"""`python -m host simulate` and `python -m host report`: the argparse side; the work is
+host.tools.simulate (callable without argparse)."""
 from __future__ import annotations
 
 import argparse
 import json
-import math
-import sys
 
-from host.errors import UserError
+from ..tools import simulate as T
+from . import _common as A
 
 SIM_EPILOG = """\
 The plant is the unicycle (2.4) with a first-order wheel lag; the sensors are the gyro,
@@ -24,7 +24,7 @@ sample, plain CSV with a header, so `python -m host replay FILE.csv` runs on it:
   gx,gy,gz ax,ay,az   rad/s, m/s^2: raw (before the config's [calibration]), IMU axes
   mx,my,mz            uT, raw (hard/soft iron of [sim.magnetometer] included)
   qw,qx,qy,qz         truth, unit quaternion IMU -> nav; nav is NWU: x = magnetic north,
-                      y west, z up (the frame of host/baselines.py)
+                      y west, z up (the frame of host/tools/baselines.py)
   x_m,y_m,z_m         truth position in nav, m (z_m = 0 on a level floor)
   yaw                 truth, rad: the Z-Y-X yaw of q (= the plant heading on a level floor)
   movement            1 while the reference trajectory runs, 0 in the sim.tail_s after it
@@ -39,9 +39,9 @@ Mahony, gyro-only, magnetometer-only) on the same sensor streams, then writes DI
 DIR/metrics.json and the figures (Figs. 19-30 and 40) as PNG."""
 
 
+
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", metavar="FILE", default=None,
-                   help="config file (default: codegen/robot.toml)")
+    A.add_config_arg(p)
     p.add_argument("--seed", type=int, default=None, metavar="N",
                    help="noise seed (default: sim.seed of the config)")
 
@@ -52,15 +52,12 @@ def register(sub) -> None:
         description="Closed-loop simulation of the thesis experiments (chapter 6): plant, "
         "sensor models and disturbances around the C core (or its float64 reference).",
         epilog=SIM_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenario", default="l-curves", metavar="NAME",
-                   help="a trajectory of the config: l-curves | square | s-curve (the "
-                   "thesis's) | figure-eight | s-curve-fast | l-curves-exp (6.2's experiment) "
-                   "(default l-curves)")
-    p.add_argument("--controller", default="lqr", metavar="NAME",
-                   help="lqr | klancar (default lqr)")
-    p.add_argument("--feedback", default="agm", metavar="NAME",
-                   help="odometry | gm | agm | truth | ekf: the pose the controller uses "
-                   "(default agm: odometry + gyro/magnetometer yaw + accelerometer)")
+    A.add_scenario_arg(p, help_="a trajectory of the config: l-curves | square | s-curve (the "
+                       "thesis's) | figure-eight | s-curve-fast | l-curves-exp (6.2's experiment) "
+                       "(default l-curves); --trajectory is the same")
+    A.add_controller_arg(p)
+    A.add_feedback_arg(p, help_=" | ".join(A.E.FEEDBACKS) + ": the pose the controller uses "
+                       "(default agm: odometry + gyro/magnetometer yaw + accelerometer)")
     p.add_argument("--engine", default="core", metavar="NAME",
                    help="core (C core via cffi, default) | reference (float64 NumPy)")
     p.add_argument("--disturbance-set", metavar="NAME", default=None, dest="disturbance_set",
@@ -68,7 +65,7 @@ def register(sub) -> None:
                    "[sim.disturbance_sets.NAME] (pushes of several sizes, durations and profiles)")
     p.add_argument("--estimator", metavar="NAME", default=None,
                    help="the core's attitude estimator: "
-                   f"{' | '.join(_estimator_names())} (default: the config's)")
+                   f"{' | '.join(T.estimator_names())} (default: the config's)")
     p.add_argument("--log", metavar="FILE.csv", default=None,
                    help="write the raw sensor stream fed to the core and the truth "
                    "(quaternion IMU -> nav NWU, position, yaw, movement) as CSV, see below")
@@ -93,108 +90,13 @@ def register(sub) -> None:
     r.set_defaults(func=run_report)
 
 
-def _estimator_names() -> tuple[str, ...]:
-    from host.sim.runner import estimator_names
-
-    return estimator_names()
-
-
-def check_run_args(args):
-    """The checks `simulate` and `pil` share: scenario, controller, feedback, seed, config and
-    --plot folder. Returns (sim config, plot folder or None); UserError on a bad value."""
-    from host.sim import config as C
-    from host.sim import runner as R
-
-    R.check_choice(args.controller, C.CONTROLLERS, "controller")
-    R.check_choice(args.feedback, C.FEEDBACKS, "feedback")
-    if args.seed is not None and args.seed < 0:
-        raise UserError(f"--seed must be >= 0, got {args.seed}")
-    cfg = C.load(args.config)
-    if getattr(args, "disturbance_set", None) is not None:
-        from host.sim.disturbances import apply_disturbance_set
-        cfg = apply_disturbance_set(cfg, args.disturbance_set)
-    R.check_choice(args.scenario, C.scenario_names(cfg), "scenario")
-    plot_dir = None
-    if args.plot is not None:
-        from host.tools.report import ensure_dir
-        plot_dir = ensure_dir(args.plot, "--plot")
-    return cfg, plot_dir
-
-
 def run_simulate(args) -> int:
-    from host.sim import metrics as M
-    from host.sim import runner as R
-
-    R.check_choice(args.engine, R.ENGINES, "engine")
-    R.estimator_overrides(args.estimator)              # unknown name: one line, exit 2
-    cfg, plot_dir = check_run_args(args)
-    log_path = _check_log_path(args.log)
-
-    def progress(frac: float) -> None:
-        if not args.json:
-            print(f"  {frac * 100:3.0f} %", file=sys.stderr, flush=True)
-
-    res = R.simulate(cfg, args.scenario, args.controller, args.feedback, engine=args.engine,
-                     seed=args.seed, estimator=args.estimator,
-                     progress=progress if args.engine == "reference" else None)
-    m = M.compute(res)
-    if args.estimator is not None:
-        m["estimator"] = args.estimator
-    if log_path is not None:
-        from host.sim import log as L
-        m["log"] = str(L.write_log(res, log_path))
-    if plot_dir is not None:
-        from host.tools import plots
-        m["plots"] = [str(p) for p in plots.run_figures(res, plot_dir)]
-    if args.json:
-        print(json.dumps(m))
-        return 0
-    print(f"{args.scenario}, {args.controller}, feedback {args.feedback}, engine {args.engine}, "
-          f"seed {res.seed}: {m['duration_s']:.1f} s simulated in {res.wall_s:.3f} s")
-    if cfg.sloped:
-        print(f"  on a {math.degrees(cfg.slope_angle_rad):g} deg slope rising towards nav "
-              f"{math.degrees(cfg.slope_direction_rad):g} deg (sim.slope)")
-    if cfg.motor_field_on:
-        k = cfg.motor_field_uT_per_rad_s
-        print(f"  motor field (sim.motor_field), uT per rad/s: right {k[:, 0].tolist()}, "
-              f"left {k[:, 1].tolist()}")
-    print("\n".join(M.summary_lines(m)))
-    for k in m["kicks"]:
-        print(f"  kick at {k['t']:5.1f} s: true {k['true_m']:.3f} m, detected "
-              f"{M.fmt(k['detected_m'])} m")
-    a = m["angular_disturbance"]
-    if a:
-        print(f"  turn at {a['t']:5.1f} s ({a['true_rad']:.2f} rad): heading estimate error "
-              f"after it {M.fmt(a['heading_estimate_error_after_rad'])} rad")
-    for p in m.get("plots", []):
-        print(f"  wrote {p}")
-    if log_path is not None:
-        print(f"  wrote {m['log']} ({len(res.t)} samples at {1.0 / cfg.imu_dt_s:g} Hz)")
+    m = T.simulate(A.options(T.SimulateOptions, args, quiet=args.json))
+    text = m.pop("text")
+    print(json.dumps(m) if args.json else "\n".join(text))
     return 0
 
 
-def _check_log_path(path):
-    """--log FILE: its folder must exist (checked before the run, so no work is lost)."""
-    if path is None:
-        return None
-    from pathlib import Path
-
-    p = Path(path)
-    if p.is_dir():
-        raise UserError(f"--log {p}: is a folder, expected a file name such as run.csv")
-    if not p.parent.is_dir():
-        raise UserError(f"--log {p}: folder {p.parent} does not exist")
-    return p
-
-
 def run_report(args) -> int:
-    from host.tools import report
-
-    from host.tools import report_sweep
-
-    if args.sweep not in report_sweep.LEVELS:
-        raise UserError(f"--sweep must be one of {', '.join(report_sweep.LEVELS)}, "
-                        f"got {args.sweep!r}")
-    report.build(args.config, args.out, args.seed)
-    report_sweep.append_to_report(args.config, args.out, args.sweep)
+    T.report(args.config, args.out, args.seed, args.sweep)
     return 0
