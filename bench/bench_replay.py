@@ -40,9 +40,12 @@ t0 = T()
 import numpy as np
 import host.__main__ as M
 M.build_parser()
-try:
+import os
+# by the tree's files, not by trying the import: the editable install of the "after" tree can
+# supply host.tools to an older tree whose host package has none
+if os.path.exists(os.path.join("host", "tools", "replay.py")):
     import host.tools.replay as R        # host layout of #12
-except ImportError:
+else:
     import host.cli_replay as R
 ti = T()
 new = hasattr(R, "LogReader")
