@@ -422,6 +422,9 @@ class LqrCfg:
     schedule_v_min_m_s: float = 0.02
     schedule_v_points: int = 5
     schedule_w_points: int = 9
+    # false: every w_r column holds the w_r = 0 design of its v_r (schedule over speed only);
+    # true: each grid point designed at its own (v_r, w_r) (the LTI model of an endless arc)
+    schedule_w: bool = False
 
 
 @dataclass(frozen=True)
@@ -567,7 +570,8 @@ def _limits(data: Mapping) -> LimitsCfg:
 def _lqr(data: Mapping) -> LqrCfg:
     t = require_table(data, "lqr")
     reject_unknown(t, ("q_diag", "r_diag", "v_r_m_s", "w_r_rad_s", "discrete", "schedule",
-                       "schedule_v_min_m_s", "schedule_v_points", "schedule_w_points"), "lqr")
+                       "schedule_v_min_m_s", "schedule_v_points", "schedule_w_points", "schedule_w"),
+                   "lqr")
     q = require_number_list(t, "q_diag", "lqr", length=3)
     for i, v in enumerate(q):
         if v < 0.0:
@@ -593,7 +597,9 @@ def _lqr(data: Mapping) -> LqrCfg:
                                      if "schedule_v_points" in t else 5),
                   schedule_w_points=(require_int(t, "schedule_w_points", "lqr", minimum=2,
                                                  maximum=32)
-                                     if "schedule_w_points" in t else 9))
+                                     if "schedule_w_points" in t else 9),
+                  schedule_w=(require_bool(t, "schedule_w", "lqr") if "schedule_w" in t
+                              else False))
 
 
 def _klancar(data: Mapping) -> KlancarCfg:

@@ -179,7 +179,23 @@ class LqrSchedule:
 
     v_m_s (nv,), w_rad_s (nw,): the grid, v from schedule_v_min_m_s to limits.v_max_m_s, w from
     -limits.w_max_rad_s to +limits.w_max_rad_s; K (nv, nw, 2, 3): the gain at each point, u =
-    u_r + K e as for the fixed gain. enabled: lqr.schedule.
+    u_r + K e as for the fixed gain. enabled: lqr.schedule. over_w: lqr.schedule_w.
+
+    What is scheduled. With over_w false (the default) every column of a row holds the design
+    at (v_r, 0): the schedule follows the speed only, which keeps the lateral loop of the fixed
+    design (Q, R of [lqr]) at each speed: K_y = sqrt(alpha_y / r_w), K_phi = sqrt(2 K_y v_r),
+    damping 1/sqrt(2) at every v_r, where the fixed gain's damping falls from 0.71 at 0.1 m/s
+    to 0.41 at 0.3 m/s. With over_w true each point is designed at its own w_r: the LTI model
+    (3.5) of a reference that turns at w_r forever, for which the LQR corrects the lateral
+    error through the speed (|K[0, 1]| about 4-6 for |w_r| >= 0.1 rad/s) and lets the frame's
+    rotation turn it into along-track error. That pays off only after about a quarter turn of
+    the reference (pi / (2 |w_r|): 16 s at 0.1 rad/s), longer than the arcs between the sign
+    changes of the test trajectories, and its speed corrections saturate at v_max (0.1 m/s of
+    headroom at 0.3 m/s): measured worse than the fixed gain on every S-curve (README).
+
+    Consistency with the fixed design: with schedule_v_min_m_s = lqr.v_r_m_s (0.1 m/s) and
+    lqr.w_r_rad_s = 0, the first row is the fixed gain, so at and below the thesis's speed
+    (every thesis trajectory, turning on the spot) the scheduled core runs the fixed gain.
 
     Loss of controllability: at v_r = w_r = 0 the error model (3.5) has rank 2 (the lateral
     error cannot be corrected by a standing reference), so no LQR gain exists there. The grid
@@ -194,6 +210,7 @@ class LqrSchedule:
     w_rad_s: np.ndarray
     K: np.ndarray
     discrete: bool
+    over_w: bool = False
 
     @property
     def inv_dv(self) -> float:
@@ -228,7 +245,8 @@ def _fast_gain(v_r: float, w_r: float, Q: np.ndarray, R: np.ndarray, discrete: b
 
 def design_schedule(cfg: LqrCfg, v_max_m_s: float, w_max_rad_s: float,
                     control_dt_s: float) -> LqrSchedule:
-    """The gain table of [lqr] schedule_* over the [limits] (see LqrSchedule)."""
+    """The gain table of [lqr] schedule_* over the [limits] (see LqrSchedule for what is
+    scheduled and why)."""
     if not cfg.schedule_v_min_m_s < v_max_m_s:
         raise ConfigError("lqr.schedule_v_min_m_s", f"must be < limits.v_max_m_s = "
                           f"{v_max_m_s:g}")
@@ -237,12 +255,15 @@ def design_schedule(cfg: LqrCfg, v_max_m_s: float, w_max_rad_s: float,
     Q = np.diag(np.asarray(cfg.q_diag, float))
     R = np.diag(np.asarray(cfg.r_diag, float))
     K = np.zeros((len(v), len(w), 2, 3))
+    dt = control_dt_s if cfg.discrete else None
     for i, vr in enumerate(v):
+        if not cfg.schedule_w:          # speed only: the (v_r, 0) design in every column
+            K[i, :] = _fast_gain(float(vr), 0.0, Q, R, cfg.discrete, dt)
+            continue
         for j, wr in enumerate(w):
-            K[i, j] = _fast_gain(float(vr), float(wr), Q, R, cfg.discrete,
-                                 control_dt_s if cfg.discrete else None)
+            K[i, j] = _fast_gain(float(vr), float(wr), Q, R, cfg.discrete, dt)
     return LqrSchedule(enabled=bool(cfg.schedule), v_m_s=v, w_rad_s=w, K=K,
-                       discrete=bool(cfg.discrete))
+                       discrete=bool(cfg.discrete), over_w=bool(cfg.schedule_w))
 
 
 def schedule_from_config(cfg, control_dt_s: float | None = None) -> LqrSchedule:

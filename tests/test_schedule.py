@@ -1,8 +1,9 @@
-"""LQR gain scheduling: the designed table against python-control's lqr at every grid point,
-the core's bilinear, clamped lookup (firmware/core/src/control.c) against SciPy's
-RegularGridInterpolator on that table, the loss of controllability at v_r = w_r = 0 handled by
-clamping (no division, finite gains for any input, NaN included), and lqr.schedule = false
-leaving the fixed-gain closed loop bit for bit as it was."""
+"""LQR gain scheduling: the designed table against python-control's lqr at every grid point
+(over speed only, lqr.schedule_w = false, and over (v_r, w_r)), the core's bilinear, clamped
+lookup (firmware/core/src/control.c) against SciPy's RegularGridInterpolator on that table, the
+loss of controllability at v_r = w_r = 0 handled by clamping (no division, finite gains for any
+input, NaN included), lqr.schedule = false leaving the fixed-gain closed loop bit for bit as it
+was, and the shipped schedule being the fixed gain bit for bit at the thesis's speed."""
 import math
 
 import control
@@ -27,29 +28,50 @@ def sched():
     return lqr.schedule_from_config(load_config())
 
 
-def test_table_equals_python_control_lqr_at_every_point(sched):
+@pytest.fixture(scope="module")
+def sched_w(tmp_path_factory):
+    """The table designed at every (v_r, w_r) (lqr.schedule_w = true)."""
+    return lqr.schedule_from_config(load_config(write_config(
+        tmp_path_factory.mktemp("sw"), {"lqr.schedule_w": True})))
+
+
+@pytest.mark.parametrize("over_w", [False, True])
+def test_table_equals_python_control_lqr_at_every_point(sched, sched_w, over_w):
     cfg = load_config()
+    tab = sched_w if over_w else sched
+    assert tab.over_w is over_w
     Q, Rm = np.diag(cfg.lqr.q_diag), np.diag(cfg.lqr.r_diag)
-    assert sched.v_m_s[0] == cfg.lqr.schedule_v_min_m_s
-    assert sched.v_m_s[-1] == cfg.limits.v_max_m_s
-    assert sched.w_rad_s[0] == -cfg.limits.w_max_rad_s and sched.w_rad_s[-1] == cfg.limits.w_max_rad_s
-    for i, v in enumerate(sched.v_m_s):
-        for j, w in enumerate(sched.w_rad_s):
-            A, B = lqr.error_model(v, w)
+    assert tab.v_m_s[0] == cfg.lqr.schedule_v_min_m_s
+    assert tab.v_m_s[-1] == cfg.limits.v_max_m_s
+    assert tab.w_rad_s[0] == -cfg.limits.w_max_rad_s and tab.w_rad_s[-1] == cfg.limits.w_max_rad_s
+    for i, v in enumerate(tab.v_m_s):
+        for j, w in enumerate(tab.w_rad_s):
+            A, B = lqr.error_model(v, w if over_w else 0.0)
             K, _, _ = control.lqr(A, B, Q, Rm)
-            np.testing.assert_allclose(sched.K[i, j], K, rtol=1e-6, atol=1e-9)
-    # at the thesis's operating point the schedule reproduces the fixed design
-    fixed = lqr.design_lqr(0.1, 0.0, cfg.lqr.q_diag, cfg.lqr.r_diag).K
-    i = int(np.argmin(abs(sched.v_m_s - 0.1)))
-    j = int(np.argmin(abs(sched.w_rad_s)))
-    if abs(sched.v_m_s[i] - 0.1) < 1e-12 and abs(sched.w_rad_s[j]) < 1e-12:
-        np.testing.assert_allclose(sched.K[i, j], fixed, rtol=1e-6)
+            np.testing.assert_allclose(tab.K[i, j], K, rtol=1e-6, atol=1e-9)
+    # over w_r the LQR corrects the lateral error through the speed (the reason it is off)
+    assert np.max(np.abs(sched_w.K[:, :, 0, 1])) > 4.0
+    assert np.max(np.abs(sched.K[:, :, 0, 1])) == 0.0
+
+
+def test_shipped_schedule_starts_at_the_fixed_design(sched):
+    """schedule_v_min_m_s = lqr.v_r_m_s, w_r = 0: the table's first row is the fixed gain, in
+    float32 as the headers carry it."""
+    cfg = load_config()
+    assert cfg.lqr.schedule_v_min_m_s == cfg.lqr.v_r_m_s and cfg.lqr.w_r_rad_s == 0.0
+    fixed = lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s).K
+    for j in range(len(sched.w_rad_s)):
+        np.testing.assert_array_equal(np.float32(sched.K[0, j]), np.float32(fixed))
+    # the lateral loop's damping stays 1/sqrt(2) over speed (fixed gain: falls with v_r)
+    for i, v in enumerate(sched.v_m_s):
+        ky, kphi = sched.K[i, 0, 1, 1], sched.K[i, 0, 1, 2]
+        assert kphi / (2.0 * math.sqrt(v * ky)) == pytest.approx(1 / math.sqrt(2), rel=1e-6)
 
 
 def _c_sched(sched):
     s = ffi.new("lqr_schedule_t *")
     sched_on = type(sched)(enabled=True, v_m_s=sched.v_m_s, w_rad_s=sched.w_rad_s, K=sched.K,
-                           discrete=sched.discrete)
+                           discrete=sched.discrete, over_w=sched.over_w)
     HS.fill(s, sched_on)
     return s, sched_on
 
@@ -60,7 +82,9 @@ def _c_gain(s, v, w):
     return np.array(list(K))
 
 
-def test_core_lookup_equals_scipy_interpolation(sched):
+@pytest.mark.parametrize("over_w", [False, True])
+def test_core_lookup_equals_scipy_interpolation(sched, sched_w, over_w):
+    sched = sched_w if over_w else sched
     s, on = _c_sched(sched)
     interp = RegularGridInterpolator((sched.v_m_s, sched.w_rad_s),
                                      sched.K.reshape(len(sched.v_m_s), len(sched.w_rad_s), 6))
@@ -77,7 +101,8 @@ def test_core_lookup_equals_scipy_interpolation(sched):
 @pytest.mark.parametrize("v,w", [(0.0, 0.0), (-0.3, 0.0), (0.0, 2.0), (5.0, -5.0),
                                  (float("nan"), 0.1), (0.1, float("nan")),
                                  (float("inf"), float("-inf"))])
-def test_outside_the_grid_and_at_standstill_the_gain_is_clamped(sched, v, w):
+def test_outside_the_grid_and_at_standstill_the_gain_is_clamped(sched_w, v, w):
+    sched = sched_w
     s, on = _c_sched(sched)
     got = _c_gain(s, v, w)
     assert np.all(np.isfinite(got))
@@ -103,8 +128,12 @@ def test_schedule_false_is_the_fixed_gain_bit_for_bit(tmp_path):
     a = R.simulate(base, "square", "lqr", "agm", seed=2)
     b = R.simulate(off, "square", "lqr", "agm", seed=2)
     np.testing.assert_array_equal(a.rec, b.rec)
-    # and scheduling on changes the loop, and the float64 reference follows the core
+    # the shipped schedule is the fixed gain at the thesis's 0.1 m/s (also turning on the spot
+    # and standing at the end: below v_min the first row), so the square does not change
     on = C.load(write_config(tmp_path, {"lqr.schedule": True}, name="on.toml"))
+    c = R.simulate(on, "square", "lqr", "agm", seed=2)
+    np.testing.assert_array_equal(a.rec, c.rec)
+    # at speed scheduling changes the loop, and the float64 reference follows the core
     core = R.simulate(on, "figure-eight", "lqr", "truth", seed=2)
     ref = R.simulate(on, "figure-eight", "lqr", "truth", seed=2, engine="reference")
     fixed = R.simulate(base, "figure-eight", "lqr", "truth", seed=2)
@@ -112,6 +141,30 @@ def test_schedule_false_is_the_fixed_gain_bit_for_bit(tmp_path):
     np.testing.assert_allclose(core.truth[:, :2], ref.truth[:, :2], atol=2e-3)
     assert M.compute(core)["rms_tracking_error_m"] == pytest.approx(
         M.compute(ref)["rms_tracking_error_m"], abs=2e-3)
+
+
+def test_any_table_within_the_compiled_capacity_is_used(sched):
+    """6 x 7 points (more speeds than the header's 5, fewer turn rates than its 9) fit the
+    5 x 9 capacity: the core interpolates them instead of falling back to the fixed gain."""
+    cfg = load_config()
+    v = np.linspace(0.1, 0.4, 6)
+    w = np.linspace(-0.8, 0.8, 7)
+    Q, Rm = np.diag(cfg.lqr.q_diag), np.diag(cfg.lqr.r_diag)
+    K = np.array([[lqr._fast_gain(float(a), float(b), Q, Rm, False, None) for b in w]
+                  for a in v])
+    tab = type(sched)(enabled=True, v_m_s=v, w_rad_s=w, K=K, discrete=False, over_w=True)
+    prm = ffi.new("control_params_t *")
+    lib.control_default_params(prm)
+    prm.kind = lib.CONTROLLER_LQR
+    HS.fill(prm.sched, tab)
+    out = ffi.new("control_output_t *")
+    ref, pose = ffi.new("float[3]", [1.0, 0.5, 0.2]), ffi.new("float[3]", [0.99, 0.495, 0.19])
+    for vr, wr in [(0.13, 0.33), (0.37, -0.5), (0.25, 0.0)]:
+        lib.control_step(prm, ref, vr, wr, pose, out)
+        e = np.array(list(out.e), float)
+        want = np.array([vr * math.cos(e[2]), wr]) + HS.gain(tab, vr, wr) @ e
+        want = np.clip(want, [-prm.v_max_m_s, -prm.w_max_rad_s], [prm.v_max_m_s, prm.w_max_rad_s])
+        np.testing.assert_allclose([out.v_m_s, out.w_rad_s], want, rtol=1e-5, atol=1e-6)
 
 
 def test_a_table_larger_than_the_core_holds_is_a_user_error(tmp_path):

@@ -1,8 +1,11 @@
 """The scheduled LQR step on the emulated Cortex-M4F (QEMU mps2-an386) against the host cffi
 build of the core: control_step with the generated gain table switched on, and the looked-up
 gain itself, bit for bit over random operating points, the standstill, outside the grid and
-NaN. (The replay firmware of tests/test_qemu.py runs the config's lqr.schedule, false in the
-shipped config, so it does not exercise the table.) Skipped without the ARM toolchain/QEMU."""
+NaN, for the shipped table (over speed only) and one designed over (v_r, w_r)
+(lqr.schedule_w = true, headers rendered by `python -m codegen --out`), whose turn-rate
+interpolation is not trivial. (The replay firmware of tests/test_qemu.py runs the config's
+lqr.schedule, false in the shipped config, so it does not exercise the table.) Skipped without
+the ARM toolchain/QEMU."""
 import re
 import shutil
 import subprocess
@@ -40,10 +43,17 @@ def inputs(n: int) -> np.ndarray:
     return x
 
 
-def host_words(x: np.ndarray) -> list[list[int]]:
+def host_words(x: np.ndarray, sched=None) -> list[list[int]]:
+    """The host build's outputs; sched: a codegen LqrSchedule to use instead of the table the
+    host core was compiled with."""
     prm = ffi.new("control_params_t *")
     lib.control_default_params(prm)
     prm.kind = lib.CONTROLLER_LQR
+    if sched is not None:
+        from dataclasses import replace
+
+        from host import schedule as HS
+        HS.fill(prm.sched, replace(sched, enabled=True))
     prm.sched.enabled = 1
     out = ffi.new("control_output_t *")
     K = ffi.new("float[6]")
@@ -61,7 +71,27 @@ def host_words(x: np.ndarray) -> list[list[int]]:
     return rows
 
 
-def test_scheduled_control_step_is_bit_identical_on_cortex_m4f(tmp_path):
+def _table(kind: str, tmp_path: Path):
+    """(include folder of the generated headers, the LqrSchedule or None for the shipped one)."""
+    if kind == "shipped":
+        return ROOT / "firmware" / "generated", None
+    import sys
+
+    from codegen import lqr
+    from codegen.config import load_config
+    from sim_helpers import write_config
+
+    cfg_path = write_config(tmp_path, {"lqr.schedule_w": True})
+    gen = tmp_path / "generated"
+    r = subprocess.run([sys.executable, "-m", "codegen", "--config", str(cfg_path), "--out",
+                        str(gen)], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return gen, lqr.schedule_from_config(load_config(cfg_path))
+
+
+@pytest.mark.parametrize("kind", ["shipped", "over-w"])
+def test_scheduled_control_step_is_bit_identical_on_cortex_m4f(tmp_path, kind):
+    gen, sched = _table(kind, tmp_path)
     x = inputs(1500)
     rows = ",\n".join("{" + ", ".join(f"0x{int(v):08x}u" for v in r.view(np.uint32)) + "}"
                       for r in x)
@@ -72,7 +102,7 @@ def test_scheduled_control_step_is_bit_identical_on_cortex_m4f(tmp_path):
     elf = tmp_path / "control.elf"
     fw = HERE / "qemu_fwmath"
     cmd = ["arm-none-eabi-gcc", *ARM_FLAGS, f"-I{core / 'include'}",
-           f"-I{ROOT / 'firmware' / 'generated'}", f"-I{tmp_path}", "-nostdlib", "-T",
+           f"-I{gen}", f"-I{tmp_path}", "-nostdlib", "-T",
            str(fw / "link.ld"), str(fw / "startup.S"), str(HERE / "qemu_control" / "driver.c"),
            str(core / "src" / "control.c"), str(core / "src" / "fw_math.c"), "-lgcc",
            "-o", str(elf)]
@@ -87,7 +117,7 @@ def test_scheduled_control_step_is_bit_identical_on_cortex_m4f(tmp_path):
     assert "END" in text
     target = [[int(w, 16) for w in ln.split()] for ln in text.splitlines()
               if re.fullmatch(r"[0-9a-f]{8}( [0-9a-f]{8})*", ln)]
-    host = host_words(x)
+    host = host_words(x, sched)
     assert len(target) == len(host) == len(x)
     bad = [i for i, (t, h) in enumerate(zip(target, host)) if t != h]
     assert not bad, f"{len(bad)} of {len(x)} steps differ; first {bad[0]}: target " \
@@ -95,3 +125,5 @@ def test_scheduled_control_step_is_bit_identical_on_cortex_m4f(tmp_path):
     # the schedule was really in use: gains differ across operating points
     gains = {tuple(h[10:]) for h in host}
     assert len(gains) > 100
+    if sched is not None:       # and the turn rate mattered: K[0, 1] (v on e_y) is not zero
+        assert sum(1 for h in host if h[11] != 0) > 500

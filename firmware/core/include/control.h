@@ -16,7 +16,7 @@ typedef enum { CONTROLLER_LQR = 0, CONTROLLER_KLANCAR = 1 } controller_kind_t;
  * (v_r, w_r) outside the grid are clamped into it (see codegen/lqr.py LqrSchedule). */
 typedef struct {
     uint8_t enabled;
-    uint8_t nv, nw;             /* points in use, 2 .. LQR_SCHED_NV / LQR_SCHED_NW */
+    uint8_t nv, nw;             /* points in use, each >= 2, nv * nw <= LQR_SCHED_NV * NW */
     float v0_m_s, inv_dv_s_m;
     float w0_rad_s, inv_dw_s_rad;
     float K[LQR_SCHED_NV * LQR_SCHED_NW * 6];

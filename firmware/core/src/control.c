@@ -114,8 +114,9 @@ void control_step(const control_params_t *prm, const float pose_ref[3], float v_
          * reference's operating point (v_r, w_r), interpolated in the gain table. */
         float Ks[6];
         const float *K = prm->K;
+        /* any nv x nw table that fits the compiled capacity (the layout follows the nw in use) */
         if (prm->sched.enabled != 0u && prm->sched.nv >= 2u && prm->sched.nw >= 2u &&
-            prm->sched.nv <= LQR_SCHED_NV && prm->sched.nw <= LQR_SCHED_NW) {
+            (uint32_t)prm->sched.nv * prm->sched.nw <= (uint32_t)LQR_SCHED_NV * LQR_SCHED_NW) {
             control_scheduled_gain(&prm->sched, v_r_m_s, w_r_rad_s, Ks);
             K = Ks;
         }
