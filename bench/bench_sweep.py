@@ -36,6 +36,15 @@ def per_run(cfg, scenario: str, plant: str, runs: int) -> tuple[float, float, fl
     return float(res.t[-1]), (c1 - c0) / runs, (w1 - w0) / runs
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished children (the pool's workers)."""
+    import resource
+
+    a = resource.getrusage(resource.RUSAGE_SELF)
+    b = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
+
+
 def schedule_instructions(n_inputs: int = 40) -> float | None:
     """Instructions of one scheduled-gain lookup (control_scheduled_gain) on the emulated
     Cortex-M4F: the QEMU driver of tests/test_schedule_qemu.py under `-singlestep -d
@@ -118,24 +127,46 @@ def main() -> int:
     seeds = max(1, args.sweep_runs // 10)
     grid = ["yaw_kf.q=" + ",".join(f"{0.002 * (i + 1):g}" for i in range(10))]
     sw = S.build(None, "l-curves", "lqr", "agm", grid, [], None, 0, f"1-{seeds}")
+    ncpu = os.cpu_count() or 1
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"\nsweep scaling: {sw.n_runs} l-curves runs ({len(sw.settings)} settings x "
           f"{len(sw.seeds)} seeds), wall clock including process start-up of the pool")
-    print(f"{'workers':>7s} {'wall s':>8s} {'runs/s':>8s} {'speed-up':>9s} "
-          f"{'10,000 runs (min)':>18s}")
-    base = None
+    print(f"machine: {ncpu} cores, load average {load:.1f} before the sweep (a shared machine: "
+          "other jobs take cores, so these are lower bounds and speed-up past the idle cores "
+          "is not measurable here)")
+    print(f"{'workers':>7s} {'wall s':>8s} {'runs/s':>8s} {'runs/s/worker':>14s} "
+          f"{'speed-up':>9s} {'efficiency':>11s} {'10,000 runs (min)':>18s} "
+          f"{'CPU ms/run':>11s}")
+    one = None
+    cpu_runs = []
     for w in [int(x) for x in args.workers.split(",")]:
         tmp = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
         try:
+            c0 = _cpu()
             t0 = time.perf_counter()
             S.execute(sw, tmp / "out", workers=w, quiet=True)
             dt = time.perf_counter() - t0
+            cpu = (_cpu() - c0) / sw.n_runs
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
-        base = base or dt
         rate = sw.n_runs / dt
-        print(f"{w:7d} {dt:8.2f} {rate:8.1f} {base / dt:9.2f} {10000 / rate / 60:18.1f}")
-    print("(speed-up beyond the core count of this machine is not expected; goal: 10,000 runs "
-          "< 5 min on 8 cores)")
+        if one is None:
+            one = rate / w
+        speed = rate / one
+        cpu_runs.append((w, cpu))
+        print(f"{w:7d} {dt:8.2f} {rate:8.1f} {rate / w:14.1f} {speed:9.2f} "
+              f"{speed / w:10.0%} {10000 / rate / 60:18.2f} {cpu * 1e3:11.2f}")
+    eight = 8 * one
+    print(f"extrapolated to 8 idle cores, linear from {one:.0f} runs/s per worker (wall): "
+          f"{eight:.0f} runs/s, 10,000 runs in {10000 / eight / 60:.2f} min "
+          f"({10000 / eight:.0f} s; goal < 5 min)")
+    worst = max(c for _, c in cpu_runs)
+    print(f"from CPU time (what other jobs on this machine do not distort): "
+          f"{', '.join(f'{c * 1e3:.2f} ms/run at {w}' for w, c in cpu_runs)} worker(s); "
+          f"at the worst of these, 8 cores do 10,000 runs in {10000 * worst / 8 / 60:.2f} min")
+    print("(the runs are independent and the workers share nothing but the result queue: CPU "
+          "per run that does not grow with the workers means linear scaling up to the idle "
+          "cores, which this shared 2-core machine could not show in wall time)")
     return 0
 
 

@@ -1,7 +1,8 @@
 """The sweep section of the report (`python -m host report --sweep reduced|full|none`):
 the thesis's Fig. 4 (Q-tuning on the square: tracking error against control effort over
-alpha_x, alpha_y) with its Pareto front and robustness map, and fixed LQR vs scheduled LQR vs
-Klancar on trajectories whose speed and curvature vary. Every number comes from
+alpha_x, alpha_y) with its Pareto front and robustness map, and fixed LQR vs the two scheduled
+LQR designs vs Klancar on trajectories whose speed and curvature vary (disturbed and, on the fast
+ones, undisturbed), with the scheduled gains and a verdict computed from the runs. Every number comes from
 `python -m host sweep` runs (host/sweep.py) under DIR/sweeps/, so the tables there are the
 report's sources. "reduced" (make's default) is a few seeds on a small grid; "full" the
 larger grid with 20 seeds.
@@ -17,11 +18,21 @@ LEVELS = ("none", "reduced", "full")
 
 FIG4 = {"reduced": (["lqr.q_diag[1]=10,50,200", "lqr.q_diag[0]=0.5,1,4"], "1-2"),
         "full": (["lqr.q_diag[1]=5,10,25,50,100,200", "lqr.q_diag[0]=0.25,0.5,1,2,4"], "1-20")}
-SCHED_SCENARIOS = ("figure-eight", "s-curve-fast", "l-curves")
+SCHED_SCENARIOS = ("figure-eight", "s-curve-fast", "s-curve", "l-curves")
+FAST = ("figure-eight", "s-curve-fast")          # "better on the fast trajectories"
 SCHED_FEEDBACKS = ("truth", "agm")
 SCHED_SEEDS = {"reduced": "1-2", "full": "1-20"}
-VARIANTS = (("fixed LQR", "lqr", "false"), ("scheduled LQR", "lqr", "true"),
-            ("Klancar", "klancar", "false"))
+# label, controller, grid (one setting each); the scheduled variants differ in lqr.schedule_w
+VARIANTS = (("fixed LQR", "lqr", []),
+            ("scheduled LQR (v_r)", "lqr", ["lqr.schedule=true", "lqr.schedule_w=false"]),
+            ("scheduled LQR (v_r, w_r)", "lqr", ["lqr.schedule=true", "lqr.schedule_w=true"]),
+            ("Klancar", "klancar", []))
+SCHEDULED = ("scheduled LQR (v_r)", "scheduled LQR (v_r, w_r)")
+# every [sim] disturbance on every scenario; none on the fast ones, which isolates the tracking
+CONDITIONS = (("disturbed", [], SCHED_SCENARIOS),
+              ("undisturbed", ["sim.kicks.enabled=false", "sim.angular_disturbance.enabled=false"],
+               FAST))
+SAME_PCT = 1.0          # paired median change within +-1 %: "no different"
 
 
 def _run(config, out: Path, scenario, controller, feedback, grid, seeds, workers, stream):
@@ -42,12 +53,35 @@ def _stat(table, setting: int | None = None) -> dict:
                   if d["rms_tracking_error_m"][i] is not None], float)
     eff = np.array([d["control_effort_rad_s"][i] for i in sel
                     if d["control_effort_rad_s"][i] is not None], float)
+    sat = np.array([d["saturated_fraction"][i] for i in sel
+                    if d["saturated_fraction"][i] is not None], float)
     div = sum(1 for i in sel if d["status"][i] != "ok")
     return {"n": len(sel), "bad": div,
             "median": float(np.median(x)) if len(x) else None,
             "p95": float(np.percentile(x, 95)) if len(x) else None,
             "worst": float(np.max(x)) if len(x) else None,
-            "effort": float(np.median(eff)) if len(eff) else None}
+            "effort": float(np.median(eff)) if len(eff) else None,
+            "saturated": float(np.median(sat)) if len(sat) else None,
+            "by_seed": {d["seed"][i]: d["rms_tracking_error_m"][i] for i in sel}}
+
+
+def paired(a: dict, b: dict) -> dict | None:
+    """b against a on the same seeds: relative change of the RMS error per seed, %, its median
+    and worst, and how many seeds b is worse by more than SAME_PCT (None: no common seed where
+    both ran)."""
+    rel = [100.0 * (b["by_seed"][s] / a["by_seed"][s] - 1.0) for s in a["by_seed"]
+           if a["by_seed"][s] and b["by_seed"].get(s) is not None]
+    if not rel:
+        return None
+    rel = np.array(rel)
+    return {"median_pct": float(np.median(rel)), "worst_pct": float(np.max(rel)),
+            "best_pct": float(np.min(rel)), "n_worse": int(np.sum(rel > SAME_PCT)),
+            "n": len(rel)}
+
+
+def verdict_word(pct: float) -> str:
+    return ("better than" if pct < -SAME_PCT else "worse than" if pct > SAME_PCT
+            else f"no different (within {SAME_PCT:g} %) from")
 
 
 def _f(v, nd=4) -> str:
@@ -59,22 +93,65 @@ def schedule_figure(results: dict, path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(SCHED_FEEDBACKS), figsize=(10, 4), sharey=False)
-    for ax, fb in zip(np.atleast_1d(axes), SCHED_FEEDBACKS):
-        width = 0.26
+    panels = [(cond, fb, scs) for cond, _, scs in CONDITIONS for fb in SCHED_FEEDBACKS]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 4), squeeze=False)
+    width = 0.8 / len(VARIANTS)
+    for ax, (cond, fb, scs) in zip(axes[0], panels):
         for k, (label, _, _) in enumerate(VARIANTS):
-            med = [results[(sc, fb, label)]["median"] or np.nan for sc in SCHED_SCENARIOS]
-            p95 = [results[(sc, fb, label)]["p95"] or np.nan for sc in SCHED_SCENARIOS]
-            xs = np.arange(len(SCHED_SCENARIOS)) + (k - 1) * width
+            med = np.array([results[(cond, sc, fb, label)]["median"] or np.nan for sc in scs])
+            p95 = np.array([results[(cond, sc, fb, label)]["p95"] or np.nan for sc in scs])
+            xs = np.arange(len(scs)) + (k - (len(VARIANTS) - 1) / 2) * width
             ax.bar(xs, med, width, label=label)
-            ax.errorbar(xs, med, yerr=[np.zeros(len(med)), np.array(p95) - np.array(med)],
-                        fmt="none", ecolor="k", capsize=2, lw=0.8)
-        ax.set_xticks(np.arange(len(SCHED_SCENARIOS)), SCHED_SCENARIOS)
+            ax.errorbar(xs, med, yerr=[np.zeros(len(med)), p95 - med], fmt="none", ecolor="k",
+                        capsize=2, lw=0.8)
+        ax.set_xticks(np.arange(len(scs)), scs, fontsize=8)
         ax.set_ylabel("RMS tracking error (m): median, bar to p95")
-        ax.set_title(f"feedback {fb}", fontsize=9)
+        ax.set_title(f"{cond}, feedback {fb}", fontsize=9)
         ax.grid(True, axis="y", alpha=0.3)
-    np.atleast_1d(axes)[0].legend(fontsize=7)
+    axes[0][0].legend(fontsize=7)
     fig.suptitle("Fixed vs scheduled LQR vs Klancar over seeds", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def gain_figure(config, path: Path) -> Path:
+    """The scheduled gains over the grid, both designs, beside the fixed gain: K_vy (speed on
+    lateral error), K_wy and K_wphi (turn rate on lateral and heading error) against w_r, one
+    line per v_r of the grid."""
+    import dataclasses
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from codegen import lqr
+    from codegen.config import load_config
+
+    cfg = load_config(config)
+    fixed = lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s).K
+    tabs = {}
+    for over_w in (False, True):
+        c = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, schedule_w=over_w))
+        tabs[over_w] = lqr.schedule_from_config(c)
+    entries = (((0, 1), "K_vy (m/s per m)"), ((1, 1), "K_wy (rad/s per m)"),
+               ((1, 2), "K_wphi (rad/s per rad)"))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    cmap = plt.get_cmap("viridis")
+    for ax, ((r, c), name) in zip(axes, entries):
+        for over_w, ls in ((False, "-"), (True, "--")):
+            t = tabs[over_w]
+            for i, v in enumerate(t.v_m_s):
+                ax.plot(t.w_rad_s, t.K[i, :, r, c], ls, color=cmap(i / max(1, len(t.v_m_s) - 1)),
+                        lw=1.2, label=f"v_r {v:.3g} m/s" if not over_w else None)
+        ax.axhline(fixed[r, c], color="k", lw=0.8, ls=":", label="fixed gain")
+        ax.set_xlabel("w_r (rad/s)")
+        ax.set_title(name, fontsize=9)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=6)
+    fig.suptitle("Scheduled LQR gains: solid over v_r only (lqr.schedule_w = false), dashed "
+                 "designed at each (v_r, w_r)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -118,45 +195,75 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
                       for i in front) + ".", ""]
 
     print("report: sweep section: fixed vs scheduled LQR vs Klancar", file=stream)
+    seeds = SCHED_SEEDS[level]
     results = {}
-    for sc in SCHED_SCENARIOS:
-        for fb in SCHED_FEEDBACKS:
-            for label, ctl, sched in VARIANTS:
-                name = f"sched-{level}-{sc}-{fb}-{ctl}-{sched}"
-                t = _run(config, root / name, sc, ctl, fb, [f"lqr.schedule={sched}"],
-                         SCHED_SEEDS[level], workers, stream)
-                results[(sc, fb, label)] = _stat(t)
+    for cond, cgrid, scs in CONDITIONS:
+        for sc in scs:
+            for fb in SCHED_FEEDBACKS:
+                for label, ctl, vgrid in VARIANTS:
+                    tag = label.replace(" ", "_").translate(str.maketrans("", "", "(),"))
+                    t = _run(config, root / f"sched-{level}-{cond}-{sc}-{fb}-{tag}", sc, ctl, fb,
+                             vgrid + cgrid, seeds, workers, stream)
+                    results[(cond, sc, fb, label)] = _stat(t)
     fig = schedule_figure(results, out / f"schedule_compare_{level}.png")
+    gfig = gain_figure(config, out / "schedule_gains.png")
     L += ["### Gain scheduling", "",
           "LQR designed at one operating point (v_r = 0.1 m/s, w_r = 0: the thesis) against "
-          "LQR gains scheduled over (v_r, w_r) (`lqr.schedule = true`, the table of "
-          "codegen/lqr.py interpolated by the core each control step) and Klancar, with every "
-          f"disturbance of [sim], seeds {SCHED_SEEDS[level]}. figure-eight: a lemniscate at "
+          "LQR gains scheduled by codegen/lqr.py and interpolated by the core each control step "
+          "(`lqr.schedule = true`): over the speed only (`lqr.schedule_w = false`, the default: "
+          "the w_r = 0 design of each v_r, the fixed gain at and below 0.1 m/s) and designed at "
+          "each (v_r, w_r) (`lqr.schedule_w = true`), and Klancar. Every variant has the same "
+          "feedforward u_r (2.18); only the feedback gain differs. figure-eight: a lemniscate at "
           "0.35 m/s, |w_r| up to 0.69 rad/s; s-curve-fast: the S-curve at 0.3 m/s, 0.3 rad/s; "
-          "l-curves: the thesis's slow run.", "", f"![scheduling]({fig.relative_to(out)})", "",
-          "| scenario | feedback | controller | RMS error median (m) | p95 (m) | worst (m) | "
-          "effort (rad/s) | diverged |", "|---|---|---|---|---|---|---|---|"]
-    for sc in SCHED_SCENARIOS:
-        for fb in SCHED_FEEDBACKS:
-            for label, _, _ in VARIANTS:
-                s = results[(sc, fb, label)]
-                L.append(f"| {sc} | {fb} | {label} | {_f(s['median'])} | {_f(s['p95'])} | "
-                         f"{_f(s['worst'])} | {_f(s['effort'], 3)} | {s['bad']}/{s['n']} |")
-    L += ["", "Verdict (computed from the table above, not written in advance):", ""]
-    for sc in SCHED_SCENARIOS:
-        for fb in SCHED_FEEDBACKS:
-            a = results[(sc, fb, "fixed LQR")]["median"]
-            b = results[(sc, fb, "scheduled LQR")]["median"]
-            if a is None or b is None:
-                L.append(f"- {sc}, {fb}: a variant diverged on every seed")
-                continue
-            rel = (b - a) / a * 100.0
-            word = ("better than" if rel < -1.0 else "worse than" if rel > 1.0
-                    else "no different (within 1 %) from")
-            ra, rb = results[(sc, fb, "fixed LQR")], results[(sc, fb, "scheduled LQR")]
-            L.append(f"- {sc}, {fb}: scheduled LQR is {word} fixed LQR "
-                     f"({_f(b)} vs {_f(a)} m median, {rel:+.1f} %; not ok: "
-                     f"{rb['bad']}/{rb['n']} vs {ra['bad']}/{ra['n']} runs)")
+          "s-curve and l-curves: the thesis's slow runs. Disturbed: every disturbance of [sim] "
+          "(the 0.5 rad turn at 10 s, the kicks at 20 s and 30 s; on s-curve-fast the 20 s kick "
+          "lands as the trajectory ends, when no controller drives any more: that kick alone makes "
+          "an RMS of about 0.14 m over the run for every variant). Undisturbed: kicks and turn "
+          "off. "
+          f"Seeds {seeds}.", "", f"![gains]({gfig.relative_to(out)})", "",
+          f"![scheduling]({fig.relative_to(out)})", "",
+          "| condition | scenario | feedback | controller | RMS error median (m) | p95 (m) | "
+          "worst (m) | effort (rad/s) | saturated | not ok |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
+    for cond, _, scs in CONDITIONS:
+        for sc in scs:
+            for fb in SCHED_FEEDBACKS:
+                for label, _, _ in VARIANTS:
+                    r = results[(cond, sc, fb, label)]
+                    L.append(f"| {cond} | {sc} | {fb} | {label} | {_f(r['median'])} | "
+                             f"{_f(r['p95'])} | {_f(r['worst'])} | {_f(r['effort'], 3)} | "
+                             f"{_f(r['saturated'], 3)} | {r['bad']}/{r['n']} |")
+    L += ["", "Verdict (computed from the runs above, not written in advance; paired: the "
+          "change of the RMS error seed by seed):", ""]
+    goal = {name: {"no_worse": True, "better_fast": True} for name in SCHEDULED}
+    for cond, _, scs in CONDITIONS:
+        for sc in scs:
+            for fb in SCHED_FEEDBACKS:
+                a = results[(cond, sc, fb, "fixed LQR")]
+                for name in SCHEDULED:
+                    b = results[(cond, sc, fb, name)]
+                    pr = paired(a, b)
+                    if pr is None or a["bad"] or b["bad"]:
+                        L.append(f"- {cond} {sc}, {fb}: {name}: runs not ok (fixed "
+                                 f"{a['bad']}/{a['n']}, scheduled {b['bad']}/{b['n']})")
+                        goal[name]["no_worse"] = goal[name]["better_fast"] = False
+                        continue
+                    word = verdict_word(pr["median_pct"])
+                    L.append(f"- {cond} {sc}, {fb}: {name} is {word} fixed LQR "
+                             f"({_f(b['median'])} vs {_f(a['median'])} m median; paired "
+                             f"{pr['median_pct']:+.1f} %, seeds from {pr['best_pct']:+.1f} to "
+                             f"{pr['worst_pct']:+.1f} %, worse by > {SAME_PCT:g} % on "
+                             f"{pr['n_worse']}/{pr['n']})")
+                    if pr["median_pct"] > SAME_PCT:
+                        goal[name]["no_worse"] = False
+                    if sc in FAST and not pr["median_pct"] < -SAME_PCT:
+                        goal[name]["better_fast"] = False
+    L += ["", "Against the goal \"no worse than fixed LQR anywhere on the sweep and better on "
+          "the fast trajectories\" (paired median, +-1 %):", ""]
+    for name in SCHEDULED:
+        g = goal[name]
+        L.append(f"- {name}: no worse anywhere: {'met' if g['no_worse'] else 'NOT met'}; "
+                 f"better on every fast case: {'met' if g['better_fast'] else 'NOT met'}")
     L.append("")
     return "\n".join(L)
 

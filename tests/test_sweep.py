@@ -2,6 +2,7 @@
 local workers and a test-started 2-worker Dask cluster, resume after an interruption, bad keys
 and values refused before any run, diverged and failed runs as rows, summary statistics against
 numpy on the table, and the argument parsers."""
+import io
 import json
 import os
 import subprocess
@@ -176,6 +177,10 @@ def test_dask_cluster_gives_the_same_table(tmp_path):
         assert r.returncode == 0, r.stderr
         with distributed.Client(cluster) as c:
             assert len(c.scheduler_info()["workers"]) == 2
+            # the runs happened in the cluster's worker processes (each keeps the configs of
+            # the settings it ran), not in the sweep command's own process
+            ran = c.run(lambda: len(__import__("host.sweep", fromlist=["_"])._CFG_CACHE))
+            assert sum(ran.values()) >= 1, ran
     assert _table(tmp_path / "dask") == _table(tmp_path / "local")
     bad = _sweep(tmp_path / "nowhere", *args, "--dask", "tcp://127.0.0.1:9")
     assert bad.returncode == 2 and "cannot reach" in bad.stderr
@@ -230,3 +235,41 @@ def test_estimator_choice_reaches_the_runs(tmp_path):
     assert t["yaw_rmse_rad"][0] != t["yaw_rmse_rad"][1]
     r = _sweep(tmp_path / "bad", "--estimator", "nope")
     assert r.returncode == 2 and "estimator" in r.stderr
+
+
+@pytest.mark.slow
+def test_report_sweep_section_has_the_figures_and_a_verdict_computed_from_its_table(
+        tmp_path, monkeypatch):
+    """The report's sweep section on a tiny grid: Fig. 4, Pareto, robustness, the gain and the
+    comparison figures are written and linked, and every verdict line agrees with the medians
+    of the table above it (one seed, truth feedback: paired = ratio of medians)."""
+    import re
+
+    from host import report_sweep as RS
+
+    monkeypatch.setitem(RS.FIG4, "reduced", (["lqr.q_diag[1]=10,50", "lqr.q_diag[0]=1"], "1"))
+    monkeypatch.setitem(RS.SCHED_SEEDS, "reduced", "1")
+    monkeypatch.setattr(RS, "SCHED_FEEDBACKS", ("truth",))
+    monkeypatch.setattr(RS, "CONDITIONS", (
+        ("disturbed", [], ("s-curve-fast",)),
+        ("undisturbed", ["sim.kicks.enabled=false", "sim.angular_disturbance.enabled=false"],
+         ("s-curve-fast",))))
+    text = RS.section(None, tmp_path, "reduced", workers=1, stream=io.StringIO())
+    for png in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text):
+        assert (tmp_path / png).stat().st_size > 1000, png
+    assert {"Fig. 4", "Pareto", "robustness", "gains", "scheduling"} <= set(
+        re.findall(r"!\[([^\]]*)\]", text))
+    med = {}
+    for m in re.finditer(r"^\| (\w+) \| (s-curve-fast) \| truth \| ([^|]+) \| ([0-9.]+) \|",
+                         text, re.M):
+        med[(m.group(1), m.group(3).strip())] = float(m.group(4))
+    assert len(med) == 2 * len(RS.VARIANTS)
+    n = 0
+    for m in re.finditer(r"^- (\w+) s-curve-fast, truth: (.+?) is (better than|worse than|no "
+                         r"different \(within 1 %\) from) fixed LQR", text, re.M):
+        cond, name, word = m.groups()
+        rel = 100 * (med[(cond, name)] / med[(cond, "fixed LQR")] - 1)
+        assert word == RS.verdict_word(rel) or abs(abs(rel) - RS.SAME_PCT) < 0.2, (m.group(0), rel)
+        n += 1
+    assert n == 2 * len(RS.SCHEDULED)
+    assert text.count("no worse anywhere:") == len(RS.SCHEDULED)
