@@ -45,10 +45,11 @@ def _cpu() -> float:
     return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 
 
-def schedule_instructions(n_inputs: int = 40) -> float | None:
+def schedule_instructions(n_inputs: int = 40, kind: str = "shipped") -> float | None:
     """Instructions of one scheduled-gain lookup (control_scheduled_gain) on the emulated
     Cortex-M4F: the QEMU driver of tests/test_schedule_qemu.py under `-singlestep -d
-    exec,nochain`, executed PCs inside the function's address range, per call. None without
+    exec,nochain`, executed PCs inside the function's address range, per call. kind: "shipped"
+    (the generated table: over v_r only) or "over-w" (lqr.schedule_w = true). None without
     the ARM toolchain or QEMU."""
     import re
     import shutil as sh
@@ -64,6 +65,7 @@ def schedule_instructions(n_inputs: int = 40) -> float | None:
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-sched-"))
     try:
+        gen, _ = T._table(kind, tmp)
         x = T.inputs(n_inputs)
         rows = ",\n".join("{" + ", ".join(f"0x{int(v):08x}u" for v in r.view(np.uint32)) + "}"
                            for r in x)
@@ -71,7 +73,7 @@ def schedule_instructions(n_inputs: int = 40) -> float | None:
                                       f"IN_BITS[{len(x)}][8] = {{\n{rows}\n}};\n")
         core, fw, elf = root / "firmware" / "core", root / "tests" / "qemu_fwmath", tmp / "c.elf"
         subprocess.run(["arm-none-eabi-gcc", *T.ARM_FLAGS, f"-I{core / 'include'}",
-                        f"-I{root / 'firmware' / 'generated'}", f"-I{tmp}", "-nostdlib", "-T",
+                        f"-I{gen}", f"-I{tmp}", "-nostdlib", "-T",
                         str(fw / "link.ld"), str(fw / "startup.S"),
                         str(root / "tests" / "qemu_control" / "driver.c"),
                         str(core / "src" / "control.c"), str(core / "src" / "fw_math.c"),
@@ -118,9 +120,11 @@ def main() -> int:
     print("goal: l-curves with the C plant >= 20000x real time per core")
     ins = schedule_instructions()
     if ins is not None:
-        print(f"\nscheduled LQR gain lookup on the emulated Cortex-M4F: {ins:.0f} instructions "
-              "per control step (added to the control step's ~770 of `make bench`; budget "
-              "2,000)")
+        ins_w = schedule_instructions(kind="over-w")
+        print(f"\nscheduled LQR gain lookup on the emulated Cortex-M4F, per control step: "
+              f"{ins:.0f} instructions for the shipped table over v_r (lqr.schedule_w = false), "
+              f"{ins_w:.0f} for a table over (v_r, w_r) (added to the control step of `make "
+              "bench`, budget 2,000 instructions)")
 
     from host import sweep as S
 

@@ -178,11 +178,11 @@ class LqrSchedule:
     """LQR gains over a uniform grid of operating points (the core interpolates bilinearly).
 
     v_m_s (nv,), w_rad_s (nw,): the grid, v from schedule_v_min_m_s to limits.v_max_m_s, w from
-    -limits.w_max_rad_s to +limits.w_max_rad_s; K (nv, nw, 2, 3): the gain at each point, u =
+    -limits.w_max_rad_s to +limits.w_max_rad_s (over_w) or the single w_r = 0; K (nv, nw, 2, 3): the gain at each point, u =
     u_r + K e as for the fixed gain. enabled: lqr.schedule. over_w: lqr.schedule_w.
 
-    What is scheduled. With over_w false (the default) every column of a row holds the design
-    at (v_r, 0): the schedule follows the speed only, which keeps the lateral loop of the fixed
+    What is scheduled. With over_w false (the default) the table has one column (w_rad_s =
+    [0], nw = 1), the designs at (v_r, 0): the schedule follows the speed only, which keeps the lateral loop of the fixed
     design (Q, R of [lqr]) at each speed: K_y = sqrt(alpha_y / r_w), K_phi = sqrt(2 K_y v_r),
     damping 1/sqrt(2) at every v_r, where the fixed gain's damping falls from 0.71 at 0.1 m/s
     to 0.41 at 0.3 m/s. With over_w true each point is designed at its own w_r: the LTI model
@@ -218,6 +218,10 @@ class LqrSchedule:
 
     @property
     def inv_dw(self) -> float:
+        """1 / the w_r step; 0 for a one-column table (over v_r only), where the core does
+        not look at w_r."""
+        if len(self.w_rad_s) < 2:
+            return 0.0
         return 1.0 / float(self.w_rad_s[1] - self.w_rad_s[0])
 
 
@@ -251,15 +255,14 @@ def design_schedule(cfg: LqrCfg, v_max_m_s: float, w_max_rad_s: float,
         raise ConfigError("lqr.schedule_v_min_m_s", f"must be < limits.v_max_m_s = "
                           f"{v_max_m_s:g}")
     v = np.linspace(cfg.schedule_v_min_m_s, v_max_m_s, cfg.schedule_v_points)
-    w = np.linspace(-w_max_rad_s, w_max_rad_s, cfg.schedule_w_points)
+    # over v_r only: one column, the (v_r, 0) designs (the core then interpolates linearly)
+    w = (np.linspace(-w_max_rad_s, w_max_rad_s, cfg.schedule_w_points) if cfg.schedule_w
+         else np.zeros(1))
     Q = np.diag(np.asarray(cfg.q_diag, float))
     R = np.diag(np.asarray(cfg.r_diag, float))
     K = np.zeros((len(v), len(w), 2, 3))
     dt = control_dt_s if cfg.discrete else None
     for i, vr in enumerate(v):
-        if not cfg.schedule_w:          # speed only: the (v_r, 0) design in every column
-            K[i, :] = _fast_gain(float(vr), 0.0, Q, R, cfg.discrete, dt)
-            continue
         for j, wr in enumerate(w):
             K[i, j] = _fast_gain(float(vr), float(wr), Q, R, cfg.discrete, dt)
     return LqrSchedule(enabled=bool(cfg.schedule), v_m_s=v, w_rad_s=w, K=K,

@@ -31,6 +31,8 @@ def fill(dst, sched) -> None:
 
 
 def _cell(x: float, x0: float, inv: float, n: int) -> tuple[int, float]:
+    if n < 2:
+        return 0, 0.0
     f = (x - x0) * inv
     if not f > 0.0:
         f = 0.0
@@ -46,6 +48,8 @@ def gain(sched, v_r: float, w_r: float) -> np.ndarray:
     iv, tv = _cell(v_r, sched.v_m_s[0], sched.inv_dv, nv)
     iw, tw = _cell(w_r, sched.w_rad_s[0], sched.inv_dw, nw)
     K = np.asarray(sched.K, float)
+    if nw < 2:                      # over v_r only
+        return K[iv, 0] + tv * (K[iv + 1, 0] - K[iv, 0])
     a = K[iv, iw] + tw * (K[iv, iw + 1] - K[iv, iw])
     b = K[iv + 1, iw] + tw * (K[iv + 1, iw + 1] - K[iv + 1, iw])
     return a + tv * (b - a)

@@ -43,10 +43,15 @@ def test_table_equals_python_control_lqr_at_every_point(sched, sched_w, over_w):
     Q, Rm = np.diag(cfg.lqr.q_diag), np.diag(cfg.lqr.r_diag)
     assert tab.v_m_s[0] == cfg.lqr.schedule_v_min_m_s
     assert tab.v_m_s[-1] == cfg.limits.v_max_m_s
-    assert tab.w_rad_s[0] == -cfg.limits.w_max_rad_s and tab.w_rad_s[-1] == cfg.limits.w_max_rad_s
+    if over_w:
+        assert tab.w_rad_s[0] == -cfg.limits.w_max_rad_s
+        assert tab.w_rad_s[-1] == cfg.limits.w_max_rad_s
+        assert len(tab.w_rad_s) == cfg.lqr.schedule_w_points
+    else:                       # one column: the w_r = 0 designs
+        assert list(tab.w_rad_s) == [0.0] and tab.inv_dw == 0.0
     for i, v in enumerate(tab.v_m_s):
         for j, w in enumerate(tab.w_rad_s):
-            A, B = lqr.error_model(v, w if over_w else 0.0)
+            A, B = lqr.error_model(v, w)
             K, _, _ = control.lqr(A, B, Q, Rm)
             np.testing.assert_allclose(tab.K[i, j], K, rtol=1e-6, atol=1e-9)
     # over w_r the LQR corrects the lateral error through the speed (the reason it is off)
@@ -86,10 +91,16 @@ def _c_gain(s, v, w):
 def test_core_lookup_equals_scipy_interpolation(sched, sched_w, over_w):
     sched = sched_w if over_w else sched
     s, on = _c_sched(sched)
-    interp = RegularGridInterpolator((sched.v_m_s, sched.w_rad_s),
-                                     sched.K.reshape(len(sched.v_m_s), len(sched.w_rad_s), 6))
+    if over_w:
+        interp = RegularGridInterpolator((sched.v_m_s, sched.w_rad_s),
+                                         sched.K.reshape(len(sched.v_m_s), len(sched.w_rad_s), 6))
+    else:                       # one column: linear in v_r, w_r ignored
+        k = sched.K.reshape(len(sched.v_m_s), 6)
+        interp = lambda p: [np.array([np.interp(p[0][0], sched.v_m_s, k[:, j])  # noqa: E731
+                                      for j in range(6)])]
     rng = np.random.default_rng(1)
     pts = np.column_stack([rng.uniform(sched.v_m_s[0], sched.v_m_s[-1], 300),
+                           rng.uniform(-0.8, 0.8, 300) if not over_w else
                            rng.uniform(sched.w_rad_s[0], sched.w_rad_s[-1], 300)])
     pts = np.vstack([pts, [[sched.v_m_s[-1], sched.w_rad_s[-1]], [sched.v_m_s[0], 0.0]]])
     for v, w in pts:
@@ -101,14 +112,16 @@ def test_core_lookup_equals_scipy_interpolation(sched, sched_w, over_w):
 @pytest.mark.parametrize("v,w", [(0.0, 0.0), (-0.3, 0.0), (0.0, 2.0), (5.0, -5.0),
                                  (float("nan"), 0.1), (0.1, float("nan")),
                                  (float("inf"), float("-inf"))])
-def test_outside_the_grid_and_at_standstill_the_gain_is_clamped(sched_w, v, w):
-    sched = sched_w
+@pytest.mark.parametrize("over_w", [False, True])
+def test_outside_the_grid_and_at_standstill_the_gain_is_clamped(sched, sched_w, over_w, v, w):
+    sched = sched_w if over_w else sched
     s, on = _c_sched(sched)
     got = _c_gain(s, v, w)
     assert np.all(np.isfinite(got))
     cv = sched.v_m_s[0] if not (v > sched.v_m_s[0]) else min(v, sched.v_m_s[-1])
     cw = sched.w_rad_s[0] if not (w > sched.w_rad_s[0]) else min(w, sched.w_rad_s[-1])
     np.testing.assert_allclose(got, _c_gain(s, cv, cw), rtol=0, atol=0)
+    assert np.array_equal(HS.gain(on, v, w).ravel(), HS.gain(on, cv, cw).ravel())
     # standstill: the gains of v_min, whose lateral-error gain is not zero
     if v == 0.0 and w == 0.0:
         assert abs(got[4]) > 0.1
@@ -170,7 +183,8 @@ def test_any_table_within_the_compiled_capacity_is_used(sched):
 def test_a_table_larger_than_the_core_holds_is_a_user_error(tmp_path):
     from host.errors import UserError
 
-    ps = P.load(write_config(tmp_path, {"lqr.schedule": True, "lqr.schedule_w_points": 31}))
+    ps = P.load(write_config(tmp_path, {"lqr.schedule": True, "lqr.schedule_w": True,
+                                        "lqr.schedule_w_points": 31}))
     prm = ffi.new("app_params_t *")
     from host.coreapp import fill_app_params
     with pytest.raises(UserError, match="python -m codegen"):

@@ -28,16 +28,18 @@
  * With LQR_SCHED_ENABLED (lqr.schedule) the core interpolates K bilinearly at the reference's
  * (v_r, w_r) every control step, clamped into the grid: at v_r = w_r = 0 the error model is
  * not controllable, so below v_min the gains of v_min are used (never a division).
- * lqr.schedule_w = 0: 0 = every w_r column holds the w_r = 0 design of its
- * v_r (schedule over speed only), 1 = each point designed at its own (v_r, w_r).
+ * lqr.schedule_w = 0: 0 = one column (NW = 1), the w_r = 0 design of each v_r
+ * (a schedule over speed only, interpolated linearly), 1 = each point designed at its own
+ * (v_r, w_r). MAX_NW (lqr.schedule_w_points) sizes the core's table so that either fits.
  * K table: [i][j][6], each entry 2x3 row-major like LQR_K_INIT. */
 #define LQR_SCHED_ENABLED 0
 #define LQR_SCHED_NV 5
-#define LQR_SCHED_NW 9
+#define LQR_SCHED_NW 1
+#define LQR_SCHED_MAX_NW 9
 #define LQR_SCHED_V0_M_S 0.1f
 #define LQR_SCHED_INV_DV_S_M 13.333333f
-#define LQR_SCHED_W0_RAD_S -0.8f
-#define LQR_SCHED_INV_DW_S_RAD 5.0f
-#define LQR_SCHED_K_INIT {1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.1892071f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.1892071f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.1892071f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.1892071f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.1892071f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.1892071f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.1892071f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.1892071f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.1892071f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.5731732f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.5731732f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.5731732f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.5731732f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.5731732f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.5731732f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.5731732f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.5731732f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.5731732f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.8803016f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.8803016f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.8803016f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.8803016f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.8803016f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.8803016f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.8803016f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.8803016f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.8803016f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.1438737f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.1438737f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.1438737f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.1438737f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.1438737f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.1438737f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.1438737f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.1438737f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.1438737f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.3784142f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.3784142f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.3784142f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.3784142f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.3784142f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.3784142f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.3784142f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.3784142f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.3784142f}
+#define LQR_SCHED_W0_RAD_S 0.0f
+#define LQR_SCHED_INV_DW_S_RAD 0.0f
+#define LQR_SCHED_K_INIT {1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.1892071f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.5731732f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 1.8803016f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.1438737f, 1.0f, 0.0f, 0.0f, 0.0f, 7.071068f, 2.3784142f}
 
 #endif /* GENERATED_LQR_GAIN_H */

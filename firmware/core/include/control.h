@@ -11,15 +11,16 @@
 typedef enum { CONTROLLER_LQR = 0, CONTROLLER_KLANCAR = 1 } controller_kind_t;
 
 /* LQR gains over a uniform (v_r, w_r) grid, interpolated bilinearly each control step when
- * enabled (lqr.schedule; capacity LQR_SCHED_NV x LQR_SCHED_NW from the config). Grid point
+ * enabled (lqr.schedule; capacity LQR_SCHED_NV x LQR_SCHED_MAX_NW from the config). Grid point
  * (i, j): v_r = v0 + i / inv_dv, w_r = w0 + j / inv_dw; K[(i * nw + j) * 6 + ...] 2x3 row-major.
+ * nw = 1: one column, a schedule over v_r only, interpolated linearly (w_r unused).
  * (v_r, w_r) outside the grid are clamped into it (see codegen/lqr.py LqrSchedule). */
 typedef struct {
     uint8_t enabled;
-    uint8_t nv, nw;             /* points in use, each >= 2, nv * nw <= LQR_SCHED_NV * NW */
+    uint8_t nv, nw;             /* points in use: nv >= 2, nw >= 1, nv * nw <= the capacity */
     float v0_m_s, inv_dv_s_m;
     float w0_rad_s, inv_dw_s_rad;
-    float K[LQR_SCHED_NV * LQR_SCHED_NW * 6];
+    float K[LQR_SCHED_NV * LQR_SCHED_MAX_NW * 6];
 } lqr_schedule_t;
 
 typedef struct {

@@ -78,12 +78,23 @@ void control_scheduled_gain(const lqr_schedule_t *s, float v_r_m_s, float w_r_ra
 {
     float tv, tw;
     const uint32_t iv = sched_cell(v_r_m_s, s->v0_m_s, s->inv_dv_s_m, s->nv, &tv);
-    const uint32_t iw = sched_cell(w_r_rad_s, s->w0_rad_s, s->inv_dw_s_rad, s->nw, &tw);
-    const float *k00 = &s->K[(iv * s->nw + iw) * 6u];
-    const float *k01 = k00 + 6;
-    const float *k10 = k00 + 6u * s->nw;
-    const float *k11 = k10 + 6;
+    uint32_t iw;
+    const float *k00, *k01, *k10, *k11;
     int j;
+    if (s->nw < 2u) {
+        /* one turn-rate column: a schedule over v_r only (lqr.schedule_w = false), linear */
+        const float *k0 = &s->K[iv * 6u];
+        const float *k1 = k0 + 6;
+        for (j = 0; j < 6; j++) {
+            K[j] = k0[j] + tv * (k1[j] - k0[j]);
+        }
+        return;
+    }
+    iw = sched_cell(w_r_rad_s, s->w0_rad_s, s->inv_dw_s_rad, s->nw, &tw);
+    k00 = &s->K[(iv * s->nw + iw) * 6u];
+    k01 = k00 + 6;
+    k10 = k00 + 6u * s->nw;
+    k11 = k10 + 6;
     for (j = 0; j < 6; j++) {
         const float a = k00[j] + tw * (k01[j] - k00[j]);
         const float b = k10[j] + tw * (k11[j] - k10[j]);
@@ -114,9 +125,11 @@ void control_step(const control_params_t *prm, const float pose_ref[3], float v_
          * reference's operating point (v_r, w_r), interpolated in the gain table. */
         float Ks[6];
         const float *K = prm->K;
-        /* any nv x nw table that fits the compiled capacity (the layout follows the nw in use) */
-        if (prm->sched.enabled != 0u && prm->sched.nv >= 2u && prm->sched.nw >= 2u &&
-            (uint32_t)prm->sched.nv * prm->sched.nw <= (uint32_t)LQR_SCHED_NV * LQR_SCHED_NW) {
+        /* any nv x nw table that fits the compiled capacity (the layout follows the nw in use;
+         * nw = 1: over v_r only) */
+        if (prm->sched.enabled != 0u && prm->sched.nv >= 2u && prm->sched.nw >= 1u &&
+            (uint32_t)prm->sched.nv * prm->sched.nw <=
+                (uint32_t)LQR_SCHED_NV * LQR_SCHED_MAX_NW) {
             control_scheduled_gain(&prm->sched, v_r_m_s, w_r_rad_s, Ks);
             K = Ks;
         }
