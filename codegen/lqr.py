@@ -175,16 +175,18 @@ def design_from_config(cfg: LqrCfg, control_dt_s: float) -> LqrDesign:
 # ------------------------------------------------------------------------------ gain schedule
 @dataclass(frozen=True)
 class LqrSchedule:
-    """LQR gains over a uniform grid of operating points (the core interpolates bilinearly).
+    """LQR gains over a uniform grid of operating points (the core interpolates: linearly in
+    v_r for a one-column table, else bilinearly).
 
     v_m_s (nv,), w_rad_s (nw,): the grid, v from schedule_v_min_m_s to limits.v_max_m_s, w from
-    -limits.w_max_rad_s to +limits.w_max_rad_s (over_w) or the single w_r = 0; K (nv, nw, 2, 3): the gain at each point, u =
-    u_r + K e as for the fixed gain. enabled: lqr.schedule. over_w: lqr.schedule_w.
+    -limits.w_max_rad_s to +limits.w_max_rad_s (over_w) or the single w_r = 0; K (nv, nw, 2,
+    3): the gain at each point, u = u_r + K e as for the fixed gain. enabled: lqr.schedule.
+    over_w: lqr.schedule_w.
 
     What is scheduled. With over_w false (the default) the table has one column (w_rad_s =
-    [0], nw = 1), the designs at (v_r, 0): the schedule follows the speed only, which keeps the lateral loop of the fixed
-    design (Q, R of [lqr]) at each speed: K_y = sqrt(alpha_y / r_w), K_phi = sqrt(2 K_y v_r),
-    damping 1/sqrt(2) at every v_r, where the fixed gain's damping falls from 0.71 at 0.1 m/s
+    [0], nw = 1), the designs at (v_r, 0): the schedule follows the speed only, which keeps
+    the lateral loop of the fixed design (Q, R of [lqr]) at each speed: K_y = sqrt(alpha_y /
+    r_w), K_phi = sqrt(2 K_y v_r), damping 1/sqrt(2) at every v_r, where the fixed gain's damping falls from 0.71 at 0.1 m/s
     to 0.41 at 0.3 m/s. With over_w true each point is designed at its own w_r: the LTI model
     (3.5) of a reference that turns at w_r forever, for which the LQR corrects the lateral
     error through the speed (|K[0, 1]| about 4-6 for |w_r| >= 0.1 rad/s) and lets the frame's

@@ -1,10 +1,10 @@
 """The sweep section of the report (`python -m host report --sweep reduced|full|none`):
 the thesis's Fig. 4 (Q-tuning on the square: tracking error against control effort over
 alpha_x, alpha_y) with its Pareto front and robustness map, and fixed LQR vs the two scheduled
-LQR designs vs Klancar on trajectories whose speed and curvature vary (disturbed and, on the fast
-ones, undisturbed), with the scheduled gains and a verdict computed from the runs. Every number comes from
-`python -m host sweep` runs (host/sweep.py) under DIR/sweeps/, so the tables there are the
-report's sources. "reduced" (make's default) is a few seeds on a small grid; "full" the
+LQR designs vs Klancar on trajectories whose speed and curvature vary (disturbed and, on the
+fast ones, undisturbed), with the scheduled gains and a verdict computed from the runs. Every
+number comes from `python -m host sweep` runs (host/sweep.py) under DIR/sweeps/, so the tables
+there are the report's sources. "reduced" (make's default) is a few seeds on a small grid; "full" the
 larger grid with 20 seeds.
 """
 from __future__ import annotations
