@@ -126,7 +126,7 @@ def main() -> int:
               f"{ins_w:.0f} for a table over (v_r, w_r) (added to the control step of `make "
               "bench`, budget 2,000 instructions)")
 
-    from host import sweep as S
+    from host.tools import sweep as S
 
     seeds = max(1, args.sweep_runs // 10)
     grid = ["yaw_kf.q=" + ",".join(f"{0.002 * (i + 1):g}" for i in range(10))]

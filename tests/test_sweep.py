@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from host import sweep as S
+from host.tools import sweep as S
 from host.__main__ import main
 from host.errors import UserError
 from sim_helpers import ROOT
@@ -130,7 +130,7 @@ def test_diverged_and_failed_runs_are_rows(tmp_path, monkeypatch):
 
 
 def test_summary_statistics_and_plots(tmp_path):
-    from host import sweep_summary as SS
+    from host.tools import sweep_summary as SS
 
     assert main(["sweep", "--scenario", "square", "--grid", "lqr.q_diag[1]=10,50",
                  "--grid", "lqr.q_diag[0]=0.5,1", "--seeds", "1-3", "--workers", "2",
@@ -155,7 +155,7 @@ def test_summary_statistics_and_plots(tmp_path):
 
 
 def test_pareto_front_against_brute_force():
-    from host.sweep_summary import pareto
+    from host.tools.sweep_summary import pareto
 
     rng = np.random.default_rng(0)
     pts = rng.random((40, 2))
@@ -179,7 +179,7 @@ def test_dask_cluster_gives_the_same_table(tmp_path):
             assert len(c.scheduler_info()["workers"]) == 2
             # the runs happened in the cluster's worker processes (each keeps the configs of
             # the settings it ran), not in the sweep command's own process
-            ran = c.run(lambda: len(__import__("host.sweep", fromlist=["_"])._CFG_CACHE))
+            ran = c.run(lambda: len(__import__("host.tools.sweep", fromlist=["_"])._CFG_CACHE))
             assert sum(ran.values()) >= 1, ran
     assert _table(tmp_path / "dask") == _table(tmp_path / "local")
     bad = _sweep(tmp_path / "nowhere", *args, "--dask", "tcp://127.0.0.1:9")
@@ -245,7 +245,7 @@ def test_report_sweep_section_has_the_figures_and_a_verdict_computed_from_its_ta
     of the table above it (one seed, truth feedback: paired = ratio of medians)."""
     import re
 
-    from host import report_sweep as RS
+    from host.tools import report_sweep as RS
 
     monkeypatch.setitem(RS.FIG4, "reduced", (["lqr.q_diag[1]=10,50", "lqr.q_diag[0]=1"], "1"))
     monkeypatch.setitem(RS.SCHED_SEEDS, "reduced", "1")

@@ -36,7 +36,7 @@ SAME_PCT = 1.0          # paired median change within +-1 %: "no different"
 
 
 def _run(config, out: Path, scenario, controller, feedback, grid, seeds, workers, stream):
-    from host import sweep as S
+    from host.tools import sweep as S
 
     import shutil
 
@@ -161,7 +161,7 @@ def gain_figure(config, path: Path) -> Path:
 def section(config, out_dir, level: str = "reduced", workers: int | None = None,
             stream=None) -> str:
     """Runs the sweeps and returns the markdown section (figures written into out_dir)."""
-    from host import sweep_summary as SS
+    from host.tools import sweep_summary as SS
 
     stream = stream or sys.stderr
     if level == "none":
