@@ -244,7 +244,10 @@ def run_monitor(args) -> int:
     error = None
     try:
         if args.log:
-            log = TelemetryLog(args.log, hello, source=args.port, dt_s=imu_dt_s(args.config))
+            log = TelemetryLog(args.log, hello, source=args.port, dt_s=imu_dt_s(args.config),
+                               config=args.config)
+            if args.reinit:
+                log.expect_restart("monitor --reinit")
         if args.start:
             guard = MotionGuard(link, stop_on_exit=not args.keep_running).__enter__()
         started = prepare_run(link, args)
@@ -257,9 +260,9 @@ def run_monitor(args) -> int:
             why = view.update(p)
             if log is not None:
                 if why is None:
-                    log.write(time.monotonic() - t0, p)
+                    log.write(log.host_time(p), p)
                 else:
-                    log.write_flagged(time.monotonic() - t0, p, why)
+                    log.write_flagged(log.host_time(p), p, why)
             if why is None:
                 if faults0 is None:
                     faults0 = int(p["faults"])
@@ -316,7 +319,7 @@ def run_monitor(args) -> int:
           f"{view.link_summary()}; host decoder errors: {d.crc_errors} crc, {d.malformed} "
           f"malformed, {d.overruns} overrun" + (f"; logged {log.rows} rows to {args.log}" if log
                                                  else "")
-          + (f" ({log.flagged} impossible frames as '# impossible frame' comments)"
+          + (f" ({log.flagged} impossible frames listed in {log.sidecar or 'the sidecar'})"
              if log is not None and log.flagged else ""),
           file=sys.stderr)
     if error is not None:
@@ -342,8 +345,9 @@ def imu_dt_s(config) -> float:
         return 0.02
 
 
-def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
-    """Figures of one telemetry log: xy, errors, velocities, yaw, faults. Returns the PNGs."""
+def plot_log(csv_path, out_dir, dt_s: float = 0.02, run: int | None = None) -> list[Path]:
+    """Figures of one run of a telemetry log (``run``: its number, None: the last complete
+    one): xy, errors, velocities, yaw, faults. Returns the PNGs."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -352,7 +356,10 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     from .outfile import write_via_temp
     from .plots import LOG_VALUE_LIMIT, check_log_values, thin
 
-    d = read_csv(csv_path, PLOT_COLUMNS)
+    from .link.logfile import select_run
+
+    sel = select_run(csv_path, run, warn=lambda m: print(m, file=sys.stderr))
+    d = read_csv(csv_path, PLOT_COLUMNS, lines=None if sel.whole else sel.lines)
     for w in check_log_values(d, PLOT_COLUMNS, csv_path):
         print(w, file=sys.stderr)
     for c in PLOT_COLUMNS:              # out-of-range values are not drawn (they were warned)
@@ -363,7 +370,7 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
-    stem = Path(csv_path).stem
+    stem = Path(csv_path).stem + (f" run {sel.number}" if sel.number != 1 else "")
     t = (d["tick"] - d["tick"][0]) * dt_s
     ctl = d["control_ran"] != 0
     if not ctl.any():
@@ -375,7 +382,7 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
                                    "pose_odo_x_m", "pose_odo_y_m")])
 
     def save(fig, name):
-        p = out / f"{stem}_{name}.png"
+        p = out / f"{Path(csv_path).stem}_{name}.png"
         fig.tight_layout()
         try:        # whole PNG or none: a temporary in the folder, renamed when complete
             write_via_temp(p, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
@@ -471,7 +478,7 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
 
 def run_plot(args) -> int:
     out = args.out or str(Path(args.csv).with_suffix("")) + "_plots"
-    paths = plot_log(args.csv, out, imu_dt_s(args.config))
+    paths = plot_log(args.csv, out, imu_dt_s(args.config), run=args.run)
     for p in paths:
         print(f"wrote {p}")
     return 0
@@ -487,7 +494,7 @@ def register(subparsers):
         "in the names; gx..mz raw IMU columns usable by `host replay` and `calibrate --csv`). "
         "Stops after --duration seconds (reading what has already arrived first) or on Ctrl-C; "
         "the summary counts lost, duplicated and out-of-order frames (telemetry seq) and frames "
-        "with impossible content (logged as '# impossible frame' comments). Exit status 2 when "
+        "with impossible content (kept in the log's sidecar FILE.csv.json, not as rows). Exit status 2 when "
         "the port cannot be opened, the firmware speaks another protocol, the device stops "
         "answering, the log cannot be written (the robot is stopped first) or the firmware "
         "reports a LINK fault (or, for a run started here, any fault).")
@@ -525,5 +532,8 @@ def register(subparsers):
     q.add_argument("--out", metavar="DIR", help="output folder (default: FILE_plots next to the log)")
     q.add_argument("--config", metavar="FILE", default=str(ROOT / "codegen" / "robot.toml"),
                    help="robot.toml for the sample period rates.imu_dt_s")
+    q.add_argument("--run", type=int, metavar="N", default=None,
+                   help="plot run N of the log (runs are numbered from 1; `monitor --reinit` "
+                        "or a tick restart starts a new one; default: the last complete run)")
     q.set_defaults(func=run_plot)
     return p

@@ -76,6 +76,9 @@ def register(sub) -> None:
                    help="run " + " | ".join(BASELINE_CHOICES) + " instead of the core")
     p.add_argument("--config", metavar="FILE", default=None,
                    help="config file (default: codegen/robot.toml)")
+    p.add_argument("--run", type=int, metavar="N", default=None,
+                   help="replay run N of a monitor log (runs are numbered from 1; a re-init "
+                        "or a tick restart starts a new one; default: the last complete run)")
     p.set_defaults(func=run)
 
 
@@ -120,8 +123,10 @@ class LogReader:
     """Chunks of a replay log with its checks: at least 2 samples, time increasing (across
     chunks too)."""
 
-    def __init__(self, path, chunk_rows: int | None = None):
+    def __init__(self, path, chunk_rows: int | None = None,
+                 lines: tuple[int, int] | None = None):
         self.path = Path(path)
+        self.lines = lines          # (first, last) file lines of the run replayed, or all
         try:
             self.rd = CsvReader(self.path, COLUMNS, OPTIONAL, finite=COLUMNS + ("movement",),
                                 chunk_rows=chunk_rows)
@@ -145,6 +150,12 @@ class LogReader:
                 return
             except CsvError as exc:
                 raise log_error(exc) from None
+            if self.lines is not None:
+                keep = (lines >= self.lines[0]) & (lines <= self.lines[1])
+                if not keep.all():
+                    lines, d = lines[keep], d[keep]
+                if not len(lines):
+                    continue
             yield lines, d
 
     def __iter__(self):
@@ -412,19 +423,30 @@ class StepStats:
 
 def replay(path, *, config=None, estimator: str | None = None, baseline: str | None = None,
            sink=None, keep: bool = False, chunk_rows: int | None = None,
-           baseline_settings: dict | None = None) -> dict:
+           baseline_settings: dict | None = None, run: int | None = None) -> dict:
     """Run one filter over a log. sink(text) receives the output CSV rows chunk by chunk;
-    keep=True returns every estimate in the summary. Returns the summary dict (see --json)."""
+    keep=True returns every estimate in the summary. ``run``: the run of a telemetry log
+    (host.link.logfile.select_run; None: the last complete one; a log without runs is one
+    run). Returns the summary dict (see --json)."""
     if baseline is not None and baseline not in BASELINE_CHOICES:
         raise UserError(f"unknown baseline {baseline!r}: choose one of "
                         f"{', '.join(BASELINE_CHOICES)}")
     if baseline is not None and estimator is not None:
         raise UserError("give --estimator (a core estimator) or --baseline, not both")
-    rd = LogReader(path, chunk_rows)
+    from host.link.logfile import select_run
+
+    sel = select_run(path, run, warn=lambda m: print(m, file=sys.stderr))
+    rd = LogReader(path, chunk_rows, None if sel.whole else sel.lines)
     try:
-        return _replay(rd, config, estimator, baseline, sink, keep, baseline_settings or {})
+        summary = _replay(rd, config, estimator, baseline, sink, keep, baseline_settings or {})
     finally:
         rd.close()
+    summary["run"] = {"number": sel.number, "rows": summary["n_samples"],
+                      "complete": sel.complete,
+                      "start_reason": sel.reason,
+                      "first_line": None if sel.whole else sel.first_line,
+                      "last_line": None if sel.whole else sel.last_line}
+    return summary
 
 
 def _replay(rd: LogReader, config, estimator, baseline, sink, keep, settings) -> dict:
@@ -489,7 +511,8 @@ def run(args) -> int:
     from host.outfile import AtomicFile
 
     header = ",".join(OUT_COLUMNS) + "\n"
-    kw = dict(config=args.config, estimator=args.estimator, baseline=args.baseline)
+    kw = dict(config=args.config, estimator=args.estimator, baseline=args.baseline,
+              run=getattr(args, "run", None))
     if args.out is not None:
         with AtomicFile(args.out, "--out") as f:
             f.write(header)

@@ -15,7 +15,7 @@ from codegen import protocol as spec
 from host.__main__ import main
 from host.link.codec import telemetry_columns
 from host.link.fake_firmware import FakeFirmware
-from host.link.logfile import read_csv
+from host.link.logfile import read_csv, read_meta
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -30,10 +30,11 @@ def test_monitor_logs_every_field_and_prints_plain_lines(tmp_path, capsys):
     assert "state=idle" in out and "faults=none" in out
     assert "telemetry frames" in err and "0 lost" in err and "0 duplicated" in err
     lines = log.read_text().splitlines()
-    assert lines[0].startswith(f"# nwmr telemetry log: protocol {spec.PROTO_VERSION} ") and "board HOST" in lines[0]
-    assert lines[1].startswith("# units:")
-    header = lines[2].split(",")
-    assert header == ["host_t_s", "t_s"] + telemetry_columns()
+    meta = read_meta(log)                     # the metadata is in the sidecar run.csv.json
+    assert meta["protocol"]["version"] == spec.PROTO_VERSION and meta["firmware"]["board"] == "HOST"
+    assert meta["columns"]["gx"] == "rad/s"
+    header = lines[0].split(",")              # the CSV is plain: one header line
+    assert header == ["host_t_s", "t_s", "run"] + telemetry_columns()
     assert "traj_t_s" in header and header.count("t_s") == 1
     d = read_csv(log)
     n = len(d["tick"])

@@ -26,7 +26,7 @@ from cli_helpers import calibration_of, copy_config, run_json
 from codegen import protocol as spec
 from host.__main__ import main
 from host.errors import UserError
-from host.link.logfile import read_csv
+from host.link.logfile import read_csv, read_meta
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "codegen" / "robot.toml"
@@ -82,9 +82,10 @@ def test_monitor_logs_the_emulated_robot(extra_args, tmp_path, capsys):
     assert "0 lost" in err and "0 duplicated" in err
     assert "host decoder errors: 0 crc, 0 malformed, 0 overrun" in err
     assert "state=idle" in out and "faults=none" in out
-    lines = log.read_text().splitlines()
-    assert lines[0].startswith(f"# nwmr telemetry log: protocol {spec.PROTO_VERSION} ")
-    assert "board MPS2" in lines[0]
+    meta = read_meta(log)                            # the sidecar sim.csv.json
+    assert meta["protocol"]["version"] == spec.PROTO_VERSION
+    assert meta["firmware"]["board"] == "MPS2"
+    assert log.read_text().splitlines()[0].startswith("host_t_s,t_s,run,")
     d = read_csv(log)
     n = len(d["tick"])
     assert 12 <= n <= 30                             # 10 frames/s of real time for 2 s

@@ -26,7 +26,7 @@ from host.core import ffi as cffi_core, lib as core
 from host.link import Link, codec, framing
 from host.link.fake_firmware import FakeFirmware
 from host.link.integrity import SeqCounter, impossible
-from host.link.logfile import COLUMNS, TelemetryLog, read_csv
+from host.link.logfile import COLUMNS, TelemetryLog, read_csv, read_meta
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "codegen" / "robot.toml"
@@ -475,10 +475,12 @@ def test_monitor_drains_counts_and_flags_a_flood(tmp_path, capsys):
     assert "5 lost (seq gaps), 2 duplicated, 0 out of order, 3 impossible" in err
     d = read_csv(log)
     assert len(d["seq"]) == len(seqs)                              # every possible frame
-    text = log.read_text()
-    assert text.count("# impossible frame (state 99)") == 1
-    assert text.count("# impossible frame (feedback 250)") == 1
-    assert text.count("# impossible frame (non-finite pose_fb without a fault)") == 1
+    assert "#" not in log.read_text()                              # a plain CSV
+    flagged = read_meta(log)["impossible_frames"]                  # kept in the sidecar
+    assert [f["reason"] for f in flagged] == ["state 99", "feedback 250",
+                                              "non-finite pose_fb without a fault"]
+    assert [f["fields"]["seq"] for f in flagged] == [400, 401, 402]
+    assert all(f["after_row"] == len(seqs) for f in flagged)
 
 
 def test_link_drain_reads_what_has_arrived():

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from codegen import protocol as spec
 
@@ -24,6 +24,8 @@ class Packet:
     type: int
     name: str
     fields: dict
+    # host monotonic time (time.monotonic()) when the link decoded it; None when not received
+    rx_s: float | None = field(default=None, compare=False)
 
     def __getitem__(self, key):
         return self.fields[key]

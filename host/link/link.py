@@ -158,9 +158,11 @@ class Link:
 
     def _feed(self, data: bytes) -> int:
         count = 0
+        now = time.monotonic()
         for t, payload in self.decoder.feed(data):
             try:
                 pkt = unpack(t, payload)
+                object.__setattr__(pkt, "rx_s", now)        # receive time (logs: host_t_s)
             except ProtocolError:       # the decoder checked the length; defensive only
                 self.decoder.malformed += 1
                 continue

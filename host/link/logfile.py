@@ -1,23 +1,41 @@
-"""Telemetry CSV logs: one row per TELEMETRY frame, every field, a header row, units.
+"""Telemetry logs: a plain CSV (one header line, one row per TELEMETRY frame) and a sidecar JSON
+(``run.csv.json``: design hash, firmware version, config, units of every column, the runs).
 
-Layout::
+CSV layout::
 
-    # nwmr telemetry log: protocol 1 (layouts 0x6CF90245), board K64F, design 0x1A2B3C4D, ...
-    # units: gx,gy,gz rad/s; ax,ay,az m/s^2; mx,my,mz uT (also *_cal); t_s = tick x imu_dt_s ...
-    host_t_s,t_s,seq,tick,traj_t_s,faults,roll_rad,...,gx,gy,gz,ax,ay,az,mx,my,mz,gx_cal,...
+    host_t_s,t_s,run,seq,tick,traj_t_s,faults,roll_rad,...,gx,gy,gz,ax,ay,az,mx,my,mz,gx_cal,...
 
-``t_s`` is the sample time (tick x rates.imu_dt_s, increasing) and the raw IMU columns are named
-as ``host replay`` and ``codegen calibrate-*`` expect them (t_s, gx..mz), so a monitor log feeds
-those tools directly; the telemetry's own t_s (trajectory time, 0 until started) is
-``traj_t_s``. Every other column carries its unit in its name (pose_fb_x_m, e_phi_rad,
-wheel_r_rad_s). Lines starting with '#' are comments.
+Three clocks, three names:
+
+* ``host_t_s``: the host's receive time, s since the log was opened (monotonic clock);
+* ``tick``: the firmware's 50 Hz sample counter as sent (it restarts at 0 on a re-init or a
+  reboot);
+* ``t_s``: the log's sample time, s, increasing over the whole log: tick x rates.imu_dt_s within
+  a run plus the run's offset (run 1: 0; a later run starts where the host clock says it did,
+  and never before the previous sample). ``host replay`` and ``codegen calibrate-*`` read it,
+  with the raw IMU columns named as they expect (gx..mz).
+
+``run`` numbers the runs of the log from 1: a new run starts whenever the tick restarts (a
+``monitor --reinit``, a reboot of the board). ``replay`` and ``plot`` take one run (``--run N``,
+default the last complete one: see :func:`log_runs`). The telemetry's own t_s (trajectory
+time, 0 until started) is ``traj_t_s``. Every other column carries its unit in its name; the
+sidecar lists the unit of every column.
+
+Older logs had their metadata as '#' comment lines before the header, and frames with
+impossible content as '# impossible frame' comments; every reader here still accepts them
+(their runs are found from the tick). Impossible frames now go to the sidecar's
+``impossible_frames`` list, so the CSV stays plain.
 """
 from __future__ import annotations
 
-import csv
+import datetime
 import errno
+import hashlib
+import json
 import math
 import os
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,12 +45,42 @@ from codegen import protocol as spec
 from ..errors import UserError
 from .codec import Packet, telemetry_columns, telemetry_row
 
-UNITS_LINE = ("# units: gx,gy,gz rad/s; ax,ay,az m/s^2; mx,my,mz uT (the *_cal columns likewise, "
-              "after calibration); host_t_s s since the log started (host clock); t_s s = tick x "
-              "rates.imu_dt_s (sample time); traj_t_s s trajectory time; every other unit is in "
-              "the column name")
-COLUMNS = ["host_t_s", "t_s"] + telemetry_columns()
+FORMAT = "nwmr telemetry log"
+FORMAT_VERSION = 2          # 1: comment lines before the header; 2: plain CSV + sidecar JSON
+COLUMNS = ["host_t_s", "t_s", "run"] + telemetry_columns()
 INT_FIELDS = {f.name for f in spec.BY_NAME["TELEMETRY"].fields if f.type != "f32"}
+TIME_DOC = {
+    "host_t_s": "host receive time, s since the log was opened (host monotonic clock)",
+    "t_s": "log sample time, s: tick x rates.imu_dt_s within a run plus the run's offset; "
+           "increasing over the whole log",
+    "run": "run number, from 1; a new run starts when the firmware tick restarts (re-init, "
+           "reboot)",
+    "tick": "firmware 50 Hz sample counter as sent (restarts at 0 on a re-init)",
+    "traj_t_s": "trajectory time on the firmware, s (0 until started)",
+}
+
+
+def sidecar_path(csv_path) -> Path:
+    """run.csv -> run.csv.json (beside the log)."""
+    p = Path(csv_path)
+    return p.with_name(p.name + ".json")
+
+
+def column_units() -> dict[str, str]:
+    """Unit of every CSV column ("" for counters, ids and flags), from codegen/protocol.py."""
+    units = {"host_t_s": "s", "t_s": "s", "run": ""}
+    for f in spec.BY_NAME["TELEMETRY"].fields:
+        cols = f.column_names()
+        parts = f.unit.split(",") if f.unit else [""]
+        if len(parts) == 1:
+            per = parts * len(cols)
+        else:                       # "m,m,rad" per element, or "rad/s,m/s^2,uT" per triple
+            k = len(cols) // len(parts)
+            per = [parts[i // k] for i in range(len(cols))] if k * len(parts) == len(cols) \
+                else [f.unit] * len(cols)
+        for c, u in zip(cols, per):
+            units[c] = u
+    return units
 
 
 def _fmt(v) -> str:
@@ -41,22 +89,50 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def _config_entry(config) -> dict | None:
+    if config is None:
+        return None
+    p = Path(config)
+    try:
+        data = p.read_bytes()
+    except OSError:
+        return {"path": str(p), "sha256": None, "text": None}
+    try:
+        text = data.decode()
+    except UnicodeDecodeError:
+        text = None
+    return {"path": str(p.resolve()), "sha256": hashlib.sha256(data).hexdigest(), "text": text}
+
+
 class TelemetryLog:
-    """Writes TELEMETRY packets as CSV rows, whole rows only.
+    """Writes TELEMETRY packets as CSV rows, whole rows only, and keeps the sidecar JSON.
 
     Every row goes to the file in one unbuffered write (so a crash loses nothing); when a write
     fails (a full disk: ENOSPC, /dev/full) the file is cut back to the last whole row and one
     UserError says so: the caller (monitor) stops the robot first, then reports it. ``stream``
-    replaces the file (tests: an object whose write raises OSError)."""
+    replaces the file (tests: an object whose write raises OSError); then no sidecar is written
+    unless ``sidecar=True``. The sidecar is written when the log opens, when a run starts, when
+    an impossible frame is kept and when the log closes (``closed: true``)."""
 
     def __init__(self, path, hello: Packet | None = None, source: str = "", dt_s: float = 0.02,
-                 stream=None):
+                 stream=None, config=None, sidecar: bool | None = None):
         self.path = Path(path)
         self.dt_s = dt_s
         self.rows = 0
         self.flagged = 0
         self.bytes_ok = 0
         self.failed: str | None = None
+        self.run = 0                    # current run number (0: no row yet)
+        self.runs: list[dict] = []
+        self.impossible: list[dict] = []
+        self._prev: tuple[int, int, float] | None = None    # tick, seq, t_s of the last row
+        self._offset = 0.0              # t_s = offset + tick x dt in the current run
+        self._host_offset: float | None = None              # t_s - host_t_s at run 1's start
+        self._expect = ""               # why the next tick restart happens (monitor --reinit)
+        self.sidecar = sidecar_path(self.path) if (stream is None if sidecar is None
+                                                   else sidecar) else None
+        self.meta = self._meta(hello, source, config)
+        self.t_open = time.monotonic()
         if stream is None:
             try:
                 stream = open(self.path, "wb", buffering=0)
@@ -64,12 +140,57 @@ class TelemetryLog:
                 raise UserError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
         self.f = stream
         try:
-            self._write(header_comment(hello, source) + "\n" + UNITS_LINE + "\n" +
-                        ",".join(COLUMNS) + "\n")
+            self._write(",".join(COLUMNS) + "\n")
+            self._write_sidecar()
         except UserError:
             self._close_quietly()
             raise
 
+    # -- metadata --------------------------------------------------------------------------
+    def _meta(self, hello, source, config) -> dict:
+        fw = None
+        if hello is not None:
+            from .link import board_name
+
+            fw = {"board": board_name(hello["board_id"]),
+                  "proto_version": int(hello["proto_version"]),
+                  "design_hash": f"0x{hello['design_hash']:08X}",
+                  "generator_version": hello["generator_version"] or None}
+        return {
+            "format": FORMAT, "format_version": FORMAT_VERSION, "csv": self.path.name,
+            "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(
+                timespec="seconds"),
+            "source": source or None,
+            "protocol": {"version": spec.PROTO_VERSION,
+                         "schema_hash": f"0x{spec.schema_hash_u32():08X}"},
+            "firmware": fw,
+            "host_generator_version": _generator_version(),
+            "imu_dt_s": self.dt_s,
+            "config": _config_entry(config),
+            "columns": column_units(),
+            "time": TIME_DOC,
+        }
+
+    def _write_sidecar(self) -> None:
+        if self.sidecar is None:
+            return
+        meta = dict(self.meta, rows=self.rows, closed=self.failed is None and self._closed,
+                    runs=self.runs, impossible_frames=self.impossible)
+        tmp = self.sidecar.with_name(self.sidecar.name + ".tmp")
+        try:
+            tmp.write_text(json.dumps(meta, indent=1) + "\n")
+            os.replace(tmp, self.sidecar)
+        except OSError as exc:
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
+            raise UserError(f"cannot write log metadata {self.sidecar}: "
+                            f"{exc.strerror or exc}") from None
+
+    _closed = False
+
+    # -- rows ------------------------------------------------------------------------------
     def _write(self, text: str) -> None:
         if self.failed is not None:
             raise UserError(self.failed)
@@ -97,19 +218,65 @@ class TelemetryLog:
         except (OSError, ValueError, AttributeError):
             pass
 
+    def expect_restart(self, reason: str) -> None:
+        """The caller re-initialised the firmware (REINIT): the tick restart that follows starts
+        a run with this reason."""
+        self._expect = reason
+
+    def host_time(self, p: Packet) -> float:
+        """host_t_s of p: its receive time (Packet.rx_s) since the log opened, else now."""
+        rx = getattr(p, "rx_s", None)
+        return max((rx if rx is not None else time.monotonic()) - self.t_open, 0.0)
+
+    def _place(self, host_t_s: float, p: Packet) -> tuple[float, int, float, str]:
+        """(t_s, run, offset, start reason or "") of p, without changing the log's state."""
+        tick, seq = int(p["tick"]), int(p["seq"])
+        if self._prev is None:
+            return tick * self.dt_s, 1, 0.0, "log start"
+        ptick, pseq, pt = self._prev
+        if tick > ptick or (tick == ptick and seq == pseq):     # same run (or a duplicate)
+            return self._offset + tick * self.dt_s, self.run, self._offset, ""
+        # the tick restarted: a new run, starting at the host's time for it, after the last
+        t0 = max(host_t_s + (self._host_offset or 0.0), pt + self.dt_s)
+        off = t0 - tick * self.dt_s
+        return t0, self.run + 1, off, self._expect or "tick restart (re-init or reboot)"
+
     def row_text(self, host_t_s: float, p: Packet) -> str:
-        return ",".join([_fmt(round(host_t_s, 6)), _fmt(round(p["tick"] * self.dt_s, 6))] +
+        t_s, run, _off, _why = self._place(host_t_s, p)
+        return self._row(host_t_s, t_s, run, p)
+
+    def _row(self, host_t_s, t_s, run, p) -> str:
+        return ",".join([_fmt(round(host_t_s, 6)), _fmt(round(t_s, 6)), str(run)] +
                         [_fmt(v) for v in telemetry_row(p)]) + "\n"
 
     def write(self, host_t_s: float, p: Packet) -> None:
-        self._write(self.row_text(host_t_s, p))
+        t_s, run, off, why = self._place(host_t_s, p)
+        self._write(self._row(host_t_s, t_s, run, p))
         self.rows += 1
+        if self._host_offset is None:
+            self._host_offset = t_s - host_t_s
+        self._prev = (int(p["tick"]), int(p["seq"]), t_s)
+        if run != self.run:
+            self.run, self._offset = run, off
+            if run > 1:
+                self._expect = ""
+            self.runs.append({"run": run, "first_row": self.rows, "start_reason": why,
+                              "start_host_t_s": round(host_t_s, 6), "start_t_s": round(t_s, 6),
+                              "start_tick": int(p["tick"])})
+            self._write_sidecar()
 
     def write_flagged(self, host_t_s: float, p: Packet, reason: str) -> None:
-        """A frame with a valid checksum but impossible content: kept, as a comment line (which
-        every reader skips) naming the reason, so no tool takes it for data."""
-        self._write(f"# impossible frame ({reason}): " + self.row_text(host_t_s, p))
+        """A frame with a valid checksum but impossible content: not a CSV row (no tool may
+        take it for data) but an entry of the sidecar's impossible_frames, with its reason,
+        the row it came after and its fields."""
         self.flagged += 1
+        self.impossible.append({"after_row": self.rows, "reason": reason,
+                                "host_t_s": round(host_t_s, 6),
+                                "fields": {k: (list(v) if isinstance(v, tuple) else
+                                               (v if not isinstance(v, float) or math.isfinite(v)
+                                                else repr(v)))
+                                           for k, v in p.fields.items()}})
+        self._write_sidecar()
 
     def _close_quietly(self) -> None:
         try:
@@ -118,11 +285,14 @@ class TelemetryLog:
             pass
 
     def close(self) -> None:
-        """Closes the file; UserError (one line) when the last data cannot be written."""
+        """Closes the file and completes the sidecar; UserError (one line) when the last data
+        cannot be written."""
         try:
             self.f.close()
         except OSError as exc:
             raise UserError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
+        self._closed = True
+        self._write_sidecar()
 
     def __enter__(self):
         return self
@@ -131,8 +301,16 @@ class TelemetryLog:
         self.close()
 
 
+def _generator_version() -> str | None:
+    try:
+        return spec.generator_version()
+    except Exception:       # noqa: BLE001 - an installed package without pyproject: unknown
+        return None
+
+
 def header_comment(hello: Packet | None, source: str = "") -> str:
-    s = f"# nwmr telemetry log: protocol {spec.PROTO_VERSION} (layouts 0x{spec.schema_hash_u32():08X})"
+    """The one-line description of a log's origin (was its first comment line)."""
+    s = f"nwmr telemetry log: protocol {spec.PROTO_VERSION} (layouts 0x{spec.schema_hash_u32():08X})"
     if hello is not None:
         from .link import board_name
 
@@ -143,33 +321,199 @@ def header_comment(hello: Packet | None, source: str = "") -> str:
     return s
 
 
-def read_csv(path, required: tuple[str, ...] = ()) -> dict[str, np.ndarray]:
+# ---- reading ------------------------------------------------------------------------------
+
+def read_meta(csv_path) -> dict | None:
+    """The sidecar JSON of a log, or for an old log its leading '#' comment lines under
+    ``comments`` (format_version 1), or None when there is neither."""
+    side = sidecar_path(csv_path)
+    if side.is_file():
+        try:
+            meta = json.loads(side.read_text())
+        except (OSError, ValueError) as exc:
+            raise UserError(f"{side}: not a readable log sidecar ({exc})") from None
+        if not isinstance(meta, dict):
+            raise UserError(f"{side}: not a readable log sidecar (not a JSON object)")
+        return meta
+    from codegen.csvlog import open_text
+
+    comments = []
+    try:
+        with open_text(csv_path) as f:
+            for line in f:
+                if not line.startswith("#"):
+                    break
+                comments.append(line.rstrip("\n"))
+    except (OSError, UnicodeDecodeError, EOFError):
+        return None
+    return {"format_version": 1, "comments": comments} if comments else None
+
+
+def read_csv(path, required: tuple[str, ...] = (), lines: tuple[int, int] | None = None,
+             ) -> dict[str, np.ndarray]:
     """Columns of a CSV (plain or gzip; comment lines '#' skipped) as float arrays (NaN allowed).
 
-    UserError for a missing or unreadable file, no header, missing ``required`` columns, a text
-    or empty cell, or no data rows; the message names the file, the row and the column. The
-    reading itself is codegen.csvlog's (bulk, any field size, UTF-8 BOM accepted)."""
-    from codegen.csvlog import CsvError, read_columns, show_cell
+    ``lines`` = (first, last) file line numbers keeps only the rows in between (one run: see
+    :func:`log_runs`). UserError for a missing or unreadable file, no header, missing
+    ``required`` columns, a text or empty cell, or no data rows; the message names the file,
+    the row and the column. The reading itself is codegen.csvlog's (bulk, any field size,
+    UTF-8 BOM accepted)."""
+    from codegen.csvlog import CsvError, read_columns
 
     path = Path(path)
     try:
-        _lines, data, cols = read_columns(path, list(required) if required else None,
-                                          finite=(), float32=False)
+        ln, data, cols = read_columns(path, list(required) if required else None,
+                                      finite=(), float32=False)
     except CsvError as exc:
-        k = exc.kind
-        if k == "read":
-            msg = f"cannot read {path}: {exc.reason}"
-        elif k == "decode":
-            msg = f"{path}: not a text CSV file"
-        elif k == "empty":
-            msg = f"{path}: no header row"
-        elif k == "missing":
-            h = exc.header
-            msg = (f"{path}: missing column(s) {', '.join(exc.missing)} "
-                   f"(has {', '.join(h[:12])}{'...' if len(h) > 12 else ''})")
-        else:
-            msg = f"{path}:{exc.line}: column {exc.column}: {show_cell(exc.cell or '')} is not a number"
-        raise UserError(msg) from None
+        raise csv_error(path, exc) from None
+    if lines is not None:
+        keep = (ln >= lines[0]) & (ln <= lines[1])
+        data = data[keep]
     if not len(data):
         raise UserError(f"{path}: no data rows")
     return {c: data[:, j].copy() for j, c in enumerate(cols)}
+
+
+def csv_error(path, exc) -> UserError:
+    from codegen.csvlog import show_cell
+
+    k = exc.kind
+    if k == "read":
+        msg = f"cannot read {path}: {exc.reason}"
+    elif k == "decode":
+        msg = f"{path}: not a text CSV file"
+    elif k == "empty":
+        msg = f"{path}: no header row"
+    elif k == "missing":
+        h = exc.header
+        msg = (f"{path}: missing column(s) {', '.join(exc.missing)} "
+               f"(has {', '.join(h[:12])}{'...' if len(h) > 12 else ''})")
+    else:
+        msg = f"{path}:{exc.line}: column {exc.column}: {show_cell(exc.cell or '')} is not a number"
+    return UserError(msg)
+
+
+WHOLE = 1 << 62                 # last_line of the one run of a log without runs
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of a log: its number (from 1), the file lines of its first and last rows, its
+    row count, its t_s span, why it started and whether it is complete."""
+
+    number: int
+    first_line: int
+    last_line: int
+    rows: int
+    t0_s: float
+    t1_s: float
+    reason: str
+    complete: bool
+    why_incomplete: str = ""
+
+    @property
+    def lines(self) -> tuple[int, int]:
+        return (self.first_line, self.last_line)
+
+    @property
+    def whole(self) -> bool:
+        return self.last_line == WHOLE
+
+    def describe(self) -> str:
+        if self.whole:
+            return f"run {self.number}: the whole file"
+        s = f"run {self.number}: {self.rows} rows, t_s {self.t0_s:.2f}-{self.t1_s:.2f} s"
+        return s + ("" if self.complete else f" (incomplete: {self.why_incomplete})")
+
+
+def log_runs(path) -> list[Run]:
+    """The runs of a log. From its ``run`` column when it has one; else (an old telemetry log)
+    a new run wherever the ``tick`` restarts; else (any other IMU log) one run of every row.
+
+    A run is complete when it has at least 2 rows and, for the last run of a telemetry log
+    whose sidecar exists, the log was closed (``closed`` in the sidecar: a monitor that was
+    killed leaves its last run incomplete)."""
+    from codegen.csvlog import CsvError, CsvReader
+
+    path = Path(path)
+    try:
+        with CsvReader(path, [], ("run", "tick", "seq", "t_s"), finite=(),
+                       float32=False) as rd:
+            if "run" not in rd.columns and "tick" not in rd.columns:
+                # not a telemetry log (an IMU recording): one run, every row, nothing read
+                return [Run(1, 0, WHOLE, -1, math.nan, math.nan, "whole file", True)]
+            parts = list(rd)
+            cols = rd.columns
+    except CsvError as exc:
+        raise csv_error(path, exc) from None
+    ln = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64)
+    data = np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, len(cols)))
+    n = len(ln)
+    if not n:
+        raise UserError(f"{path}: no data rows")
+    col = {c: data[:, j] for j, c in enumerate(cols)}
+    t = col.get("t_s", np.full(n, np.nan))
+    if "run" in col:
+        r = col["run"]
+        if not np.all(np.isfinite(r)):
+            raise UserError(f"{path}: line {int(ln[np.flatnonzero(~np.isfinite(r))[0]])}: "
+                            "column run is empty or not a number")
+        starts = np.r_[0, np.flatnonzero(np.diff(r) != 0) + 1]
+        numbers = [int(r[s]) for s in starts]
+        reasons = {}
+    elif "tick" in col:
+        tick = col["tick"]
+        seq = col.get("seq", np.arange(n, dtype=float))
+        dt, ds = np.diff(tick), np.diff(seq)
+        restart = (dt < 0) | ((dt == 0) & (ds != 0))
+        starts = np.r_[0, np.flatnonzero(restart) + 1]
+        numbers = list(range(1, len(starts) + 1))
+        reasons = {}
+    else:
+        starts, numbers, reasons = np.array([0]), [1], {1: "whole file"}
+    meta = read_meta(path) if "run" in col or "tick" in col else None
+    closed = True
+    if meta is not None and meta.get("format_version", 1) >= 2:
+        closed = bool(meta.get("closed", False))
+        for r in meta.get("runs", ()):
+            if isinstance(r, dict) and "run" in r:
+                reasons[int(r["run"])] = str(r.get("start_reason", ""))
+    ends = np.r_[starts[1:], n] - 1
+    runs = []
+    for k, (a, b, num) in enumerate(zip(starts, ends, numbers)):
+        rows = int(b - a + 1)
+        why = ""
+        if rows < 2:
+            why = "fewer than 2 rows"
+        elif k == len(starts) - 1 and not closed:
+            why = "the log was not closed (the monitor was killed?)"
+        runs.append(Run(num, int(ln[a]), int(ln[b]), rows, float(t[a]), float(t[b]),
+                        reasons.get(num, "log start" if k == 0 else "tick restart"),
+                        not why, why))
+    return runs
+
+
+def select_run(path, number: int | None = None, warn=None) -> Run:
+    """Run ``number`` of a log (UserError listing the runs when there is none), or by default
+    the last complete one (with a warning through ``warn`` when another run is skipped or
+    when no run is complete and the last one is taken)."""
+    runs = log_runs(path)
+    listing = "; ".join(r.describe() for r in runs)
+    if number is not None:
+        if number < 1:
+            raise UserError(f"--run {number}: runs are numbered from 1 ({path} has "
+                            f"{len(runs)}: {listing})")
+        for r in runs:
+            if r.number == number:
+                return r
+        raise UserError(f"--run {number}: {path} has no run {number}; it has {len(runs)} "
+                        f"run{'s' if len(runs) != 1 else ''}: {listing}")
+    done = [r for r in runs if r.complete]
+    pick = done[-1] if done else runs[-1]
+    if warn is not None and len(runs) > 1:
+        warn(f"note: {path} has {len(runs)} runs ({listing}); using run {pick.number}"
+             + ("" if pick.complete else " although it is incomplete (no run is complete)")
+             + ": choose another with --run N")
+    elif warn is not None and not pick.complete:
+        warn(f"note: {path}: {pick.describe()}")
+    return pick

@@ -1,0 +1,184 @@
+"""Telemetry logs that replay and plot (#12 items 6 and 8): a `monitor --reinit ... --start
+--log` log has a monotonic sample time t_s, the host receive time host_t_s and the firmware
+tick under distinct names, a run column (a new run where the tick restarts), a plain CSV (one
+header line) with its metadata in run.csv.json; `replay` and `plot` take one run (--run N,
+default the last complete one); old logs with comment lines still read."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from codegen import protocol as spec
+
+from host.__main__ import main
+from host.link.codec import Packet, telemetry_columns
+from host.link.fake_firmware import FakeFirmware
+from host.link.logfile import (COLUMNS, TelemetryLog, log_runs, read_csv, read_meta,
+                               select_run, sidecar_path)
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIG = ROOT / "codegen" / "robot.toml"
+
+
+def _packet(seq: int, tick: int, **over) -> Packet:
+    fields = {}
+    for f in spec.BY_NAME["TELEMETRY"].fields:
+        z = 0.0 if f.type == "f32" else 0
+        fields[f.name] = z if f.count == 1 else tuple([z] * f.count)
+    fields.update(seq=seq, tick=tick, imu_raw=(0.01, 0.0, 0.0, 0.0, 0.0, 9.8, 20.0, 0.0, -40.0))
+    fields.update(over)
+    return Packet(spec.BY_NAME["TELEMETRY"].id, "TELEMETRY", fields)
+
+
+@pytest.fixture(scope="module")
+def reinit_log(tmp_path_factory):
+    """The README's logged run against the fake firmware: frames arrive while the commands are
+    acknowledged (idle, before the re-init), then the tick restarts with the run."""
+    log = tmp_path_factory.mktemp("reinit") / "run.csv"
+    with FakeFirmware("stream", tick_s=0.001) as fw:
+        rc = main(["monitor", "--port", fw.url, "--duration", "1.5", "--log", str(log),
+                   "--reset-fault", "--feedback", "gm", "--controller", "lqr", "--reinit",
+                   "--trajectory", "square", "--start"])
+    assert rc == 0
+    return log
+
+
+def test_a_reinit_log_has_monotonic_time_and_two_runs(reinit_log):
+    d = read_csv(reinit_log)
+    assert np.any(np.diff(d["tick"]) < 0), "no idle frames before the re-init: not reproduced"
+    assert np.all(np.diff(d["t_s"]) > 0)                     # the log's sample time increases
+    assert np.all(np.diff(d["host_t_s"]) >= 0)               # host receive time too
+    assert np.all(d["host_t_s"] >= 0)
+    runs = log_runs(reinit_log)
+    assert [r.number for r in runs] == [1, 2] and all(r.complete for r in runs)
+    assert runs[1].reason == "monitor --reinit"
+    r2 = d["run"] == 2
+    assert d["tick"][r2][0] < d["tick"][~r2][-1]             # run 2 starts at the tick restart
+    assert np.all(np.diff(d["tick"][r2]) > 0) and np.all(np.diff(d["tick"][~r2]) > 0)
+    # within a run t_s is the firmware's clock: tick x imu_dt_s plus one offset
+    assert np.allclose(np.diff(d["t_s"][r2]), np.diff(d["tick"][r2]) * 0.02, atol=2e-6)
+    assert np.any(d["state"][r2] == 1) and not np.any(d["state"][~r2] == 1)
+
+
+def test_replay_and_plot_take_the_last_complete_run(reinit_log, capsys, tmp_path):
+    assert main(["replay", str(reinit_log), "--json"]) == 0
+    out, err = capsys.readouterr()
+    s = json.loads(out)
+    d = read_csv(reinit_log)
+    assert s["run"]["number"] == 2 and s["n_samples"] == int(np.sum(d["run"] == 2))
+    assert "has 2 runs" in err and "using run 2" in err
+    assert main(["replay", str(reinit_log), "--json", "--run", "1"]) == 0
+    s1 = json.loads(capsys.readouterr().out)
+    assert s1["run"]["number"] == 1 and s1["n_samples"] == int(np.sum(d["run"] == 1))
+    out_dir = tmp_path / "plots"
+    assert main(["plot", str(reinit_log), "--out", str(out_dir)]) == 0
+    assert len(list(out_dir.glob("*.png"))) == 5
+    assert main(["plot", str(reinit_log), "--out", str(out_dir), "--run", "1"]) == 0
+
+
+@pytest.mark.parametrize("n, match", [("0", "runs are numbered from 1"),
+                                      ("3", "has no run 3; it has 2 runs: run 1: ")])
+def test_a_bad_run_number_is_one_clear_line(reinit_log, capsys, n, match):
+    for cmd in (["replay", str(reinit_log), "--json"], ["plot", str(reinit_log)]):
+        assert main(cmd + ["--run", n]) == 2
+        err = capsys.readouterr().err
+        assert match in err and "Traceback" not in err and err.startswith("error: --run")
+
+
+def test_the_csv_is_plain_and_the_metadata_is_in_the_sidecar(reinit_log):
+    lines = reinit_log.read_text().splitlines()
+    assert lines[0].split(",") == COLUMNS == ["host_t_s", "t_s", "run"] + telemetry_columns()
+    assert not any(ln.startswith("#") for ln in lines)
+    assert sidecar_path(reinit_log) == reinit_log.with_name("run.csv.json")
+    meta = json.loads(sidecar_path(reinit_log).read_text())
+    assert meta == read_meta(reinit_log)
+    assert meta["format_version"] == 2 and meta["closed"] is True
+    assert meta["rows"] == len(lines) - 1
+    assert meta["firmware"]["board"] == "HOST"
+    assert meta["firmware"]["design_hash"].startswith("0x")
+    assert meta["firmware"]["generator_version"]
+    assert meta["protocol"] == {"version": spec.PROTO_VERSION,
+                                "schema_hash": f"0x{spec.schema_hash_u32():08X}"}
+    assert meta["config"]["text"] == CONFIG.read_text()
+    u = meta["columns"]
+    assert set(u) == set(COLUMNS)
+    assert (u["gx"], u["az"], u["mx"], u["mz_cal"]) == ("rad/s", "m/s^2", "uT", "uT")
+    assert (u["pose_fb_x_m"], u["pose_fb_phi_rad"], u["t_s"], u["enc_l_counts"]) == \
+        ("m", "rad", "s", "counts")
+    assert [r["run"] for r in meta["runs"]] == [1, 2]
+    assert meta["runs"][1]["start_reason"] == "monitor --reinit"
+
+
+def test_runs_start_at_tick_restarts_and_time_stays_monotonic(tmp_path):
+    path = tmp_path / "x.csv"
+    log = TelemetryLog(path, dt_s=0.02)
+    ticks = [100, 105, 110, 110, 0, 5, 10, 3, 8]
+    seqs = [0, 1, 2, 2, 3, 4, 5, 6, 7]                       # a duplicate frame: same run
+    for k, (tick, seq) in enumerate(zip(ticks, seqs)):
+        log.write(0.01 * k, _packet(seq, tick))
+    log.close()
+    d = read_csv(path)
+    assert d["run"].tolist() == [1, 1, 1, 1, 2, 2, 2, 3, 3]
+    assert np.all(np.diff(d["t_s"]) >= 0) and d["t_s"][0] == pytest.approx(2.0)
+    assert d["t_s"][4] == pytest.approx(2.2 + 0.02)          # never before the last sample
+    assert d["t_s"][5] - d["t_s"][4] == pytest.approx(0.1)
+    runs = log_runs(path)
+    assert [(r.number, r.rows, r.complete) for r in runs] == [(1, 4, True), (2, 3, True),
+                                                              (3, 2, True)]
+    assert select_run(path).number == 3
+
+
+def test_a_killed_monitor_leaves_its_last_run_incomplete(tmp_path):
+    path = tmp_path / "x.csv"
+    log = TelemetryLog(path, dt_s=0.02)
+    for k, tick in enumerate([10, 15, 20, 0, 5]):
+        log.write(0.1 * k, _packet(k, tick))
+    # no close(): the sidecar says closed false
+    assert json.loads(sidecar_path(path).read_text())["closed"] is False
+    runs = log_runs(path)
+    assert [r.complete for r in runs] == [True, False]
+    notes = []
+    assert select_run(path, warn=notes.append).number == 1
+    assert "using run 1" in notes[0] and "not closed" in notes[0]
+    assert select_run(path, 2).number == 2
+
+
+OLD_HEADER = ("# nwmr telemetry log: protocol 2 (layouts 0x00000000), board HOST\n"
+              "# units: gx,gy,gz rad/s; ...\n")
+
+
+def test_old_logs_with_comment_lines_still_replay_and_plot(reinit_log, tmp_path, capsys):
+    """A log of the previous format (comment lines, no run column, t_s = tick x dt restarting
+    at the re-init): its runs are found from the tick."""
+    d = read_csv(reinit_log)
+    cols = ["host_t_s", "t_s"] + telemetry_columns()
+    old = tmp_path / "old.csv"
+    rows = []
+    for i in range(len(d["tick"])):
+        vals = [d["host_t_s"][i], d["tick"][i] * 0.02] + [d[c][i] for c in cols[2:]]
+        rows.append(",".join(repr(float(v)) if c not in ("seq", "tick") else str(int(v))
+                             for c, v in zip(cols, vals)))
+    rows.insert(5, "# impossible frame (state 99): " + rows[5])
+    old.write_text(OLD_HEADER + ",".join(cols) + "\n" + "\n".join(rows) + "\n")
+    assert read_meta(old)["comments"][0].startswith("# nwmr telemetry log")
+    runs = log_runs(old)
+    assert len(runs) == 2 and runs[1].rows == int(np.sum(d["run"] == 2))
+    assert main(["replay", str(old), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["run"]["number"] == 2 and s["n_samples"] == runs[1].rows
+    assert main(["plot", str(old), "--out", str(tmp_path / "p")]) == 0
+
+
+def test_an_imu_recording_is_one_run(tmp_path, capsys):
+    f = tmp_path / "imu.csv"
+    t = np.arange(50) * 0.02
+    f.write_text("t_s,gx,gy,gz,ax,ay,az,mx,my,mz\n" + "".join(
+        f"{x:.2f},0,0,0,0,0,9.8,20,0,-40\n" for x in t))
+    assert [r.describe() for r in log_runs(f)] == ["run 1: the whole file"]
+    assert main(["replay", str(f), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["n_samples"] == 50
+    assert main(["replay", str(f), "--json", "--run", "2"]) == 2
+    assert "has no run 2; it has 1 run: run 1: the whole file" in capsys.readouterr().err
