@@ -182,3 +182,75 @@ def test_an_imu_recording_is_one_run(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["n_samples"] == 50
     assert main(["replay", str(f), "--json", "--run", "2"]) == 2
     assert "has no run 2; it has 1 run: run 1: the whole file" in capsys.readouterr().err
+
+
+# ---- MCAP export (#12 item 8) ------------------------------------------------------------
+
+def _read_mcap(path):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        summary = r.get_summary()
+        msgs = [(ch.topic, sc.name, m.log_time, m.publish_time, m.sequence, json.loads(m.data))
+                for sc, ch, m in r.iter_messages()]
+        meta = {m.name: m.metadata for m in r.iter_metadata()}
+    return summary, msgs, meta
+
+
+def test_export_writes_an_mcap_that_reads_back(reinit_log, tmp_path, capsys):
+    import datetime
+
+    out = tmp_path / "run.mcap"
+    assert main(["export", str(reinit_log), "--mcap", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    d = read_csv(reinit_log)
+    n = len(d["tick"])
+    assert s["channels"] == {"/telemetry": n} and s["messages"] == n
+    summary, msgs, meta = _read_mcap(out)
+    # one channel per message type, JSON messages with a JSON Schema
+    assert [c.topic for c in summary.channels.values()] == ["/telemetry"]
+    ch = next(iter(summary.channels.values()))
+    assert ch.message_encoding == "json"
+    sc = summary.schemas[ch.schema_id]
+    assert sc.encoding == "jsonschema" and sc.name == "nwmr.Telemetry"
+    schema = json.loads(sc.data)
+    assert schema["type"] == "object" and list(schema["properties"]) == COLUMNS
+    assert schema["properties"]["gx"]["description"].endswith("[rad/s]")
+    assert schema["properties"]["tick"]["type"] == ["integer"]
+    assert summary.statistics.message_count == n
+    assert summary.statistics.channel_message_counts == {ch.id: n}
+    # every row, in order, with its values and times
+    assert len(msgs) == n
+    origin = int(datetime.datetime.fromisoformat(read_meta(reinit_log)["created_utc"])
+                 .timestamp()) * 10**9
+    log_t = np.array([m[2] for m in msgs])
+    assert np.all(np.diff(log_t) >= 0)
+    assert np.allclose((log_t - origin) / 1e9, d["host_t_s"], atol=1e-6)
+    assert np.allclose((np.array([m[3] for m in msgs]) - origin) / 1e9, d["t_s"], atol=1e-6)
+    assert [m[4] for m in msgs] == d["seq"].astype(int).tolist()
+    body = [m[5] for m in msgs]
+    assert [b["tick"] for b in body] == d["tick"].astype(int).tolist()
+    assert [b["run"] for b in body] == d["run"].astype(int).tolist()
+    assert np.allclose([b["yaw_rad"] for b in body], d["yaw_rad"])
+    assert set(body[0]) == set(COLUMNS)
+    nw = meta["nwmr"]
+    assert json.loads(nw["firmware"])["board"] == "HOST" and nw["format"] == "nwmr telemetry log"
+    # one run only
+    assert main(["export", str(reinit_log), "--mcap", str(out), "--run", "2", "--json"]) == 0
+    s2 = json.loads(capsys.readouterr().out)
+    assert s2["messages"] == int(np.sum(d["run"] == 2))
+    _, msgs2, _ = _read_mcap(out)
+    assert {m[5]["run"] for m in msgs2} == {2}
+
+
+def test_export_errors_are_one_line(tmp_path, capsys, reinit_log):
+    imu = tmp_path / "imu.csv"
+    imu.write_text("t_s,gx,gy,gz,ax,ay,az,mx,my,mz\n0,0,0,0,0,0,9.8,1,0,0\n")
+    assert main(["export", str(imu), "--mcap", str(tmp_path / "x.mcap")]) == 2
+    assert "not a telemetry log" in capsys.readouterr().err
+    assert main(["export", str(tmp_path / "none.csv"), "--mcap", str(tmp_path / "x.mcap")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    assert main(["export", str(reinit_log), "--mcap", str(tmp_path / "x.mcap"), "--run", "7"]) == 2
+    assert "no run 7" in capsys.readouterr().err
+    assert not (tmp_path / "x.mcap").exists()

@@ -335,7 +335,7 @@ def read_meta(csv_path) -> dict | None:
         if not isinstance(meta, dict):
             raise UserError(f"{side}: not a readable log sidecar (not a JSON object)")
         return meta
-    from codegen.csvlog import open_text
+    from codegen.csvlog import CsvError, open_text
 
     comments = []
     try:
@@ -344,7 +344,7 @@ def read_meta(csv_path) -> dict | None:
                 if not line.startswith("#"):
                     break
                 comments.append(line.rstrip("\n"))
-    except (OSError, UnicodeDecodeError, EOFError):
+    except (CsvError, OSError, UnicodeDecodeError, EOFError):
         return None
     return {"format_version": 1, "comments": comments} if comments else None
 
