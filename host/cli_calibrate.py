@@ -29,6 +29,7 @@ from codegen.calibration import STILL_ACCEL_STD_M_S2, STILL_GYRO_STD_RAD_S
 from .cli_monitor import add_link_args, connect, positive
 from .errors import UserError
 from .link import names
+from .link.logfile import calib_row, save_calibration_raw
 from .link.safety import MotionGuard, check_faults
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -87,8 +88,10 @@ def _first_telemetry(link):
     return p
 
 
-def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, dict]:
-    """Turns the robot in place and returns the raw magnetometer samples taken while it turned.
+def record_spin(link, w_rad_s: float, duration_s: float,
+                keep: list | None = None) -> tuple[np.ndarray, dict]:
+    """Turns the robot in place and returns the raw magnetometer samples taken while it turned
+    (``keep``: a list that receives each sample's host.link.logfile.calib_row as well).
 
     The spin runs inside a MotionGuard (host.link.safety): HEARTBEATs keep the firmware's link
     watchdog fed while the samples come in, and STOP goes out on every exit the host can catch
@@ -111,6 +114,8 @@ def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, di
                 if p["state"] == 1:
                     started = True
                     pts.append(p["imu_raw"][6:9])
+                    if keep is not None:
+                        keep.append(calib_row(p))
                     yaw = p["pose_odo"][2]
                     if yaw_last is not None:
                         turned += abs(math.remainder(yaw - yaw_last, 2 * math.pi))
@@ -134,8 +139,8 @@ def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, di
     return np.asarray(pts, float), {"turned_rev": turned / (2 * math.pi), "samples": len(pts)}
 
 
-def record_still(link, duration_s: float, what: str) -> np.ndarray:
-    """(n, 9) raw IMU samples of a still robot for duration_s."""
+def record_still(link, duration_s: float, what: str, keep: list | None = None) -> np.ndarray:
+    """(n, 9) raw IMU samples of a still robot for duration_s (``keep``: as record_spin)."""
     _first_telemetry(link)
     link.command("STOP")
     rows = []
@@ -144,6 +149,8 @@ def record_still(link, duration_s: float, what: str) -> np.ndarray:
     while time.monotonic() - t0 < duration_s:
         p = link.telemetry()
         rows.append(p["imu_raw"])
+        if keep is not None:
+            keep.append(calib_row(p))
         prog.update(time.monotonic() - t0, f"{len(rows)} samples")
     prog.done()
     return np.asarray(rows, float)
@@ -263,6 +270,24 @@ def _csv_points(path, cols) -> np.ndarray:
 
 # ---- commands -----------------------------------------------------------------------------------
 
+def save_raw(args, kind: str, rows: list, meta: dict):
+    """Keeps the samples about to be fitted beside the config (host.link.logfile.
+    save_calibration_raw), so the fit can be redone and audited; says where on stderr. A
+    folder that cannot be written is a warning: the recording is still fitted."""
+    method = f" --method {meta['method']}" if "method" in meta else ""
+    try:
+        path = save_calibration_raw(
+            args.config, kind, rows, dict(meta, source=args.port),
+            path=getattr(args, "save_raw", None))
+    except UserError as exc:
+        print(f"warning: the raw samples were not saved: {exc}", file=sys.stderr)
+        return None
+    print(f"saved {len(rows)} raw samples to {path} (redo the fit: python -m host calibrate "
+          f"{kind} --csv {path}{method} --config {args.config}; or python -m codegen "
+          f"calibrate-{kind} {path})", file=sys.stderr)
+    return path
+
+
 def _source(args):
     if bool(args.port) == bool(args.csv):
         raise UserError("give exactly one of --port (record from the robot) and --csv (a log)")
@@ -290,10 +315,14 @@ def run_mag(args) -> int:
         raise UserError(f"--w {args.w} exceeds limits.w_max_rad_s = {cfg.limits.w_max_rad_s}")
     link = None
     info = {}
+    saved = None
     try:
         if args.port:
             link, _hello = connect(args)
-            pts, info = record_spin(link, args.w, args.duration)
+            kept: list = []
+            pts, info = record_spin(link, args.w, args.duration, keep=kept)
+            saved = save_raw(args, "mag", kept, {"method": args.method, "w_rad_s": args.w,
+                                                 "duration_s": args.duration})
             if info["turned_rev"] < 1.0:
                 print(f"warning: the robot turned only {info['turned_rev']:.2f} rev; a full turn "
                       "or more gives a better fit (raise --duration or --w)", file=sys.stderr)
@@ -318,7 +347,8 @@ def run_mag(args) -> int:
     result = {"method": fit.method, "n_points": fit.n, "hard_iron": fit.hard_iron.tolist(),
               "soft_iron": fit.soft_iron.tolist(), "soft_iron_inv": fit.soft_iron_inv.tolist(),
               "field_strength": fit.field_strength, "residual_rms": fit.residual_rms,
-              "source": args.port or str(args.csv), **info}
+              "source": args.port or str(args.csv), **info,
+              "raw_samples": str(saved) if saved else None}
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -346,10 +376,13 @@ def run_offset(args, kind: str) -> int:
     cfg = load_config_calibration(args.config)
     cols = ("ax", "ay", "az") if kind == "accel" else ("gx", "gy", "gz")
     link = None
+    saved = None
     try:
         if args.port:
             link, _hello = connect(args)
-            raw = record_still(link, args.duration, kind)
+            kept: list = []
+            raw = record_still(link, args.duration, kind, keep=kept)
+            saved = save_raw(args, kind, kept, {"duration_s": args.duration})
             samples = raw[:, 3:6] if kind == "accel" else raw[:, 0:3]
         else:
             samples = _csv_points(args.csv, cols)
@@ -377,7 +410,8 @@ def run_offset(args, kind: str) -> int:
     unit = "m/s^2" if kind == "accel" else "rad/s"
     if args.json:
         out = {key: fit.offset.tolist(), "mean": fit.mean.tolist(), "std": fit.std.tolist(),
-               "n_samples": fit.n, "moved": moved, "source": args.port or str(args.csv)}
+               "n_samples": fit.n, "moved": moved, "source": args.port or str(args.csv),
+               "raw_samples": str(saved) if saved else None}
         json.dump(out, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
@@ -411,6 +445,10 @@ def register(subparsers):
         q.add_argument("--apply", action="store_true",
                        help="also send it to the running firmware (SET_CALIBRATION; lost at reset)")
         q.add_argument("--json", action="store_true", help="print the result as JSON")
+        q.add_argument("--save-raw", metavar="FILE.csv", default=None,
+                       help="with --port: where to keep the raw samples fitted (default: "
+                            "beside --config, calib-YYYYMMDD-HHMMSS-KIND.csv, UTC, with a "
+                            ".json sidecar)")
 
     def still(q):
         q.add_argument("--force", action="store_true",

@@ -39,7 +39,7 @@ def refused(main, argv, cfg: Path, fragment: str) -> str:
     lines = err.splitlines()
     if "--port" in argv:                # progress lines come first; the error is the last line
         lines = [line for line in lines if not line.startswith(("connected to", "spinning",
-                                                                "recording"))]
+                                                                "recording", "saved "))]
     assert len(lines) == 1 and lines[0].startswith("error: "), err
     assert fragment in err, err
     assert cfg.read_bytes() == before

@@ -517,3 +517,47 @@ def select_run(path, number: int | None = None, warn=None) -> Run:
     elif warn is not None and not pick.complete:
         warn(f"note: {path}: {pick.describe()}")
     return pick
+
+
+# ---- calibration recordings -----------------------------------------------------------------
+
+CALIB_COLUMNS = (["tick", "traj_t_s"] + list(spec.IMU_COLUMNS) +
+                 ["enc_r_counts", "enc_l_counts", "pose_odo_phi_rad"])
+
+
+def calib_row(p: Packet) -> list[float]:
+    """The CALIB_COLUMNS of one TELEMETRY packet (the raw sample the fit uses)."""
+    return ([float(p["tick"]), float(p["t_s"])] + [float(v) for v in p["imu_raw"]] +
+            [float(v) for v in p["enc"]] + [float(p["pose_odo"][2])])
+
+
+def calib_raw_path(config, kind: str, when: datetime.datetime | None = None) -> Path:
+    """Where `calibrate KIND --port` keeps its raw samples: beside the config, named with the
+    date and the kind (calib-20261217-181500-mag.csv, UTC)."""
+    when = when or datetime.datetime.now(datetime.timezone.utc)
+    return Path(config).resolve().parent / f"calib-{when:%Y%m%d-%H%M%S}-{kind}.csv"
+
+
+def save_calibration_raw(config, kind: str, rows, meta: dict, path=None) -> Path:
+    """Writes the raw samples a calibration fitted (rows of CALIB_COLUMNS) as a plain CSV that
+    `python -m host calibrate KIND --csv` and `python -m codegen calibrate-KIND` read, and its
+    sidecar (FILE.csv.json: kind, date, source, config, recording settings, units). Values are
+    written exactly (shortest round-trip repr), so a refit gives the same numbers. Returns the CSV path; UserError when it cannot be written."""
+    from ..outfile import AtomicFile
+
+    path = Path(path) if path is not None else calib_raw_path(config, kind)
+    rows = np.asarray(rows, float).reshape(-1, len(CALIB_COLUMNS))
+    ints = {"tick", "enc_r_counts", "enc_l_counts"}
+    text = ",".join(CALIB_COLUMNS) + "\n" + "".join(
+        ",".join(str(int(v)) if c in ints else repr(float(v)) for c, v in zip(CALIB_COLUMNS, r))
+        + "\n" for r in rows)
+    with AtomicFile(path, "calibration samples") as f:
+        f.write(text)
+    units = column_units()
+    side = dict(meta, format="nwmr calibration samples", kind=kind, csv=path.name, rows=len(rows),
+                created_utc=datetime.datetime.now(datetime.timezone.utc).isoformat(
+                    timespec="seconds"),
+                config=_config_entry(config), columns={c: units.get(c, "") for c in CALIB_COLUMNS})
+    with AtomicFile(sidecar_path(path), "calibration sidecar") as f:
+        f.write(json.dumps(side, indent=1) + "\n")
+    return path
