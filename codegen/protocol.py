@@ -226,6 +226,12 @@ MESSAGES: tuple[Message, ...] = (
         _f("ekf_event_disp_m", "m", "its displacement the wheels did not explain [dx, dy]", 2,
            ("ekf_event_dx_m", "ekf_event_dy_m")),
     )),
+    Message("IMU_RAW", 0x04, "fw->host", "one raw 50 Hz sample, sent every tick while the "
+            "log mode has LOG_MODE_IMU_RAW (SET_LOG_MODE; off at boot): the replay input of "
+            "a logged run at the firmware's own rate", (
+        _u32("tick", doc="50 Hz sample index (the tick of the TELEMETRY of the same step)"),
+        _f("imu", "rad/s,m/s^2,uT", "RAW " + IMU_DOC, 9, IMU_COLUMNS),
+    )),
     Message("ACK", 0x03, "fw->host", "answer to a command", (
         Field("cmd", "u8", doc="type of the command answered"),
         Field("status", "i8", doc="PROTO_STATUS_*: 0 accepted, < 0 rejected"),
@@ -267,6 +273,10 @@ MESSAGES: tuple[Message, ...] = (
     Message("HEARTBEAT", 0x1A, "host->fw", "keep-alive, not answered: any valid host frame "
             "resets the firmware's link watchdog (board.link_timeout_ms); a host tool that "
             "starts motion sends one every link.heartbeat_s while it waits", (_seq("host counter"),)),
+    Message("SET_LOG_MODE", 0x1B, "host->fw", "what the firmware streams besides TELEMETRY "
+            "(LOG_MODES bits; 0 at boot): LOG_MODE_IMU_RAW adds one IMU_RAW per tick (see "
+            "link_bytes_per_s for the baud it needs); ignored in PIL, where the host sends the "
+            "samples", (_seq(), _u8("mode", "LOG_MODES bits")), command=True),
     Message("SENSOR", 0x20, "host->fw", "PIL: one 50 Hz sample; answered by one TELEMETRY", (
         _u32("tick", doc="host sample index"),
         _f("imu", "rad/s,m/s^2,uT", "RAW " + IMU_DOC, 9, IMU_COLUMNS),
@@ -275,6 +285,9 @@ MESSAGES: tuple[Message, ...] = (
         _u8("has_truth", "1: truth is valid (app_set_truth)"),
     )),
 )
+
+# SET_LOG_MODE bits: what the firmware streams besides TELEMETRY (PROTO_LOG_MODE_* in C).
+LOG_MODES = {"TELEMETRY": 0, "IMU_RAW": 1}
 
 BY_NAME = {m.name: m for m in MESSAGES}
 BY_ID = {m.id: m for m in MESSAGES}
@@ -407,6 +420,7 @@ def schema() -> dict:
         "status": STATUS,
         "boards": BOARDS,
         "limits": COMMAND_LIMITS,
+        "log_modes": LOG_MODES,
     }
 
 
@@ -442,6 +456,59 @@ def check() -> None:
             if f.columns and len(f.columns) != f.count:
                 raise ValueError(f"{m.name}.{f.name}: {len(f.columns)} column names for "
                                  f"{f.count} elements")
+
+
+# ---- link bandwidth ------------------------------------------------------------------------
+UART_BITS_PER_BYTE = 10     # 8N1: start bit, 8 data bits, stop bit
+
+
+def wire_bytes(name: str, payload_len: int | None = None) -> int:
+    """Bytes one frame of message ``name`` takes on the wire: the leading delimiter, COBS of
+    type + payload + crc16 (one overhead byte per started 254 bytes) and the trailing one."""
+    m = BY_NAME[name]
+    n = 1 + (m.max_len if payload_len is None else payload_len) + 2
+    return 1 + n + (n + 253) // 254 + 1
+
+
+def link_bytes_per_s(imu_rate_hz: float, telemetry_decimation: int, log_mode: int = 0) -> float:
+    """Bytes/s the firmware sends: TELEMETRY every ``telemetry_decimation`` ticks, plus one
+    IMU_RAW per tick with LOG_MODE_IMU_RAW (ACKs are rare and ignored here)."""
+    rate = imu_rate_hz / max(int(telemetry_decimation), 1) * wire_bytes("TELEMETRY")
+    if log_mode & LOG_MODES["IMU_RAW"]:
+        rate += imu_rate_hz * wire_bytes("IMU_RAW")
+    return rate
+
+
+def min_baud(imu_rate_hz: float, telemetry_decimation: int, log_mode: int = 0,
+             headroom: float = 0.9) -> int:
+    """The lowest STANDARD_BAUDS rate that carries that stream at most ``headroom`` busy (8N1),
+    0 when none does."""
+    need = link_bytes_per_s(imu_rate_hz, telemetry_decimation, log_mode) * UART_BITS_PER_BYTE
+    for b in STANDARD_BAUDS:
+        if need <= headroom * b:
+            return b
+    return 0
+
+
+def link_budget(config_path: str | Path | None = None, log_mode: int = 0) -> dict:
+    """The firmware's stream against its UART: rates.imu_dt_s, board.telemetry_decimation and
+    board.hc06_baud of the config -> {bytes_per_s, bits_per_s, min_baud, baud, load} (load:
+    the fraction of the baud's 8N1 capacity the stream takes)."""
+    from codegen.tomlcompat import tomllib
+
+    try:
+        data = tomllib.loads(Path(config_path or DEFAULT_CONFIG).read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        data = {}
+    board = data.get("board", {}) if isinstance(data.get("board"), dict) else {}
+    rates = data.get("rates", {}) if isinstance(data.get("rates"), dict) else {}
+    dt = float(rates.get("imu_dt_s", 0.02))
+    dec = int(board.get("telemetry_decimation", 5))
+    baud = board.get("hc06_baud")
+    bps = link_bytes_per_s(1.0 / dt, dec, log_mode)
+    return {"bytes_per_s": bps, "bits_per_s": bps * UART_BITS_PER_BYTE,
+            "min_baud": min_baud(1.0 / dt, dec, log_mode), "baud": baud,
+            "load": (bps * UART_BITS_PER_BYTE / baud) if isinstance(baud, int) and baud else None}
 
 
 def generator_version() -> str:
@@ -495,6 +562,7 @@ def _context() -> dict:
         "status": [{"name": k, "value": v, "text": STATUS_TEXT[v]} for k, v in STATUS.items()],
         "boards": [{"name": k, "value": v} for k, v in BOARDS.items()],
         "limits": [{"name": k, "value": _c_f32(v)} for k, v in COMMAND_LIMITS.items()],
+        "log_modes": [{"name": k, "value": v} for k, v in LOG_MODES.items()],
         "max_len": max(m.max_len for m in MESSAGES),
     }
 

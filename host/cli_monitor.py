@@ -228,6 +228,19 @@ def prepare_run(link, args) -> bool:
     return False
 
 
+def check_imu_stream(args) -> None:
+    """--log-imu: needs --log, and a firmware UART fast enough for TELEMETRY + 50 Hz IMU_RAW
+    (codegen.protocol.link_budget of the config's board.hc06_baud)."""
+    if not args.log:
+        raise UserError("--log-imu needs --log FILE.csv (the samples go to FILE.imu.csv)")
+    b = spec.link_budget(args.config, spec.LOG_MODES["IMU_RAW"])
+    if isinstance(b["baud"], int) and b["min_baud"] and b["baud"] < b["min_baud"]:
+        raise UserError(f"--log-imu: telemetry plus the raw IMU stream is {b['bytes_per_s']:.0f} "
+                        f"B/s ({b['bits_per_s'] / 1000:.1f} kbit/s with 8N1 framing), more than "
+                        f"board.hc06_baud = {b['baud']} carries; it needs at least "
+                        f"{b['min_baud']} baud (set board.hc06_baud, run make flash-ready)")
+
+
 def run_monitor(args) -> int:
     """Monitor (and optionally start) a run. Safety (README "Safety"): the tool that starts a
     run keeps the link alive and sends STOP on every exit it can catch (host.link.safety.
@@ -235,6 +248,9 @@ def run_monitor(args) -> int:
     a LINK fault reported by the firmware ends the monitor with exit status 2."""
     if args.duration is not None and args.duration <= 0:
         raise UserError("--duration must be > 0")
+    log_imu = getattr(args, "log_imu", False)
+    if log_imu:
+        check_imu_stream(args)
     link, hello = connect(args)
     log = None
     guard = None
@@ -245,7 +261,10 @@ def run_monitor(args) -> int:
     try:
         if args.log:
             log = TelemetryLog(args.log, hello, source=args.port, dt_s=imu_dt_s(args.config),
-                               config=args.config)
+                               config=args.config, imu_stream=log_imu)
+            if log_imu:         # the raw 50 Hz samples, to run.imu.csv (off again at the end)
+                link.on_other = lambda p: p.name == "IMU_RAW" and log.write_imu(log.host_time(p), p)
+                link.command("SET_LOG_MODE", mode=spec.LOG_MODES["IMU_RAW"])
             if args.reinit:
                 log.expect_restart("monitor --reinit")
         if args.start:
@@ -278,6 +297,8 @@ def run_monitor(args) -> int:
                         p = link.queue.popleft()
                         if p.name == "TELEMETRY":
                             handle(p)
+                        elif link.on_other is not None:
+                            link.on_other(p)
                     break
                 wait = None
                 if args.duration is not None:
@@ -308,6 +329,12 @@ def run_monitor(args) -> int:
         # STOP first (the run we started ends with us: motors to zero), then the log.
         if guard is not None:
             guard.__exit__(None, None, None)
+        if log_imu and log is not None:
+            link.on_other = None
+            try:                # best effort: the stream stops at the next boot anyway
+                link.command("SET_LOG_MODE", check=False, mode=0)
+            except UserError:
+                pass
         if log is not None:
             try:
                 log.close()
@@ -319,6 +346,8 @@ def run_monitor(args) -> int:
           f"{view.link_summary()}; host decoder errors: {d.crc_errors} crc, {d.malformed} "
           f"malformed, {d.overruns} overrun" + (f"; logged {log.rows} rows to {args.log}" if log
                                                  else "")
+          + (f" and {log.imu_rows} raw IMU samples to {log._imu.path}" if log is not None and
+             log_imu and log._imu is not None else "")
           + (f" ({log.flagged} impossible frames listed in {log.sidecar or 'the sidecar'})"
              if log is not None and log.flagged else ""),
           file=sys.stderr)
@@ -502,6 +531,11 @@ def register(subparsers):
     p.add_argument("--log", metavar="FILE.csv", help="write every telemetry frame to this CSV")
     p.add_argument("--duration", type=positive, metavar="S",
                    help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--log-imu", action="store_true",
+                   help="with --log: have the firmware also stream every raw 50 Hz IMU sample "
+                        "(SET_LOG_MODE IMU_RAW, off again at the end) into FILE.imu.csv, which "
+                        "`host replay FILE.csv` then runs at 50 Hz; needs board.hc06_baud >= "
+                        "57600 (about 48.6 kbit/s with the 10 Hz telemetry)")
     run = p.add_argument_group("run control (applied in this order before monitoring)")
     run.add_argument("--reset-fault", action="store_true", help="clear latched faults")
     run.add_argument("--feedback", choices=("odometry", "gm", "agm", "truth", "ekf"),

@@ -49,6 +49,10 @@ step). Output: CSV t_s,roll,pitch,yaw (rad, Z-Y-X) and qw,qx,qy,qz (body -> NWU)
 to --out (written whole or not at all) or standard output; --json prints a summary (and the
 estimates when there is no --out) with, when the log has truth, the RMS total / heading /
 inclination error in degrees (BROAD scoring: one constant heading offset removed).
+A `monitor --log` telemetry log replays one run (--run N, default the last complete one);
+with its raw IMU stream FILE.imu.csv beside it (`monitor --log-imu`) the run's 50 Hz samples
+are replayed, else the telemetry's own samples at 10 Hz (a note on stderr and the JSON keys
+input_stream / telemetry_rate_note say which).
 Errors (missing column, text or NaN in a cell, fewer than 2 rows, non-increasing time, a full
 disk): one line on stderr, exit status 2."""
 
@@ -433,14 +437,35 @@ def replay(path, *, config=None, estimator: str | None = None, baseline: str | N
                         f"{', '.join(BASELINE_CHOICES)}")
     if baseline is not None and estimator is not None:
         raise UserError("give --estimator (a core estimator) or --baseline, not both")
-    from host.link.logfile import select_run
+    from host.link.logfile import imu_stream_path, log_runs, select_run
 
     sel = select_run(path, run, warn=lambda m: print(m, file=sys.stderr))
-    rd = LogReader(path, chunk_rows, None if sel.whole else sel.lines)
+    imu = imu_stream_path(path)
+    note = None
+    if not sel.whole and imu.is_file():
+        # `monitor --log-imu`: the firmware's own 50 Hz samples of the same run
+        of_run = [r for r in log_runs(imu) if r.number == sel.number]
+        if not of_run:
+            raise UserError(f"{imu}: no raw IMU samples of run {sel.number} (the raw stream "
+                            "was off during that run)")
+        stream, src, lines = "imu_raw", imu, of_run[0].lines
+    else:
+        stream, src, lines = ("samples", Path(path), None) if sel.whole else \
+            ("telemetry", Path(path), sel.lines)
+        if stream == "telemetry":
+            note = (f"{path} is a telemetry log without its raw IMU stream "
+                    f"({imu.name}): its gx..mz are the telemetry's samples, one every "
+                    "telemetry frame, so the filters run at the telemetry rate (10 Hz), not at "
+                    "the firmware's 50 Hz; log with `monitor --log-imu` to replay at 50 Hz")
+            print(f"note: {note}", file=sys.stderr)
+    rd = LogReader(src, chunk_rows, lines)
     try:
         summary = _replay(rd, config, estimator, baseline, sink, keep, baseline_settings or {})
     finally:
         rd.close()
+    summary["input_stream"] = stream
+    summary["input_file"] = str(src)
+    summary["telemetry_rate_note"] = note
     summary["run"] = {"number": sel.number, "rows": summary["n_samples"],
                       "complete": sel.complete,
                       "start_reason": sel.reason,

@@ -254,3 +254,118 @@ def test_export_errors_are_one_line(tmp_path, capsys, reinit_log):
     assert main(["export", str(reinit_log), "--mcap", str(tmp_path / "x.mcap"), "--run", "7"]) == 2
     assert "no run 7" in capsys.readouterr().err
     assert not (tmp_path / "x.mcap").exists()
+
+
+# ---- the raw 50 Hz IMU stream (#12 item 7) -------------------------------------------------
+
+def test_link_budget_of_the_raw_imu_stream():
+    """The wire size of each frame from codegen/protocol.py, against the host's own framing:
+    TELEMETRY at 10 Hz + IMU_RAW at 50 Hz need 48.6 kbit/s, so at least 57600 baud (115200,
+    the config's board.hc06_baud, is 42 % busy); the HC-06's factory 9600 carries neither."""
+    from host.link.codec import pack
+    from host.link.framing import frame
+
+    tel = 1 + len(frame(*pack("TELEMETRY", **_packet(0, 0).fields)))
+    imu = 1 + len(frame(*pack("IMU_RAW", tick=0, imu=[0.0] * 9)))
+    assert (spec.wire_bytes("TELEMETRY"), spec.wire_bytes("IMU_RAW")) == (tel, imu) == (256, 46)
+    assert spec.link_bytes_per_s(50, 5, 0) == 10 * 256
+    assert spec.link_bytes_per_s(50, 5, spec.LOG_MODES["IMU_RAW"]) == 10 * 256 + 50 * 46
+    assert spec.min_baud(50, 5, 0) == 38400
+    assert spec.min_baud(50, 5, spec.LOG_MODES["IMU_RAW"]) == 57600
+    b = spec.link_budget(CONFIG, spec.LOG_MODES["IMU_RAW"])
+    assert b["bits_per_s"] == 48600 and b["baud"] == 115200 and b["load"] == pytest.approx(0.421875)
+
+
+@pytest.fixture(scope="module")
+def imu_log(tmp_path_factory):
+    log = tmp_path_factory.mktemp("imu") / "run.csv"
+    with FakeFirmware("stream", tick_s=0.002) as fw:
+        rc = main(["monitor", "--port", fw.url, "--duration", "1.5", "--log", str(log),
+                   "--log-imu", "--reinit", "--trajectory", "square", "--start"])
+        sent = fw.imu_raw_sent
+        assert fw.commands.count("SET_LOG_MODE") == 2 and fw.log_mode[0] == 0   # off again
+    assert rc == 0
+    return log, sent
+
+
+def test_monitor_log_imu_writes_every_raw_sample_at_50_hz(imu_log):
+    from host.link.logfile import imu_stream_path
+
+    log, sent = imu_log
+    imu = imu_stream_path(log)
+    assert imu.name == "run.imu.csv"
+    r = read_csv(imu)
+    d = read_csv(log)
+    assert 0 < len(r["tick"]) <= sent
+    for run in np.unique(r["run"]):                          # every tick of a run, in order
+        assert np.all(np.diff(r["tick"][r["run"] == run]) == 1)
+        assert np.allclose(np.diff(r["t_s"][r["run"] == run]), 0.02, atol=2e-6)
+    assert np.all(np.diff(r["t_s"]) > 0)
+    # the same clock and runs as the telemetry: a telemetry row's sample is the IMU row of its tick
+    key = {(int(a), int(b)): i for i, (a, b) in enumerate(zip(r["run"], r["tick"]))}
+    both = [(i, key[(int(a), int(b))]) for i, (a, b) in enumerate(zip(d["run"], d["tick"]))
+            if (int(a), int(b)) in key]
+    assert len(both) > 0.8 * len(d["tick"])
+    for i, j in both:
+        assert d["t_s"][i] == r["t_s"][j]
+        assert [d[c][i] for c in spec.IMU_COLUMNS] == [r[c][j] for c in spec.IMU_COLUMNS]
+    meta = read_meta(log)
+    assert meta["imu_stream"]["csv"] == "run.imu.csv" and meta["imu_stream"]["rows"] == len(r["tick"])
+    assert meta["imu_stream"]["columns"]["gx"] == "rad/s"
+
+
+def test_replay_of_a_log_with_the_raw_stream_runs_at_50_hz(imu_log, capsys):
+    log, _ = imu_log
+    assert main(["replay", str(log), "--json"]) == 0
+    out, err = capsys.readouterr()
+    s = json.loads(out)
+    r = read_csv(log.with_name("run.imu.csv"))
+    last = int(r["run"].max())
+    assert s["input_stream"] == "imu_raw" and s["input_file"].endswith("run.imu.csv")
+    assert s["rate_hz"] == pytest.approx(50.0) and s["telemetry_rate_note"] is None
+    assert s["run"]["number"] == last and s["n_samples"] == int(np.sum(r["run"] == last))
+    assert "10 Hz" not in err
+
+
+def test_replay_of_a_telemetry_log_says_it_runs_at_10_hz(reinit_log, capsys):
+    assert main(["replay", str(reinit_log), "--json"]) == 0
+    out, err = capsys.readouterr()
+    s = json.loads(out)
+    assert s["input_stream"] == "telemetry" and s["rate_hz"] == pytest.approx(10.0)
+    assert "telemetry rate (10 Hz)" in s["telemetry_rate_note"]
+    assert "note: " in err and "--log-imu" in err
+
+
+def test_log_imu_is_refused_without_log_or_on_a_slow_uart(tmp_path, capsys):
+    assert main(["monitor", "--port", "loop://", "--log-imu", "--duration", "1"]) == 2
+    assert "--log-imu needs --log" in capsys.readouterr().err
+    cfg = tmp_path / "robot.toml"
+    cfg.write_text(CONFIG.read_text().replace("hc06_baud = 115200", "hc06_baud = 9600"))
+    assert main(["monitor", "--port", "loop://", "--log", str(tmp_path / "x.csv"), "--log-imu",
+                 "--config", str(cfg), "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "48.6 kbit/s" in err and "at least 57600 baud" in err and "hc06_baud = 9600" in err
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_export_of_a_log_with_the_raw_stream_has_an_imu_channel(imu_log, tmp_path, capsys):
+    log, _ = imu_log
+    out = tmp_path / "imu.mcap"
+    assert main(["export", str(log), "--mcap", str(out), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    r = read_csv(log.with_name("run.imu.csv"))
+    d = read_csv(log)
+    assert s["channels"] == {"/telemetry": len(d["tick"]), "/imu_raw": len(r["tick"])}
+    summary, msgs, _ = _read_mcap(out)
+    topics = {c.id: c.topic for c in summary.channels.values()}
+    assert sorted(topics.values()) == ["/imu_raw", "/telemetry"]
+    counts = {topics[k]: v for k, v in summary.statistics.channel_message_counts.items()}
+    assert counts == s["channels"]
+    imu_sc = [sc for sc in summary.schemas.values() if sc.name == "nwmr.ImuRaw"][0]
+    assert imu_sc.encoding == "jsonschema"
+    assert list(json.loads(imu_sc.data)["properties"]) == ["host_t_s", "t_s", "run", "tick"] + \
+        list(spec.IMU_COLUMNS)
+    imu_msgs = [m for m in msgs if m[0] == "/imu_raw"]
+    assert [m[5]["tick"] for m in imu_msgs] == r["tick"].astype(int).tolist()
+    assert np.allclose([m[5]["gz"] for m in imu_msgs], r["gz"])
+    assert all(b[2] >= a[2] for a, b in zip(msgs, msgs[1:]))     # read back in log-time order

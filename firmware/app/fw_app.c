@@ -136,6 +136,12 @@ void fw_app_process(fw_app_t *fa, const imu_sample_t *imu, const encoder_sample_
         fa->out.ctrl.wheel_rad_s[1] = 0.0f;
     }
 
+    /* The raw sample of every tick first (log mode; not in PIL, where the host sent it), then
+     * the telemetry of the same tick. */
+    if (!force_telemetry && (fa->log_mode & PROTO_LOG_MODE_IMU_RAW) != 0u) {
+        proto_pack_imu_raw(fa->out.tick, imu, &fa->tx);
+        send_msg(fa, &fa->tx);
+    }
     if (force_telemetry || ++fa->telemetry_phase >= fa->cfg.telemetry_decimation) {
         fa->telemetry_phase = 0u;
         proto_pack_telemetry(&fa->out, imu, enc, &fa->timing, &fa->dec.stats, fa->seq++, &fa->tx);
@@ -216,6 +222,12 @@ static void handle_msg(fw_app_t *fa)
         fa->imu = imu;
         fa->enc = enc;
         fw_app_process(fa, &fa->imu, &fa->enc, 1);
+        return;
+    }
+    if (proto_handle_log_mode(&fa->rx, &fa->log_mode, &fa->tx) == 1) {
+        fa->stats.commands++;
+        send_msg(fa, &fa->tx);
+        fa->stats.acks_sent++;
         return;
     }
     if (proto_handle_command(&fa->app, &fa->rx, &fa->tx) == 1) {

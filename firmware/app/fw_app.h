@@ -51,6 +51,7 @@ typedef struct {
     uint32_t motor_ack_us;          /* time of the last '+' (or of the start of commanding) */
     uint32_t link_rx_us;            /* time of the last valid frame from the host */
     uint8_t have_imu;
+    uint8_t log_mode;               /* PROTO_LOG_MODE_* bits (SET_LOG_MODE; 0 at boot) */
     proto_msg_t rx, tx;             /* kept here, not on the stack: the budget is in the image */
     uint8_t frame[PROTO_MAX_FRAME + 1];   /* + the leading delimiter */
 } fw_app_t;

@@ -9,6 +9,9 @@ Two modes:
     app_step; one TELEMETRY every ``telemetry_decimation`` ticks (monitor, calibrate).
   * ``"pil"``: processor in the loop. Each SENSOR frame is one app_step, answered by one TELEMETRY.
 
+In stream mode SET_LOG_MODE with LOG_MODE_IMU_RAW adds one IMU_RAW per tick before the tick's
+TELEMETRY, as fw_app.c does (proto_handle_log_mode, proto_pack_imu_raw).
+
 As fw_app.c: every frame goes out with a leading delimiter, and in stream mode the link watchdog
 latches APP_FAULT_LINK when no valid host frame came for ``link_timeout_ms`` (wall clock; default
 board.link_timeout_ms of codegen/robot.toml, 0: off) while running; the plant's pose is the
@@ -126,6 +129,8 @@ class FakeFirmware:
         self.enc = ffi.new("encoder_sample_t *")
         self.wire = ffi.new("uint8_t[]", lib.PROTO_MAX_FRAME)
         self.seq = 0
+        self.log_mode = ffi.new("uint8_t *")        # fw_app_t.log_mode (SET_LOG_MODE)
+        self.imu_raw_sent = 0
 
         self._server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self._server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -186,6 +191,10 @@ class FakeFirmware:
         if truth is not None:
             lib.app_set_truth(self.app, ffi.new("float[3]", list(truth)))
         lib.app_step(self.app, self.imu, self.enc, self.out)
+        if not force and self.log_mode[0] & lib.PROTO_LOG_MODE_IMU_RAW:
+            lib.proto_pack_imu_raw(self.out.tick, self.imu, self.tx)     # as fw_app_process
+            self._send(conn, self.tx)
+            self.imu_raw_sent += 1
         if force or self.out.tick % self.decimation == 0:
             lib.proto_pack_telemetry(self.out, self.imu, self.enc, ffi.NULL,
                                      ffi.addressof(self.dec, "stats"), self.seq, self.tx)
@@ -222,6 +231,9 @@ class FakeFirmware:
                 self.drop_acks -= 1
                 return
             self._hello(conn, seq)
+            return
+        if lib.proto_handle_log_mode(self.rx, self.log_mode, self.tx) == 1:
+            self._send(conn, self.tx)
             return
         if lib.proto_handle_command(self.app, self.rx, self.tx) == 1:
             if self.drop_acks > 0:

@@ -104,6 +104,7 @@ class Link:
         self.decoder = Decoder()
         self.queue: deque[Packet] = deque()
         self.queue_dropped = 0
+        self.on_other = None        # called with each non-TELEMETRY packet telemetry() skips
         self.tx_frames = 0
         self.hello_info: Packet | None = None
         self._seq = 0
@@ -336,7 +337,7 @@ class Link:
         return h
 
     def telemetry(self, timeout_s: float | None = None) -> Packet:
-        """The next TELEMETRY (other packets are dropped); LinkTimeout after rx_timeout_s with
+        """The next TELEMETRY (other packets go to on_other, or are dropped); LinkTimeout after rx_timeout_s with
         no valid frame at all."""
         timeout_s = self.rx_timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + timeout_s
@@ -344,6 +345,8 @@ class Link:
             p = self.recv(max(deadline - time.monotonic(), 0.0))
             if p is not None and p.name == "TELEMETRY":
                 return p
+            if p is not None and self.on_other is not None:
+                self.on_other(p)        # e.g. IMU_RAW for the monitor's log
             if p is None:
                 raise LinkTimeout(f"no telemetry from {self.url} for {timeout_s:.1f} s: the "
                                   f"device stopped answering{self._diagnosis()}")

@@ -104,6 +104,77 @@ def _config_entry(config) -> dict | None:
     return {"path": str(p.resolve()), "sha256": hashlib.sha256(data).hexdigest(), "text": text}
 
 
+IMU_STREAM_COLUMNS = ["host_t_s", "t_s", "run", "tick"] + list(spec.IMU_COLUMNS)
+
+
+def imu_stream_path(csv_path) -> Path:
+    """The raw 50 Hz IMU stream of a log (`monitor --log run.csv --log-imu`): run.imu.csv."""
+    p = Path(csv_path)
+    stem = p.name[:-4] if p.name.endswith(".csv") else p.name
+    return p.with_name(stem + ".imu.csv")
+
+
+def _imu_units() -> dict[str, str]:
+    u = column_units()
+    return {c: u.get(c, "") for c in IMU_STREAM_COLUMNS}
+
+
+class _RowFile:
+    """One CSV written in whole rows, unbuffered; cut back to the last whole row when a write
+    fails (then every later write raises the same UserError)."""
+
+    def __init__(self, path, stream=None):
+        self.path = Path(path)
+        self.rows = 0
+        self.bytes_ok = 0
+        self.failed: str | None = None
+        if stream is None:
+            try:
+                stream = open(self.path, "wb", buffering=0)
+            except OSError as exc:
+                raise UserError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
+        self.f = stream
+
+    def write(self, text: str) -> None:
+        if self.failed is not None:
+            raise UserError(self.failed)
+        data = memoryview(text.encode())
+        try:
+            while data:
+                n = self.f.write(data)
+                if not n:
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                data = data[n:]
+            flush = getattr(self.f, "flush", None)
+            if flush is not None:
+                flush()
+        except OSError as exc:
+            self._cut()
+            self.failed = (f"cannot write log {self.path}: {exc.strerror or exc} (after "
+                           f"{self.rows} rows; the file ends at the last whole row)")
+            raise UserError(self.failed) from None
+        self.bytes_ok += len(text.encode())
+
+    def _cut(self) -> None:
+        """Back to the last whole row (a device like /dev/full cannot be truncated: ignored)."""
+        try:
+            self.f.truncate(self.bytes_ok)
+        except (OSError, ValueError, AttributeError):
+            pass
+
+    def close(self) -> None:
+        try:
+            self.f.close()
+        except OSError as exc:
+            raise UserError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
+
+    def close_quietly(self) -> None:
+        try:
+            self.f.close()
+        except OSError:
+            pass
+
+
 class TelemetryLog:
     """Writes TELEMETRY packets as CSV rows, whole rows only, and keeps the sidecar JSON.
 
@@ -112,39 +183,64 @@ class TelemetryLog:
     UserError says so: the caller (monitor) stops the robot first, then reports it. ``stream``
     replaces the file (tests: an object whose write raises OSError); then no sidecar is written
     unless ``sidecar=True``. The sidecar is written when the log opens, when a run starts, when
-    an impossible frame is kept and when the log closes (``closed: true``)."""
+    an impossible frame is kept and when the log closes (``closed: true``).
+
+    ``imu_stream=True`` also opens run.imu.csv (:func:`imu_stream_path`) for IMU_RAW packets
+    (:meth:`write_imu`): host_t_s, t_s, run, tick, gx..mz at the firmware's 50 Hz, on the same
+    clock and run numbers as the telemetry rows (one state for both: a run starts at the first
+    frame of either kind whose tick went back)."""
 
     def __init__(self, path, hello: Packet | None = None, source: str = "", dt_s: float = 0.02,
-                 stream=None, config=None, sidecar: bool | None = None):
+                 stream=None, config=None, sidecar: bool | None = None,
+                 imu_stream: bool = False):
         self.path = Path(path)
         self.dt_s = dt_s
-        self.rows = 0
         self.flagged = 0
-        self.bytes_ok = 0
-        self.failed: str | None = None
         self.run = 0                    # current run number (0: no row yet)
         self.runs: list[dict] = []
         self.impossible: list[dict] = []
-        self._prev: tuple[int, int, float] | None = None    # tick, seq, t_s of the last row
+        self._last: tuple[int, float] | None = None         # tick, t_s of the last frame
+        self._tel: tuple[int, int] | None = None            # tick, seq of the last TELEMETRY
         self._offset = 0.0              # t_s = offset + tick x dt in the current run
         self._host_offset: float | None = None              # t_s - host_t_s at run 1's start
         self._expect = ""               # why the next tick restart happens (monitor --reinit)
+        self._closed = False
         self.sidecar = sidecar_path(self.path) if (stream is None if sidecar is None
                                                    else sidecar) else None
         self.meta = self._meta(hello, source, config)
         self.t_open = time.monotonic()
-        if stream is None:
-            try:
-                stream = open(self.path, "wb", buffering=0)
-            except OSError as exc:
-                raise UserError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
-        self.f = stream
+        self._csv = _RowFile(self.path, stream)
+        self.f = self._csv.f
+        self._imu: _RowFile | None = None
         try:
-            self._write(",".join(COLUMNS) + "\n")
+            self._csv.write(",".join(COLUMNS) + "\n")
+            if imu_stream:
+                self._imu = _RowFile(imu_stream_path(self.path))
+                self._imu.write(",".join(IMU_STREAM_COLUMNS) + "\n")
+                self.meta["imu_stream"] = {"csv": self._imu.path.name,
+                                           "rate_hz": round(1.0 / dt_s, 6),
+                                           "columns": _imu_units()}
             self._write_sidecar()
         except UserError:
             self._close_quietly()
             raise
+
+    # -- counters the callers read ----------------------------------------------------------
+    @property
+    def rows(self) -> int:
+        return self._csv.rows
+
+    @property
+    def imu_rows(self) -> int:
+        return self._imu.rows if self._imu is not None else 0
+
+    @property
+    def bytes_ok(self) -> int:
+        return self._csv.bytes_ok
+
+    @property
+    def failed(self) -> str | None:
+        return self._csv.failed or (self._imu.failed if self._imu is not None else None)
 
     # -- metadata --------------------------------------------------------------------------
     def _meta(self, hello, source, config) -> dict:
@@ -176,6 +272,8 @@ class TelemetryLog:
             return
         meta = dict(self.meta, rows=self.rows, closed=self.failed is None and self._closed,
                     runs=self.runs, impossible_frames=self.impossible)
+        if self._imu is not None:
+            meta["imu_stream"] = dict(meta["imu_stream"], rows=self.imu_rows)
         tmp = self.sidecar.with_name(self.sidecar.name + ".tmp")
         try:
             tmp.write_text(json.dumps(meta, indent=1) + "\n")
@@ -188,35 +286,9 @@ class TelemetryLog:
             raise UserError(f"cannot write log metadata {self.sidecar}: "
                             f"{exc.strerror or exc}") from None
 
-    _closed = False
-
     # -- rows ------------------------------------------------------------------------------
     def _write(self, text: str) -> None:
-        if self.failed is not None:
-            raise UserError(self.failed)
-        data = memoryview(text.encode())
-        try:
-            while data:
-                n = self.f.write(data)
-                if not n:
-                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-                data = data[n:]
-            flush = getattr(self.f, "flush", None)
-            if flush is not None:
-                flush()
-        except OSError as exc:
-            self._cut()
-            self.failed = (f"cannot write log {self.path}: {exc.strerror or exc} (after "
-                           f"{self.rows} rows; the file ends at the last whole row)")
-            raise UserError(self.failed) from None
-        self.bytes_ok += len(text.encode())
-
-    def _cut(self) -> None:
-        """Back to the last whole row (a device like /dev/full cannot be truncated: ignored)."""
-        try:
-            self.f.truncate(self.bytes_ok)
-        except (OSError, ValueError, AttributeError):
-            pass
+        self._csv.write(text)
 
     def expect_restart(self, reason: str) -> None:
         """The caller re-initialised the firmware (REINIT): the tick restart that follows starts
@@ -230,16 +302,35 @@ class TelemetryLog:
 
     def _place(self, host_t_s: float, p: Packet) -> tuple[float, int, float, str]:
         """(t_s, run, offset, start reason or "") of p, without changing the log's state."""
-        tick, seq = int(p["tick"]), int(p["seq"])
-        if self._prev is None:
+        tick = int(p["tick"])
+        if self._last is None:
             return tick * self.dt_s, 1, 0.0, "log start"
-        ptick, pseq, pt = self._prev
-        if tick > ptick or (tick == ptick and seq == pseq):     # same run (or a duplicate)
+        ltick, lt = self._last
+        restart = tick < ltick
+        if not restart and p.name == "TELEMETRY" and self._tel is not None:
+            ptick, pseq = self._tel         # the same tick again with another seq: a re-init
+            restart = tick == ptick == ltick and int(p["seq"]) != pseq
+        if not restart:
             return self._offset + tick * self.dt_s, self.run, self._offset, ""
         # the tick restarted: a new run, starting at the host's time for it, after the last
-        t0 = max(host_t_s + (self._host_offset or 0.0), pt + self.dt_s)
+        t0 = max(host_t_s + (self._host_offset or 0.0), lt + self.dt_s)
         off = t0 - tick * self.dt_s
         return t0, self.run + 1, off, self._expect or "tick restart (re-init or reboot)"
+
+    def _commit(self, host_t_s, p, t_s, run, off, why) -> None:
+        if self._host_offset is None:
+            self._host_offset = t_s - host_t_s
+        self._last = (int(p["tick"]), t_s)
+        if p.name == "TELEMETRY":
+            self._tel = (int(p["tick"]), int(p["seq"]))
+        if run != self.run:
+            self.run, self._offset = run, off
+            if run > 1:
+                self._expect = ""
+            self.runs.append({"run": run, "first_row": self.rows + (p.name != "TELEMETRY"),
+                              "start_reason": why, "start_host_t_s": round(host_t_s, 6),
+                              "start_t_s": round(t_s, 6), "start_tick": int(p["tick"])})
+            self._write_sidecar()
 
     def row_text(self, host_t_s: float, p: Packet) -> str:
         t_s, run, _off, _why = self._place(host_t_s, p)
@@ -251,19 +342,19 @@ class TelemetryLog:
 
     def write(self, host_t_s: float, p: Packet) -> None:
         t_s, run, off, why = self._place(host_t_s, p)
-        self._write(self._row(host_t_s, t_s, run, p))
-        self.rows += 1
-        if self._host_offset is None:
-            self._host_offset = t_s - host_t_s
-        self._prev = (int(p["tick"]), int(p["seq"]), t_s)
-        if run != self.run:
-            self.run, self._offset = run, off
-            if run > 1:
-                self._expect = ""
-            self.runs.append({"run": run, "first_row": self.rows, "start_reason": why,
-                              "start_host_t_s": round(host_t_s, 6), "start_t_s": round(t_s, 6),
-                              "start_tick": int(p["tick"])})
-            self._write_sidecar()
+        self._csv.write(self._row(host_t_s, t_s, run, p))
+        self._csv.rows += 1
+        self._commit(host_t_s, p, t_s, run, off, why)
+
+    def write_imu(self, host_t_s: float, p: Packet) -> None:
+        """One IMU_RAW packet as a row of run.imu.csv (ignored without imu_stream)."""
+        if self._imu is None:
+            return
+        t_s, run, off, why = self._place(host_t_s, p)
+        self._imu.write(",".join([_fmt(round(host_t_s, 6)), _fmt(round(t_s, 6)), str(run),
+                                  str(int(p["tick"]))] + [_fmt(v) for v in p["imu"]]) + "\n")
+        self._imu.rows += 1
+        self._commit(host_t_s, p, t_s, run, off, why)
 
     def write_flagged(self, host_t_s: float, p: Packet, reason: str) -> None:
         """A frame with a valid checksum but impossible content: not a CSV row (no tool may
@@ -279,18 +370,18 @@ class TelemetryLog:
         self._write_sidecar()
 
     def _close_quietly(self) -> None:
-        try:
-            self.f.close()
-        except OSError:
-            pass
+        self._csv.close_quietly()
+        if self._imu is not None:
+            self._imu.close_quietly()
 
     def close(self) -> None:
-        """Closes the file and completes the sidecar; UserError (one line) when the last data
-        cannot be written."""
+        """Closes the file(s) and completes the sidecar; UserError (one line) when the last
+        data cannot be written."""
         try:
-            self.f.close()
-        except OSError as exc:
-            raise UserError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
+            self._csv.close()
+        finally:
+            if self._imu is not None:
+                self._imu.close()
         self._closed = True
         self._write_sidecar()
 

@@ -170,8 +170,8 @@ def export_mcap(csv_path, mcap_path, run: int | None = None, progress=None) -> d
                 span[0], span[1] = min(span[0], lt), max(span[1], lt)
             if progress is not None:
                 progress(counts[TELEMETRY_TOPIC])
-        imu = imu_stream_path(csv_path)
-        if imu is not None:
+        imu = LF.imu_stream_path(csv_path)
+        if imu.is_file():
             counts[IMU_TOPIC] = _export_imu(w, imu, lines, origin, span, run)
         if meta is not None:
             w.add_metadata("nwmr", {k: (v if isinstance(v, str) else json.dumps(v))
@@ -183,20 +183,12 @@ def export_mcap(csv_path, mcap_path, run: int | None = None, progress=None) -> d
             "run": run}
 
 
-def imu_stream_path(csv_path) -> Path | None:
-    """The raw 50 Hz IMU stream beside a log (run.csv -> run.imu.csv), when there is one."""
-    p = Path(csv_path)
-    q = p.with_name(p.name[:-4] + ".imu.csv") if p.name.endswith(".csv") else None
-    return q if q is not None and q.is_file() else None
-
-
 def _export_imu(w, path, lines, origin, span, run) -> int:
     """The /imu_raw channel from the raw IMU stream file (t_s, host_t_s, run, tick, gx..mz)."""
     from mcap.well_known import MessageEncoding, SchemaEncoding
 
-    cols = ["host_t_s", "t_s", "run", "tick"] + list(spec.IMU_COLUMNS)
-    units = {"host_t_s": "s", "t_s": "s", "run": "", "tick": "",
-             **{c: u for c, u in zip(spec.IMU_COLUMNS, ["rad/s"] * 3 + ["m/s^2"] * 3 + ["uT"] * 3)}}
+    cols = LF.IMU_STREAM_COLUMNS
+    units = LF._imu_units()
     ints = {"run", "tick"}
     sid = w.register_schema(name="nwmr.ImuRaw", encoding=SchemaEncoding.JSONSchema,
                             data=json.dumps(json_schema("nwmr.ImuRaw", cols, units, ints,

@@ -64,6 +64,12 @@ void proto_pack_telemetry(const app_output_t *out, const imu_sample_t *raw,
  * command type and a status: 0 accepted, <0 rejected) and returns 1; returns 0 for messages that
  * are not commands (the caller handles SENSOR itself). */
 int proto_handle_command(app_t *app, const proto_msg_t *cmd, proto_msg_t *ack);
+/* Firmware -> host while the log mode has PROTO_LOG_MODE_IMU_RAW: one raw sample of tick. */
+void proto_pack_imu_raw(uint32_t tick, const imu_sample_t *raw, proto_msg_t *msg);
+/* SET_LOG_MODE, which is the board loop's business (the app has no log mode): when cmd is one,
+ * stores the new mode in *mode if it is valid (PROTO_LOG_MODE_* bits), fills *ack and returns 1;
+ * returns 0 for any other message. */
+int proto_handle_log_mode(const proto_msg_t *cmd, uint8_t *mode, proto_msg_t *ack);
 /* Host -> firmware in PIL runs: one 50 Hz sample. Returns 0, or -1 if msg is not a valid SENSOR. */
 int proto_unpack_sensor(const proto_msg_t *msg, uint32_t *tick, imu_sample_t *imu,
                         encoder_sample_t *enc, float truth[3], uint8_t *has_truth);

@@ -218,6 +218,40 @@ void proto_pack_telemetry(const app_output_t *out, const imu_sample_t *raw,
              PROTO_TELEMETRY_EKF_EVENT_DISP_M_N);
 }
 
+void proto_pack_imu_raw(uint32_t tick, const imu_sample_t *raw, proto_msg_t *msg)
+{
+    begin(msg, PROTO_MSG_IMU_RAW, PROTO_IMU_RAW_LEN);
+    put_u32(msg, PROTO_IMU_RAW_TICK_OFF, tick);
+    put_f32s(msg, PROTO_IMU_RAW_IMU_OFF, raw->gyro_rad_s, 3u);
+    put_f32s(msg, PROTO_IMU_RAW_IMU_OFF + 12u, raw->accel_m_s2, 3u);
+    put_f32s(msg, PROTO_IMU_RAW_IMU_OFF + 24u, raw->mag_uT, 3u);
+}
+
+int proto_handle_log_mode(const proto_msg_t *cmd, uint8_t *mode, proto_msg_t *ack)
+{
+    int8_t status = PROTO_STATUS_OK;
+    uint16_t seq;
+    if (cmd->type != PROTO_MSG_SET_LOG_MODE) {
+        return 0;
+    }
+    seq = (cmd->len >= 2u) ? get_u16(cmd, 0u) : 0u;
+    if (cmd->len != PROTO_SET_LOG_MODE_LEN) {
+        status = PROTO_STATUS_BAD_LEN;
+    } else {
+        const uint8_t m = cmd->payload[PROTO_SET_LOG_MODE_MODE_OFF];
+        if ((m & (uint8_t)~(PROTO_LOG_MODE_TELEMETRY | PROTO_LOG_MODE_IMU_RAW)) != 0u) {
+            status = PROTO_STATUS_BAD_ARG;      /* a bit this firmware does not know */
+        } else {
+            *mode = m;
+        }
+    }
+    begin(ack, PROTO_MSG_ACK, PROTO_ACK_LEN);
+    put_u8(ack, PROTO_ACK_CMD_OFF, cmd->type);
+    put_u8(ack, PROTO_ACK_STATUS_OFF, (uint8_t)status);
+    put_u16(ack, PROTO_ACK_SEQ_OFF, seq);
+    return 1;
+}
+
 /* Payload length each command must have (the decoder already enforces it for received frames;
  * this protects callers that build a proto_msg_t themselves). 0: not a command. */
 static int command_length_ok(const proto_msg_t *cmd)
