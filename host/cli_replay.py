@@ -452,17 +452,17 @@ def replay(path, *, config=None, estimator: str | None = None, baseline: str | N
     else:
         stream, src, lines = ("samples", Path(path), None) if sel.whole else \
             ("telemetry", Path(path), sel.lines)
-        if stream == "telemetry":
-            note = (f"{path} is a telemetry log without its raw IMU stream "
-                    f"({imu.name}): its gx..mz are the telemetry's samples, one every "
-                    "telemetry frame, so the filters run at the telemetry rate (10 Hz), not at "
-                    "the firmware's 50 Hz; log with `monitor --log-imu` to replay at 50 Hz")
-            print(f"note: {note}", file=sys.stderr)
     rd = LogReader(src, chunk_rows, lines)
     try:
         summary = _replay(rd, config, estimator, baseline, sink, keep, baseline_settings or {})
     finally:
         rd.close()
+    if stream == "telemetry":           # said once the replay worked (errors stay one line)
+        note = (f"{path} is a telemetry log without its raw IMU stream ({imu.name}): its "
+                "gx..mz are the telemetry's samples, one per telemetry frame, so the filters "
+                f"ran at the telemetry rate ({summary['rate_hz']:.3g} Hz), not at the "
+                "firmware's 50 Hz; log with `monitor --log-imu` to replay at 50 Hz")
+        print(f"note: {note}", file=sys.stderr)
     summary["input_stream"] = stream
     summary["input_file"] = str(src)
     summary["telemetry_rate_note"] = note

@@ -19,6 +19,7 @@ from host.link.fake_firmware import FakeFirmware
 from host.link.logfile import (COLUMNS, TelemetryLog, log_runs, read_csv, read_meta,
                                select_run, sidecar_path)
 
+pytestmark = pytest.mark.socket     # most tests talk to the fake firmware over TCP
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "codegen" / "robot.toml"
 

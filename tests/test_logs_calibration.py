@@ -17,6 +17,7 @@ from host.link.logfile import CALIB_COLUMNS, read_csv, sidecar_path
 
 from cli_helpers import copy_config, run_json
 
+pytestmark = pytest.mark.socket     # the fake firmware over TCP
 NAME = re.compile(r"calib-\d{8}-\d{6}-(mag|gyro|accel)\.csv")
 
 

@@ -19,6 +19,7 @@ from host.link import Link
 from host.link.fake_firmware import FakeFirmware
 from host.link.logfile import imu_stream_path, read_csv
 
+pytestmark = pytest.mark.socket     # the fake and the emulated firmware over TCP
 ROOT = Path(__file__).resolve().parent.parent
 SIM_ELF = ROOT / "build" / "mps2" / "firmware-sim.elf"
 HAVE_QEMU = shutil.which("qemu-system-arm") is not None
