@@ -21,6 +21,10 @@ default the last complete one: see :func:`log_runs`). The telemetry's own t_s (t
 time, 0 until started) is ``traj_t_s``. Every other column carries its unit in its name; the
 sidecar lists the unit of every column.
 
+With ``monitor --log-imu`` the firmware also sends every raw 50 Hz sample (IMU_RAW): those go to
+``run.imu.csv`` (host_t_s, t_s, run, tick, gx..mz) on the same clock and run numbers, and
+``replay`` takes them instead of the telemetry's 10 Hz samples.
+
 Older logs had their metadata as '#' comment lines before the header, and frames with
 impossible content as '# impossible frame' comments; every reader here still accepts them
 (their runs are found from the tick). Impossible frames now go to the sidecar's
