@@ -38,7 +38,7 @@ def test_mag_samples_are_kept_and_refit_to_the_same_result(tmp_path, capsys):
     assert len(d["mx"]) == res["n_points"] and np.all(np.diff(d["tick"]) > 0)
     side = json.loads(sidecar_path(saved).read_text())
     assert side["kind"] == "mag" and side["rows"] == res["n_points"]
-    assert side["method"] == "auto" and side["w_rad_s"] == 0.7 and side["source"] == fw.url
+    assert side["method"] == "auto" and side["turn_rate_rad_s"] == 0.7 and side["source"] == fw.url
     assert side["columns"]["mx"] == "uT" and side["config"]["path"] == str(cfg.resolve())
     again = run_json(["calibrate", "mag", "--csv", str(saved), "--config", str(cfg)], capsys)
     for k in ("method", "n_points", "hard_iron", "soft_iron_inv", "field_strength",
