@@ -51,6 +51,10 @@ def register(subparsers):
         q.add_argument("--apply", action="store_true",
                        help="also send it to the running firmware (SET_CALIBRATION; lost at reset)")
         q.add_argument("--json", action="store_true", help="print the result as JSON")
+        q.add_argument("--save-raw", metavar="FILE.csv", default=None,
+                       help="with --port: where to keep the raw samples fitted (default: "
+                            "beside --config, calib-YYYYMMDD-HHMMSS-KIND.csv, UTC, with a "
+                            ".json sidecar)")
 
     def still(q):
         q.add_argument("--force", action="store_true",

@@ -12,7 +12,7 @@ def run_monitor(args) -> int:
 
 
 def run_plot(args) -> int:
-    for p in T.plot(args.csv, args.out, args.config):
+    for p in T.plot(args.csv, args.out, args.config, run=args.run):
         print(f"wrote {p}")
     return 0
 
@@ -27,7 +27,8 @@ def register(subparsers):
         "in the names; gx..mz raw IMU columns usable by `host replay` and `calibrate --csv`). "
         "Stops after --duration seconds (reading what has already arrived first) or on Ctrl-C; "
         "the summary counts lost, duplicated and out-of-order frames (telemetry seq) and frames "
-        "with impossible content (logged as '# impossible frame' comments). Exit status 2 when "
+        "with impossible content (kept in the log's sidecar FILE.csv.json, not as rows). Exit "
+        "status 2 when "
         "the port cannot be opened, the firmware speaks another protocol, the device stops "
         "answering, the log cannot be written (the robot is stopped first) or the firmware "
         "reports a LINK fault (or, for a run started here, any fault).")
@@ -35,6 +36,11 @@ def register(subparsers):
     p.add_argument("--log", metavar="FILE.csv", help="write every telemetry frame to this CSV")
     p.add_argument("--duration", type=A.positive, metavar="S",
                    help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--log-imu", action="store_true",
+                   help="with --log: have the firmware also stream every raw 50 Hz IMU sample "
+                        "(SET_LOG_MODE IMU_RAW, off again at the end) into FILE.imu.csv, which "
+                        "`host replay FILE.csv` then runs at 50 Hz; needs board.hc06_baud >= "
+                        "57600 (about 48.6 kbit/s with the 10 Hz telemetry)")
     run = p.add_argument_group("run control (applied in this order before monitoring)")
     run.add_argument("--reset-fault", action="store_true", help="clear latched faults")
     A.add_feedback_arg(run, default=None, help_="select the feedback: " + " | ".join(
@@ -65,5 +71,8 @@ def register(subparsers):
     q.add_argument("csv", metavar="FILE.csv", help="telemetry log written by monitor --log")
     q.add_argument("--out", metavar="DIR", help="output folder (default: FILE_plots next to the log)")
     A.add_config_arg(q, str(T.DEFAULT_CONFIG), "robot.toml for the sample period rates.imu_dt_s")
+    q.add_argument("--run", type=int, metavar="N", default=None,
+                   help="plot run N of the log (runs are numbered from 1; `monitor --reinit` "
+                        "or a tick restart starts a new one; default: the last complete run)")
     q.set_defaults(func=run_plot)
     return p

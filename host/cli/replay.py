@@ -20,6 +20,10 @@ step). Output: CSV t_s,roll,pitch,yaw (rad, Z-Y-X) and qw,qx,qy,qz (body -> NWU)
 to --out (written whole or not at all) or standard output; --json prints a summary (and the
 estimates when there is no --out) with, when the log has truth, the RMS total / heading /
 inclination error in degrees (BROAD scoring: one constant heading offset removed).
+A `monitor --log` telemetry log replays one run (--run N, default the last complete one);
+with its raw IMU stream FILE.imu.csv beside it (`monitor --log-imu`) the run's 50 Hz samples
+are replayed, else the telemetry's own samples at 10 Hz (a note on stderr and the JSON keys
+input_stream / telemetry_rate_note say which).
 Errors (missing column, text or NaN in a cell, fewer than 2 rows, non-increasing time, a full
 disk): one line on stderr, exit status 2."""
 
@@ -40,6 +44,9 @@ def register(sub) -> None:
     p.add_argument("--baseline", metavar="NAME", default=None,
                    help="run " + " | ".join(T.BASELINE_CHOICES) + " instead of the core")
     A.add_config_arg(p)
+    p.add_argument("--run", type=int, metavar="N", default=None,
+                   help="replay run N of a monitor log (runs are numbered from 1; a re-init "
+                        "or a tick restart starts a new one; default: the last complete run)")
     p.set_defaults(func=run)
 
 
@@ -48,7 +55,8 @@ def run(args) -> int:
     from ..outfile import AtomicFile
 
     header = ",".join(T.OUT_COLUMNS) + "\n"
-    kw = dict(config=args.config, estimator=args.estimator, baseline=args.baseline)
+    kw = dict(config=args.config, estimator=args.estimator, baseline=args.baseline,
+              run=args.run)
     if args.out is not None:
         with AtomicFile(args.out, "--out") as f:
             f.write(header)
