@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "host.cli_pil",         # pil
     "host.cli_twin",        # twin (the K64F image on the board twin)
     "host.cli_sweep",       # sweep
+    "host.cli_simrobot",    # sim-robot (the robot in a box)
 ]
 
 
@@ -34,7 +35,8 @@ COMMAND_OF = {"simulate": "host.cli_simulate", "report": "host.cli_simulate",
               "replay": "host.cli_replay", "evaluate": "host.cli_evaluate",
               "monitor": "host.cli_monitor", "plot": "host.cli_monitor",
               "calibrate": "host.cli_calibrate", "pil": "host.cli_pil",
-              "twin": "host.cli_twin", "sweep": "host.cli_sweep"}
+              "twin": "host.cli_twin", "sweep": "host.cli_sweep",
+              "sim-robot": "host.cli_simrobot"}
 
 
 def build_parser(command: str | None = None,

@@ -64,7 +64,8 @@ def baud_rate(text: str) -> int:
 def add_link_args(p: argparse.ArgumentParser, port_required: bool = True) -> None:
     p.add_argument("--port", required=port_required, metavar="P",
                    help="serial port or pyserial URL: /dev/ttyUSB0, /dev/rfcomm0 (HC-06 over "
-                        "Bluetooth), COM5, socket://host:port, loop://")
+                        "Bluetooth), COM5, socket://host:port, loop://, or sim: start the robot "
+                        "in a box (QEMU, build/mps2/firmware-sim.elf) for this command")
     p.add_argument("--baud", type=baud_rate, metavar="N",
                    help="baud rate (default: [link].baud of the config, else board.hc06_baud)")
     p.add_argument("--config", metavar="FILE", default=str(ROOT / "codegen" / "robot.toml"),
@@ -73,9 +74,14 @@ def add_link_args(p: argparse.ArgumentParser, port_required: bool = True) -> Non
 
 
 def open_link(args) -> Link:
+    """The Link of --port; `--port sim` starts the robot in a box for this command (QEMU stops
+    when the link closes, host.tools.simrobot)."""
+    from .tools.simrobot import open_sim_link
+
     settings = load_settings(args.config)
     baud = args.baud or settings.get("baud") or board_baud(args.config) or 115200
-    return Link(args.port, baud, config=args.config)
+    return (open_sim_link(args.port, baud, config=args.config)
+            or Link(args.port, baud, config=args.config))
 
 
 def connect(args, quiet: bool = False) -> tuple[Link, object]:
@@ -92,7 +98,7 @@ def connect(args, quiet: bool = False) -> tuple[Link, object]:
         if local is not None and local != hello["design_hash"]:
             note = (f" (this tree's design is 0x{local:08X}: the firmware was built from another "
                     "config; run make flash-ready)")
-        print(f"connected to {args.port}: {board_name(hello['board_id'])} firmware, protocol "
+        print(f"connected to {link.url}: {board_name(hello['board_id'])} firmware, protocol "
               f"{hello['proto_version']}, design 0x{hello['design_hash']:08X}, generator "
               f"{hello['generator_version'] or '?'}{note}", file=sys.stderr)
     return link, hello
@@ -146,7 +152,8 @@ class View:
         sat = {0: "-", 1: "v", 2: "w", 3: "v,w"}.get(p["saturated"], str(p["saturated"]))
         return [
             f"NWMR monitor  {self.link.url}  {board_name(self.hello['board_id'])}  "
-            f"design 0x{self.hello['design_hash']:08X}   t = {p['t_s']:8.2f} s   tick {p['tick']}",
+            f"design 0x{self.hello['design_hash']:08X}   trajectory t {p['t_s']:8.2f} s   "
+            f"tick {p['tick']}",
             f"state {names.state_name(p['state']):8s} feedback {names.feedback_name(p['feedback']):9s}"
             f" controller {names.controller_name(p['controller']):8s} faults: {self._faults(p)}",
             f"pose     x {fb[0]:+8.3f} m  y {fb[1]:+8.3f} m  phi {fb[2]:+7.3f} rad   "
@@ -176,7 +183,9 @@ class View:
             return "waiting for telemetry"
         fb, e = p["pose_fb"], p["e"]
         d = self.link.decoder
-        return (f"t={p['t_s']:.2f}s state={names.state_name(p['state'])} "
+        # traj_t: the trajectory time (0 until started), the log's traj_t_s column; the log's
+        # t_s is the sample time, a different quantity, so it gets no `t=` here
+        return (f"tick={p['tick']} traj_t={p['t_s']:.2f}s state={names.state_name(p['state'])} "
                 f"fb={names.feedback_name(p['feedback'])} ctl={names.controller_name(p['controller'])} "
                 f"pose=({fb[0]:.3f},{fb[1]:.3f},{fb[2]:.3f}) e=({e[0]:.3f},{e[1]:.3f},{e[2]:.3f}) "
                 f"v={p['v_m_s']:.3f} w={p['w_rad_s']:.3f} faults={self._faults(p)} "

@@ -51,7 +51,7 @@ def run_pil(args) -> int:
     from host.sim import runner as R
 
     from .cli_simulate import check_run_args
-    from .link.pil import PilApp, Qemu
+    from .link.pil import PilApp
     from .link.safety import MotionGuard
 
     cfg, plot_dir = check_run_args(args)
@@ -60,13 +60,15 @@ def run_pil(args) -> int:
 
     qemu = None
     try:
-        if args.port:
+        if args.port and args.port != "sim":
             from .link import Link
 
             link = Link(args.port, config=args.config)
-        else:
-            qemu = Qemu(args.elf, args.qemu, config=args.config)
-            link = qemu.connect()
+        else:       # no --port or `--port sim`: QEMU with the PIL image, dies with this process
+            from .tools.simrobot import SimRobot
+
+            qemu = SimRobot(image="pil", elf=args.elf, qemu=args.qemu, config=args.config).start()
+            link = qemu.connect(hello=False)
         try:
             t_boot = time.perf_counter()
             app = PilApp(link, ps, local_design_hash=design_hash_local(), config=args.config)
@@ -148,7 +150,8 @@ def register(subparsers):
                    help="PIL image (default build/mps2/firmware-pil.elf; `make mps2` builds it)")
     p.add_argument("--port", metavar="URL",
                    help="talk to an already running PIL target at this pyserial URL instead of "
-                        "starting QEMU (e.g. socket://127.0.0.1:5555)")
+                        "starting QEMU (e.g. socket://127.0.0.1:5555); sim: start QEMU with "
+                        "the PIL image (the default)")
     p.add_argument("--compare", action="store_true",
                    help="also run the host C core on the same sensor streams and report the "
                         "largest difference per field")

@@ -7,6 +7,8 @@ exit with status 2.
 """
 from __future__ import annotations
 
+import errno
+import os
 import time
 from collections import deque
 
@@ -64,14 +66,84 @@ def board_baud(config=None) -> int | None:
 
 
 def open_port(url: str, baud: int, timeout_s: float = 0.02):
-    """serial.serial_for_url with the errors turned into one-line PortErrors."""
+    """serial.serial_for_url with the errors turned into one-line PortErrors that say what to do
+    next (port_hint). A device path is opened exclusively (POSIX), so a second tool on the same
+    port is told it is busy instead of silently sharing (and splitting) its bytes."""
     import serial
 
+    kwargs = {}
+    if os.name == "posix" and "://" not in url:
+        kwargs["exclusive"] = True
     try:
-        return serial.serial_for_url(url, baudrate=baud, timeout=timeout_s, write_timeout=2.0)
+        return serial.serial_for_url(url, baudrate=baud, timeout=timeout_s, write_timeout=2.0,
+                                     **kwargs)
     except (serial.SerialException, ValueError, OSError) as exc:
         reason = str(exc).strip() or type(exc).__name__
-        raise PortError(f"cannot open port {url!r}: {reason}") from None
+        raise PortError(f"cannot open port {url!r}: {reason}{port_hint(url, exc)}") from None
+
+
+def available_ports() -> list[str]:
+    """The serial ports pyserial sees (serial.tools.list_ports), as 'DEVICE (description)'."""
+    try:
+        from serial.tools import list_ports
+
+        ports = sorted(list_ports.comports(), key=lambda p: p.device)
+    except Exception:   # noqa: BLE001 - a broken enumeration must not hide the real error
+        return []
+    out = []
+    for p in ports:
+        desc = (p.description or "").strip()
+        out.append(p.device + (f" ({desc})" if desc and desc not in ("n/a", p.device) else ""))
+    return out
+
+
+def _errno_of(exc: BaseException) -> int | None:
+    e = getattr(exc, "errno", None)
+    if isinstance(e, int):
+        return e
+    text = str(exc)
+    for code, words in ((errno.EBUSY, ("busy", "exclusively lock")),
+                        (errno.EACCES, ("permission denied",)),
+                        (errno.ENOENT, ("no such file", "could not find")),
+                        (errno.ECONNREFUSED, ("connection refused",))):
+        if any(w in text.lower() for w in words):
+            return code
+    return None
+
+
+def port_hint(url: str, exc: BaseException) -> str:
+    """What to do next after opening ``url`` failed with ``exc`` (appended to the message)."""
+    code = _errno_of(exc)
+    if url.startswith("socket://"):
+        if code == errno.ECONNREFUSED or "refused" in str(exc).lower():
+            return ("; nothing listens there: start the robot in a box with `python -m host "
+                    "sim-robot` (it prints the URL), or give --port sim to start one for this "
+                    "command")
+        return "; a socket URL is socket://HOST:PORT"
+    if "://" in url:
+        return ""
+    causes = []
+    if code == errno.EACCES:
+        causes.append("permission denied: add yourself to the port's group (`ls -l PORT`; "
+                      "Debian/Ubuntu: sudo usermod -aG dialout $USER, then log out and in)")
+    elif code == errno.EBUSY:
+        causes.append("busy: another program holds it (another monitor, a serial terminal, "
+                      "ModemManager probing a new ttyACM; `fuser PORT` names it): close it")
+    elif code == errno.ENOENT or not os.path.exists(url) and url.startswith("/dev/"):
+        if "rfcomm" in url:
+            causes.append("no such port: bind the paired HC-06 first (sudo rfcomm bind 0 "
+                          "XX:XX:XX:XX:XX:XX gives /dev/rfcomm0)")
+        else:
+            causes.append("no such port: is the board plugged in (a data cable, the OpenSDA "
+                          "USB port)? For the HC-06 over Bluetooth: sudo rfcomm bind 0 "
+                          "XX:XX:XX:XX:XX:XX, then /dev/rfcomm0")
+    else:
+        causes.append("check the dialout group (Linux), that no other program holds the port, "
+                      "and for the HC-06 `rfcomm bind`")
+    seen = available_ports()
+    listed = ("ports pyserial sees: " + ", ".join(seen)) if seen else \
+        "pyserial sees no serial ports (python -m serial.tools.list_ports)"
+    return "; " + "; ".join(causes) + "; " + listed + "; without a robot: --port sim"
 
 
 class Link:
@@ -101,6 +173,7 @@ class Link:
         self.keepalive = False
         self.heartbeats = 0
         self.port = port if port is not None else open_port(url, self.baud)
+        self.on_close: list = []        # callables run after the port closed (--port sim: QEMU)
         self.decoder = Decoder()
         self.queue: deque[Packet] = deque()
         self.queue_dropped = 0
@@ -122,6 +195,9 @@ class Link:
             self.port.close()
         except Exception:   # noqa: BLE001 - closing a dead port must not mask the real error
             pass
+        hooks, self.on_close = self.on_close, []
+        for hook in hooks:
+            hook()
 
     # -- bytes -----------------------------------------------------------------------------
     def _pending(self) -> int:

@@ -27,6 +27,7 @@ from .link import Link, LinkError, load_settings
 
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_ELF = ROOT / "build" / "mps2" / "firmware-pil.elf"
+STREAM_PROBE_S = 0.25   # a streaming firmware sends TELEMETRY every 0.1 s (10 Hz) unasked
 
 # record field <- (telemetry field, slice of it or None)
 FIELD_MAP = {
@@ -118,7 +119,13 @@ class PilApp:
                      mag_hard_iron=[float(v) for v in params.mag_hard_iron],
                      mag_soft_iron_inv=[float(v) for v in np.asarray(params.mag_soft_iron_inv).ravel()])
         link.command("LOAD_TRAJECTORY", start_pose=start, segments=segs)
-        # Drop telemetry queued before this run (boot frames of a free-running target).
+        # A PIL target answers each SENSOR and sends nothing by itself: telemetry arriving now
+        # means the robot's streaming firmware is on the other end (the image is wrong).
+        if link.wait_for(lambda q: q.name == "TELEMETRY", STREAM_PROBE_S) is not None:
+            raise LinkError(f"{link.url} sends telemetry by itself: it runs the robot's streaming "
+                            "firmware (build/mps2/firmware-sim.elf or the K64F image), not the "
+                            "PIL image; pil expects build/mps2/firmware-pil.elf (`make mps2`; "
+                            "without --port, or with --port sim, pil starts QEMU with it)")
         link.queue.clear()
         self.tick = 0
         self.round_trips = 0
@@ -186,10 +193,15 @@ def free_port() -> int:
 class Qemu:
     """qemu-system-arm -M mps2-an386 running an mps2 image (default: the PIL image; any
     build/mps2/*.elf that talks on UART0, e.g. firmware-sim.elf) with UART0 on a TCP socket.
-    ``extra_args`` go on the QEMU command line before -kernel (e.g. ["-icount", "shift=3"])."""
+    ``extra_args`` go on the QEMU command line before -kernel (e.g. ["-icount", "shift=3"]).
+    ``port``: the TCP port UART0 listens on (default a free one); ``expect``: "pil" or "sim",
+    refuse any other image of this tree with a line naming the one expected (host.link.elfimage);
+    ``spawn``: starts the process (default subprocess.Popen; host.tools.simrobot passes one
+    that makes QEMU die with its parent)."""
 
     def __init__(self, elf=None, qemu: str | None = None, boot_timeout_s: float | None = None,
-                 config=None, extra_args=()):
+                 config=None, extra_args=(), port: int | None = None, expect: str | None = None,
+                 spawn=None, command: str = "pil"):
         self.elf = Path(elf) if elf else DEFAULT_ELF
         exe = qemu or "qemu-system-arm"
         found = shutil.which(exe) if not Path(exe).exists() else exe
@@ -197,16 +209,20 @@ class Qemu:
             raise UserError(f"{exe} not found: apt-get install qemu-system-arm, or give --qemu PATH")
         if not self.elf.exists():
             raise UserError(f"{self.elf} not found: build it with `make mps2`")
+        if expect is not None:
+            from .elfimage import check_image
+            check_image(self.elf, expect, command)
         self.exe = found
         s = load_settings(config)
         self.boot_timeout_s = s["pil_boot_timeout_s"] if boot_timeout_s is None else boot_timeout_s
-        self.port = free_port()
+        self.port = free_port() if not port else int(port)
         self.url = f"socket://127.0.0.1:{self.port}"
         self.cmd = [self.exe, "-M", "mps2-an386", "-cpu", "cortex-m4", "-display", "none",
                     "-monitor", "none", "-semihosting-config", "enable=on,target=native",
                     "-serial", f"tcp:127.0.0.1:{self.port},server=on,wait=on,nodelay=on",
                     *[str(a) for a in extra_args], "-kernel", str(self.elf)]
-        self.proc = subprocess.Popen(self.cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        self.proc = (spawn or subprocess.Popen)(self.cmd, stdout=subprocess.DEVNULL,
+                                                stderr=subprocess.PIPE)
 
     def connect(self) -> Link:
         """Waits for QEMU to listen, connects, sets TCP_NODELAY, returns the Link."""

@@ -1,0 +1,106 @@
+"""`python -m host sim-robot`: the robot in a box in one command (host.tools.simrobot)."""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+
+from host.errors import UserError
+
+EPILOG = """\
+Builds build/mps2/firmware-sim.elf if it is missing (make, ARM toolchain), starts
+qemu-system-arm -M mps2-an386 with it (the robot's firmware over a simulated robot with biased
+sensors and a known hard iron, firmware/board/mps2/README.md), waits until the firmware streams
+telemetry, then prints the socket:// URL on stdout (one line; everything else goes to stderr)
+and keeps QEMU running until Ctrl-C, SIGTERM, SIGHUP or --duration. QEMU also stops when this
+command is killed (Linux: PR_SET_PDEATHSIG; elsewhere a watcher process). Any link tool talks to
+the URL as to the robot:
+
+  python -m host sim-robot --port 5555 &
+  python -m host monitor --port socket://127.0.0.1:5555 --duration 5 --log sim.csv
+  python -m host calibrate mag --port socket://127.0.0.1:5555 --w 0.8 --duration 10
+
+`monitor`, `calibrate` and `pil` also take --port sim, which starts and stops one for that
+command only. Exit status 0 after Ctrl-C or --duration, 2 on a problem (image missing and not
+buildable, port in use, QEMU failing)."""
+
+
+def _port(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a TCP port number: {text!r}") from None
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"a TCP port is 0-65535, got {v}")
+    return v
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
+def register(sub) -> None:
+    from host.tools.simrobot import DEFAULT_PORT, FAST_NOTE
+
+    p = sub.add_parser(
+        "sim-robot", help="the robot in a box: QEMU running the firmware over a simulated robot",
+        description="Start the robot in a box (the firmware on an emulated Cortex-M4F over a "
+        "simulated robot) and print the socket:// URL the link tools connect to.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--port", type=_port, default=DEFAULT_PORT, metavar="N",
+                   help=f"TCP port on 127.0.0.1 (default {DEFAULT_PORT}; 0: any free port)")
+    p.add_argument("--fast", action="store_true", help=FAST_NOTE.replace("--fast: ", "") + ".")
+    p.add_argument("--duration", type=_positive, metavar="S",
+                   help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--no-build", action="store_true",
+                   help="do not run make when the image is missing (fail instead)")
+    p.add_argument("--qemu", metavar="PATH", help="qemu-system-arm to use (default: from PATH)")
+    p.add_argument("--config", metavar="FILE", default=None,
+                   help="config for the [link] boot time-out (default codegen/robot.toml)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from host.link.safety import CAUGHT_SIGNALS, Terminated
+    from host.tools.simrobot import SimRobot
+
+    def terminated(signum, _frame):
+        raise Terminated(signum)
+
+    old = {sig: signal.signal(sig, terminated) for sig in CAUGHT_SIGNALS}
+    robot = SimRobot(args.port, fast=args.fast, build=not args.no_build, qemu=args.qemu,
+                     config=args.config)
+    try:
+        robot.start()
+        print(robot.describe(), file=sys.stderr)
+        if args.fast:
+            from host.tools.simrobot import FAST_NOTE
+            print("note: " + FAST_NOTE, file=sys.stderr)
+        h = robot.hello
+        print(f"firmware: protocol {h['proto_version']}, design 0x{h['design_hash']:08X}; "
+              f"connect with --port {robot.url} (Ctrl-C stops it)", file=sys.stderr, flush=True)
+        print(robot.url, flush=True)
+        t_end = None if args.duration is None else time.monotonic() + args.duration
+        while True:
+            left = None if t_end is None else t_end - time.monotonic()
+            if left is not None and left <= 0:
+                break
+            status = robot.wait(0.5 if left is None else min(0.5, left))
+            if status is not None:
+                raise UserError(f"qemu exited by itself with status {status}")
+    except (KeyboardInterrupt, Terminated) as exc:
+        signame = "Ctrl-C" if isinstance(exc, KeyboardInterrupt) else str(exc)
+        print(f"sim-robot: {signame}: stopping QEMU", file=sys.stderr)
+    finally:
+        robot.close()
+        for sig, h in old.items():
+            signal.signal(sig, h)
+    print("sim-robot: QEMU stopped", file=sys.stderr)
+    return 0

@@ -1,0 +1,1 @@
+"""The host tools as a library a notebook can call without argparse."""
