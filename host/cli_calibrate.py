@@ -87,7 +87,7 @@ def _first_telemetry(link):
     return p
 
 
-def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, dict]:
+def record_spin(link, w_rad_s: float, duration_s: float, plot=None) -> tuple[np.ndarray, dict]:
     """Turns the robot in place and returns the raw magnetometer samples taken while it turned.
 
     The spin runs inside a MotionGuard (host.link.safety): HEARTBEATs keep the firmware's link
@@ -111,6 +111,8 @@ def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, di
                 if p["state"] == 1:
                     started = True
                     pts.append(p["imu_raw"][6:9])
+                    if plot is not None:    # --live: the point cloud (throttled redraw)
+                        plot.update(p)
                     yaw = p["pose_odo"][2]
                     if yaw_last is not None:
                         turned += abs(math.remainder(yaw - yaw_last, 2 * math.pi))
@@ -292,8 +294,14 @@ def run_mag(args) -> int:
     info = {}
     try:
         if args.port:
+            live = None
+            if args.live:
+                from .tools.liveplot import open_live_plot
+                live = open_live_plot("mag", "calibrate mag --live")
             link, _hello = connect(args)
-            pts, info = record_spin(link, args.w, args.duration)
+            pts, info = record_spin(link, args.w, args.duration, plot=live)
+            if live is not None:
+                live.hold()
             if info["turned_rev"] < 1.0:
                 print(f"warning: the robot turned only {info['turned_rev']:.2f} rev; a full turn "
                       "or more gives a better fit (raise --duration or --w)", file=sys.stderr)
@@ -431,6 +439,9 @@ def register(subparsers):
                    help="turn rate of the spin (default 0.4 rad/s; 30 s is about 2 turns)")
     m.add_argument("--method", choices=MAG_METHODS, default="auto", help="fit (default auto)")
     m.add_argument("--plot", metavar="PNG", help="draw raw and calibrated points with the sphere")
+    m.add_argument("--live", action="store_true",
+                   help="with --port: a live window of the raw mx, my point cloud while the "
+                        "robot spins (no display: a note, text progress only)")
     m.set_defaults(func=run_mag)
     g = sub.add_parser("gyro", help="gyroscope offset from a still recording (4.25)",
                        description="Record the raw gyroscope of the still robot and compute "

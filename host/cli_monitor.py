@@ -202,6 +202,16 @@ def trajectory_segments(config, name: str):
                                                       for s in ps.trajectory_segments]
 
 
+def check_trajectory(config, name: str):
+    """trajectory_segments, refusing a name the config lacks (the message lists the known ones)
+    or a trajectory too long for one LOAD_TRAJECTORY frame: called before the port opens."""
+    start_pose, segs = trajectory_segments(config, name)
+    if len(segs) > spec.BY_NAME["LOAD_TRAJECTORY"].tail_max:
+        raise UserError(f"trajectory {name!r} has {len(segs)} segments; one "
+                        f"frame carries at most {spec.BY_NAME['LOAD_TRAJECTORY'].tail_max}")
+    return start_pose, segs
+
+
 def prepare_run(link, args) -> bool:
     """Applies the run options before monitoring; returns True when a run was started."""
     if args.reset_fault:
@@ -221,12 +231,7 @@ def prepare_run(link, args) -> bool:
         raise UserError(str(exc)) from None
     start_pose = None
     if args.trajectory:
-        start_pose, segs = trajectory_segments(args.config, args.trajectory)
-        from codegen import protocol as spec_
-
-        if len(segs) > spec_.BY_NAME["LOAD_TRAJECTORY"].tail_max:
-            raise UserError(f"trajectory {args.trajectory!r} has {len(segs)} segments; one "
-                            f"frame carries at most {spec_.BY_NAME['LOAD_TRAJECTORY'].tail_max}")
+        start_pose, segs = check_trajectory(args.config, args.trajectory)
     if args.reinit:
         link.command("REINIT", pose0=start_pose or [0.0, 0.0, 0.0])
     if args.trajectory:
@@ -244,6 +249,12 @@ def run_monitor(args) -> int:
     a LINK fault reported by the firmware ends the monitor with exit status 2."""
     if args.duration is not None and args.duration <= 0:
         raise UserError("--duration must be > 0")
+    if args.trajectory:                 # a bad --trajectory is refused before the port opens
+        check_trajectory(args.config, args.trajectory)
+    plot = None
+    if args.plot:                       # before the port: no window -> one note, text only
+        from .tools.liveplot import open_live_plot
+        plot = open_live_plot("monitor", "monitor --plot", dt_s=imu_dt_s(args.config))
     link, hello = connect(args)
     log = None
     guard = None
@@ -270,6 +281,8 @@ def run_monitor(args) -> int:
                 else:
                     log.write_flagged(time.monotonic() - t0, p, why)
             if why is None:
+                if plot is not None:
+                    plot.update(p)      # throttled redraw (host.tools.liveplot)
                 if faults0 is None:
                     faults0 = int(p["faults"])
                 check_faults(p, faults0, started=started, where="monitor")
@@ -330,6 +343,8 @@ def run_monitor(args) -> int:
           file=sys.stderr)
     if error is not None:
         raise error
+    if plot is not None:
+        plot.hold()
     return 0
 
 
@@ -504,6 +519,10 @@ def register(subparsers):
     p.add_argument("--log", metavar="FILE.csv", help="write every telemetry frame to this CSV")
     p.add_argument("--duration", type=positive, metavar="S",
                    help="stop after S seconds (default: until Ctrl-C)")
+    p.add_argument("--plot", action="store_true",
+                   help="also open a live matplotlib window: XY reference and estimate, yaw "
+                        "estimates, wheel commands (redrawn at most 4 times a second; without "
+                        "a display the text dashboard only, with a note)")
     run = p.add_argument_group("run control (applied in this order before monitoring)")
     run.add_argument("--reset-fault", action="store_true", help="clear latched faults")
     run.add_argument("--feedback", choices=("odometry", "gm", "agm", "truth", "ekf"),

@@ -126,7 +126,7 @@ def port_hint(url: str, exc: BaseException) -> str:
     if code == errno.EACCES:
         causes.append("permission denied: add yourself to the port's group (`ls -l PORT`; "
                       "Debian/Ubuntu: sudo usermod -aG dialout $USER, then log out and in)")
-    elif code == errno.EBUSY:
+    elif code in (errno.EBUSY, errno.EAGAIN) or "exclusively lock" in str(exc):
         causes.append("busy: another program holds it (another monitor, a serial terminal, "
                       "ModemManager probing a new ttyACM; `fuser PORT` names it): close it")
     elif code == errno.ENOENT or not os.path.exists(url) and url.startswith("/dev/"):
