@@ -122,6 +122,7 @@ def test_port_hint_for_unknown_errors_names_every_usual_cause(fake_ports):
 # ---- pil: the image ---------------------------------------------------------------------------
 
 @needs_images
+@pytest.mark.qemu
 def test_the_images_are_told_apart():
     assert identify(MPS2 / "firmware-pil.elf") == "pil"
     assert identify(MPS2 / "firmware-sim.elf") == "sim"
@@ -143,6 +144,7 @@ def test_files_that_are_no_arm_image_are_refused(tmp_path):
 
 @needs_images
 @pytest.mark.skipif(not HAVE_QEMU, reason="qemu-system-arm missing")
+@pytest.mark.qemu
 def test_pil_with_the_sim_image_says_which_image_it_expected(capsys):
     assert main(["pil", "--elf", str(MPS2 / "firmware-sim.elf")]) == 2
     err = capsys.readouterr().err

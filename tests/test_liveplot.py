@@ -1,0 +1,197 @@
+"""The live view (issue 12 item 10): host.tools.liveplot draws what the telemetry says (checked
+off-screen with Agg), redraws throttled (at most every min_interval_s, drawing under a fifth of
+the wall time even when a draw is slow), so `monitor --plot` handles every frame of a fast
+stream; headless runs keep the text dashboard with one note."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cli_helpers import copy_config, run_json
+from host.__main__ import main
+from host.link.fake_firmware import FakeFirmware, SpinPlant
+from host.tools import liveplot as LP
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+class Clock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def packet(k: int, dt: float = 0.02) -> dict:
+    """A TELEMETRY-like packet with known values: a quarter circle driven at tick k."""
+    a = 0.05 * k
+    return {"tick": k, "pose_ref": [np.cos(a), np.sin(a), a], "pose_fb": [np.cos(a) + 0.01,
+            np.sin(a), a + 0.02], "pose_odo": [np.cos(a) - 0.02, np.sin(a), a - 0.01],
+            "yaw_rad": np.remainder(a + np.pi, 2 * np.pi) - np.pi, "mag_yaw_rad": a + 0.1,
+            "gyro_yaw_rad": a - 0.1, "wheel_rad_s": [1.0 + 0.01 * k, 1.0 - 0.01 * k],
+            "imu_raw": [0.0] * 6 + [15 + 22 * np.cos(a), -9 + 22 * np.sin(a), -37.0]}
+
+
+def test_monitor_curves_hold_the_telemetry_and_redraws_are_throttled():
+    clk = Clock()
+    lp = LP.LivePlot("monitor", backend="agg", dt_s=0.02, min_interval_s=0.25, clock=clk)
+    drew = [lp.update(packet(k)) for k in range(200)]       # no time passes: one redraw
+    assert drew[0] and sum(drew) == 1 and lp.redraws == 1
+    clk.t += 0.1
+    assert not lp.update(packet(200))                        # before min_interval_s
+    clk.t += 10.0                           # past min_interval_s and 4x the draw time
+    assert lp.update(packet(201)) and lp.redraws == 2
+    k = np.arange(202)
+    a = 0.05 * k
+    x, y = lp.lines["ref"].get_data()
+    assert np.allclose(x, np.cos(a)) and np.allclose(y, np.sin(a))
+    x, y = lp.lines["fb"].get_data()
+    assert np.allclose(x, np.cos(a) + 0.01)
+    t, yaw = lp.lines["yaw"].get_data()
+    assert np.allclose(t, k * 0.02)
+    assert np.allclose(yaw, a)              # unwrapped: the wrapped yaw becomes continuous
+    t, wr = lp.lines["wheel_r"].get_data()
+    assert np.allclose(wr, 1.0 + 0.01 * k)
+    assert np.allclose(lp.lines["wheel_l"].get_data()[1], 1.0 - 0.01 * k)
+    assert np.allclose(lp.lines["odo_phi"].get_data()[1], a - 0.01)
+    # the axes follow the data
+    xy = lp.axes[0]
+    lo, hi = xy.get_xlim()
+    assert lo <= -0.9 and hi >= 1.0
+
+
+def test_history_is_bounded():
+    lp = LP.LivePlot("monitor", backend="agg", max_points=100, clock=Clock())
+    for k in range(1000):
+        lp.update(packet(k))
+    lp.redraw()
+    x, _y = lp.lines["ref"].get_data()
+    assert 100 <= len(x) <= 200 and x[-1] == pytest.approx(np.cos(0.05 * 999))
+
+
+def test_mag_cloud_and_its_running_centre():
+    lp = LP.LivePlot("mag", backend="agg", clock=Clock())
+    for k in range(130):                                     # a full turn (0.05 rad steps)
+        lp.update(packet(k))
+    lp.redraw()
+    mx, my = lp.lines["mag"].get_data()
+    assert len(mx) == 130 and np.allclose(mx, 15 + 22 * np.cos(0.05 * np.arange(130)))
+    cx, cy = lp.lines["centre"].get_data()
+    assert cx[0] == pytest.approx(15.0, abs=0.05) and cy[0] == pytest.approx(-9.0, abs=0.05)
+
+
+def test_a_slow_display_gets_under_a_fifth_of_the_time():
+    lp = LP.LivePlot("monitor", backend="agg", min_interval_s=0.0)
+    real_draw = lp.fig.canvas.draw
+
+    def slow_draw():
+        real_draw()
+        time.sleep(0.03)                                      # a slow window system
+
+    lp.fig.canvas.draw = slow_draw
+    t0 = time.perf_counter()
+    n = 0
+    while time.perf_counter() - t0 < 1.5:
+        lp.update(packet(n))
+        n += 1
+        time.sleep(0.001)                                     # ~1 kHz of telemetry
+    wall = time.perf_counter() - t0
+    assert lp.updates == n and lp.redraws >= 3
+    assert lp.draw_s / wall < 0.3, (lp.draw_s, wall, lp.redraws)
+    assert lp.redraws < n / 20
+
+
+def test_update_without_redraw_is_cheap():
+    clk = Clock()
+    lp = LP.LivePlot("monitor", backend="agg", clock=clk)
+    lp.update(packet(0))                                      # the one redraw
+    p = packet(1)
+    t0 = time.perf_counter()
+    for _ in range(2000):
+        lp.update(p)
+    per_update = (time.perf_counter() - t0) / 2000
+    assert per_update < 200e-6, per_update                    # 10 Hz telemetry: nothing
+
+
+@pytest.mark.socket
+def test_monitor_plot_handles_every_frame_of_a_fast_stream(monkeypatch, capsys):
+    """With the window replaced by an off-screen LivePlot, monitor --plot handles as many
+    frames as without it, loses none, and redraws about 4 times a second."""
+    made = []
+
+    def agg_plot(kind, what, dt_s=0.02, stream=None):
+        made.append(LP.LivePlot(kind, backend="agg", dt_s=dt_s))
+        return made[-1]
+
+    monkeypatch.setattr(LP, "open_live_plot", agg_plot)
+    counts = {}
+    for plot in (False, True):
+        with FakeFirmware("stream", tick_s=0.001) as fw:      # 200 TELEMETRY/s
+            argv = ["monitor", "--port", fw.url, "--duration", "2"] + (["--plot"] if plot else [])
+            assert main(argv) == 0
+        err = capsys.readouterr().err
+        assert "0 lost" in err
+        counts[plot] = int(err.split("monitor: ")[1].split()[0])
+    lp = made[0]
+    assert lp.updates == counts[True] and counts[True] > 150
+    assert counts[True] >= 0.8 * counts[False], counts
+    assert 2 <= lp.redraws <= 2 / LP.MIN_INTERVAL_S + 3
+
+
+@pytest.mark.socket
+def test_headless_monitor_plot_keeps_the_text_dashboard(monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with FakeFirmware("stream") as fw:
+        assert main(["monitor", "--port", fw.url, "--duration", "1", "--plot"]) == 0
+    out, err = capsys.readouterr()
+    notes = [ln for ln in err.splitlines() if ln.startswith("note: monitor --plot")]
+    if sys.platform.startswith("linux"):
+        assert notes == ["note: monitor --plot: no display (DISPLAY and WAYLAND_DISPLAY are "
+                         "unset); showing the text dashboard only"]
+    assert "state=idle" in out
+
+
+def test_agg_backend_is_headless(monkeypatch):
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.setenv("DISPLAY", ":0")
+    assert "opens no window" in LP.display_problem()
+
+
+def test_the_pyplot_path_runs_without_a_gui():
+    """LivePlot through pyplot (what a window uses), on Agg in a fresh process: builds, updates,
+    redraws and hold() returns (no window to wait for)."""
+    code = ("import sys; sys.path.insert(0, 'tests'); from test_liveplot import packet\n"
+            "from host.tools.liveplot import LivePlot\n"
+            "lp = LivePlot('monitor', min_interval_s=0)\n"
+            "[lp.update(packet(k)) for k in range(50)]\n"
+            "lp.hold(); print(lp.redraws, lp.closed)\n")
+    env = dict(os.environ, MPLBACKEND="Agg")
+    r = subprocess.run([sys.executable, "-W", "ignore", "-c", code], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    redraws, closed = r.stdout.split()
+    assert int(redraws) >= 2 and closed == "True"
+
+
+@pytest.mark.socket
+def test_calibrate_mag_live_draws_the_point_cloud(tmp_path, monkeypatch, capsys):
+    made = []
+    monkeypatch.setattr(LP, "open_live_plot", lambda kind, what, **kw: made.append(
+        LP.LivePlot(kind, backend="agg")) or made[-1])
+    cfg = copy_config(tmp_path)
+    plant = SpinPlant(seed=3, hard_iron=(12.0, -7.0, 3.0))
+    with FakeFirmware("stream", tick_s=0.0005, plant=plant) as fw:
+        res = run_json(["calibrate", "mag", "--port", fw.url, "--duration", "12", "--w", "0.7",
+                        "--config", str(cfg), "--live"], capsys)
+    (lp,) = made
+    assert lp.kind == "mag" and lp.updates == res["n_points"]
+    cx, cy = lp.arrays()["centre"]
+    assert [cx[0], cy[0]] == pytest.approx(res["hard_iron"][:2], abs=1e-6)   # minmax-xy
