@@ -18,6 +18,7 @@ import re
 import shutil
 import socket
 import sys
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -181,6 +182,7 @@ def test_monitor_time_names_match_the_log(tmp_path, capsys):
     with FakeFirmware("stream", tick_s=0.002, link_timeout_ms=0) as fw:
         with Link(fw.url) as link:                  # a running trajectory: traj_t > 0
             link.hello()
+            time.sleep(0.3)                         # ~150 ticks idle first: t_s != traj_t_s
             link.command("START")
         assert main(["monitor", "--port", fw.url, "--duration", "1.2", "--log", str(log)]) == 0
     out = capsys.readouterr().out.strip().splitlines()
@@ -192,7 +194,7 @@ def test_monitor_time_names_match_the_log(tmp_path, capsys):
     tick = int(re.search(r"\btick=(\d+)", last).group(1))
     row = int(np.flatnonzero(d["tick"] == tick)[0])
     assert traj_t == pytest.approx(d["traj_t_s"][row], abs=0.006) and traj_t > 0
-    assert d["t_s"][row] != pytest.approx(traj_t, abs=0.05)    # the two do differ
+    assert d["t_s"][row] > traj_t + 1.0            # the two do differ (idle time before START)
 
 
 # ---- scenarios from the config (item 19) -------------------------------------------------------

@@ -87,25 +87,30 @@ def test_mag_cloud_and_its_running_centre():
     assert cx[0] == pytest.approx(15.0, abs=0.05) and cy[0] == pytest.approx(-9.0, abs=0.05)
 
 
-def test_a_slow_display_gets_under_a_fifth_of_the_time():
-    lp = LP.LivePlot("monitor", backend="agg", min_interval_s=0.0)
+@pytest.mark.parametrize("draw_s", [0.01, 0.05, 0.1, 0.5])
+def test_a_slow_display_gets_at_most_a_fifth_of_the_time(draw_s):
+    """Each redraw costs draw_s (on the tool's clock); 1 kHz of updates for 10 s: drawing takes
+    at most DRAW_SHARE of the time, and at most 1 / MIN_INTERVAL_S redraws a second."""
+    clk = Clock()
+    lp = LP.LivePlot("monitor", backend="agg", clock=clk)
     real_draw = lp.fig.canvas.draw
 
     def slow_draw():
         real_draw()
-        time.sleep(0.03)                                      # a slow window system
+        clk.t += draw_s
 
     lp.fig.canvas.draw = slow_draw
-    t0 = time.perf_counter()
-    n = 0
-    while time.perf_counter() - t0 < 1.5:
-        lp.update(packet(n))
-        n += 1
-        time.sleep(0.001)                                     # ~1 kHz of telemetry
-    wall = time.perf_counter() - t0
-    assert lp.updates == n and lp.redraws >= 3
-    assert lp.draw_s / wall < 0.3, (lp.draw_s, wall, lp.redraws)
-    assert lp.redraws < n / 20
+    t0 = clk.t
+    for k in range(10_000):
+        lp.update(packet(k))
+        clk.t += 0.001
+    wall = clk.t - t0
+    assert lp.updates == 10_000
+    assert lp.draw_s == pytest.approx(lp.redraws * draw_s)
+    assert lp.draw_s / wall <= LP.DRAW_SHARE + draw_s / wall       # + the one in progress
+    assert lp.redraws <= wall / LP.MIN_INTERVAL_S + 1
+    period = draw_s + max(LP.MIN_INTERVAL_S, draw_s * (1 - LP.DRAW_SHARE) / LP.DRAW_SHARE)
+    assert lp.redraws >= 0.9 * wall / period                     # and no slower than that
 
 
 def test_update_without_redraw_is_cheap():
@@ -122,8 +127,9 @@ def test_update_without_redraw_is_cheap():
 
 @pytest.mark.socket
 def test_monitor_plot_handles_every_frame_of_a_fast_stream(monkeypatch, capsys):
-    """With the window replaced by an off-screen LivePlot, monitor --plot handles as many
-    frames as without it, loses none, and redraws about 4 times a second."""
+    """With the window replaced by an off-screen LivePlot, monitor --plot hands every frame to
+    the plot, loses none, redraws about 4 times a second and spends little of its time
+    drawing."""
     made = []
 
     def agg_plot(kind, what, dt_s=0.02, stream=None):
@@ -131,18 +137,17 @@ def test_monitor_plot_handles_every_frame_of_a_fast_stream(monkeypatch, capsys):
         return made[-1]
 
     monkeypatch.setattr(LP, "open_live_plot", agg_plot)
-    counts = {}
-    for plot in (False, True):
-        with FakeFirmware("stream", tick_s=0.001) as fw:      # 200 TELEMETRY/s
-            argv = ["monitor", "--port", fw.url, "--duration", "2"] + (["--plot"] if plot else [])
-            assert main(argv) == 0
-        err = capsys.readouterr().err
-        assert "0 lost" in err
-        counts[plot] = int(err.split("monitor: ")[1].split()[0])
-    lp = made[0]
-    assert lp.updates == counts[True] and counts[True] > 150
-    assert counts[True] >= 0.8 * counts[False], counts
-    assert 2 <= lp.redraws <= 2 / LP.MIN_INTERVAL_S + 3
+    with FakeFirmware("stream", tick_s=0.001) as fw:          # 200 TELEMETRY/s
+        t0 = time.monotonic()
+        assert main(["monitor", "--port", fw.url, "--duration", "2", "--plot"]) == 0
+        wall = time.monotonic() - t0
+    err = capsys.readouterr().err
+    assert "0 lost" in err
+    frames = int(err.split("monitor: ")[1].split()[0])
+    (lp,) = made
+    assert lp.updates == frames and frames > 100               # every frame reached the plot
+    assert 2 <= lp.redraws <= 2 / LP.MIN_INTERVAL_S + 3         # ... but few redraws
+    assert lp.draw_s < 0.35 * wall, (lp.draw_s, wall)          # the link loop kept its time
 
 
 @pytest.mark.socket

@@ -1,1 +1,1 @@
-"""The host tools as a library a notebook can call without argparse."""
+"""host.tools: the library behind the commands (callable from a notebook, no argparse)."""

@@ -75,7 +75,7 @@ class LivePlot:
         self.clock = clock
         self.updates = 0
         self.redraws = 0
-        self.draw_s = 0.0                    # wall time spent in redraw()
+        self.draw_s = 0.0                    # time spent in redraw() (by ``clock``)
         self._next_draw = 0.0
         self._dirty = False
         self.closed = False
@@ -215,7 +215,7 @@ class LivePlot:
         if self._pyplot is not None and not self._pyplot.fignum_exists(self.fig.number):
             self.closed = True          # the user closed the window: keep monitoring without it
             return
-        t0 = time.perf_counter()
+        t0 = self.clock()
         for key, (x, y) in self.arrays().items():
             self.lines[key].set_data(x, y)
         for ax in self.axes:
@@ -224,7 +224,7 @@ class LivePlot:
         self.fig.canvas.draw()
         if self._pyplot is not None:
             self.fig.canvas.flush_events()
-        dt = time.perf_counter() - t0
+        dt = self.clock() - t0
         self.draw_s += dt
         self.redraws += 1
         self._dirty = False
