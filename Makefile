@@ -17,7 +17,7 @@ CORE_FP     := $(shell cat firmware/core/core.flags)
 CORE_INC    := -Ifirmware/core/include -I$(GEN)
 CORE_SRCS   := $(wildcard firmware/core/src/*.c)
 
-.PHONY: all main venv generate check-generated core-check core test test-fast twin-test report evaluate fuzz clean help firmware-skipped arm-toolchain
+.PHONY: all main venv generate check-generated core-check core test test-fast twin-test sim-robot report evaluate fuzz clean help firmware-skipped arm-toolchain
 
 all: main
 
@@ -41,7 +41,7 @@ ifeq ($(HAVE_ARM_GCC),)
 endif
 
 # Before firmware.mk's own prerequisites, so the check runs first.
-flash-ready flash mps2 qemu-test bench: arm-toolchain
+flash-ready flash mps2 qemu-test bench sim-robot: arm-toolchain
 
 # The report is a file with real prerequisites: `make` reruns the ~27 s simulation only when the
 # headers, the config, the C core or the host code changed.
@@ -72,6 +72,8 @@ help:
 	@echo "make test       all tests (pytest; first checks firmware/generated/ is what the config renders)"
 	@echo "make test-fast  the quick subset: no slow, QEMU or socket tests (under a minute)"
 	@echo "make twin-test  the K64F image on the board twin (python -m host twin)"
+	@echo "make sim-robot  the robot in a box: QEMU runs the firmware over a simulated robot at"
+	@echo "                socket://127.0.0.1:\$$SIM_PORT (default 5555) until Ctrl-C (SIM_ARGS=--fast ...)"
 	@echo "make generate   render firmware/generated/*.h from $(CONFIG)"
 	@echo "make core-check compile the portable core with gcc -Wall -Wextra -Werror"
 	@echo "make flash-ready / flash / mps2 / qemu-test / bench   firmware targets"
@@ -119,6 +121,13 @@ test: check-generated $(if $(HAVE_ARM_GCC),flash-ready mps2,firmware-skipped)
 # needs unicorn, in the dev extras). `make test` runs the same tests (they skip without unicorn).
 twin-test: $(GEN_STAMP) flash-ready
 	$(PY) -m pytest tests/test_twin.py
+
+# The robot in a box (python -m host sim-robot): builds build/mps2/firmware-sim.elf when needed,
+# runs it in QEMU and prints the socket:// URL for monitor / calibrate; Ctrl-C stops it.
+SIM_PORT ?= 5555
+SIM_ARGS ?=
+sim-robot: $(STAMP) build/mps2/firmware-sim.elf
+	$(PY) -m host sim-robot --port $(SIM_PORT) $(SIM_ARGS)
 
 # The quick subset (pytest markers in tests/conftest.py): no slow, QEMU or socket tests.
 test-fast: check-generated

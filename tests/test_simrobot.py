@@ -231,3 +231,14 @@ def test_missing_image_is_built_with_make(tmp_path, monkeypatch, capsys):
     assert S.ensure_image(elf, build=False) == elf            # present: nothing to do
     with pytest.raises(UserError, match="not found"):
         S.ensure_image(tmp_path / "build" / "mps2" / "nothing.elf", build=False)
+
+
+@needs_sim
+def test_make_sim_robot_target():
+    if not shutil.which("make"):
+        pytest.skip("make missing")
+    r = subprocess.run(["make", "-s", "sim-robot", "SIM_PORT=0", "SIM_ARGS=--duration 0.5"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert re.search(r"^socket://127\.0\.0\.1:\d+$", r.stdout, re.M), r.stdout
+    assert "QEMU stopped" in r.stderr

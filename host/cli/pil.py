@@ -137,7 +137,8 @@ def register(subparsers):
         "figures. Exit status 2 when QEMU or the image is missing or the target stops answering.",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenario", default="l-curves", metavar="NAME",
-                   help="l-curves | square | s-curve (default l-curves)")
+                   help="a trajectory of the config ([trajectories.NAME]: l-curves | square | "
+                   "s-curve | ...; default l-curves)")
     p.add_argument("--controller", default="lqr", metavar="NAME", help="lqr | klancar (default lqr)")
     p.add_argument("--feedback", default="agm", metavar="NAME",
                    help="odometry | gm | agm | truth | ekf (default agm)")
