@@ -93,10 +93,8 @@ def test_a_slow_display_gets_at_most_a_fifth_of_the_time(draw_s):
     at most DRAW_SHARE of the time, and at most 1 / MIN_INTERVAL_S redraws a second."""
     clk = Clock()
     lp = LP.LivePlot("monitor", backend="agg", clock=clk)
-    real_draw = lp.fig.canvas.draw
 
-    def slow_draw():
-        real_draw()
+    def slow_draw():                        # the rendering itself is not what is tested here
         clk.t += draw_s
 
     lp.fig.canvas.draw = slow_draw
@@ -170,6 +168,7 @@ def test_agg_backend_is_headless(monkeypatch):
     assert "opens no window" in LP.display_problem()
 
 
+@pytest.mark.slow
 def test_the_pyplot_path_runs_without_a_gui():
     """LivePlot through pyplot (what a window uses), on Agg in a fresh process: builds, updates,
     redraws and hold() returns (no window to wait for)."""
