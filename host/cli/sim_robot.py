@@ -19,7 +19,7 @@ the URL as to the robot:
 
   python -m host sim-robot --port 5555 &
   python -m host monitor --port socket://127.0.0.1:5555 --duration 5 --log sim.csv
-  python -m host calibrate mag --port socket://127.0.0.1:5555 --w 0.8 --duration 10
+  python -m host calibrate mag --port socket://127.0.0.1:5555 --turn-rate 0.8 --duration 10
 
 `monitor`, `calibrate` and `pil` also take --port sim, which starts and stops one for that
 command only. Exit status 0 after Ctrl-C or --duration, 2 on a problem (image missing and not

@@ -1,0 +1,508 @@
+"""The library behind `python -m host monitor` (live view and CSV log of the robot's telemetry)
+and `python -m host plot` (figures from such a log); the argparse side is host/cli/monitor.py.
+
+    from host.tools import monitor
+    link, hello = monitor.connect("socket://127.0.0.1:5555")
+    summary = monitor.monitor(monitor.MonitorOptions(port="/dev/rfcomm0", duration=10, log="run.csv"))
+    pngs = monitor.plot("run.csv")
+
+The figures here are drawn from a telemetry log alone: the robot has no ground truth, so the
+simulation figures of host/tools/plots.py (which need the true pose and the simulation config) do not
+apply; these are the log's own XY / errors / velocities / yaw / faults plots.
+"""
+from __future__ import annotations
+
+import re
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from codegen import protocol as spec
+
+from ..errors import UserError
+from ..link import CommandRejected, Link, LinkTimeout
+from ..link import names
+from ..link.link import board_baud, board_name, load_settings
+from ..link.integrity import SeqCounter, impossible
+from ..link.logfile import TelemetryLog, read_csv
+from ..link.safety import MotionGuard, check_faults
+
+ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIG = str(ROOT / "codegen" / "robot.toml")
+REFRESH_S = 0.2           # tty view refresh period
+LINE_S = 1.0              # one plain line per second when stdout is not a tty
+
+
+def design_hash_local() -> int | None:
+    """DESIGN_INPUT_HASH_U32 of this tree's firmware/generated/design_info.h."""
+    try:
+        text = (ROOT / "firmware" / "generated" / "design_info.h").read_text()
+    except OSError:
+        return None
+    m = re.search(r"DESIGN_INPUT_HASH_U32\s+(0x[0-9a-fA-F]+)", text)
+    return int(m.group(1), 16) if m else None
+
+
+def open_link(port: str, baud: int | None = None, config=DEFAULT_CONFIG) -> Link:
+    """The link at ``port`` (baud: [link].baud of the config, else board.hc06_baud); port
+    "sim" starts the robot in a box for it (QEMU stops when the link closes,
+    host.tools.simrobot.open_sim_link)."""
+    from .simrobot import open_sim_link
+
+    config = config or DEFAULT_CONFIG
+    settings = load_settings(config)
+    baud = baud or settings.get("baud") or board_baud(config) or 115200
+    return open_sim_link(port, baud, config=config) or Link(port, baud, config=config)
+
+
+def connect(port: str, baud: int | None = None, config=DEFAULT_CONFIG,
+            quiet: bool = False) -> tuple[Link, object]:
+    """Opens the port and does the HELLO handshake; prints who answered (unless quiet).
+    Returns (link, hello)."""
+    link = open_link(port, baud, config)
+    try:
+        hello = link.hello()
+    except BaseException:
+        link.close()
+        raise
+    if not quiet:
+        local = design_hash_local()
+        note = ""
+        if local is not None and local != hello["design_hash"]:
+            note = (f" (this tree's design is 0x{local:08X}: the firmware was built from another "
+                    "config; run make flash-ready)")
+        print(f"connected to {link.url}: {board_name(hello['board_id'])} firmware, protocol "
+              f"{hello['proto_version']}, design 0x{hello['design_hash']:08X}, generator "
+              f"{hello['generator_version'] or '?'}{note}", file=sys.stderr)
+    return link, hello
+
+
+# ---- monitor ----------------------------------------------------------------------------------
+
+class View:
+    """Formats the live state; counts lost, duplicated and out-of-order frames from the
+    telemetry seq and frames with impossible content (host.link.integrity)."""
+
+    def __init__(self, link: Link, hello):
+        self.link, self.hello = link, hello
+        self.seq = SeqCounter()
+        self.impossible = 0
+        self.last = None
+
+    @property
+    def frames(self) -> int:
+        return self.seq.frames
+
+    @property
+    def lost(self) -> int:
+        return self.seq.lost
+
+    def update(self, p) -> str | None:
+        """Counts p; returns why its content is impossible (then it is not shown), or None."""
+        self.seq.update(p["seq"])
+        why = impossible(p)
+        if why is not None:
+            self.impossible += 1
+            return why
+        self.last = p
+        return None
+
+    def link_summary(self) -> str:
+        return (f"{self.seq.summary()}, {self.impossible} impossible"
+                + (f", {self.link.queue_dropped} dropped by the host queue"
+                   if self.link.queue_dropped else ""))
+
+    def _faults(self, p) -> str:
+        return ",".join(names.fault_names(p["faults"])) or "none"
+
+    def lines(self) -> list[str]:
+        p = self.last
+        if p is None:
+            return ["waiting for telemetry..."]
+        d = self.link.decoder
+        fb, ref, e, odo = p["pose_fb"], p["pose_ref"], p["e"], p["pose_odo"]
+        imu = p["imu_raw"]
+        sat = {0: "-", 1: "v", 2: "w", 3: "v,w"}.get(p["saturated"], str(p["saturated"]))
+        return [
+            f"NWMR monitor  {self.link.url}  {board_name(self.hello['board_id'])}  "
+            f"design 0x{self.hello['design_hash']:08X}   trajectory t {p['t_s']:8.2f} s   "
+            f"tick {p['tick']}",
+            f"state {names.state_name(p['state']):8s} feedback {names.feedback_name(p['feedback']):9s}"
+            f" controller {names.controller_name(p['controller']):8s} faults: {self._faults(p)}",
+            f"pose     x {fb[0]:+8.3f} m  y {fb[1]:+8.3f} m  phi {fb[2]:+7.3f} rad   "
+            f"ref x {ref[0]:+8.3f}  y {ref[1]:+8.3f}  phi {ref[2]:+7.3f}",
+            f"odometry x {odo[0]:+8.3f} m  y {odo[1]:+8.3f} m  phi {odo[2]:+7.3f} rad   "
+            f"accel disp {p['accel_disp_m'][0]:+7.3f} {p['accel_disp_m'][1]:+7.3f} m",
+            f"error    e_x {e[0]:+7.3f} m  e_y {e[1]:+7.3f} m  e_phi {e[2]:+7.3f} rad",
+            f"command  v {p['v_m_s']:+6.3f} m/s  w {p['w_rad_s']:+6.3f} rad/s  wheels R "
+            f"{p['wheel_rad_s'][0]:+6.2f} L {p['wheel_rad_s'][1]:+6.2f} rad/s  saturated {sat}",
+            f"yaw      fused {p['yaw_rad']:+7.3f}  mag {p['mag_yaw_rad']:+7.3f}  gyro "
+            f"{p['gyro_yaw_rad']:+7.3f} rad  bias {p['gyro_bias_rad_s']:+.4f} rad/s  roll "
+            f"{p['roll_rad']:+6.3f} pitch {p['pitch_rad']:+6.3f}",
+            f"imu raw  gyro {imu[0]:+.3f} {imu[1]:+.3f} {imu[2]:+.3f}  accel {imu[3]:+.2f} "
+            f"{imu[4]:+.2f} {imu[5]:+.2f}  mag {imu[6]:+.1f} {imu[7]:+.1f} {imu[8]:+.1f}  "
+            f"enc {p['enc'][0]} {p['enc'][1]}",
+            f"timing   fusion {p['fusion_us']} us  control {p['control_us']} us  max tick "
+            f"{p['max_tick_us']} us  deadline misses {p['deadline_misses']}",
+            f"link     frames {self.frames}  lost {self.lost}  dup {self.seq.duplicates}  "
+            f"impossible {self.impossible}  host decoder crc {d.crc_errors} "
+            f"malformed {d.malformed} overrun {d.overruns} | firmware rx ok {p['rx_frames_ok']} "
+            f"crc {p['rx_crc_errors']} malformed {p['rx_malformed']} overrun {p['rx_overruns']}",
+        ]
+
+    def line(self) -> str:
+        p = self.last
+        if p is None:
+            return "waiting for telemetry"
+        fb, e = p["pose_fb"], p["e"]
+        d = self.link.decoder
+        # traj_t: the trajectory time (0 until started), the log's traj_t_s column; the log's
+        # t_s is the sample time, a different quantity, so it gets no `t=` here
+        return (f"tick={p['tick']} traj_t={p['t_s']:.2f}s state={names.state_name(p['state'])} "
+                f"fb={names.feedback_name(p['feedback'])} ctl={names.controller_name(p['controller'])} "
+                f"pose=({fb[0]:.3f},{fb[1]:.3f},{fb[2]:.3f}) e=({e[0]:.3f},{e[1]:.3f},{e[2]:.3f}) "
+                f"v={p['v_m_s']:.3f} w={p['w_rad_s']:.3f} faults={self._faults(p)} "
+                f"frames={self.frames} lost={self.lost} dup={self.seq.duplicates} "
+                f"impossible={self.impossible} errors={d.errors}")
+
+
+def check_trajectory(config, name: str):
+    """trajectory_segments, refusing a name the config lacks (the message lists the known ones)
+    or a trajectory too long for one LOAD_TRAJECTORY frame: called before the port opens."""
+    start_pose, segs = trajectory_segments(config, name)
+    if len(segs) > spec.BY_NAME["LOAD_TRAJECTORY"].tail_max:
+        raise UserError(f"trajectory {name!r} has {len(segs)} segments; one "
+                        f"frame carries at most {spec.BY_NAME['LOAD_TRAJECTORY'].tail_max}")
+    return start_pose, segs
+
+
+def trajectory_segments(config, name: str):
+    """(start pose, N x 4 segments) of a trajectory of the config, as the firmware loads it."""
+    from ..core import params as P
+
+    ps = P.load(config, trajectory=name)
+    return [float(v) for v in ps.trajectory_start], [tuple(map(float, s))
+                                                      for s in ps.trajectory_segments]
+
+
+@dataclass
+class MonitorOptions:
+    """What `monitor` does (the flags of `python -m host monitor`, same names and defaults)."""
+    port: str
+    baud: int | None = None
+    config: str = DEFAULT_CONFIG
+    log: str | None = None              # CSV of every telemetry frame
+    duration: float | None = None       # s; None: until Ctrl-C
+    reset_fault: bool = False
+    feedback: str | None = None         # host.core.enums.FEEDBACKS
+    controller: str | None = None       # host.core.enums.CONTROLLERS
+    reinit: bool = False
+    scenario: str | None = None         # a trajectory of the config to load
+    start: bool = False
+    keep_running: bool = False
+    plot: bool = False                  # a live window too (host.tools.liveplot)
+
+    def check(self) -> None:
+        """Refuses bad values before the port opens (UserError, one line)."""
+        from ..core import enums as E
+
+        if self.duration is not None and self.duration <= 0:
+            raise UserError("--duration must be > 0")
+        if self.feedback is not None:
+            E.check("feedback", self.feedback)
+        if self.controller is not None:
+            E.check("controller", self.controller)
+        if self.scenario is not None:          # an unknown trajectory: refused before the port
+            check_trajectory(self.config, self.scenario)
+
+
+def prepare_run(link, args: MonitorOptions) -> bool:
+    """Applies the run options before monitoring; returns True when a run was started."""
+    if args.reset_fault:
+        link.command("RESET_FAULT")
+    try:
+        if args.feedback:
+            try:
+                link.command("SET_FEEDBACK", feedback=names.feedback_value(args.feedback))
+            except CommandRejected as exc:
+                if args.feedback == "truth" and exc.status == spec.STATUS["BAD_ARG"]:
+                    raise UserError("this firmware refuses feedback 'truth': it exists only in "
+                                    "simulation (the robot has no ground-truth pose)") from None
+                raise
+        if args.controller:
+            link.command("SET_CONTROLLER", controller=names.controller_value(args.controller))
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    start_pose = None
+    if args.scenario:
+        start_pose, segs = check_trajectory(args.config, args.scenario)
+    if args.reinit:
+        link.command("REINIT", pose0=start_pose or [0.0, 0.0, 0.0])
+    if args.scenario:
+        link.command("LOAD_TRAJECTORY", start_pose=start_pose, segments=segs)
+    if args.start:
+        link.command("START")
+        return True
+    return False
+
+
+def monitor(args: MonitorOptions) -> dict:
+    """Monitor (and optionally start) a run; returns the link summary (frames, lost, duplicated,
+    impossible, host decoder errors, rows logged). Safety (README "Safety"): the tool that starts a
+    run keeps the link alive and sends STOP on every exit it can catch (host.link.safety.
+    MotionGuard); the STOP goes out before the log is closed, so a failing disk cannot skip it;
+    a LINK fault reported by the firmware ends the monitor with exit status 2."""
+    args.check()
+    plot = None
+    if args.plot:                       # before the port: no window -> one note, text only
+        from .liveplot import open_live_plot
+        plot = open_live_plot("monitor", "monitor --plot", dt_s=imu_dt_s(args.config))
+    link, hello = connect(args.port, args.baud, args.config)
+    log = None
+    guard = None
+    view = View(link, hello)
+    tty = sys.stdout.isatty()
+    t0 = time.monotonic()
+    error = None
+    try:
+        if args.log:
+            log = TelemetryLog(args.log, hello, source=args.port, dt_s=imu_dt_s(args.config))
+        if args.start:
+            guard = MotionGuard(link, stop_on_exit=not args.keep_running).__enter__()
+        started = prepare_run(link, args)
+        faults0 = None
+        t0 = time.monotonic()
+        next_draw = t0
+
+        def handle(p) -> None:
+            nonlocal faults0
+            why = view.update(p)
+            if log is not None:
+                if why is None:
+                    log.write(time.monotonic() - t0, p)
+                else:
+                    log.write_flagged(time.monotonic() - t0, p, why)
+            if why is None:
+                if plot is not None:
+                    plot.update(p)      # throttled redraw (host.tools.liveplot)
+                if faults0 is None:
+                    faults0 = int(p["faults"])
+                check_faults(p, faults0, started=started, where="monitor")
+
+        try:
+            while True:
+                now = time.monotonic()
+                if args.duration is not None and now - t0 >= args.duration:
+                    # Drain what has already arrived: those frames are part of the run.
+                    link.drain()
+                    while link.queue:
+                        p = link.queue.popleft()
+                        if p.name == "TELEMETRY":
+                            handle(p)
+                    break
+                wait = None
+                if args.duration is not None:
+                    wait = max(min(link.rx_timeout_s, t0 + args.duration - now), 0.01)
+                try:
+                    p = link.telemetry(wait)
+                except LinkTimeout:
+                    if (args.duration is not None and time.monotonic() - t0 >= args.duration
+                            and time.monotonic() - link.last_rx_s < link.rx_timeout_s):
+                        continue            # the run ended while waiting: drain, then stop
+                    if tty:
+                        sys.stdout.write("\n")
+                    raise
+                handle(p)
+                now = time.monotonic()
+                if now >= next_draw:
+                    if tty:
+                        sys.stdout.write("\x1b[H\x1b[J" + "\n".join(view.lines()) + "\n")
+                    else:
+                        sys.stdout.write(view.line() + "\n")
+                    sys.stdout.flush()
+                    next_draw = now + (REFRESH_S if tty else LINE_S)
+        except KeyboardInterrupt:
+            pass
+    except UserError as exc:
+        error = exc
+    finally:
+        # STOP first (the run we started ends with us: motors to zero), then the log.
+        if guard is not None:
+            guard.__exit__(None, None, None)
+        if log is not None:
+            try:
+                log.close()
+            except UserError as exc:
+                error = error or exc
+        link.close()
+    d = link.decoder
+    print(f"monitor: {view.frames} telemetry frames in {time.monotonic() - t0:.1f} s, "
+          f"{view.link_summary()}; host decoder errors: {d.crc_errors} crc, {d.malformed} "
+          f"malformed, {d.overruns} overrun" + (f"; logged {log.rows} rows to {args.log}" if log
+                                                 else "")
+          + (f" ({log.flagged} impossible frames as '# impossible frame' comments)"
+             if log is not None and log.flagged else ""),
+          file=sys.stderr)
+    if error is not None:
+        raise error
+    if plot is not None:
+        plot.hold()
+    return {"frames": view.frames, "lost": view.lost, "duplicates": view.seq.duplicates,
+            "impossible": view.impossible, "crc_errors": d.crc_errors,
+            "malformed": d.malformed, "overruns": d.overruns,
+            "logged_rows": log.rows if log is not None else 0, "last": view.last}
+
+
+# ---- plot -------------------------------------------------------------------------------------
+
+PLOT_COLUMNS = ("tick", "state", "faults", "pose_fb_x_m", "pose_fb_y_m", "pose_fb_phi_rad",
+                "pose_ref_x_m", "pose_ref_y_m", "pose_ref_phi_rad", "pose_odo_x_m",
+                "pose_odo_y_m", "pose_odo_phi_rad", "e_x_m", "e_y_m", "e_phi_rad", "v_m_s",
+                "w_rad_s", "v_ref_m_s", "w_ref_rad_s", "wheel_r_rad_s", "wheel_l_rad_s",
+                "yaw_rad", "mag_yaw_rad", "gyro_yaw_rad", "control_ran")
+
+
+def imu_dt_s(config) -> float:
+    from codegen.config import read_tables
+    from codegen.errors import ConfigError
+
+    try:
+        return float(read_tables(config)["rates"]["imu_dt_s"])     # the one config reader
+    except (ConfigError, KeyError, ValueError, TypeError):
+        return 0.02
+
+
+def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
+    """Figures of one telemetry log: xy, errors, velocities, yaw, faults. Returns the PNGs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..outfile import write_via_temp
+    from ..tools.plots import LOG_VALUE_LIMIT, check_log_values, thin
+
+    d = read_csv(csv_path, PLOT_COLUMNS)
+    for w in check_log_values(d, PLOT_COLUMNS, csv_path):
+        print(w, file=sys.stderr)
+    for c in PLOT_COLUMNS:              # out-of-range values are not drawn (they were warned)
+        v = d[c]
+        v[np.isfinite(v) & (np.abs(v) > LOG_VALUE_LIMIT)] = np.nan
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
+    stem = Path(csv_path).stem
+    t = (d["tick"] - d["tick"][0]) * dt_s
+    ctl = d["control_ran"] != 0
+    if not ctl.any():
+        ctl = np.ones(len(t), bool)
+    paths = []
+    every = np.ones(len(t), bool)
+    # long logs: draw each figure's curves through their min/max envelope (plots.thin)
+    ix = thin(ctl, [d[c] for c in ("pose_ref_x_m", "pose_ref_y_m", "pose_fb_x_m", "pose_fb_y_m",
+                                   "pose_odo_x_m", "pose_odo_y_m")])
+
+    def save(fig, name):
+        p = out / f"{stem}_{name}.png"
+        fig.tight_layout()
+        try:        # whole PNG or none: a temporary in the folder, renamed when complete
+            write_via_temp(p, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+        finally:
+            plt.close(fig)
+        paths.append(p)
+
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ax.plot(d["pose_ref_x_m"][ix], d["pose_ref_y_m"][ix], "k--", lw=1.2, label="reference")
+    ax.plot(d["pose_fb_x_m"][ix], d["pose_fb_y_m"][ix], color="tab:blue", lw=1.4,
+            label="estimate used by the controller")
+    ax.plot(d["pose_odo_x_m"][ix], d["pose_odo_y_m"][ix], color="tab:purple", lw=1.0,
+            ls=":", label="odometry alone")
+    ax.set_xlabel("X (m)")
+    ax.set_ylabel("Y (m)")
+    ax.axis("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{stem}: reference and estimated path")
+    save(fig, "xy")
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    ix = thin(ctl, [d[c] for c in ("e_x_m", "e_y_m", "e_phi_rad")])
+    for ax, col, lab in zip(axes, ("e_x_m", "e_y_m", "e_phi_rad"),
+                            ("$e_x$ (m)", "$e_y$ (m)", "$e_\\phi$ (rad)")):
+        ax.plot(t[ix], d[col][ix], color="tab:blue", lw=1.0)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title(f"{stem}: tracking errors in the robot frame (2.12)")
+    save(fig, "errors")
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    ctl = thin(ctl, [d[c] for c in ("v_m_s", "v_ref_m_s", "w_rad_s", "w_ref_rad_s",
+                                   "wheel_r_rad_s", "wheel_l_rad_s")])
+    axes[0].step(t[ctl], d["v_m_s"][ctl], where="post", color="tab:blue", label="command v")
+    axes[0].step(t[ctl], d["v_ref_m_s"][ctl], where="post", color="k", ls="--", lw=1,
+                 label="reference $v_r$")
+    axes[0].set_ylabel("v (m/s)")
+    axes[1].step(t[ctl], d["w_rad_s"][ctl], where="post", color="tab:blue", label="command $\\omega$")
+    axes[1].step(t[ctl], d["w_ref_rad_s"][ctl], where="post", color="k", ls="--", lw=1,
+                 label="reference $\\omega_r$")
+    axes[1].set_ylabel("$\\omega$ (rad/s)")
+    axes[2].step(t[ctl], d["wheel_r_rad_s"][ctl], where="post", label="right")
+    axes[2].step(t[ctl], d["wheel_l_rad_s"][ctl], where="post", label="left")
+    axes[2].set_ylabel("wheel (rad/s)")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    axes[0].set_title(f"{stem}: velocity commands (after saturation)")
+    save(fig, "velocities")
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    yaws = {c: np.unwrap(d[c]) for c in ("mag_yaw_rad", "gyro_yaw_rad", "pose_odo_phi_rad",
+                                         "yaw_rad")}
+    ix = thin(every, list(yaws.values()))
+    ax.plot(t[ix], yaws["mag_yaw_rad"][ix], color="tab:orange", lw=0.6, alpha=0.7,
+            label="magnetometer only (4.23)")
+    ax.plot(t[ix], yaws["gyro_yaw_rad"][ix], color="tab:green", lw=1.2, label="gyro only")
+    ax.plot(t[ix], yaws["pose_odo_phi_rad"][ix], color="tab:purple", ls="--", lw=1.0,
+            label="odometry")
+    ax.plot(t[ix], yaws["yaw_rad"][ix], color="tab:blue", lw=1.4, label="fused KF (5.19)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("yaw (rad)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{stem}: yaw estimates")
+    save(fig, "yaw")
+
+    bits = names.fault_bits()
+    faults = np.nan_to_num(d["faults"]).astype(np.int64)      # a NaN cell: no fault drawn
+    ix = thin(every, [(faults & bit) != 0 for bit in bits] + [d["state"]])
+    t, faults, state = t[ix], faults[ix], d["state"][ix]
+    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 5), sharex=True,
+                               gridspec_kw={"height_ratios": [2, 1]})
+    for i, (bit, name) in enumerate(sorted(bits.items())):
+        on = (faults & bit) != 0
+        a.fill_between(t, i - 0.4, i + 0.4, where=on, step="post", color="tab:red", alpha=0.8)
+    a.set_yticks(range(len(bits)))
+    a.set_yticklabels([n for _, n in sorted(bits.items())], fontsize=8)
+    a.set_ylim(-0.6, len(bits) - 0.4)
+    a.set_title(f"{stem}: latched faults (red = set)")
+    a.grid(alpha=0.3, axis="x")
+    b.step(t, state, where="post", color="k")
+    b.set_yticks(range(4))
+    b.set_yticklabels([names.state_name(i) for i in range(4)], fontsize=8)
+    b.set_xlabel("time (s)")
+    b.grid(alpha=0.3)
+    save(fig, "faults")
+    return paths
+
+
+def plot(csv_path, out_dir=None, config=None) -> list[Path]:
+    """The figures of a `monitor --log` CSV into out_dir (default: FILE_plots beside it)."""
+    out = out_dir or str(Path(csv_path).with_suffix("")) + "_plots"
+    return plot_log(csv_path, out, imu_dt_s(config or DEFAULT_CONFIG))
