@@ -25,6 +25,7 @@ COMMAND_MODULES = [
     "host.cli.twin",        # twin (the K64F image on the board twin)
     "host.cli.sweep",       # sweep
     "host.cli.export",      # export (a telemetry log as MCAP)
+    "host.cli.sim_robot",   # sim-robot (the robot in a box)
 ]
 
 
@@ -35,7 +36,8 @@ COMMAND_OF = {"simulate": "host.cli.simulate", "report": "host.cli.simulate",
               "replay": "host.cli.replay", "evaluate": "host.cli.evaluate",
               "monitor": "host.cli.monitor", "plot": "host.cli.monitor",
               "calibrate": "host.cli.calibrate", "pil": "host.cli.pil",
-              "twin": "host.cli.twin", "sweep": "host.cli.sweep", "export": "host.cli.export"}
+              "twin": "host.cli.twin", "sweep": "host.cli.sweep", "export": "host.cli.export",
+              "sim-robot": "host.cli.sim_robot"}
 
 
 def build_parser(command: str | None = None,

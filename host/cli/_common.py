@@ -49,7 +49,8 @@ def add_config_arg(p, default=None, help_: str | None = None) -> None:
 def add_link_args(p: argparse.ArgumentParser, port_required: bool = True) -> None:
     p.add_argument("--port", required=port_required, metavar="P",
                    help="serial port or pyserial URL: /dev/ttyUSB0, /dev/rfcomm0 (HC-06 over "
-                        "Bluetooth), COM5, socket://host:port, loop://")
+                        "Bluetooth), COM5, socket://host:port, loop://, or sim: start the robot "
+                        "in a box (QEMU, build/mps2/firmware-sim.elf) for this command")
     p.add_argument("--baud", type=baud_rate, metavar="N",
                    help="baud rate (default: [link].baud of the config, else board.hc06_baud)")
     add_config_arg(p, str(DEFAULT_CONFIG), "robot.toml: [link] settings, trajectories, "

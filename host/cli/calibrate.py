@@ -78,6 +78,9 @@ def register(subparsers):
                         "turns; --w is the old spelling)")
     m.add_argument("--method", choices=T.MAG_METHODS, default="auto", help="fit (default auto)")
     m.add_argument("--plot", metavar="PNG", help="draw raw and calibrated points with the sphere")
+    m.add_argument("--live", action="store_true",
+                   help="with --port: a live window of the raw mx, my point cloud while the "
+                        "robot spins (no display: a note, text progress only)")
     m.set_defaults(func=run_mag)
     g = sub.add_parser("gyro", help="gyroscope offset from a still recording (4.25)",
                        description="Record the raw gyroscope of the still robot and compute "

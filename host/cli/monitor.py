@@ -41,6 +41,10 @@ def register(subparsers):
                         "(SET_LOG_MODE IMU_RAW, off again at the end) into FILE.imu.csv, which "
                         "`host replay FILE.csv` then runs at 50 Hz; needs board.hc06_baud >= "
                         "57600 (about 48.6 kbit/s with the 10 Hz telemetry)")
+    p.add_argument("--plot", action="store_true",
+                   help="also open a live matplotlib window: XY reference and estimate, yaw "
+                        "estimates, wheel commands (redrawn at most 4 times a second; without "
+                        "a display the text dashboard only, with a note)")
     run = p.add_argument_group("run control (applied in this order before monitoring)")
     run.add_argument("--reset-fault", action="store_true", help="clear latched faults")
     A.add_feedback_arg(run, default=None, help_="select the feedback: " + " | ".join(

@@ -39,7 +39,8 @@ def register(subparsers):
                    help="PIL image (default build/mps2/firmware-pil.elf; `make mps2` builds it)")
     p.add_argument("--port", metavar="URL",
                    help="talk to an already running PIL target at this pyserial URL instead of "
-                        "starting QEMU (e.g. socket://127.0.0.1:5555)")
+                        "starting QEMU (e.g. socket://127.0.0.1:5555); sim: start QEMU with "
+                        "the PIL image (the default)")
     p.add_argument("--compare", action="store_true",
                    help="also run the host C core on the same sensor streams and report the "
                         "largest difference per field")

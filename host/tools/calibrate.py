@@ -61,6 +61,7 @@ class CalibrateOptions:
     plot: str | None = None             # mag: PNG of raw and calibrated points
     save_raw: str | None = None         # --port: CSV of the raw samples fitted (default:
                                         # calib-YYYYMMDD-HHMMSS-KIND.csv beside the config)
+    live: bool = False                  # mag: a live window of the point cloud (liveplot)
 
     def target(self) -> str:
         """The config --write-config writes (as in `python -m codegen calibrate-*`)."""
@@ -118,10 +119,11 @@ def _first_telemetry(link):
     return p
 
 
-def record_spin(link, w_rad_s: float, duration_s: float,
-                keep: list | None = None) -> tuple[np.ndarray, dict]:
+def record_spin(link, w_rad_s: float, duration_s: float, keep: list | None = None,
+                plot=None) -> tuple[np.ndarray, dict]:
     """Turns the robot in place and returns the raw magnetometer samples taken while it turned
-    (``keep``: a list that receives each sample's host.link.logfile.calib_row as well).
+    (``keep``: a list that receives each sample's host.link.logfile.calib_row as well;
+    ``plot``: a live point cloud, host.tools.liveplot, updated with each sample).
 
     The spin runs inside a MotionGuard (host.link.safety): HEARTBEATs keep the firmware's link
     watchdog fed while the samples come in, and STOP goes out on every exit the host can catch
@@ -146,6 +148,8 @@ def record_spin(link, w_rad_s: float, duration_s: float,
                     pts.append(p["imu_raw"][6:9])
                     if keep is not None:
                         keep.append(calib_row(p))
+                    if plot is not None:    # --live: the point cloud (throttled redraw)
+                        plot.update(p)
                     yaw = p["pose_odo"][2]
                     if yaw_last is not None:
                         turned += abs(math.remainder(yaw - yaw_last, 2 * math.pi))
@@ -299,11 +303,17 @@ def calibrate_mag(args: CalibrateOptions) -> dict:
     saved = None
     try:
         if args.port:
+            live = None
+            if args.live:
+                from .liveplot import open_live_plot
+                live = open_live_plot("mag", "calibrate mag --live")
             link, _hello = connect(args.port, args.baud, args.config)
             kept: list = []
-            pts, info = record_spin(link, w, args.duration, keep=kept)
+            pts, info = record_spin(link, w, args.duration, keep=kept, plot=live)
             saved = save_raw(args, "mag", kept, {"method": args.method, "turn_rate_rad_s": w,
                                                  "duration_s": args.duration})
+            if live is not None:
+                live.hold()
             if info["turned_rev"] < 1.0:
                 print(f"warning: the robot turned only {info['turned_rev']:.2f} rev; a full turn "
                       "or more gives a better fit (raise --duration or --turn-rate)",

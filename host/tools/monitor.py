@@ -47,11 +47,15 @@ def design_hash_local() -> int | None:
 
 
 def open_link(port: str, baud: int | None = None, config=DEFAULT_CONFIG) -> Link:
-    """The link at ``port`` (baud: [link].baud of the config, else board.hc06_baud)."""
+    """The link at ``port`` (baud: [link].baud of the config, else board.hc06_baud); port
+    "sim" starts the robot in a box for it (QEMU stops when the link closes,
+    host.tools.simrobot.open_sim_link)."""
+    from .simrobot import open_sim_link
+
     config = config or DEFAULT_CONFIG
     settings = load_settings(config)
     baud = baud or settings.get("baud") or board_baud(config) or 115200
-    return Link(port, baud, config=config)
+    return open_sim_link(port, baud, config=config) or Link(port, baud, config=config)
 
 
 def connect(port: str, baud: int | None = None, config=DEFAULT_CONFIG,
@@ -70,7 +74,7 @@ def connect(port: str, baud: int | None = None, config=DEFAULT_CONFIG,
         if local is not None and local != hello["design_hash"]:
             note = (f" (this tree's design is 0x{local:08X}: the firmware was built from another "
                     "config; run make flash-ready)")
-        print(f"connected to {port}: {board_name(hello['board_id'])} firmware, protocol "
+        print(f"connected to {link.url}: {board_name(hello['board_id'])} firmware, protocol "
               f"{hello['proto_version']}, design 0x{hello['design_hash']:08X}, generator "
               f"{hello['generator_version'] or '?'}{note}", file=sys.stderr)
     return link, hello
@@ -124,7 +128,8 @@ class View:
         sat = {0: "-", 1: "v", 2: "w", 3: "v,w"}.get(p["saturated"], str(p["saturated"]))
         return [
             f"NWMR monitor  {self.link.url}  {board_name(self.hello['board_id'])}  "
-            f"design 0x{self.hello['design_hash']:08X}   t = {p['t_s']:8.2f} s   tick {p['tick']}",
+            f"design 0x{self.hello['design_hash']:08X}   trajectory t {p['t_s']:8.2f} s   "
+            f"tick {p['tick']}",
             f"state {names.state_name(p['state']):8s} feedback {names.feedback_name(p['feedback']):9s}"
             f" controller {names.controller_name(p['controller']):8s} faults: {self._faults(p)}",
             f"pose     x {fb[0]:+8.3f} m  y {fb[1]:+8.3f} m  phi {fb[2]:+7.3f} rad   "
@@ -154,12 +159,24 @@ class View:
             return "waiting for telemetry"
         fb, e = p["pose_fb"], p["e"]
         d = self.link.decoder
-        return (f"t={p['t_s']:.2f}s state={names.state_name(p['state'])} "
+        # traj_t: the trajectory time (0 until started), the log's traj_t_s column; the log's
+        # t_s is the sample time, a different quantity, so it gets no `t=` here
+        return (f"tick={p['tick']} traj_t={p['t_s']:.2f}s state={names.state_name(p['state'])} "
                 f"fb={names.feedback_name(p['feedback'])} ctl={names.controller_name(p['controller'])} "
                 f"pose=({fb[0]:.3f},{fb[1]:.3f},{fb[2]:.3f}) e=({e[0]:.3f},{e[1]:.3f},{e[2]:.3f}) "
                 f"v={p['v_m_s']:.3f} w={p['w_rad_s']:.3f} faults={self._faults(p)} "
                 f"frames={self.frames} lost={self.lost} dup={self.seq.duplicates} "
                 f"impossible={self.impossible} errors={d.errors}")
+
+
+def check_trajectory(config, name: str):
+    """trajectory_segments, refusing a name the config lacks (the message lists the known ones)
+    or a trajectory too long for one LOAD_TRAJECTORY frame: called before the port opens."""
+    start_pose, segs = trajectory_segments(config, name)
+    if len(segs) > spec.BY_NAME["LOAD_TRAJECTORY"].tail_max:
+        raise UserError(f"trajectory {name!r} has {len(segs)} segments; one "
+                        f"frame carries at most {spec.BY_NAME['LOAD_TRAJECTORY'].tail_max}")
+    return start_pose, segs
 
 
 def trajectory_segments(config, name: str):
@@ -187,6 +204,7 @@ class MonitorOptions:
     start: bool = False
     keep_running: bool = False
     log_imu: bool = False               # with log: the raw 50 Hz IMU stream to FILE.imu.csv
+    plot: bool = False                  # a live window too (host.tools.liveplot)
 
     def check(self) -> None:
         """Refuses bad values before the port opens (UserError, one line)."""
@@ -199,7 +217,7 @@ class MonitorOptions:
         if self.controller is not None:
             E.check("controller", self.controller)
         if self.scenario is not None:          # an unknown trajectory: refused before the port
-            trajectory_segments(self.config, self.scenario)
+            check_trajectory(self.config, self.scenario)
         if self.log_imu:
             check_imu_stream(self)
 
@@ -223,12 +241,7 @@ def prepare_run(link, args: MonitorOptions) -> bool:
         raise UserError(str(exc)) from None
     start_pose = None
     if args.scenario:
-        start_pose, segs = trajectory_segments(args.config, args.scenario)
-        from codegen import protocol as spec_
-
-        if len(segs) > spec_.BY_NAME["LOAD_TRAJECTORY"].tail_max:
-            raise UserError(f"trajectory {args.scenario!r} has {len(segs)} segments; one "
-                            f"frame carries at most {spec_.BY_NAME['LOAD_TRAJECTORY'].tail_max}")
+        start_pose, segs = check_trajectory(args.config, args.scenario)
     if args.reinit:
         link.command("REINIT", pose0=start_pose or [0.0, 0.0, 0.0])
     if args.scenario:
@@ -260,6 +273,10 @@ def monitor(args: MonitorOptions) -> dict:
     a LINK fault reported by the firmware ends the monitor with exit status 2."""
     args.check()
     log_imu = bool(args.log_imu)
+    plot = None
+    if args.plot:                       # before the port: no window -> one note, text only
+        from .liveplot import open_live_plot
+        plot = open_live_plot("monitor", "monitor --plot", dt_s=imu_dt_s(args.config))
     link, hello = connect(args.port, args.baud, args.config)
     log = None
     guard = None
@@ -292,6 +309,8 @@ def monitor(args: MonitorOptions) -> dict:
                 else:
                     log.write_flagged(log.host_time(p), p, why)
             if why is None:
+                if plot is not None:
+                    plot.update(p)      # throttled redraw (host.tools.liveplot)
                 if faults0 is None:
                     faults0 = int(p["faults"])
                 check_faults(p, faults0, started=started, where="monitor")
@@ -362,6 +381,8 @@ def monitor(args: MonitorOptions) -> dict:
           file=sys.stderr)
     if error is not None:
         raise error
+    if plot is not None:
+        plot.hold()
     return {"frames": view.frames, "lost": view.lost, "duplicates": view.seq.duplicates,
             "impossible": view.impossible, "crc_errors": d.crc_errors,
             "malformed": d.malformed, "overruns": d.overruns,

@@ -69,7 +69,7 @@ def pil(args: PilOptions) -> dict:
     from host.sim import runner as R
 
     from .simulate import check_run_args
-    from ..link.pil import PilApp, Qemu
+    from ..link.pil import PilApp
     from ..link.safety import MotionGuard
 
     cfg, plot_dir = check_run_args(args)
@@ -78,13 +78,15 @@ def pil(args: PilOptions) -> dict:
 
     qemu = None
     try:
-        if args.port:
+        if args.port and args.port != "sim":
             from ..link import Link
 
             link = Link(args.port, config=args.config)
-        else:
-            qemu = Qemu(args.elf, args.qemu, config=args.config)
-            link = qemu.connect()
+        else:       # no --port or `--port sim`: QEMU with the PIL image, dies with this process
+            from .simrobot import SimRobot
+
+            qemu = SimRobot(image="pil", elf=args.elf, qemu=args.qemu, config=args.config).start()
+            link = qemu.connect(hello=False)
         try:
             t_boot = time.perf_counter()
             app = PilApp(link, ps, local_design_hash=design_hash_local(), config=args.config)
