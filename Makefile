@@ -9,6 +9,10 @@ CONFIG ?= codegen/robot.toml
 GEN    := firmware/generated
 GEN_STAMP := $(GEN)/.stamp
 
+# Every matrix the tools and tests handle is tiny: OpenBLAS's worker threads only cost CPU time
+# (the report took 23 s of CPU with them, 13 s without, on a busy 2-core machine).
+export OPENBLAS_NUM_THREADS ?= 1
+
 HOST_CC     ?= gcc
 CORE_WARN   := -Wall -Wextra -Werror -Wdouble-promotion -Wshadow -Wstrict-prototypes -Wmissing-prototypes
 # The core's numeric flags, one file for every build of it (K64F, QEMU, host cffi): without

@@ -234,17 +234,21 @@ def attitude(name: str, imu: np.ndarray, dt_s: float, yaw0_rad: float | None = N
 
 
 def yaw_table(imu_cal: np.ndarray, dt_s: float, yaw_true: np.ndarray, fused_yaw: np.ndarray,
-              yaw0_rad: float = 0.0, skip_s: float = 2.0) -> dict:
+              yaw0_rad: float = 0.0, skip_s: float = 2.0, libraries: bool = True) -> dict:
     """RMS yaw error (rad) of every estimator on one calibrated stream, after skip_s of
-    start-up (Fusion ramps its gain for the first seconds), plus final |error|."""
+    start-up (Fusion ramps its gain for the first seconds), plus final |error|.
+    libraries=False: only the thesis KF, gyro-only and magnetometer-only rows (fast)."""
     est = {
         "thesis KF (5.19)": fused_yaw,
         "gyro only (5.17)": yaw_gyro_only(imu_cal, dt_s, yaw0_rad),
         "magnetometer only (4.23)": yaw_mag_only(imu_cal),
-        "x-io Fusion (imufusion)": yaw_imufusion(imu_cal, dt_s),
-        "Madgwick (ahrs)": yaw_madgwick(imu_cal, dt_s, yaw0_rad),
-        "Mahony (ahrs)": yaw_mahony(imu_cal, dt_s, yaw0_rad),
     }
+    if libraries:
+        est.update({
+            "x-io Fusion (imufusion)": yaw_imufusion(imu_cal, dt_s),
+            "Madgwick (ahrs)": yaw_madgwick(imu_cal, dt_s, yaw0_rad),
+            "Mahony (ahrs)": yaw_mahony(imu_cal, dt_s, yaw0_rad),
+        })
     k0 = int(round(skip_s / dt_s))
     out = {}
     for name, y in est.items():

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -34,6 +35,43 @@ THESIS_FIG = {
     "s-curve": "v_r = 0.1 m/s, w_r = +-0.1 rad/s for each half; the LQR keeps the gain designed "
                "for w_r = 0 (Figs. 28-30).",
 }
+
+#: The report's passages the README refers to, each emitted as <!-- claim:ID -->...<!-- /claim -->
+#: (invisible when rendered). README.md marks its claims about the report with the same spans;
+#: tests/test_readme_claims.py checks every README span has its report span and that the
+#: README's numbers are the ones the report prints.
+CLAIMS = {
+    "runs": "the run count: every scenario x controller x feedback through the C core",
+    "thesis-filters": "the chapter-6 runs use the thesis filters whatever [fusion] estimator says",
+    "results-table": "the metrics table of every run",
+    "fused-yaw": "fused yaw against gyro-only and magnetometer-only (Fig. 19)",
+    "angular-disturbance": "the 0.5 rad turn is rejected only by the fused feedbacks",
+    "kick-reading": "how much of each kick the AGM feedback pose registers",
+    "kick-shortfall": "where the rest of the kick is lost (not the discriminator or the ZVU)",
+    "lqr-klancar": "LQR against Klancar with AGM feedback",
+    "kf-modes": "steady-state against recursive yaw KF (Fig. 40)",
+    "odometry-vs-gm-square": "why odometry beats GM on the square",
+    "beyond-thesis": "where the implementation goes beyond the thesis",
+    "assumptions": "every assumption of the config (the pose-filter section lists them)",
+    "evaluation": "the evaluate table, or which folder is missing",
+    "sweeps": "the reduced sweep: Fig. 4 and fixed vs scheduled LQR vs Klancar",
+}
+CLAIM_SPAN = re.compile(r"<!-- claim:([a-z0-9-]+) -->(.*?)<!-- /claim -->", re.S)
+
+
+def claim(cid: str, text: str) -> str:
+    """text marked as the report's passage for claim cid (a KeyError for an unknown id)."""
+    CLAIMS[cid]
+    return f"<!-- claim:{cid} -->{text}<!-- /claim -->"
+
+
+def claim_spans(text: str) -> dict[str, str]:
+    """{id: passage} of every claim span in a README or report text (one id may repeat: its
+    passages are joined)."""
+    out: dict[str, str] = {}
+    for cid, body in CLAIM_SPAN.findall(text):
+        out[cid] = out[cid] + "\n" + body if cid in out else body
+    return out
 
 
 def ensure_dir(path: str | Path, what: str) -> Path:
@@ -73,6 +111,29 @@ def ideal_level_disp(res) -> np.ndarray:
     return out
 
 
+def push_alone_disp(res) -> np.ndarray:
+    """The same accelerometer KF + discriminator + ZVU (float64 reference) fed only the kicks'
+    own nav acceleration (host/sim/disturbances.accel) plus the run's accelerometer noise: no
+    robot reaction, no tilt, no bias. What the discriminator and the ZVU alone keep of a push."""
+    from host import params as P
+    from host.reference.fusion import AccelAxis
+    from host.sim import disturbances as D
+
+    ps = P.load(res.cfg.path, trajectory=res.scenario)
+    t = np.arange(len(res.t)) * res.cfg.imu_dt_s
+    a = np.zeros((len(t), 2))
+    for k in res.cfg.kicks:
+        a += D.accel(k, t)
+    rng = np.random.default_rng(res.seed)
+    a = a + res.cfg.accel_noise_std_m_s2 * rng.standard_normal(a.shape)
+    axes = [AccelAxis(ps.accel_model, ps.discriminator_m_s2, ps.zvu_buffer) for _ in range(2)]
+    out = np.zeros_like(a)
+    for i in range(len(a)):
+        out[i, 0] = axes[0].step(a[i, 0])
+        out[i, 1] = axes[1].step(a[i, 1])
+    return out
+
+
 def kick_detection(res, disp: np.ndarray) -> list[float]:
     dt = res.cfg.imu_dt_s
     out = []
@@ -81,6 +142,65 @@ def kick_detection(res, disp: np.ndarray) -> list[float]:
         i1 = min(len(disp) - 1, int(math.ceil((p.t_s + p.duration_s + res.cfg.kick_settle_s) / dt)))
         u = p.amount / np.linalg.norm(p.amount)
         out.append(float((disp[i1] - disp[i0]) @ u))
+    return out
+
+
+#: the disturbance decomposition of "why odometry beats GM on the square": the thesis set, each
+#: half of it alone, and nothing
+DECOMPOSITION = ("thesis", "turn only", "kicks only", "none")
+
+
+def _track_error(res) -> np.ndarray:
+    """True minus reference position (m, nav x, y) at the control ticks."""
+    ctl = np.flatnonzero(res.rec["control_ran"] != 0)
+    return res.truth[ctl, :2] - res.rec["pose_ref"][ctl, :2]
+
+
+def decomposition(cfg, runs: dict, engine: str, seed: int) -> dict:
+    """Odometry and GM feedback (LQR) on every scenario with the thesis disturbances, the turn
+    alone, the kicks alone and none: which disturbance each feedback misses, and how the errors
+    the unseen turn and the unseen kicks cause add up (as vectors, so they can cancel)."""
+    import dataclasses
+
+    variants = {"thesis": cfg, "turn only": dataclasses.replace(cfg, kicks=()),
+                "kicks only": dataclasses.replace(cfg, turn=None),
+                "none": dataclasses.replace(cfg, kicks=(), turn=None)}
+    out = {}
+    for sc in C.SCENARIOS:
+        row = {}
+        for fb in ("odometry", "gm"):
+            err, d = {}, {}
+            for name, c in variants.items():
+                res = runs[(sc, "lqr", fb)] if name == "thesis" else R.simulate(
+                    c, sc, "lqr", fb, engine=engine, seed=seed,
+                    app_overrides={"estimator": "thesis"})
+                m = M.compute(res)
+                err[name] = _track_error(res)
+                d[name] = {"rms_m": m["rms_tracking_error_m"], "final_m": m["final_error_m"],
+                           "yaw_rmse_rad": m["yaw_rmse_rad"],
+                           "final_vec_m": [float(v) for v in err[name][-1]]}
+            # the part each disturbance adds on its own (the undisturbed run's error removed)
+            et = err["turn only"] - err["none"]
+            ek = err["kicks only"] - err["none"]
+            both = err["thesis"] - err["none"]
+            dot = np.sum(et * ek, axis=1)
+            d["interaction"] = {
+                "mean_dot_m2": float(np.mean(dot)),
+                "cos": float(np.mean(dot) / math.sqrt(np.mean(np.sum(et * et, 1))
+                                                      * np.mean(np.sum(ek * ek, 1)))),
+                "rms_sum_of_parts_m": float(np.sqrt(np.mean(np.sum((et + ek) ** 2, 1)))),
+                "rms_both_m": float(np.sqrt(np.mean(np.sum(both ** 2, 1)))),
+            }
+            row[fb] = d
+        # how far the reference goes from where it was when the turn happened
+        res = runs[(sc, "lqr", "odometry")]
+        ref = res.rec["pose_ref"][:, :2]
+        if cfg.turn is not None:
+            i0 = min(len(ref) - 1, int(round(cfg.turn.t_s / cfg.imu_dt_s)))
+            row["odometry"]["reach_m"] = float(np.max(np.hypot(*(ref[i0:] - ref[i0]).T)))
+        else:
+            row["odometry"]["reach_m"] = 0.0
+        out[sc] = row
     return out
 
 
@@ -164,7 +284,11 @@ def evaluation_md(path: Path | None = None) -> list[str]:
 
 
 def build(config_path=None, out_dir: str | Path = "build/report", seed: int | None = None,
-          engine: str = "core", stream=sys.stderr, evaluation: Path | None = None) -> dict:
+          engine: str = "core", stream=sys.stderr, evaluation: Path | None = None,
+          quick: bool = False) -> dict:
+    """quick: the same runs and text without drawing the figures and without the third-party
+    yaw baselines (their rows are left out): every claim of the report in a few seconds, for
+    tests/test_readme_claims.py."""
     cfg = C.load(config_path)
     out = ensure_dir(out_dir, "--out")
     seed = cfg.seed if seed is None else seed
@@ -197,27 +321,34 @@ def build(config_path=None, out_dir: str | Path = "build/report", seed: int | No
         ps = P.load(cfg.path, trajectory=sc)
         cal = BL.calibrate(ps, res.imu)
         base[sc] = BL.yaw_table(cal, cfg.imu_dt_s, res.truth[:, 2], res.rec["yaw_rad"],
-                                yaw0_rad=float(res.truth[0, 2]))
+                                yaw0_rad=float(res.truth[0, 2]), libraries=not quick)
         prog(f"baselines {sc}")
 
-    # figures
+    decomp = decomposition(cfg, runs, engine, seed)
+
+    # figures (quick: only their file names, nothing drawn)
+    def draw(fn, *a):
+        return a[-1] if quick else fn(*a)
+
     figs: dict[str, Path] = {}
     main = runs[rec_key]
-    figs["fig19"] = plots.fig_yaw(main, out / "fig19_yaw_l-curves.png")
+    figs["fig19"] = draw(plots.fig_yaw, main, out / "fig19_yaw_l-curves.png")
     ideal = {sc: ideal_level_disp(runs[(sc, "lqr", "agm")]) for sc in C.SCENARIOS}
-    figs["fig20_21"] = plots.fig_accel(main, out / "fig20_21_accel_l-curves.png",
-                                       ideal["l-curves"])
+    alone = {sc: push_alone_disp(runs[(sc, "lqr", "agm")]) for sc in C.SCENARIOS}
+    figs["fig20_21"] = draw(plots.fig_accel, main, out / "fig20_21_accel_l-curves.png",
+                            ideal["l-curves"]) if not quick else out / "fig20_21_accel_l-curves.png"
     for sc, (fxy, fv, fe) in FIG_NUMBERS.items():
         by_fb = {fb: runs[(sc, "lqr", fb)] for fb in C.FEEDBACKS}
-        figs[f"fig{fxy}"] = plots.fig_xy(by_fb, out / f"fig{fxy}_xy_{sc}.png")
-        figs[f"fig{fxy}k"] = plots.fig_xy({fb: runs[(sc, "klancar", fb)] for fb in C.FEEDBACKS},
-                                          out / f"fig{fxy}_xy_{sc}_klancar.png")
-        figs[f"fig{fv}"] = plots.fig_velocities(runs[(sc, "lqr", "agm")],
-                                                out / f"fig{fv}_velocities_{sc}.png")
-        figs[f"fig{fe}"] = plots.fig_errors(runs[(sc, "lqr", "agm")],
-                                            out / f"fig{fe}_errors_{sc}.png")
-    figs["fig40"] = plots.fig_kf_modes(main, recursive, out / "fig40_kf_modes.png")
-    prog("figures")
+        figs[f"fig{fxy}"] = draw(plots.fig_xy, by_fb, out / f"fig{fxy}_xy_{sc}.png")
+        figs[f"fig{fxy}k"] = draw(plots.fig_xy, {fb: runs[(sc, "klancar", fb)]
+                                                 for fb in C.FEEDBACKS},
+                                  out / f"fig{fxy}_xy_{sc}_klancar.png")
+        figs[f"fig{fv}"] = draw(plots.fig_velocities, runs[(sc, "lqr", "agm")],
+                                out / f"fig{fv}_velocities_{sc}.png")
+        figs[f"fig{fe}"] = draw(plots.fig_errors, runs[(sc, "lqr", "agm")],
+                                out / f"fig{fe}_errors_{sc}.png")
+    figs["fig40"] = draw(plots.fig_kf_modes, main, recursive, out / "fig40_kf_modes.png")
+    prog("figures" + (" (quick: not drawn)" if quick else ""))
 
     kf_diff = M.wrap(recursive.rec["yaw_rad"].astype(float) - main.rec["yaw_rad"])
     summary = {
@@ -228,6 +359,12 @@ def build(config_path=None, out_dir: str | Path = "build/report", seed: int | No
         "baselines_yaw": base,
         "ideal_level_kicks_m": {sc: kick_detection(runs[(sc, "lqr", "agm")], ideal[sc])
                                 for sc in C.SCENARIOS},
+        "push_alone_kicks_m": {sc: kick_detection(runs[(sc, "lqr", "agm")], alone[sc])
+                               for sc in C.SCENARIOS},
+        "odometry_vs_gm": decomp,
+        "estimator": "thesis",
+        "config_estimator": str(cfg.base.tables.get("fusion", {}).get("estimator", "?")),
+        "quick": quick,
         "kf_modes": {
             "max_abs_yaw_diff_rad": float(np.max(np.abs(kf_diff))),
             "max_abs_yaw_diff_after_2s_rad": float(np.max(np.abs(
@@ -238,7 +375,8 @@ def build(config_path=None, out_dir: str | Path = "build/report", seed: int | No
         "wall_s": round(time.perf_counter() - prog.t0, 2),
     }
     (out / "metrics.json").write_text(json.dumps(summary, indent=1))
-    md = render_md(cfg, summary, mets, figs, out) + "\n" + "\n".join(evaluation_md(evaluation))
+    md = (render_md(cfg, summary, mets, figs, out) + "\n"
+          + claim("evaluation", "\n".join(evaluation_md(evaluation))) + "\n")
     (out / "report.md").write_text(md)
     print(f"report: {out / 'report.md'} ({len(figs)} figures, {summary['wall_s']:.1f} s)",
           file=stream)
@@ -246,8 +384,9 @@ def build(config_path=None, out_dir: str | Path = "build/report", seed: int | No
 
 
 # ------------------------------------------------------------------------------------ markdown
-def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
-    """(claim, thesis, here, verdict) rows; verdicts from explicit, stated thresholds."""
+def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str, str]]:
+    """(id, claim, thesis, here, verdict) rows (id: CLAIMS, "" for a row the README does not
+    cite); verdicts from explicit, stated thresholds."""
     rows = []
     m = mets[("l-curves", "lqr", "agm")]
     ys = m["yaw_rmse_by_source_rad"]
@@ -255,11 +394,12 @@ def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
     gyro_final = bl["gyro only (5.17)"]["final_abs_rad"]
     if None not in ys.values():
         ok = ys["fused"] < 0.5 * ys["mag"] and ys["fused"] < gyro_final
-        rows.append(("Fused yaw stays close to the truth; gyro-only drifts; magnetometer-only "
-                     "is noisy (Fig. 19)", "KF very close to the real yaw; gyro drifting by the "
-                     "end; magnetometer noisy, drift-less",
-                     f"RMSE fused {ys['fused']:.3f} rad, magnetometer {ys['mag']:.3f} rad; gyro-only "
-                     f"final error {gyro_final:.3f} rad (RMSE {ys['gyro']:.3f})",
+        rows.append(("fused-yaw", "Fused yaw stays close to the truth; gyro-only drifts; "
+                     "magnetometer-only is noisy (Fig. 19)",
+                     "KF very close to the real yaw; gyro drifting by the end; magnetometer noisy, "
+                     "drift-less",
+                     f"RMSE fused {ys['fused']:.3f} rad, magnetometer {ys['mag']:.3f} rad; "
+                     f"gyro-only final error {gyro_final:.3f} rad (RMSE {ys['gyro']:.3f})",
                      "holds" if ok else "does not hold (fused RMSE not < half the magnetometer's "
                      "or not < gyro drift)"))
     errs = {}
@@ -268,7 +408,8 @@ def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
         errs[fb] = None if a is None else a["heading_estimate_error_after_rad"]
     if None not in errs.values():
         ok = errs["odometry"] > 0.3 and errs["gm"] < 0.1 and errs["agm"] < 0.1
-        rows.append(("The 0.5 rad angular disturbance is rejected only by the fused feedbacks",
+        rows.append(("angular-disturbance",
+                     "The 0.5 rad angular disturbance is rejected only by the fused feedbacks",
                      "odometry cannot cope; all fused controllers reject it",
                      "mean heading-estimate error 2-7 s after it: odometry "
                      f"{errs['odometry']:.3f}, GM {errs['gm']:.3f}, AGM {errs['agm']:.3f} rad "
@@ -279,30 +420,38 @@ def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
     if det and None not in det:
         # +-10 % of the thesis's 0.39 m: a wrong result misses it (0.3-0.5 m could not fail)
         ok = all(abs(d - 0.39) <= 0.039 for d in det)
-        rows.append(("Each 0.5 m kick is detected as about 0.39 m (d = 0.5 m/s^2, N = 5)",
+        rows.append(("kick-reading",
+                     "Each 0.5 m kick is detected as about 0.39 m (d = 0.5 m/s^2, N = 5)",
                      "about 0.39 m for both kicks",
                      "AGM feedback pose registered (kicks[].detected_m): "
                      + ", ".join(f"{d:.3f}" for d in det) + " m",
                      "holds (within 10 % of 0.39 m)" if ok else
                      "does not hold (not within 10 % of 0.39 m)"))
-        rows.append(("The kick shortfall is lost in the discriminator and the ZVU",
-                     "information loss of the modified KF",
-                     "the same KF + discriminator + ZVU fed the push's acceleration alone (true "
-                     "tilt, no robot reaction): " + ", ".join(f"{d:.3f}" for d in ideal) + " m",
-                     "does not hold: they keep >= 90 % of the push; the loss is the robot's own "
-                     "recovery motion, integrated by the accelerometer and counted by the "
-                     "odometry as well (double counting)" if min(ideal) >= 0.45 else
+        alone = summary["push_alone_kicks_m"]["l-curves"]
+        size = [float(np.linalg.norm(k.amount)) for k in cfg.kicks]
+        keep = min(a / n for a, n in zip(alone, size))
+        rows.append(("kick-shortfall", "The kick shortfall is lost in the discriminator and "
+                     "the ZVU", "information loss of the modified KF",
+                     "the same KF + discriminator + ZVU fed the push's own acceleration alone "
+                     "(with the accelerometer noise; no robot reaction, no tilt): "
+                     + ", ".join(f"{d:.3f}" for d in alone) + " m; fed the run's accelerometer "
+                     "de-rotated by the true tilt (the robot reacting): "
+                     + ", ".join(f"{d:.3f}" for d in ideal) + " m",
+                     f"does not hold: they keep {100 * keep:.0f} % or more of the push; the loss "
+                     "is the robot's own recovery motion, integrated by the accelerometer and "
+                     "counted by the odometry as well (double counting)" if keep >= 0.9 else
                      "holds (the discriminator/ZVU lose over 10 % of the push)"))
     fg = mets[("l-curves", "lqr", "gm")]["final_error_m"]
     fa = m["final_error_m"]
     if fg is not None and fa is not None:
-        rows.append(("The kicks are partly rejected by the AGM feedback",
+        rows.append(("", "The kicks are partly rejected by the AGM feedback",
                      "rejected, but not entirely",
                      f"final error AGM {fa:.3f} m vs GM {fg:.3f} m (l-curves, LQR)",
                      "holds" if fa < fg - 0.05 else "does not hold (AGM not at least 5 cm "
                      "better than GM at the end)"))
     cmp = []
     ok_all = True
+    diffs = []
     for sc in C.SCENARIOS:
         lq = mets[(sc, "lqr", "agm")]["rms_tracking_error_m"]
         kl = mets[(sc, "klancar", "agm")]["rms_tracking_error_m"]
@@ -310,14 +459,18 @@ def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
             ok_all = False
             continue
         cmp.append(f"{sc}: LQR {lq:.3f} / Klancar {kl:.3f} m")
+        diffs.append((abs(lq - kl), abs(lq - kl) / max(lq, kl), kl < lq))
         ok_all &= abs(lq - kl) <= 0.25 * max(lq, kl)
-    rows.append(("LQR performs close to Klancar", "similar performance",
-                 "RMS tracking error, AGM feedback: " + "; ".join(cmp),
+    most = max(diffs) if diffs else (math.nan, math.nan, False)
+    rows.append(("lqr-klancar", "LQR performs close to Klancar", "similar performance",
+                 "RMS tracking error, AGM feedback: " + "; ".join(cmp) + f"; largest difference "
+                 f"{most[0]:.3f} m ({100 * most[1]:.0f} % of the larger); Klancar lower on "
+                 f"{sum(d[2] for d in diffs)} of {len(diffs)}",
                  "holds" if ok_all else "does not hold (threshold: within 25 %)"))
     lq = mets[("square", "lqr", "agm")]["rms_tracking_error_m"]
     kl = mets[("square", "klancar", "agm")]["rms_tracking_error_m"]
     if lq is not None and kl is not None:
-        rows.append(("Klancar slightly better than LQR on the square (thesis: its higher e_y "
+        rows.append(("", "Klancar slightly better than LQR on the square (thesis: its higher e_y "
                      "gain)", "slightly better",
                      f"RMS LQR {lq:.3f} m, Klancar {kl:.3f} m; not a higher e_y gain: Klancar's "
                      f"K_y {_gains(cfg)[1]:.2f} is below LQR's {_gains(cfg)[0]:.2f}: its lower "
@@ -326,7 +479,8 @@ def _claims(cfg, summary: dict, mets: dict) -> list[tuple[str, str, str, str]]:
                       "within 5 mm: no measurable difference" if abs(kl - lq) <= 0.005 else
                       "does not hold")))
     km = summary["kf_modes"]
-    rows.append(("Steady-state and recursive yaw KFs give nearly the same estimate (Fig. 40)",
+    rows.append(("kf-modes",
+                 "Steady-state and recursive yaw KFs give nearly the same estimate (Fig. 40)",
                  "very similar estimations",
                  f"max abs difference after the first 2 s {km['max_abs_yaw_diff_after_2s_rad']:.4f} "
                  f"rad ({km['max_abs_yaw_diff_rad']:.3f} rad at the start, while the recursive "
@@ -345,13 +499,103 @@ def _gains(cfg) -> tuple[float, float]:
     return float(d.lqr.K[1][1]), float(d.klancar_at_lqr_point.k_y)
 
 
+def _odometry_vs_gm(dec: dict) -> str:
+    """The section that measures why odometry beats GM on the square (and not elsewhere)."""
+    L = ["## Why odometry beats GM on the square\n",
+         "Odometry feedback sees neither disturbance (the turn and the kicks move the robot "
+         "without turning its wheels); GM (gyro + magnetometer yaw on the odometry position) "
+         "sees the turn but not the kicks. Each is run (LQR) with the thesis disturbances, with "
+         "the turn alone, with the kicks alone and with none; RMS tracking error (m), final "
+         "error (m) and yaw RMSE (rad):\n",
+         "| scenario | feedback | thesis | turn only | kicks only | none | yaw RMSE thesis | "
+         "turn and kicks errors: mean dot product (m^2), cosine |",
+         "|---|---|---|---|---|---|---|---|"]
+    for sc, row in dec.items():
+        for fb, d in row.items():
+            cells = [f"{_f(d[v]['rms_m'])} / {_f(d[v]['final_m'])}" for v in DECOMPOSITION]
+            i = d["interaction"]
+            L.append(f"| {sc} | {fb} | " + " | ".join(cells)
+                     + f" | {_f(d['thesis']['yaw_rmse_rad'])} | {i['mean_dot_m2']:+.3f}, "
+                     f"{i['cos']:+.2f} |")
+    L.append("")
+    sq = dec["square"]
+    o, g = sq["odometry"], sq["gm"]
+    oi = o["interaction"]
+    beats = o["thesis"]["rms_m"] < g["thesis"]["rms_m"]
+    cancel = (o["thesis"]["rms_m"] < min(o["turn only"]["rms_m"], o["kicks only"]["rms_m"])
+              and oi["mean_dot_m2"] < 0.0)
+    others = [sc for sc in dec if sc != "square"]
+    txt = (f"On the square odometry {'beats' if beats else 'does not beat'} GM "
+           f"({o['thesis']['rms_m']:.3f} vs {g['thesis']['rms_m']:.3f} m RMS). GM's error is the "
+           f"kicks': {g['kicks only']['rms_m']:.3f} m with the kicks alone, "
+           f"{g['turn only']['rms_m']:.3f} m with the turn alone (its yaw RMSE "
+           f"{g['thesis']['yaw_rmse_rad']:.3f} rad: the gyro + magnetometer yaw rejects the "
+           f"turn). Odometry misses both: the turn alone puts it {o['turn only']['rms_m']:.3f} m "
+           f"off (yaw RMSE {o['turn only']['yaw_rmse_rad']:.3f} rad), the kicks alone "
+           f"{o['kicks only']['rms_m']:.3f} m, both together {o['thesis']['rms_m']:.3f} m. ")
+    if cancel:
+        txt += (f"So the kicks undo part of the heading error: the error vectors the two cause "
+                f"(each run minus the undisturbed one) point against each other (mean dot "
+                f"product {oi['mean_dot_m2']:+.3f} m^2, cosine {oi['cos']:+.2f}) and add as "
+                f"vectors (their sum has RMS {oi['rms_sum_of_parts_m']:.3f} m, the run with both, "
+                f"less the undisturbed run, {oi['rms_both_m']:.3f} m). ")
+    else:
+        txt += (f"The two errors do not cancel here (mean dot product {oi['mean_dot_m2']:+.3f} "
+                f"m^2, cosine {oi['cos']:+.2f}). ")
+    reach = {sc: dec[sc]["odometry"]["reach_m"] for sc in dec}
+    txt += ("The unseen turn rotates the rest of the path about the point where it happened, so "
+            "its offset grows with the distance from that point: the square's reference stays "
+            f"within {reach['square']:.2f} m of it, "
+            + ", ".join(f"on {sc} it goes {reach[sc]:.2f} m away" for sc in others)
+            + ". There: " + "; ".join(
+                f"{sc}: the turn alone costs odometry "
+                f"{dec[sc]['odometry']['turn only']['rms_m']:.3f} m, "
+                + ("more" if dec[sc]["odometry"]["turn only"]["rms_m"]
+                   > dec[sc]["gm"]["kicks only"]["rms_m"] else "less")
+                + f" than the kicks cost GM ({dec[sc]['gm']['kicks only']['rms_m']:.3f} m; "
+                f"cosine {dec[sc]['odometry']['interaction']['cos']:+.2f}), and odometry "
+                + ("beats" if dec[sc]["odometry"]["thesis"]["rms_m"]
+                   < dec[sc]["gm"]["thesis"]["rms_m"] else "loses to")
+                + f" GM ({dec[sc]['odometry']['thesis']['rms_m']:.3f} vs "
+                f"{dec[sc]['gm']['thesis']['rms_m']:.3f} m)" for sc in others) + ".")
+    L += [claim("odometry-vs-gm-square", txt), ""]
+    return "\n".join(L)
+
+
+def _beyond_thesis(cfg) -> str:
+    """What the core does that the thesis does not, with the config values in use."""
+    tk = cfg.base.tilt_kf
+    txt = ("- Odometry integrates with the heading at mid-step (second order; the thesis's "
+           "(2.5) is first order).\n"
+           "- The roll/pitch KF (5.21) skips its accelerometer update while |a - g_body| exceeds "
+           f"tilt_kf.accel_reject_m_s2 = {tk.accel_reject_m_s2:g} m/s^2 (0 disables it): "
+           "otherwise a push reads as a tilt and the gravity removal cancels the push (see "
+           "'Kick detection and the tilt filter'). After tilt_kf.accel_recovery_s = "
+           f"{tk.accel_recovery_s:g} s of consecutive skips, every sample with | |a| - g | <= "
+           f"{tk.accel_reject_m_s2:g} m/s^2 is taken again until the estimate is back within "
+           "the gate.\n"
+           "- Roll and pitch start from the first accelerometer sample whose norm is gravity.")
+    return "## Beyond the thesis\n\n" + claim("beyond-thesis", txt) + "\n"
+
+
 def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
     L: list[str] = []
     add = L.append
     add("# Closed-loop simulation of the thesis experiments (chapter 6)\n")
+    runs = summary["runs"]
+    n_of = {k: len({r[k] for r in runs}) for k in ("scenario", "controller", "feedback")}
     add(f"Config `{cfg.path.name}` (sha256 {summary['config_sha256'][:16]}), seed "
-        f"{summary['seed']}, engine `{summary['engine']}` (the C core through cffi), "
-        f"{len(summary['runs'])} runs + 1 recursive-KF run in {summary['wall_s']:.1f} s.\n")
+        f"{summary['seed']}, engine `{summary['engine']}`. "
+        + claim("runs", f"{len(runs)} runs ({n_of['scenario']} scenarios x "
+                f"{n_of['controller']} controllers x {n_of['feedback']} feedbacks: "
+                f"{', '.join(C.SCENARIOS)}; {', '.join(C.CONTROLLERS)}; "
+                f"{', '.join(C.FEEDBACKS)}) through the C core (cffi)")
+        + f" + 1 recursive-KF run in {summary['wall_s']:.1f} s"
+        + (" (quick: figures not drawn, library baselines left out)" if summary.get("quick")
+           else "") + ". "
+        + claim("thesis-filters", "Every chapter-6 run here uses the thesis's attitude "
+                f"filters (estimator = \"{summary['estimator']}\"), whatever [fusion] estimator "
+                f"says (this config: \"{summary['config_estimator']}\")") + ".\n")
     def vec(v):
         return "[" + ", ".join(f"{x:g}" for x in v) + "]"
 
@@ -372,24 +616,29 @@ def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
         "the feedback pose's yaw vs the true yaw (wrapped); estimate RMSE = feedback position "
         "vs true position; kicks = accelerometer displacement change along the push, from its "
         f"start to {cfg.kick_settle_s:g} s after its end. `null` = the run diverged.\n")
-    add("| scenario | controller | feedback | RMS track (m) | max track (m) | final (m) | "
-        "yaw RMSE (rad) | pos. est. RMSE (m) | kicks detected (m) | saturated | diverged |")
-    add("|---|---|---|---|---|---|---|---|---|---|---|")
+    rows = ["| scenario | controller | feedback | RMS track (m) | max track (m) | final (m) | "
+            "yaw RMSE (rad) | pos. est. RMSE (m) | kicks detected (m) | saturated | diverged |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in summary["runs"]:
         kd = ", ".join(_f(k["detected_m"]) for k in r["kicks"]) or "-"
-        add(f"| {r['scenario']} | {r['controller']} | {r['feedback']} | "
-            f"{_f(r['rms_tracking_error_m'])} | {_f(r['max_tracking_error_m'])} | "
-            f"{_f(r['final_error_m'])} | {_f(r['yaw_rmse_rad'])} | "
-            f"{_f(r['position_estimate_rmse_m'])} | {kd} | {_f(r['saturated_fraction'], 2)} | "
-            f"{'yes' if r['diverged'] else 'no'} |")
-    add("")
+        rows.append(f"| {r['scenario']} | {r['controller']} | {r['feedback']} | "
+                    f"{_f(r['rms_tracking_error_m'])} | {_f(r['max_tracking_error_m'])} | "
+                    f"{_f(r['final_error_m'])} | {_f(r['yaw_rmse_rad'])} | "
+                    f"{_f(r['position_estimate_rmse_m'])} | {kd} | "
+                    f"{_f(r['saturated_fraction'], 2)} | {'yes' if r['diverged'] else 'no'} |")
+    # the comment lines stand apart from the table, so it still renders as one
+    add(claim("results-table", "\n\n" + "\n".join(rows) + "\n\n") + "\n")
 
     add("## Thesis claims against this simulation\n")
     add("| claim | thesis | here | verdict |")
     add("|---|---|---|---|")
-    for row in _claims(cfg, summary, mets):
-        add("| " + " | ".join(row) + " |")
+    for cid, *row in _claims(cfg, summary, mets):
+        cells = " | ".join(row)
+        add("| " + (claim(cid, cells) if cid else cells) + " |")
     add("")
+
+    add(_odometry_vs_gm(summary["odometry_vs_gm"]))
+    add(_beyond_thesis(cfg))
 
     ideal = summary["ideal_level_kicks_m"]
     add("### Kick detection and the tilt filter\n")
@@ -399,8 +648,12 @@ def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
         "within a few samples and the de-rotation would cancel the push. The core therefore "
         "skips the tilt update while |a - g_body| exceeds tilt_kf.accel_reject_m_s2 = "
         f"{cfg.base.tilt_kf.accel_reject_m_s2:g} m/s^2 (not in the thesis; 0 disables it). "
-        "For comparison, the same accelerometer KF + discriminator + ZVU on the specific force "
-        "de-rotated by the true tilt gives "
+        "For comparison, the same accelerometer KF + discriminator + ZVU fed the push's own "
+        "acceleration alone (with the accelerometer noise) keeps "
+        + "; ".join(f"{sc}: " + ", ".join(f"{d:.3f}" for d in v) + " m"
+                    for sc, v in summary["push_alone_kicks_m"].items())
+        + "; fed the run's specific force de-rotated by the true tilt (the robot reacting) it "
+          "gives "
         + "; ".join(f"{sc}: " + ", ".join(f"{d:.3f}" for d in v) + " m" for sc, v in ideal.items())
         + ". So the discriminator and the ZVU are not where the push is lost (the thesis's "
           "explanation): with the robot reacting, its own recovery acceleration passes the "
@@ -466,7 +719,7 @@ def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
                  f"{summary['baselines_yaw'][sc][n]['final_abs_rad']:.4f}" for sc in C.SCENARIOS]
         add(f"| {n} | " + " | ".join(cells) + " |")
     add("")
-    add(report_pose.section(cfg.path, seeds=(summary["seed"],)))
+    add(claim("assumptions", report_pose.section(cfg.path, seeds=(summary["seed"],))))
     add("## LQR vs Klancar\n")
     add("| scenario | feedback | LQR RMS (m) | Klancar RMS (m) | LQR final (m) | Klancar final (m) "
         "| LQR saturated | Klancar saturated |")

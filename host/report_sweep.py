@@ -158,7 +158,9 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
                      f"({_f(b)} vs {_f(a)} m median, {rel:+.1f} %; not ok: "
                      f"{rb['bad']}/{rb['n']} vs {ra['bad']}/{ra['n']} runs)")
     L.append("")
-    return "\n".join(L)
+    from host.report import claim                 # the span README.md's sweep claims cite
+
+    return claim("sweeps", "\n".join(L))
 
 
 def append_to_report(config, out_dir, level: str = "reduced", workers: int | None = None,

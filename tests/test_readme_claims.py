@@ -1,0 +1,130 @@
+"""Every claim README.md makes about the report is in the report, with the README's numbers
+(issue 12 item 14).
+
+README.md marks each of its claims about the report as a span
+``<!-- claim:ID -->...<!-- /claim -->`` (invisible when rendered); the report generator
+(host/report.py, host/report_sweep.py) emits a span with the same ID around the passage that
+states it (``host.report.CLAIMS`` lists the IDs). The checks, on the text of a real report run
+(``report.build(quick=True)``: the same runs and text, no figures drawn, no third-party yaw
+baselines, ~3 s; the reduced sweep section in a slow test of its own):
+
+* the README cites exactly the IDs of ``host.report.CLAIMS`` (an ID the report does not emit, or
+  a report claim the README does not cite, fails);
+* the report emits every ID;
+* every number in a README span is printed in the report's span of the same ID (to the
+  README's rounding), so a README figure that goes stale fails.
+"""
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from sim_helpers import ROOT
+
+from codegen.tomlcompat import tomllib
+from host import report
+from host import report_sweep
+
+README = ROOT / "README.md"
+#: a number as a person writes it: 0.287, 7, 1.5 (not the 2 of "fig2" or "C99"); sign ignored
+NUMBER = re.compile(r"(?<![\w.])\d+(?:\.\d+)?")
+
+
+def numbers(text: str) -> list[str]:
+    return NUMBER.findall(text)
+
+
+def _close(x: str, y: str) -> bool:
+    """x as the README rounds it is y as the report prints it (half a unit of each's last
+    digit)."""
+    dx = len(x.partition(".")[2])
+    dy = len(y.partition(".")[2])
+    return abs(float(x) - float(y)) <= 0.5 * 10.0 ** -dx + 0.5 * 10.0 ** -dy + 1e-12
+
+
+#: the claims the sweep section (host/report_sweep.py, ~5 s of runs) states; checked by the slow
+#: test below, the others by the quick ones
+SWEEP_CLAIMS = ("sweeps",)
+
+
+def problems(readme: str, report_text: str, only=None) -> list[str]:
+    """What the README claims about the report that the report does not say (only: those IDs)."""
+    have = report.claim_spans(report_text)
+    out = []
+    for cid, passage in report.claim_spans(readme).items():
+        if only is not None and cid not in only:
+            continue
+        if cid not in have:
+            out.append(f"claim {cid!r}: the report has no passage for it")
+            continue
+        printed = numbers(have[cid])
+        for x in numbers(passage):
+            if not any(_close(x, y) for y in printed):
+                out.append(f"claim {cid!r}: the README's {x} is not in the report's passage "
+                           f"(which prints {', '.join(printed) or 'no number'})")
+    return out
+
+
+@pytest.fixture(scope="session")
+def report_text(tmp_path_factory):
+    """report.md of a quick build (seed 1, the default config, no evaluate.json)."""
+    out = tmp_path_factory.mktemp("report-claims")
+    with open(out / "progress.txt", "w") as progress:
+        report.build(None, out, quick=True, stream=progress,
+                     evaluation=out / "no-evaluate.json")
+    return (out / "report.md").read_text()
+
+
+QUICK_CLAIMS = tuple(c for c in report.CLAIMS if c not in SWEEP_CLAIMS)
+
+
+def test_readme_cites_exactly_the_report_claims():
+    cited = report.claim_spans(README.read_text())
+    assert set(cited) == set(report.CLAIMS), (
+        f"README cites unknown claims {sorted(set(cited) - set(report.CLAIMS))}, "
+        f"does not cite {sorted(set(report.CLAIMS) - set(cited))}")
+
+
+def test_every_readme_claim_is_in_the_report_with_its_numbers(report_text):
+    assert set(report.claim_spans(report_text)) == set(QUICK_CLAIMS)
+    assert problems(README.read_text(), report_text, QUICK_CLAIMS) == []
+
+
+def test_the_sweep_claims_are_in_the_reduced_sweep(tmp_path):
+    """`make report`'s sweep section (REPORT_SWEEP=reduced), as it is appended to report.md."""
+    with open(tmp_path / "progress.txt", "w") as progress:
+        text = report_sweep.section(None, tmp_path, "reduced", workers=1, stream=progress)
+    assert set(report.claim_spans(text)) == set(SWEEP_CLAIMS)
+    assert problems(README.read_text(), text, SWEEP_CLAIMS) == []
+
+
+def test_the_check_fails_when_a_claim_or_a_number_is_missing(report_text):
+    readme = README.read_text()
+    assert problems(readme, report_text, QUICK_CLAIMS) == []
+    # the report without its passage on odometry vs GM
+    cut = re.sub(r"<!-- claim:odometry-vs-gm-square -->.*?<!-- /claim -->", "", report_text,
+                 flags=re.S)
+    assert problems(readme, cut, QUICK_CLAIMS) == [
+        "claim 'odometry-vs-gm-square': the report has no passage for it"]
+    # a README figure the report does not print
+    stale = readme.replace("<!-- claim:kf-modes -->", "<!-- claim:kf-modes -->0.123 ", 1)
+    found = problems(stale, report_text, QUICK_CLAIMS)
+    assert len(found) == 1 and "'kf-modes'" in found[0] and "0.123" in found[0]
+
+
+def test_number_matching_follows_the_readmes_rounding():
+    assert _close("0.16", "0.162") and _close("7", "6.6") and _close("0.008", "0.0077")
+    assert _close("0.169", "0.1685") and not _close("0.012", "0.0135")
+    assert not _close("0.25", "0.262") and numbers("fig19 (2.5) 0.32-0.34 m, C99") == [
+        "2.5", "0.32", "0.34"]
+
+
+def test_every_config_assumption_is_listed_in_the_report(report_text):
+    cfg = tomllib.loads((ROOT / "codegen" / "robot.toml").read_text())
+    sets = cfg["sim"]["disturbance_sets"]
+    said = [t["assumption"] for t in sets.values() if "assumption" in t]
+    assert said
+    listed = report.claim_spans(report_text)["assumptions"]
+    for a in said:
+        assert a in listed, a
