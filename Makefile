@@ -124,9 +124,10 @@ test: check-generated $(if $(HAVE_ARM_GCC),flash-ready mps2,firmware-skipped)
 twin-test: $(GEN_STAMP) flash-ready
 	$(PY) -m pytest tests/test_twin.py
 
-# The quick subset (pytest markers in tests/conftest.py): no slow, QEMU or socket tests.
+# The quick subset (pytest markers in tests/conftest.py): no slow, QEMU or socket tests, and
+# --quick: property tests with a fifth of their examples (make test runs everything in full).
 test-fast: check-generated
-	$(PY) -m pytest -m "not slow and not qemu and not socket"
+	$(PY) -m pytest -m "not slow and not qemu and not socket" --quick
 
 # libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang): two
 # harnesses (whole streams; fuzzed payloads in valid frames), branch coverage of protocol.c,

@@ -14,7 +14,13 @@ from __future__ import annotations
 import os
 import re
 
-import pytest
+# Every matrix here is tiny: OpenBLAS's worker threads only cost, and on a busy 2-core machine a
+# lot (scipy's solve_triangular on a 6x6 took 28x the CPU time with them). Set before numpy is
+# imported (pytest loads this file first); subprocesses of the tests inherit it.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import pytest  # noqa: E402
 
 #: module name -> markers every test in it gets
 MODULE_MARKS = {
@@ -36,9 +42,11 @@ MODULE_MARKS = {
     "test_fuzz_harness": ("slow",),       # clang builds of the fuzz harnesses
 }
 
-#: single tests (node id without parameters) -> markers. The slow ones below were the longest
-#: of the quick subset (`pytest --durations`: subprocess CLIs, hypothesis, whole closed-loop runs);
-#: measured with them out, `make test-fast` is given in the README.
+#: single tests (node id, or node id without parameters for all of them) -> markers. The slow ones
+#: below were the longest of the quick subset (per-test CPU time, children included, and
+#: `pytest --durations`: subprocess CLIs, hypothesis, whole closed-loop runs, the board twin, a
+#: Dask cluster); each stays in `make test`, and where a test has cheap siblings (another
+#: parametrization, another reader) one of them stays in the quick subset.
 _SLOW_TESTS = (
     "tests/test_core_modules.py::test_control_law_matches_reference",
     "tests/test_core_closed_loop.py::test_core_matches_reference_step_by_step",
@@ -58,6 +66,47 @@ _SLOW_TESTS = (
     "tests/test_fw_math.py::test_sin_cos_hypothesis",
     "tests/test_fw_math.py::test_wrap_pi_hypothesis",
     "tests/test_console.py::test_same_output_and_status_as_python_m",
+    # issue 12 item 20, second pass (CPU s each on the shared machine in brackets)
+    "tests/test_sweep.py::test_dask_cluster_gives_the_same_table",                    # 10.6
+    "tests/test_sweep.py::test_interrupted_sweep_resumes_without_losing_finished_runs",  # 6.8
+    "tests/test_csv_readers.py::test_a_50_mb_field_is_one_line",                     # 1.8 + 0.8 x 8
+    "tests/test_csv_readers.py::test_bom_and_gzip_are_read[plot]",                   # 1.6
+    "tests/test_csv_readers.py::test_float64_extremes_are_a_clear_error_or_a_warning[1e308-plot]",
+    "tests/test_csv_readers.py::test_float64_extremes_are_a_clear_error_or_a_warning[-1e308-plot]",
+    "tests/test_csv_readers.py::test_plot_refuses_an_all_nan_log_and_names_empty_columns",
+    "tests/test_pose_ekf.py::test_simulate_disturbance_set_cli",                      # 1.7
+    "tests/test_tomlcompat.py::test_runs_without_stdlib_tomllib",                     # 1.5
+    "tests/test_protocol.py::test_c_telemetry_decodes_in_python_bit_exactly",         # 1.4
+    "tests/test_sim_log.py::test_gzip_log_and_reference_engine_precision",            # 1.4
+    "tests/test_fw_math.py::test_coefficients_are_the_derived_ones",                  # 1.2
+    "tests/test_skips_and_markers.py::test_under_ci_a_missing_toolchain_or_image_fails[1]",
+    "tests/test_write_config_disk.py::test_mount_point_and_symlink_targets_are_written",
+    "tests/test_qkf.py::test_c_agrees_with_float64_reference_on_real_data[32]",
+    "tests/test_qkf.py::test_c_agrees_with_float64_reference_on_real_data[08]",
+    "tests/test_report.py::test_report_unwritable_out_is_one_line_exit_2",
+    "tests/test_sim_runner.py::test_simulate_cli_bad_input_is_one_line_exit_2[args5---plot]",
+    "tests/test_readme_claims.py::test_the_sweep_claims_are_in_the_reduced_sweep",   # 5.5
+    "tests/test_sweep.py::test_random_settings_are_seeded_and_in_range",              # 1.0
+    "tests/test_sweep.py::test_summary_statistics_and_plots",                         # 0.9
+    "tests/test_sweep.py::test_workers_1_and_2_give_the_same_table_and_columns",      # 0.6
+    "tests/test_sweep.py::test_estimator_choice_reaches_the_runs",                    # 0.5
+    "tests/test_write_config_disk.py::test_write_error_is_one_line_and_keeps_the_config"
+    "[readonly-Read-only file system]",                                               # 0.7
+)
+#: the board twin (the K64F image on unicorn, ~50 s CPU in all): the tests on the shared booted
+#: board stay quick (boot, clocks, sensor set-up, link handshake), the ones that boot or run a
+#: board of their own are slow
+_TWIN_QUICK = (
+    "test_boot_reaches_the_main_loop_with_fpu_and_watchdog_handled",
+    "test_clock_ends_in_pee_at_120_mhz_with_the_documented_dividers",
+    "test_fll_reference_in_range_and_mcg_c2_read_modify_write",
+    "test_sensor_configuration_registers_match_the_datasheets",
+    "test_each_tick_reads_13_plus_7_bytes_at_the_i2c_rate",
+    "test_sensor_samples_reach_the_core_as_the_datasheet_formats_quantise_them",
+    "test_link_handshake_through_the_hc06",
+    "test_hc06_name_is_not_rewritten_at_every_boot",
+    "test_no_address_lost_after_a_repeated_start",
+    "test_twin_cli_prints_the_simulate_json_keys",
 )
 TEST_MARKS = {name: ("slow",) for name in _SLOW_TESTS}
 #: parametrizations kept in the quick subset although their test is marked slow above
@@ -66,6 +115,19 @@ KEEP_FAST = {
     "tests/test_console.py::test_same_output_and_status_as_python_m[argv2]",
     "tests/test_console.py::test_same_output_and_status_as_python_m[argv3]",
 }
+
+
+def _test_marks(item) -> tuple:
+    """The markers conftest gives one collected test."""
+    name = item.module.__name__.rpartition(".")[2] if item.module else ""
+    marks = MODULE_MARKS.get(name, ())
+    if item.nodeid in KEEP_FAST:
+        return marks
+    base = item.nodeid.partition("[")[0]
+    marks += TEST_MARKS.get(item.nodeid, TEST_MARKS.get(base, ()))
+    if name == "test_twin" and base.rpartition("::")[2] not in _TWIN_QUICK:
+        marks += ("slow",)
+    return marks
 
 #: a skip reason naming a missing toolchain or image (what CI must have)
 TOOLCHAIN_SKIP = re.compile(
@@ -77,13 +139,36 @@ def in_ci() -> bool:
     return os.environ.get("CI", "").strip().lower() in ("1", "true", "yes")
 
 
+#: `--quick` (make test-fast): a property test runs this fraction of its examples (at least
+#: QUICK_MIN_EXAMPLES); `make test` runs them all
+QUICK_FRACTION = 0.2
+QUICK_MIN_EXAMPLES = 25
+
+
+def pytest_addoption(parser):
+    parser.addoption("--quick", action="store_true", default=False,
+                     help="the quick subset's settings (make test-fast): hypothesis tests run "
+                          f"{QUICK_FRACTION:g} of their max_examples (at least "
+                          f"{QUICK_MIN_EXAMPLES}); without it every test runs in full")
+
+
+def _quick_hypothesis(item) -> None:
+    from hypothesis import settings
+
+    fn = getattr(item, "obj", None)
+    s = getattr(fn, "_hypothesis_internal_use_settings", None)
+    if s is None or s.max_examples <= QUICK_MIN_EXAMPLES:
+        return
+    n = max(QUICK_MIN_EXAMPLES, int(s.max_examples * QUICK_FRACTION))
+    fn._hypothesis_internal_use_settings = settings(s, max_examples=n)
+
+
 def pytest_collection_modifyitems(config, items):
+    quick = config.getoption("--quick")
     for item in items:
-        name = item.module.__name__.rpartition(".")[2] if item.module else ""
-        marks = MODULE_MARKS.get(name, ())
-        if item.nodeid not in KEEP_FAST:
-            marks += TEST_MARKS.get(item.nodeid.partition("[")[0], ())
-        for mark in marks:
+        if quick:
+            _quick_hypothesis(item)
+        for mark in _test_marks(item):
             if mark not in item.keywords:
                 item.add_marker(getattr(pytest.mark, mark))
 

@@ -87,3 +87,38 @@ def test_fast_subset_leaves_out_slow_qemu_and_socket_modules():
     assert any(i.startswith("tests/test_codegen_render.py::") for i in ids)
     assert not any(i.startswith("tests/test_core_modules.py::test_control_law_matches_reference")
                    for i in ids)
+
+
+def test_quick_runs_a_fifth_of_each_property_tests_examples():
+    """`make test-fast` passes --quick: conftest cuts max_examples to a fifth (at least 25);
+    hypothesis honours it (the test body runs that many times), `make test` runs them all."""
+    import types
+
+    from hypothesis import given, settings, strategies as st
+
+    import conftest
+
+    calls = []
+
+    @settings(max_examples=300, deadline=None, database=None)
+    @given(st.integers())
+    def prop(x):
+        calls.append(x)
+
+    @settings(max_examples=20, deadline=None, database=None)
+    @given(st.integers())
+    def small(x):
+        pass
+
+    for fn in (prop, small):
+        conftest._quick_hypothesis(types.SimpleNamespace(obj=fn))
+    conftest._quick_hypothesis(types.SimpleNamespace(obj=test_pyproject_reports_skips))
+    assert prop._hypothesis_internal_use_settings.max_examples == 60
+    assert small._hypothesis_internal_use_settings.max_examples == 20
+    prop()
+    assert 0 < len(calls) <= 60
+    make = (ROOT / "Makefile").read_text()
+    fast = make[make.index("\ntest-fast:"):].split("\n\n")[0]
+    assert "--quick" in fast and f'-m "{FAST}"' in fast
+    test = make[make.index("\ntest:"):].split("\n\n")[0]
+    assert "--quick" not in test
