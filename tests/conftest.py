@@ -109,9 +109,11 @@ _TWIN_QUICK = (
     "test_twin_cli_prints_the_simulate_json_keys",
 )
 TEST_MARKS = {name: ("slow",) for name in _SLOW_TESTS}
-#: parametrizations kept in the quick subset although their test is marked slow above
+#: parametrizations kept in the quick subset although their test is marked slow above (the
+#: step-by-step core/reference comparison's "[lqr-agm-l-curves]" was here after its ids had
+#: changed, so it was slow all along: 2.2 s; tests/test_sim_runner.py's whole-scenario
+#: core/reference agreement stays quick)
 KEEP_FAST = {
-    "tests/test_core_closed_loop.py::test_core_matches_reference_step_by_step[lqr-agm-l-curves]",
     "tests/test_console.py::test_same_output_and_status_as_python_m[argv2]",
     "tests/test_console.py::test_same_output_and_status_as_python_m[argv3]",
 }

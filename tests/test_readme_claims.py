@@ -3,12 +3,12 @@
 
 README.md marks each of its claims about the report as a span
 ``<!-- claim:ID -->...<!-- /claim -->`` (invisible when rendered); the report generator
-(host/report.py, host/report_sweep.py) emits a span with the same ID around the passage that
-states it (``host.report.CLAIMS`` lists the IDs). The checks, on the text of a real report run
+(host/tools/report.py, host/tools/report_sweep.py) emits a span with the same ID around the passage that
+states it (``host.tools.report.CLAIMS`` lists the IDs). The checks, on the text of a real report run
 (``report.build(quick=True)``: the same runs and text, no figures drawn, no third-party yaw
 baselines, ~3 s; the reduced sweep section in a slow test of its own):
 
-* the README cites exactly the IDs of ``host.report.CLAIMS`` (an ID the report does not emit, or
+* the README cites exactly the IDs of ``host.tools.report.CLAIMS`` (an ID the report does not emit, or
   a report claim the README does not cite, fails);
 * the report emits every ID;
 * every number in a README span is printed in the report's span of the same ID (to the
@@ -23,8 +23,8 @@ import pytest
 from sim_helpers import ROOT
 
 from codegen.tomlcompat import tomllib
-from host import report
-from host import report_sweep
+from host.tools import report
+from host.tools import report_sweep
 
 README = ROOT / "README.md"
 #: a number as a person writes it: 0.287, 7, 1.5 (not the 2 of "fig2" or "C99"); sign ignored
@@ -43,7 +43,7 @@ def _close(x: str, y: str) -> bool:
     return abs(float(x) - float(y)) <= 0.5 * 10.0 ** -dx + 0.5 * 10.0 ** -dy + 1e-12
 
 
-#: the claims the sweep section (host/report_sweep.py, ~5 s of runs) states; checked by the slow
+#: the claims the sweep section (host/tools/report_sweep.py, ~5 s of runs) states; checked by the slow
 #: test below, the others by the quick ones
 SWEEP_CLAIMS = ("sweeps",)
 

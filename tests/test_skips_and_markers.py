@@ -87,6 +87,17 @@ def test_fast_subset_leaves_out_slow_qemu_and_socket_modules():
     assert any(i.startswith("tests/test_codegen_render.py::") for i in ids)
     assert not any(i.startswith("tests/test_core_modules.py::test_control_law_matches_reference")
                    for i in ids)
+    # every test conftest names exists (a renamed test would silently lose its mark)
+    r = subprocess.run([sys.executable, "-m", "pytest", "-o", "addopts=", "--collect-only", "-q"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    every = {line for line in r.stdout.splitlines() if "::" in line}
+    bases = {i.partition("[")[0] for i in every}
+    import conftest
+
+    for name in list(conftest.TEST_MARKS) + sorted(conftest.KEEP_FAST):
+        assert name in every or name in bases, name
+    for name in conftest._TWIN_QUICK:
+        assert f"tests/test_twin.py::{name}" in bases, name
 
 
 def test_quick_runs_a_fifth_of_each_property_tests_examples():

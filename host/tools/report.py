@@ -115,7 +115,7 @@ def push_alone_disp(res) -> np.ndarray:
     """The same accelerometer KF + discriminator + ZVU (float64 reference) fed only the kicks'
     own nav acceleration (host/sim/disturbances.accel) plus the run's accelerometer noise: no
     robot reaction, no tilt, no bias. What the discriminator and the ZVU alone keep of a push."""
-    from host import params as P
+    from host.core import params as P
     from host.reference.fusion import AccelAxis
     from host.sim import disturbances as D
 

@@ -158,7 +158,7 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
                      f"({_f(b)} vs {_f(a)} m median, {rel:+.1f} %; not ok: "
                      f"{rb['bad']}/{rb['n']} vs {ra['bad']}/{ra['n']} runs)")
     L.append("")
-    from host.report import claim                 # the span README.md's sweep claims cite
+    from host.tools.report import claim                 # the span README.md's sweep claims cite
 
     return claim("sweeps", "\n".join(L))
 
