@@ -79,7 +79,7 @@ _SLOW_TESTS = (
     "tests/test_protocol.py::test_c_telemetry_decodes_in_python_bit_exactly",         # 1.4
     "tests/test_sim_log.py::test_gzip_log_and_reference_engine_precision",            # 1.4
     "tests/test_fw_math.py::test_coefficients_are_the_derived_ones",                  # 1.2
-    "tests/test_skips_and_markers.py::test_under_ci_a_missing_toolchain_or_image_fails[1]",
+    "tests/test_skips_and_markers.py::test_under_ci_a_missing_toolchain_or_image_fails",  # 1.0 x 2
     "tests/test_write_config_disk.py::test_mount_point_and_symlink_targets_are_written",
     "tests/test_qkf.py::test_c_agrees_with_float64_reference_on_real_data[32]",
     "tests/test_qkf.py::test_c_agrees_with_float64_reference_on_real_data[08]",

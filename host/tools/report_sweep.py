@@ -98,7 +98,8 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
     figs = SS.write_plots(t4, root / f"fig4-{level}")
     SS.write_summary(t4, root / f"fig4-{level}")
     keys, rows = SS.summarise(t4)
-    L = ["", f"## Sweeps ({level}: `python -m host report --sweep full` for the full grid)", "",
+    L = ["", f"## Sweeps ({level}: `python -m host report --sweep full` for the full grid, "
+         f"seeds {FIG4['full'][1]})", "",
          "### Q-tuning (thesis Fig. 4)", "",
          f"Square, LQR, AGM feedback, R = I, alpha_phi = 0; {len(rows)} weight settings x "
          f"seeds {seeds} (table: `{root / f'fig4-{level}' / 'runs.parquet'}`).", ""]
