@@ -61,7 +61,8 @@ CLAIM_SPAN = re.compile(r"<!-- claim:([a-z0-9-]+) -->(.*?)<!-- /claim -->", re.S
 
 def claim(cid: str, text: str) -> str:
     """text marked as the report's passage for claim cid (a KeyError for an unknown id)."""
-    CLAIMS[cid]
+    if cid not in CLAIMS:
+        raise KeyError(f"unknown report claim {cid!r} (host/tools/report.py CLAIMS)")
     return f"<!-- claim:{cid} -->{text}<!-- /claim -->"
 
 
@@ -335,8 +336,9 @@ def build(config_path=None, out_dir: str | Path = "build/report", seed: int | No
     figs["fig19"] = draw(plots.fig_yaw, main, out / "fig19_yaw_l-curves.png")
     ideal = {sc: ideal_level_disp(runs[(sc, "lqr", "agm")]) for sc in C.SCENARIOS}
     alone = {sc: push_alone_disp(runs[(sc, "lqr", "agm")]) for sc in C.SCENARIOS}
-    figs["fig20_21"] = draw(plots.fig_accel, main, out / "fig20_21_accel_l-curves.png",
-                            ideal["l-curves"]) if not quick else out / "fig20_21_accel_l-curves.png"
+    figs["fig20_21"] = (out / "fig20_21_accel_l-curves.png" if quick else
+                        plots.fig_accel(main, out / "fig20_21_accel_l-curves.png",
+                                        ideal["l-curves"]))
     for sc, (fxy, fv, fe) in FIG_NUMBERS.items():
         by_fb = {fb: runs[(sc, "lqr", fb)] for fb in C.FEEDBACKS}
         figs[f"fig{fxy}"] = draw(plots.fig_xy, by_fb, out / f"fig{fxy}_xy_{sc}.png")
