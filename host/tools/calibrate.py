@@ -38,6 +38,7 @@ from .monitor import connect
 from ..core.enums import APP_FAULT, APP_RUNNING
 from ..errors import UserError
 from ..link import names
+from ..link.logfile import calib_row, save_calibration_raw
 from ..link.safety import MotionGuard, check_faults
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -58,6 +59,8 @@ class CalibrateOptions:
     turn_rate: float = 0.4              # mag: rad/s of the spin in place
     method: str = "auto"                # mag: MAG_METHODS
     plot: str | None = None             # mag: PNG of raw and calibrated points
+    save_raw: str | None = None         # --port: CSV of the raw samples fitted (default:
+                                        # calib-YYYYMMDD-HHMMSS-KIND.csv beside the config)
 
     def target(self) -> str:
         """The config --write-config writes (as in `python -m codegen calibrate-*`)."""
@@ -115,8 +118,10 @@ def _first_telemetry(link):
     return p
 
 
-def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, dict]:
-    """Turns the robot in place and returns the raw magnetometer samples taken while it turned.
+def record_spin(link, w_rad_s: float, duration_s: float,
+                keep: list | None = None) -> tuple[np.ndarray, dict]:
+    """Turns the robot in place and returns the raw magnetometer samples taken while it turned
+    (``keep``: a list that receives each sample's host.link.logfile.calib_row as well).
 
     The spin runs inside a MotionGuard (host.link.safety): HEARTBEATs keep the firmware's link
     watchdog fed while the samples come in, and STOP goes out on every exit the host can catch
@@ -139,6 +144,8 @@ def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, di
                 if p["state"] == APP_RUNNING:
                     started = True
                     pts.append(p["imu_raw"][6:9])
+                    if keep is not None:
+                        keep.append(calib_row(p))
                     yaw = p["pose_odo"][2]
                     if yaw_last is not None:
                         turned += abs(math.remainder(yaw - yaw_last, 2 * math.pi))
@@ -162,8 +169,8 @@ def record_spin(link, w_rad_s: float, duration_s: float) -> tuple[np.ndarray, di
     return np.asarray(pts, float), {"turned_rev": turned / (2 * math.pi), "samples": len(pts)}
 
 
-def record_still(link, duration_s: float, what: str) -> np.ndarray:
-    """(n, 9) raw IMU samples of a still robot for duration_s."""
+def record_still(link, duration_s: float, what: str, keep: list | None = None) -> np.ndarray:
+    """(n, 9) raw IMU samples of a still robot for duration_s (``keep``: as record_spin)."""
     _first_telemetry(link)
     link.command("STOP")
     rows = []
@@ -172,6 +179,8 @@ def record_still(link, duration_s: float, what: str) -> np.ndarray:
     while time.monotonic() - t0 < duration_s:
         p = link.telemetry()
         rows.append(p["imu_raw"])
+        if keep is not None:
+            keep.append(calib_row(p))
         prog.update(time.monotonic() - t0, f"{len(rows)} samples")
     prog.done()
     return np.asarray(rows, float)
@@ -238,6 +247,24 @@ def _csv_points(path, cols) -> np.ndarray:
 
 # ---- commands -----------------------------------------------------------------------------------
 
+def save_raw(args, kind: str, rows: list, meta: dict):
+    """Keeps the samples about to be fitted beside the config (host.link.logfile.
+    save_calibration_raw), so the fit can be redone and audited; says where on stderr. A
+    folder that cannot be written is a warning: the recording is still fitted."""
+    method = f" --method {meta['method']}" if "method" in meta else ""
+    try:
+        path = save_calibration_raw(
+            args.config, kind, rows, dict(meta, source=args.port),
+            path=getattr(args, "save_raw", None))
+    except UserError as exc:
+        print(f"warning: the raw samples were not saved: {exc}", file=sys.stderr)
+        return None
+    print(f"saved {len(rows)} raw samples to {path} (redo the fit: python -m host calibrate "
+          f"{kind} --csv {path}{method} --config {args.config}; or python -m codegen "
+          f"calibrate-{kind} {path})", file=sys.stderr)
+    return path
+
+
 def _source(args):
     if bool(args.port) == bool(args.csv):
         raise UserError("give exactly one of --port (record from the robot) and --csv (a log)")
@@ -269,10 +296,14 @@ def calibrate_mag(args: CalibrateOptions) -> dict:
         raise UserError(f"--turn-rate {w} exceeds limits.w_max_rad_s = {cfg.limits.w_max_rad_s}")
     link = None
     info = {}
+    saved = None
     try:
         if args.port:
             link, _hello = connect(args.port, args.baud, args.config)
-            pts, info = record_spin(link, w, args.duration)
+            kept: list = []
+            pts, info = record_spin(link, w, args.duration, keep=kept)
+            saved = save_raw(args, "mag", kept, {"method": args.method, "turn_rate_rad_s": w,
+                                                 "duration_s": args.duration})
             if info["turned_rev"] < 1.0:
                 print(f"warning: the robot turned only {info['turned_rev']:.2f} rev; a full turn "
                       "or more gives a better fit (raise --duration or --turn-rate)",
@@ -299,6 +330,7 @@ def calibrate_mag(args: CalibrateOptions) -> dict:
             "soft_iron": fit.soft_iron.tolist(), "soft_iron_inv": fit.soft_iron_inv.tolist(),
             "field_strength": fit.field_strength, "residual_rms": fit.residual_rms,
             "source": args.port or str(args.csv), **info,
+            "raw_samples": str(saved) if saved else None,
             "note": note, "plot": args.plot,
             "messages": [m for m in (written, "applied to the running firmware "
                                      "(SET_CALIBRATION)" if args.apply else None) if m]}
@@ -314,10 +346,13 @@ def calibrate_offset(args: CalibrateOptions, kind: str) -> dict:
     cfg = load_config_calibration(args.config)
     cols = ("ax", "ay", "az") if kind == "accel" else ("gx", "gy", "gz")
     link = None
+    saved = None
     try:
         if args.port:
             link, _hello = connect(args.port, args.baud, args.config)
-            raw = record_still(link, args.duration, kind)
+            kept: list = []
+            raw = record_still(link, args.duration, kind, keep=kept)
+            saved = save_raw(args, kind, kept, {"duration_s": args.duration})
             samples = raw[:, 3:6] if kind == "accel" else raw[:, 0:3]
         else:
             samples = _csv_points(args.csv, cols)
@@ -344,7 +379,7 @@ def calibrate_offset(args: CalibrateOptions, kind: str) -> dict:
             link.close()
     return {key: fit.offset.tolist(), "mean": fit.mean.tolist(), "std": fit.std.tolist(),
             "n_samples": fit.n, "moved": moved, "source": args.port or str(args.csv),
-            "key": key, "unit": "m/s^2" if kind == "accel" else "rad/s",
+            "raw_samples": str(saved) if saved else None, "key": key, "unit": "m/s^2" if kind == "accel" else "rad/s",
             "messages": [m for m in (written, "applied to the running firmware "
                                      "(SET_CALIBRATION)" if args.apply else None) if m]}
 

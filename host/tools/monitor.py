@@ -186,6 +186,7 @@ class MonitorOptions:
     scenario: str | None = None         # a trajectory of the config to load
     start: bool = False
     keep_running: bool = False
+    log_imu: bool = False               # with log: the raw 50 Hz IMU stream to FILE.imu.csv
 
     def check(self) -> None:
         """Refuses bad values before the port opens (UserError, one line)."""
@@ -199,6 +200,8 @@ class MonitorOptions:
             E.check("controller", self.controller)
         if self.scenario is not None:          # an unknown trajectory: refused before the port
             trajectory_segments(self.config, self.scenario)
+        if self.log_imu:
+            check_imu_stream(self)
 
 
 def prepare_run(link, args: MonitorOptions) -> bool:
@@ -236,6 +239,19 @@ def prepare_run(link, args: MonitorOptions) -> bool:
     return False
 
 
+def check_imu_stream(args) -> None:
+    """--log-imu: needs --log, and a firmware UART fast enough for TELEMETRY + 50 Hz IMU_RAW
+    (codegen.protocol.link_budget of the config's board.hc06_baud)."""
+    if not args.log:
+        raise UserError("--log-imu needs --log FILE.csv (the samples go to FILE.imu.csv)")
+    b = spec.link_budget(args.config, spec.LOG_MODES["IMU_RAW"])
+    if isinstance(b["baud"], int) and b["min_baud"] and b["baud"] < b["min_baud"]:
+        raise UserError(f"--log-imu: telemetry plus the raw IMU stream is {b['bytes_per_s']:.0f} "
+                        f"B/s ({b['bits_per_s'] / 1000:.1f} kbit/s with 8N1 framing), more than "
+                        f"board.hc06_baud = {b['baud']} carries; it needs at least "
+                        f"{b['min_baud']} baud (set board.hc06_baud, run make flash-ready)")
+
+
 def monitor(args: MonitorOptions) -> dict:
     """Monitor (and optionally start) a run; returns the link summary (frames, lost, duplicated,
     impossible, host decoder errors, rows logged). Safety (README "Safety"): the tool that starts a
@@ -243,6 +259,7 @@ def monitor(args: MonitorOptions) -> dict:
     MotionGuard); the STOP goes out before the log is closed, so a failing disk cannot skip it;
     a LINK fault reported by the firmware ends the monitor with exit status 2."""
     args.check()
+    log_imu = bool(args.log_imu)
     link, hello = connect(args.port, args.baud, args.config)
     log = None
     guard = None
@@ -252,7 +269,13 @@ def monitor(args: MonitorOptions) -> dict:
     error = None
     try:
         if args.log:
-            log = TelemetryLog(args.log, hello, source=args.port, dt_s=imu_dt_s(args.config))
+            log = TelemetryLog(args.log, hello, source=args.port, dt_s=imu_dt_s(args.config),
+                               config=args.config, imu_stream=log_imu)
+            if log_imu:         # the raw 50 Hz samples, to run.imu.csv (off again at the end)
+                link.on_other = lambda p: p.name == "IMU_RAW" and log.write_imu(log.host_time(p), p)
+                link.command("SET_LOG_MODE", mode=spec.LOG_MODES["IMU_RAW"])
+            if args.reinit:
+                log.expect_restart("monitor --reinit")
         if args.start:
             guard = MotionGuard(link, stop_on_exit=not args.keep_running).__enter__()
         started = prepare_run(link, args)
@@ -265,9 +288,9 @@ def monitor(args: MonitorOptions) -> dict:
             why = view.update(p)
             if log is not None:
                 if why is None:
-                    log.write(time.monotonic() - t0, p)
+                    log.write(log.host_time(p), p)
                 else:
-                    log.write_flagged(time.monotonic() - t0, p, why)
+                    log.write_flagged(log.host_time(p), p, why)
             if why is None:
                 if faults0 is None:
                     faults0 = int(p["faults"])
@@ -283,6 +306,8 @@ def monitor(args: MonitorOptions) -> dict:
                         p = link.queue.popleft()
                         if p.name == "TELEMETRY":
                             handle(p)
+                        elif link.on_other is not None:
+                            link.on_other(p)
                     break
                 wait = None
                 if args.duration is not None:
@@ -313,6 +338,12 @@ def monitor(args: MonitorOptions) -> dict:
         # STOP first (the run we started ends with us: motors to zero), then the log.
         if guard is not None:
             guard.__exit__(None, None, None)
+        if log_imu and log is not None:
+            link.on_other = None
+            try:                # best effort: the stream stops at the next boot anyway
+                link.command("SET_LOG_MODE", check=False, mode=0)
+            except UserError:
+                pass
         if log is not None:
             try:
                 log.close()
@@ -324,7 +355,9 @@ def monitor(args: MonitorOptions) -> dict:
           f"{view.link_summary()}; host decoder errors: {d.crc_errors} crc, {d.malformed} "
           f"malformed, {d.overruns} overrun" + (f"; logged {log.rows} rows to {args.log}" if log
                                                  else "")
-          + (f" ({log.flagged} impossible frames as '# impossible frame' comments)"
+          + (f" and {log.imu_rows} raw IMU samples to {log._imu.path}" if log is not None and
+             log_imu and log._imu is not None else "")
+          + (f" ({log.flagged} impossible frames listed in {log.sidecar or 'the sidecar'})"
              if log is not None and log.flagged else ""),
           file=sys.stderr)
     if error is not None:
@@ -354,12 +387,15 @@ def imu_dt_s(config) -> float:
         return 0.02
 
 
-def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
-    """Figures of one telemetry log: xy, errors, velocities, yaw, faults. Returns the PNGs."""
+def plot_log(csv_path, out_dir, dt_s: float = 0.02, run: int | None = None) -> list[Path]:
+    """Figures of one run of a telemetry log (``run``: its number, None: the last complete
+    one): xy, errors, velocities, yaw, faults. Returns the PNGs."""
+    from ..link.logfile import select_run
     from ..outfile import write_via_temp
     from ..tools.plots import LOG_VALUE_LIMIT, PNG_KW, check_log_values, log_figures
 
-    d = read_csv(csv_path, PLOT_COLUMNS)
+    sel = select_run(csv_path, run, warn=lambda m: print(m, file=sys.stderr))
+    d = read_csv(csv_path, PLOT_COLUMNS, lines=None if sel.whole else sel.lines)
     for w in check_log_values(d, PLOT_COLUMNS, csv_path):
         print(w, file=sys.stderr)
     for c in PLOT_COLUMNS:              # out-of-range values are not drawn (they were warned)
@@ -371,14 +407,16 @@ def plot_log(csv_path, out_dir, dt_s: float = 0.02) -> list[Path]:
     except OSError as exc:
         raise UserError(f"cannot create {out}: {exc.strerror or exc}") from None
     stem = Path(csv_path).stem
+    title = stem + (f" run {sel.number}" if sel.number != 1 else "")
 
     def save(fig, p):   # whole PNG or none: a temporary in the folder, renamed when complete
         write_via_temp(p, lambda tmp: fig.savefig(tmp, dpi=110, format="png", pil_kwargs=PNG_KW))
 
-    return log_figures(d, out, stem, stem, dt_s, save=save)
+    return log_figures(d, out, title, stem, dt_s, save=save)
 
 
-def plot(csv_path, out_dir=None, config=None) -> list[Path]:
-    """The figures of a `monitor --log` CSV into out_dir (default: FILE_plots beside it)."""
+def plot(csv_path, out_dir=None, config=None, run: int | None = None) -> list[Path]:
+    """The figures of one run (``run``; None: the last complete one) of a `monitor --log` CSV
+    into out_dir (default: FILE_plots beside it)."""
     out = out_dir or str(Path(csv_path).with_suffix("")) + "_plots"
-    return plot_log(csv_path, out, imu_dt_s(config or DEFAULT_CONFIG))
+    return plot_log(csv_path, out, imu_dt_s(config or DEFAULT_CONFIG), run=run)

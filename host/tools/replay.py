@@ -86,8 +86,10 @@ class LogReader:
     """Chunks of a replay log with its checks: at least 2 samples, time increasing (across
     chunks too)."""
 
-    def __init__(self, path, chunk_rows: int | None = None):
+    def __init__(self, path, chunk_rows: int | None = None,
+                 lines: tuple[int, int] | None = None):
         self.path = Path(path)
+        self.lines = lines          # (first, last) file lines of the run replayed, or all
         try:
             self.rd = CsvReader(self.path, COLUMNS, OPTIONAL, finite=COLUMNS + ("movement",),
                                 chunk_rows=chunk_rows)
@@ -111,6 +113,12 @@ class LogReader:
                 return
             except CsvError as exc:
                 raise log_error(exc) from None
+            if self.lines is not None:
+                keep = (lines >= self.lines[0]) & (lines <= self.lines[1])
+                if not keep.all():
+                    lines, d = lines[keep], d[keep]
+                if not len(lines):
+                    continue
             yield lines, d
 
     def __iter__(self):
@@ -379,19 +387,51 @@ class StepStats:
 
 def replay(path, *, config=None, estimator: str | None = None, baseline: str | None = None,
            sink=None, keep: bool = False, chunk_rows: int | None = None,
-           baseline_settings: dict | None = None) -> dict:
+           baseline_settings: dict | None = None, run: int | None = None) -> dict:
     """Run one filter over a log. sink(text) receives the output CSV rows chunk by chunk;
-    keep=True returns every estimate in the summary. Returns the summary dict (see --json)."""
+    keep=True returns every estimate in the summary. ``run``: the run of a telemetry log
+    (host.link.logfile.select_run; None: the last complete one; a log without runs is one
+    run). Returns the summary dict (see --json)."""
     if baseline is not None and baseline not in BASELINE_CHOICES:
         raise UserError(f"unknown baseline {baseline!r}: choose one of "
                         f"{', '.join(BASELINE_CHOICES)}")
     if baseline is not None and estimator is not None:
         raise UserError("give --estimator (a core estimator) or --baseline, not both")
-    rd = LogReader(path, chunk_rows)
+    from host.link.logfile import imu_stream_path, log_runs, select_run
+
+    sel = select_run(path, run, warn=lambda m: print(m, file=sys.stderr))
+    imu = imu_stream_path(path)
+    note = None
+    if not sel.whole and imu.is_file():
+        # `monitor --log-imu`: the firmware's own 50 Hz samples of the same run
+        of_run = [r for r in log_runs(imu) if r.number == sel.number]
+        if not of_run:
+            raise UserError(f"{imu}: no raw IMU samples of run {sel.number} (the raw stream "
+                            "was off during that run)")
+        stream, src, lines = "imu_raw", imu, of_run[0].lines
+    else:
+        stream, src, lines = ("samples", Path(path), None) if sel.whole else \
+            ("telemetry", Path(path), sel.lines)
+    rd = LogReader(src, chunk_rows, lines)
     try:
-        return _replay(rd, config, estimator, baseline, sink, keep, baseline_settings or {})
+        summary = _replay(rd, config, estimator, baseline, sink, keep, baseline_settings or {})
     finally:
         rd.close()
+    if stream == "telemetry":           # said once the replay worked (errors stay one line)
+        note = (f"{path} is a telemetry log without its raw IMU stream ({imu.name}): its "
+                "gx..mz are the telemetry's samples, one per telemetry frame, so the filters "
+                f"ran at the telemetry rate ({summary['rate_hz']:.3g} Hz), not at the "
+                "firmware's 50 Hz; log with `monitor --log-imu` to replay at 50 Hz")
+        print(f"note: {note}", file=sys.stderr)
+    summary["input_stream"] = stream
+    summary["input_file"] = str(src)
+    summary["telemetry_rate_note"] = note
+    summary["run"] = {"number": sel.number, "rows": summary["n_samples"],
+                      "complete": sel.complete,
+                      "start_reason": sel.reason,
+                      "first_line": None if sel.whole else sel.first_line,
+                      "last_line": None if sel.whole else sel.last_line}
+    return summary
 
 
 def _replay(rd: LogReader, config, estimator, baseline, sink, keep, settings) -> dict:
