@@ -9,6 +9,10 @@ CONFIG ?= codegen/robot.toml
 GEN    := firmware/generated
 GEN_STAMP := $(GEN)/.stamp
 
+# Every matrix the tools and tests handle is tiny: OpenBLAS's worker threads only cost CPU time
+# (the report took 23 s of CPU with them, 13 s without, on a busy 2-core machine).
+export OPENBLAS_NUM_THREADS ?= 1
+
 HOST_CC     ?= gcc
 CORE_WARN   := -Wall -Wextra -Werror -Wdouble-promotion -Wshadow -Wstrict-prototypes -Wmissing-prototypes
 # The core's numeric flags, one file for every build of it (K64F, QEMU, host cffi): without
@@ -130,9 +134,10 @@ SIM_ARGS ?=
 sim-robot: $(STAMP) build/mps2/firmware-sim.elf
 	$(PY) -m host sim-robot --port $(SIM_PORT) $(SIM_ARGS)
 
-# The quick subset (pytest markers in tests/conftest.py): no slow, QEMU or socket tests.
+# The quick subset (pytest markers in tests/conftest.py): no slow, QEMU or socket tests, and
+# --quick: property tests with a fifth of their examples (make test runs everything in full).
 test-fast: check-generated
-	$(PY) -m pytest -m "not slow and not qemu and not socket"
+	$(PY) -m pytest -m "not slow and not qemu and not socket" --quick
 
 # libFuzzer + ASan/UBSan on the C protocol decoder and command handler (needs clang): two
 # harnesses (whole streams; fuzzed payloads in valid frames), branch coverage of protocol.c,
