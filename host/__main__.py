@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from codegen.errors import CodegenError
@@ -72,7 +73,29 @@ def main(argv: list[str] | None = None, prog: str = "python -m host") -> int:
     except Terminated as exc:          # SIGTERM / SIGHUP: the tools' finally blocks sent STOP
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_status
+    except BrokenPipeError:            # `... | head`: the reader left; no traceback (and none
+        _silence_stdout()              # from the interpreter's final flush either)
+        return 141                     # 128 + SIGPIPE, as a shell tool killed by it reports
+
+
+def _silence_stdout() -> None:
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+
+
+def run_main() -> int:
+    """main(), with a reader that closes stdout early during the final flush handled too."""
+    status = main()
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _silence_stdout()
+        status = 141
+    return status
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main())

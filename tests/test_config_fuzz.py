@@ -185,12 +185,17 @@ def test_riccati_failure_is_one_line_without_solver_warnings(monkeypatch):
     import numpy as np
     import scipy.linalg
 
+    from codegen import dare
+
     def overflowing_solver(*args, **kwargs):
         np.array([1e300]) * np.array([1e300])           # numpy's own overflow RuntimeWarning
         import warnings
         warnings.warn("ill-conditioned matrix", RuntimeWarning)
         raise np.linalg.LinAlgError("Failed to find a finite solution.")
     monkeypatch.setattr(scipy.linalg, "solve_discrete_are", overflowing_solver)
+    # codegen.dare's NumPy SDA solves the shipped designs without scipy; a solve it cannot do
+    # goes to scipy, whose failure is the case here
+    monkeypatch.setattr(dare, "sda", lambda *a, **k: None)
     r, j, untouched = render_and_json(DEFAULT.read_text())
     assert_one_line_exit_2(r, "render")
     assert_one_line_exit_2(j, "--json")

@@ -1,0 +1,20 @@
+"""A reader that stops early (`python -m host replay LOG | head -1`) ends the command quietly
+with status 141 (128 + SIGPIPE), not a BrokenPipeError traceback."""
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LOG = ROOT / "tests" / "data" / "broad" / "08_undisturbed_fast_rotation_with_breaks_A_excerpt.csv.gz"
+
+
+def test_replay_into_a_closed_pipe_is_quiet():
+    p = subprocess.Popen([sys.executable, "-m", "host", "replay", str(LOG)], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    first = p.stdout.readline()
+    p.stdout.close()                    # the reader leaves after one line, like `head -1`
+    err = p.stderr.read().decode()
+    status = p.wait(timeout=120)
+    assert first.startswith(b"t_s,")
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
+    assert status == 141
