@@ -8,6 +8,8 @@ import time
 
 from host.errors import UserError
 
+from ._common import positive
+
 EPILOG = """\
 Builds build/mps2/firmware-sim.elf if it is missing (make, ARM toolchain), starts
 qemu-system-arm -M mps2-an386 with it (the robot's firmware over a simulated robot with biased
@@ -36,16 +38,6 @@ def _port(text: str) -> int:
     return v
 
 
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return v
-
-
 def register(sub) -> None:
     from host.tools.simrobot import DEFAULT_PORT, FAST_NOTE
 
@@ -57,7 +49,7 @@ def register(sub) -> None:
     p.add_argument("--port", type=_port, default=DEFAULT_PORT, metavar="N",
                    help=f"TCP port on 127.0.0.1 (default {DEFAULT_PORT}; 0: any free port)")
     p.add_argument("--fast", action="store_true", help=FAST_NOTE.replace("--fast: ", "") + ".")
-    p.add_argument("--duration", type=_positive, metavar="S",
+    p.add_argument("--duration", type=positive, metavar="S",
                    help="stop after S seconds (default: until Ctrl-C)")
     p.add_argument("--no-build", action="store_true",
                    help="do not run make when the image is missing (fail instead)")
