@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 PROTO_VERSION = 2           # 2: leading delimiter on every frame, HEARTBEAT, command limits
-MAX_PAYLOAD = 250           # PROTO_MAX_PAYLOAD in protocol.h
+MAX_PAYLOAD = 250           # rendered as PROTO_MAX_PAYLOAD into protocol_msgs.h
 from .enums import TRAJ_MAX_SEGMENTS  # noqa: E402  (the core's table size, core_enums.h)
 
 ROOT = Path(__file__).resolve().parent.parent

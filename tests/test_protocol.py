@@ -133,6 +133,17 @@ def test_cdef_and_header_agree_with_the_python_definition():
     assert ffi.sizeof(ffi.typeof("proto_msg_t").fields[2][1].type) == spec.MAX_PAYLOAD
 
 
+def test_payload_capacity_is_defined_once_in_python():
+    """PROTO_MAX_PAYLOAD comes from codegen/protocol.py MAX_PAYLOAD through the generated header;
+    no hand-written C header or source defines its own (issue #12 item 18)."""
+    gen = (GEN / "protocol_msgs.h").read_text()
+    assert f"#define PROTO_MAX_PAYLOAD {spec.MAX_PAYLOAD}\n" in gen
+    hand = [*(ROOT / "firmware").rglob("*.[ch]"), *(ROOT / "fuzz").glob("*.[ch]")]
+    copies = [str(f.relative_to(ROOT)) for f in hand if f.parent != GEN
+              and re.search(r"#\s*define\s+PROTO_MAX_PAYLOAD\b", f.read_text())]
+    assert copies == []
+
+
 def test_committed_header_is_the_generator_output_and_has_no_timestamp():
     text = spec.render()[spec.HEADER]
     assert (GEN / spec.HEADER).read_text() == text, "run python -m codegen.protocol"

@@ -11,7 +11,9 @@
 #define PROTO_VERSION 2
 /* Hash of every layout in this file; HELLO carries it so mismatched builds refuse to talk. */
 #define PROTO_SCHEMA_HASH_U32 0x7D648E2Fu
-/* Longest payload of any message; protocol.c asserts it is <= PROTO_MAX_PAYLOAD (250). */
+/* Capacity of a frame's payload (proto_msg_t.payload, the decoder's buffer). */
+#define PROTO_MAX_PAYLOAD 250
+/* Longest payload of any message; protocol.c asserts it is <= PROTO_MAX_PAYLOAD. */
 #define PROTO_MAX_MSG_LEN 250
 
 /* Message ids. */

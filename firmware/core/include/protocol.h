@@ -12,9 +12,9 @@
 #include <stddef.h>
 #include <stdint.h>
 #include "app.h"
-#include "protocol_msgs.h"     /* generated: PROTO_VERSION, PROTO_MSG_* ids, payload sizes */
+#include "protocol_msgs.h"     /* generated: PROTO_VERSION, PROTO_MSG_* ids, payload sizes,
+                                 * PROTO_MAX_PAYLOAD (codegen/protocol.py MAX_PAYLOAD) */
 
-#define PROTO_MAX_PAYLOAD 250
 /* Worst-case encoded frame: type + payload + crc, COBS overhead, delimiter. */
 #define PROTO_MAX_FRAME (1 + PROTO_MAX_PAYLOAD + 2 + (1 + PROTO_MAX_PAYLOAD + 2) / 254 + 1 + 1)
 
