@@ -199,3 +199,34 @@ def test_calibrate_mag_live_draws_the_point_cloud(tmp_path, monkeypatch, capsys)
     assert lp.kind == "mag" and lp.updates == res["n_points"]
     cx, cy = lp.arrays()["centre"]
     assert [cx[0], cy[0]] == pytest.approx(res["hard_iron"][:2], abs=1e-6)   # minmax-xy
+
+
+@pytest.mark.socket
+def test_a_redraw_longer_than_the_link_watchdog_does_not_trip_it(monkeypatch, capsys):
+    """Seen under Xvfb: the first redraws of a real window take 0.15-0.35 s, more on a loaded
+    machine, and `monitor --plot --start` latched a LINK fault after 0.9 s because no HEARTBEAT
+    went out while drawing. Each redraw now runs inside Link.keepalive_during. Here every draw
+    takes 1.5x the fake firmware's link_timeout_ms."""
+    made = []
+    timeout_s = 0.3
+
+    def slow_plot(kind, what, dt_s=0.02, stream=None):
+        lp = LP.LivePlot(kind, backend="agg", dt_s=dt_s)
+        draw = lp.fig.canvas.draw
+
+        def slow_draw():
+            time.sleep(1.5 * timeout_s)
+            draw()
+        lp.fig.canvas.draw = slow_draw
+        made.append(lp)
+        return lp
+
+    monkeypatch.setattr(LP, "open_live_plot", slow_plot)
+    with FakeFirmware("stream", tick_s=0.02, link_timeout_ms=int(timeout_s * 1000)) as fw:
+        status = main(["monitor", "--port", fw.url, "--scenario", "square", "--start",
+                       "--duration", "2", "--plot"])
+        faults = fw.app.faults
+    err = capsys.readouterr().err
+    (lp,) = made
+    assert status == 0 and faults == 0 and "LINK" not in err, err
+    assert lp.redraws >= 2                                     # slow draws did happen

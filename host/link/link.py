@@ -7,8 +7,10 @@ exit with status 2.
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
+import threading
 import time
 from collections import deque
 
@@ -183,6 +185,7 @@ class Link:
         self._seq = 0
         self.last_rx_s = time.monotonic()
         self.last_tx_s = 0.0
+        self._tx_lock = threading.Lock()    # send() from keepalive_during's thread and the tool
 
     # -- context manager -------------------------------------------------------------------
     def __enter__(self):
@@ -273,9 +276,10 @@ class Link:
         t, payload = pack(name, **fields)
         # A leading delimiter ends whatever noise the receiver buffered (power-up glitches, a
         # half-sent frame of an earlier session), so this frame is never merged with it.
-        self.send_raw(b"\x00" + frame(t, payload))
-        self.tx_frames += 1
-        self.last_tx_s = time.monotonic()
+        with self._tx_lock:
+            self.send_raw(b"\x00" + frame(t, payload))
+            self.tx_frames += 1
+            self.last_tx_s = time.monotonic()
 
     def _keepalive(self) -> None:
         if self.keepalive and time.monotonic() - self.last_tx_s >= self.heartbeat_s:
@@ -285,6 +289,35 @@ class Link:
         """One HEARTBEAT (not answered): resets the firmware's link watchdog."""
         self.heartbeats += 1
         self.send("HEARTBEAT", seq=self.heartbeats & 0xFFFF)
+
+    @contextlib.contextmanager
+    def keepalive_during(self, max_s: float = 2.0):
+        """``with link.keepalive_during():`` around host work that does not wait on the port and
+        may outlast board.link_timeout_ms (a live plot's redraw: 0.15-0.35 s on a software-
+        rendered display, more on a loaded machine): a thread sends the keep-alive while the
+        block runs, for at most max_s, so a redraw does not trip the firmware's watchdog while a
+        hung one still does (after max_s the thread stops and the watchdog ends the run)."""
+        if not self.keepalive:
+            yield
+            return
+        done = threading.Event()
+
+        def beat():
+            deadline = time.monotonic() + max_s
+            while not done.wait(self.heartbeat_s / 2) and time.monotonic() < deadline:
+                if time.monotonic() - self.last_tx_s >= self.heartbeat_s:
+                    try:
+                        self.heartbeat()
+                    except UserError:       # a failed write: the tool's next call reports it
+                        return
+
+        th = threading.Thread(target=beat, name="link-keepalive", daemon=True)
+        th.start()
+        try:
+            yield
+        finally:
+            done.set()
+            th.join()
 
     def drain(self, quiet_s: float = 0.03) -> int:
         """Reads everything that has already arrived into the queue (all bytes waiting in the

@@ -308,6 +308,8 @@ def calibrate_mag(args: CalibrateOptions) -> dict:
                 from .liveplot import open_live_plot
                 live = open_live_plot("mag", "calibrate mag --live")
             link, _hello = connect(args.port, args.baud, args.config)
+            if live is not None:        # a redraw can outlast the firmware's link watchdog
+                live.around_draw = link.keepalive_during
             kept: list = []
             pts, info = record_spin(link, w, args.duration, keep=kept, plot=live)
             saved = save_raw(args, "mag", kept, {"method": args.method, "turn_rate_rad_s": w,
@@ -360,6 +362,8 @@ def calibrate_offset(args: CalibrateOptions, kind: str) -> dict:
     try:
         if args.port:
             link, _hello = connect(args.port, args.baud, args.config)
+            if live is not None:        # a redraw can outlast the firmware's link watchdog
+                live.around_draw = link.keepalive_during
             kept: list = []
             raw = record_still(link, args.duration, kind, keep=kept)
             saved = save_raw(args, kind, kept, {"duration_s": args.duration})

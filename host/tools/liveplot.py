@@ -17,6 +17,7 @@ keep their text dashboard.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import time
@@ -80,6 +81,9 @@ class LivePlot:
         self._dirty = False
         self.closed = False
         self.data: dict[str, list[float]] = {}
+        # around each redraw (monitor, calibrate: Link.keepalive_during, so a slow draw does not
+        # starve the firmware's link watchdog); None: draw bare
+        self.around_draw = None
         if backend is not None and backend.lower() in NON_INTERACTIVE:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
             from matplotlib.figure import Figure
@@ -216,14 +220,15 @@ class LivePlot:
             self.closed = True          # the user closed the window: keep monitoring without it
             return
         t0 = self.clock()
-        for key, (x, y) in self.arrays().items():
-            self.lines[key].set_data(x, y)
-        for ax in self.axes:
-            ax.relim()
-            ax.autoscale_view()
-        self.fig.canvas.draw()
-        if self._pyplot is not None:
-            self.fig.canvas.flush_events()
+        with (self.around_draw() if self.around_draw is not None else contextlib.nullcontext()):
+            for key, (x, y) in self.arrays().items():
+                self.lines[key].set_data(x, y)
+            for ax in self.axes:
+                ax.relim()
+                ax.autoscale_view()
+            self.fig.canvas.draw()
+            if self._pyplot is not None:
+                self.fig.canvas.flush_events()
         dt = self.clock() - t0
         self.draw_s += dt
         self.redraws += 1

@@ -278,6 +278,8 @@ def monitor(args: MonitorOptions) -> dict:
         from .liveplot import open_live_plot
         plot = open_live_plot("monitor", "monitor --plot", dt_s=imu_dt_s(args.config))
     link, hello = connect(args.port, args.baud, args.config)
+    if plot is not None:                # a redraw can outlast the firmware's link watchdog
+        plot.around_draw = link.keepalive_during
     log = None
     guard = None
     view = View(link, hello)
