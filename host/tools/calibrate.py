@@ -362,8 +362,6 @@ def calibrate_offset(args: CalibrateOptions, kind: str) -> dict:
     try:
         if args.port:
             link, _hello = connect(args.port, args.baud, args.config)
-            if live is not None:        # a redraw can outlast the firmware's link watchdog
-                live.around_draw = link.keepalive_during
             kept: list = []
             raw = record_still(link, args.duration, kind, keep=kept)
             saved = save_raw(args, kind, kept, {"duration_s": args.duration})
