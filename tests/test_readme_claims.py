@@ -128,3 +128,15 @@ def test_every_config_assumption_is_listed_in_the_report(report_text):
     listed = report.claim_spans(report_text)["assumptions"]
     for a in said:
         assert a in listed, a
+
+
+def test_claim_markers_do_not_swallow_markdown_blocks(report_text):
+    """A line that starts with ``<!--`` is an HTML block to CommonMark renderers, so a heading or
+    a list item after a marker on the same line would show as plain text ("## The fused pose
+    filter" was): a marker at the start of a line stands alone on it."""
+    from host.tools.report import claim
+
+    bad = [ln[:80] for ln in report_text.splitlines()
+           if ln.startswith("<!--") and not re.fullmatch(r"<!-- /?claim(:[\w-]+)? -->", ln)]
+    assert bad == []
+    assert claim("runs", "## x\n- y", block=True).splitlines()[0] == "<!-- claim:runs -->"

@@ -59,10 +59,15 @@ CLAIMS = {
 CLAIM_SPAN = re.compile(r"<!-- claim:([a-z0-9-]+) -->(.*?)<!-- /claim -->", re.S)
 
 
-def claim(cid: str, text: str) -> str:
-    """text marked as the report's passage for claim cid (a KeyError for an unknown id)."""
+def claim(cid: str, text: str, block: bool = False) -> str:
+    """text marked as the report's passage for claim cid (a KeyError for an unknown id).
+    block: text is whole Markdown blocks (a heading, a list, paragraphs) that start a line; the
+    markers then stand on lines of their own, since a line that starts with ``<!--`` is an HTML
+    block to a Markdown renderer and would show a heading or list item on it as plain text."""
     if cid not in CLAIMS:
         raise KeyError(f"unknown report claim {cid!r} (host/tools/report.py CLAIMS)")
+    if block:
+        return f"<!-- claim:{cid} -->\n{text.strip(chr(10))}\n<!-- /claim -->"
     return f"<!-- claim:{cid} -->{text}<!-- /claim -->"
 
 
@@ -378,7 +383,7 @@ def build(config_path=None, out_dir: str | Path = "build/report", seed: int | No
     }
     (out / "metrics.json").write_text(json.dumps(summary, indent=1))
     md = (render_md(cfg, summary, mets, figs, out) + "\n"
-          + claim("evaluation", "\n".join(evaluation_md(evaluation))) + "\n")
+          + claim("evaluation", "\n".join(evaluation_md(evaluation)), block=True) + "\n")
     (out / "report.md").write_text(md)
     print(f"report: {out / 'report.md'} ({len(figs)} figures, {summary['wall_s']:.1f} s)",
           file=stream)
@@ -560,7 +565,7 @@ def _odometry_vs_gm(dec: dict) -> str:
                    < dec[sc]["gm"]["thesis"]["rms_m"] else "loses to")
                 + f" GM ({dec[sc]['odometry']['thesis']['rms_m']:.3f} vs "
                 f"{dec[sc]['gm']['thesis']['rms_m']:.3f} m)" for sc in others) + ".")
-    L += [claim("odometry-vs-gm-square", txt), ""]
+    L += [claim("odometry-vs-gm-square", txt, block=True), ""]
     return "\n".join(L)
 
 
@@ -577,7 +582,7 @@ def _beyond_thesis(cfg) -> str:
            f"{tk.accel_reject_m_s2:g} m/s^2 is taken again until the estimate is back within "
            "the gate.\n"
            "- Roll and pitch start from the first accelerometer sample whose norm is gravity.")
-    return "## Beyond the thesis\n\n" + claim("beyond-thesis", txt) + "\n"
+    return "## Beyond the thesis\n\n" + claim("beyond-thesis", txt, block=True) + "\n"
 
 
 def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
@@ -722,7 +727,8 @@ def render_md(cfg, summary: dict, mets: dict, figs: dict, out: Path) -> str:
                  f"{summary['baselines_yaw'][sc][n]['final_abs_rad']:.4f}" for sc in C.SCENARIOS]
         add(f"| {n} | " + " | ".join(cells) + " |")
     add("")
-    add(claim("assumptions", report_pose.section(cfg.path, seeds=(summary["seed"],))))
+    add(claim("assumptions", report_pose.section(cfg.path, seeds=(summary["seed"],)),
+              block=True))
     add("## LQR vs Klancar\n")
     add("| scenario | feedback | LQR RMS (m) | Klancar RMS (m) | LQR final (m) | Klancar final (m) "
         "| LQR saturated (fraction) | Klancar saturated (fraction) |")

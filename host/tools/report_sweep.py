@@ -268,7 +268,7 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
     L.append("")
     from host.tools.report import claim                 # the span README.md's sweep claims cite
 
-    return claim("sweeps", "\n".join(L))
+    return claim("sweeps", "\n".join(L), block=True)
 
 
 def append_to_report(config, out_dir, level: str = "reduced", workers: int | None = None,
