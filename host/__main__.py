@@ -86,15 +86,19 @@ def _silence_stdout() -> None:
         pass
 
 
-def run_main() -> int:
-    """main(), with a reader that closes stdout early during the final flush handled too."""
-    status = main()
+def flushed(status: int) -> int:
+    """A command's exit status after the final flush of stdout, where a reader that already
+    left (`| head`) would otherwise print a BrokenPipeError from the interpreter's exit."""
     try:
         sys.stdout.flush()
     except BrokenPipeError:
         _silence_stdout()
-        status = 141
+        return 141
     return status
+
+
+def run_main() -> int:
+    return flushed(main())
 
 
 if __name__ == "__main__":

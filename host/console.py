@@ -46,8 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     if args[0] == "codegen":
         from codegen.__main__ import main as codegen_main
         return codegen_main(args[1:], prog=f"{PROG} codegen")
-    from .__main__ import main as host_main
-    return host_main(args, prog=PROG)
+    from .__main__ import flushed, main as host_main
+    return flushed(host_main(args, prog=PROG))
 
 
 if __name__ == "__main__":

@@ -4,12 +4,19 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 LOG = ROOT / "tests" / "data" / "broad" / "08_undisturbed_fast_rotation_with_breaks_A_excerpt.csv.gz"
 
 
-def test_replay_into_a_closed_pipe_is_quiet():
-    p = subprocess.Popen([sys.executable, "-m", "host", "replay", str(LOG)], cwd=ROOT,
+ENTRIES = {"python -m host": ["-m", "host"],
+           "nwmr": ["-c", "import sys; from host.console import main; sys.exit(main())"]}
+
+
+@pytest.mark.parametrize("entry", ENTRIES)
+def test_replay_into_a_closed_pipe_is_quiet(entry):
+    p = subprocess.Popen([sys.executable, *ENTRIES[entry], "replay", str(LOG)], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     first = p.stdout.readline()
     p.stdout.close()                    # the reader leaves after one line, like `head -1`
