@@ -469,6 +469,26 @@ def read_csv(path, required: tuple[str, ...] = (), lines: tuple[int, int] | None
     return {c: data[:, j].copy() for j, c in enumerate(cols)}
 
 
+def read_run(path, required: tuple[str, ...], number: int | None = None,
+             warn=None) -> tuple[dict[str, np.ndarray], Run]:
+    """read_csv(path, required, run's lines) and select_run(path, number, warn) in one pass
+    over the file (the runs' columns are read beside the required ones): the columns of the
+    chosen run, and that run."""
+    from codegen.csvlog import CsvError, read_columns
+
+    path = Path(path)
+    try:
+        ln, data, cols = read_columns(path, list(required),
+                                      [c for c in RUN_COLUMNS if c not in required],
+                                      finite=(), float32=False)
+    except CsvError as exc:
+        raise csv_error(path, exc) from None
+    col = {c: data[:, j] for j, c in enumerate(cols)}
+    sel = select_run(path, number, warn, runs=runs_of(path, ln, col))
+    keep = slice(None) if sel.whole else (ln >= sel.first_line) & (ln <= sel.last_line)
+    return {c: col[c][keep].copy() for c in required}, sel
+
+
 def csv_error(path, exc) -> UserError:
     from codegen.csvlog import show_cell
 
@@ -521,6 +541,9 @@ class Run:
         return s + ("" if self.complete else f" (incomplete: {self.why_incomplete})")
 
 
+RUN_COLUMNS = ("run", "tick", "seq", "t_s")     # what tells the runs of a log apart
+
+
 def log_runs(path) -> list[Run]:
     """The runs of a log. From its ``run`` column when it has one; else (an old telemetry log)
     a new run wherever the ``tick`` restarts; else (any other IMU log) one run of every row.
@@ -532,8 +555,7 @@ def log_runs(path) -> list[Run]:
 
     path = Path(path)
     try:
-        with CsvReader(path, [], ("run", "tick", "seq", "t_s"), finite=(),
-                       float32=False) as rd:
+        with CsvReader(path, [], RUN_COLUMNS, finite=(), float32=False) as rd:
             if "run" not in rd.columns and "tick" not in rd.columns:
                 # not a telemetry log (an IMU recording): one run, every row, nothing read
                 return [Run(1, 0, WHOLE, -1, math.nan, math.nan, "whole file", True)]
@@ -543,10 +565,18 @@ def log_runs(path) -> list[Run]:
         raise csv_error(path, exc) from None
     ln = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64)
     data = np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, len(cols)))
+    return runs_of(path, ln, {c: data[:, j] for j, c in enumerate(cols)})
+
+
+def runs_of(path, ln: np.ndarray, col: dict) -> list[Run]:
+    """log_runs from columns already read: the file line of each row, and whichever of
+    RUN_COLUMNS the log has (read_run reads them with the data it needs, in one pass)."""
+    path = Path(path)
     n = len(ln)
     if not n:
         raise UserError(f"{path}: no data rows")
-    col = {c: data[:, j] for j, c in enumerate(cols)}
+    if "run" not in col and "tick" not in col:
+        return [Run(1, 0, WHOLE, -1, math.nan, math.nan, "whole file", True)]
     t = col.get("t_s", np.full(n, np.nan))
     if "run" in col:
         r = col["run"]
@@ -556,7 +586,7 @@ def log_runs(path) -> list[Run]:
         starts = np.r_[0, np.flatnonzero(np.diff(r) != 0) + 1]
         numbers = [int(r[s]) for s in starts]
         reasons = {}
-    elif "tick" in col:
+    else:                               # an old telemetry log: a run per tick restart
         tick = col["tick"]
         seq = col.get("seq", np.arange(n, dtype=float))
         dt, ds = np.diff(tick), np.diff(seq)
@@ -564,9 +594,7 @@ def log_runs(path) -> list[Run]:
         starts = np.r_[0, np.flatnonzero(restart) + 1]
         numbers = list(range(1, len(starts) + 1))
         reasons = {}
-    else:
-        starts, numbers, reasons = np.array([0]), [1], {1: "whole file"}
-    meta = read_meta(path) if "run" in col or "tick" in col else None
+    meta = read_meta(path)
     closed = True
     if meta is not None and meta.get("format_version", 1) >= 2:
         closed = bool(meta.get("closed", False))
@@ -588,11 +616,12 @@ def log_runs(path) -> list[Run]:
     return runs
 
 
-def select_run(path, number: int | None = None, warn=None) -> Run:
+def select_run(path, number: int | None = None, warn=None,
+               runs: list[Run] | None = None) -> Run:
     """Run ``number`` of a log (UserError listing the runs when there is none), or by default
     the last complete one (with a warning through ``warn`` when another run is skipped or
-    when no run is complete and the last one is taken)."""
-    runs = log_runs(path)
+    when no run is complete and the last one is taken). ``runs``: log_runs(path) if known."""
+    runs = log_runs(path) if runs is None else runs
     listing = "; ".join(r.describe() for r in runs)
     if number is not None:
         if number < 1:

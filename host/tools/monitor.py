@@ -27,7 +27,7 @@ from ..link import CommandRejected, Link, LinkTimeout
 from ..link import names
 from ..link.link import board_baud, board_name, load_settings
 from ..link.integrity import SeqCounter, impossible
-from ..link.logfile import TelemetryLog, read_csv
+from ..link.logfile import TelemetryLog
 from ..link.safety import MotionGuard, check_faults
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -413,12 +413,11 @@ def imu_dt_s(config) -> float:
 def plot_log(csv_path, out_dir, dt_s: float = 0.02, run: int | None = None) -> list[Path]:
     """Figures of one run of a telemetry log (``run``: its number, None: the last complete
     one): xy, errors, velocities, yaw, faults. Returns the PNGs."""
-    from ..link.logfile import select_run
+    from ..link.logfile import read_run
     from ..outfile import write_via_temp
     from ..tools.plots import LOG_VALUE_LIMIT, PNG_KW, check_log_values, log_figures
 
-    sel = select_run(csv_path, run, warn=lambda m: print(m, file=sys.stderr))
-    d = read_csv(csv_path, PLOT_COLUMNS, lines=None if sel.whole else sel.lines)
+    d, sel = read_run(csv_path, PLOT_COLUMNS, run, warn=lambda m: print(m, file=sys.stderr))
     for w in check_log_values(d, PLOT_COLUMNS, csv_path):
         print(w, file=sys.stderr)
     for c in PLOT_COLUMNS:              # out-of-range values are not drawn (they were warned)
