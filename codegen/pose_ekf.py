@@ -37,7 +37,17 @@ source, and is turned into the per-step covariances the filter adds:
 * a chi-square gate at probability gate_probability for 3 degrees of freedom (scipy.stats.chi2)
   opens a push/slip event; updates between suspect_probability and the gate are held back, and
   an event closes after end_updates in a row below suspect_probability; the event is counted
-  from the last update below quiet_probability, whose later wheel corrections are undone.
+  from the last update below quiet_probability, whose later wheel corrections are undone;
+* rest while the wheels are rejected (a zero-velocity update): a robot moves over the floor only
+  by the grip of its wheels or by an outside force. While an event holds the wheels back (both
+  spin, say) and the step's inertial data show neither force nor turn - n (|a_b|^2 / r_a +
+  (w - b)^2 / r_w) of the step's means below chi2(3, still_probability), with r_a = accel_kf.r
+  and r_w = N_g^2 / T_s the per-sample variances above - and the filter's own mean velocity is
+  consistent with zero (chi2(2, still_probability) against its covariance plus the zero's
+  variance), the robot is at rest: v = 0 is measured with the variance the wheels' mean speed row
+  has at rest (r_speed / 2, the encoders' quantisation). A force or a turn (a push, the slip's
+  end, one wheel gripping) fails the first test, uniform motion the second. Without it the pose of
+  a both-wheel slip is the accelerometer's double integral (1-3.5 cm over 2 s measured).
 """
 from __future__ import annotations
 
@@ -52,7 +62,8 @@ from . import config as cc
 from .errors import ConfigError
 
 KEYS = ("accel_bias_walk_m_s2_sqrt_s", "wheel_slip_std", "gate_probability",
-        "suspect_probability", "quiet_probability", "end_updates", "max_event_s", "p0_diag")
+        "suspect_probability", "quiet_probability", "still_probability", "end_updates", "max_event_s",
+        "p0_diag")
 
 
 @dataclass(frozen=True)
@@ -72,6 +83,11 @@ class PoseEkfDesign:
     gate_chi2: float
     suspect_chi2: float
     quiet_chi2: float
+    r_accel_m2_s4: float         # accelerometer variance per sample (rest test)
+    r_rate_rad2_s2: float        # gyro rate variance per sample (rest test)
+    still_imu_chi2: float        # 3 dof: the step's mean accel x/y and rate show no force/turn
+    still_v_chi2: float          # 2 dof: the mean velocity is consistent with zero
+    r_still_m2_s2: float         # variance of the zero-velocity measurement per axis
     half_base_m: float
     p0_diag: np.ndarray
     end_updates: int
@@ -120,6 +136,7 @@ def design(tables: Mapping, wheel_base_m: float, dt_s: float, control_dt_s: floa
     p_gate = num("gate_probability", exclusive_minimum=0.5, exclusive_maximum=1.0)
     p_sus = num("suspect_probability", exclusive_minimum=0.5, exclusive_maximum=1.0)
     p_q = num("quiet_probability", exclusive_minimum=0.0, exclusive_maximum=1.0)
+    p_still = num("still_probability", exclusive_minimum=0.0, exclusive_maximum=1.0)
     if p_q > p_sus:
         raise ConfigError(f"{w}.quiet_probability", f"must be <= suspect_probability ({p_sus:g})")
     if p_sus > p_gate:
@@ -143,7 +160,11 @@ def design(tables: Mapping, wheel_base_m: float, dt_s: float, control_dt_s: floa
         slip_var=s_slip * s_slip, r_mag_rad2=r_mag,
         r_mag_field_rad2=dip * dip, mag_steps=mag_steps,
         gate_chi2=float(chi2.ppf(p_gate, 3)), suspect_chi2=float(chi2.ppf(p_sus, 3)),
-        quiet_chi2=float(chi2.ppf(p_q, 3)), half_base_m=0.5 * wheel_base_m, p0_diag=p0,
+        quiet_chi2=float(chi2.ppf(p_q, 3)), r_accel_m2_s4=r_acc,
+        r_rate_rad2_s2=n_g * n_g / dt_s, still_imu_chi2=float(chi2.ppf(p_still, 3)),
+        still_v_chi2=float(chi2.ppf(p_still, 2)),
+        r_still_m2_s2=0.5 * count_m * count_m / (6.0 * control_dt_s * control_dt_s),
+        half_base_m=0.5 * wheel_base_m, p0_diag=p0,
         end_updates=end, max_event_updates=max(1, max_updates), count_m=count_m)
 
 

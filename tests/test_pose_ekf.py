@@ -6,6 +6,7 @@ thesis feedbacks untouched by it; the --disturbance-set CLI."""
 from __future__ import annotations
 
 import math
+import shutil
 import subprocess
 import sys
 
@@ -56,12 +57,39 @@ def replay_reference(res, design):
     return out, e
 
 
-@pytest.mark.parametrize("set_name,scenario", [("pushes", "s-curve"), ("slip", "square")])
+def replay_c(res):
+    """The C filter alone (cffi) fed the same inputs as replay_reference: its internal counts."""
+    from host.reference.motion import Odometry
+
+    ps, rec = res.cfg, res.rec
+    e = _c_filter(None, rec["pose_odo"][0])
+    odo = Odometry(ps.wheel_base_m, ps.wheel_radius_m, ps.counts_per_rev, rec["pose_odo"][0])
+    dt_c = ps.imu_dt_s * ps.decimation
+    acc = ffi.new("float[2]")
+    out = np.zeros((len(rec), 3))
+    for k in range(len(rec)):
+        acc[0], acc[1] = (float(v) for v in rec["accel_cal_m_s2"][k, :2])
+        lib.pose_ekf_predict(e, float(rec["gyro_cal_rad_s"][k, 2]), acc,
+                             float(rec["mag_yaw_rad"][k]))
+        if rec["control_ran"][k]:
+            odo.step(res.enc[k], dt_c)
+            lib.pose_ekf_update(e, odo.v, odo.w, dt_c, k)
+        out[k] = (e.x[0], e.x[1], e.x[4])
+    return out, e
+
+
+@pytest.mark.parametrize("set_name,scenario", [("pushes", "s-curve"), ("slip", "square"),
+                                               ("slip", "l-curves")])
 def test_c_filter_matches_float64_reference_on_the_same_inputs(design, set_name, scenario):
     a = sim(set_name, scenario=scenario, engine="core")
     pose, e = replay_reference(a, design)
     assert np.max(np.abs(a.rec["pose_ekf"] - pose)) < 1e-3
     assert e.n_events == a.rec["ekf_events"][-1] >= 2
+    # the rest (zero-velocity) updates: the same ones in both, and only where both wheels slip
+    cpose, c = replay_c(a)
+    assert np.max(np.abs(cpose - pose)) < 1e-3
+    assert c.n_rest == e.n_rest
+    assert (e.n_rest > 0) == (set_name == "slip")
 
 
 @pytest.mark.parametrize("set_name,scenario", [("thesis", "l-curves")])
@@ -273,6 +301,84 @@ def test_slip_opens_an_event_and_the_error_grows_slowly():
     # odometry alone, for scale: the spinning wheels are counted as motion
     odo = np.hypot(*(rec["pose_odo"][:, :2] - res.truth[:, :2]).T)
     assert odo.max() > 3 * err.max()
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
+def test_a_both_wheel_slip_leaves_no_offset(seed):
+    """Both wheels spin for 2 s with the robot still (slip set, 12 s): the rest updates hold the
+    velocity at zero, so the pose error grows by under 0.5 cm over the window (it was the
+    accelerometer's double integral before: 0.8-3.4 cm on these seeds)."""
+    res = sim("slip", seed=seed)
+    dt = res.cfg.imu_dt_s
+    sp = res.cfg.slips[0]
+    assert list(sp.amount) == [1.0, 1.0]        # right, left: both spin
+    err = np.hypot(*(res.rec["pose_ekf"][:, :2] - res.truth[:, :2]).T)
+    i0, i1 = int(sp.t_s / dt), int((sp.t_s + sp.duration_s + 0.5) / dt)
+    assert np.all(np.hypot(*res.vel_nav[i0 + 2:int((sp.t_s + sp.duration_s) / dt) - 1].T) < 1e-9)
+    assert err[i1] - err[i0] < 0.005, (err[i0], err[i1])
+
+
+def _held_back_step(x_extra, accel=(0.0, 0.0), gyro=0.0, wheel_v=0.3):
+    """A filter at rest or moving (x_extra), an event open, one control step of constant IMU
+    samples whose wheels disagree (wheel_v): returns the filter after it."""
+    e = _c_filter(None, (0.0, 0.0, 0.0), x_extra=x_extra)
+    e.event = 1
+    acc = ffi.new("float[2]", list(accel))
+    for _ in range(round(0.1 / e.prm.dt_s)):
+        lib.pose_ekf_predict(e, gyro, acc, 0.0)
+    assert lib.pose_ekf_update(e, wheel_v, 0.0, 0.1, 5) == 0
+    assert e.event == 1                      # the wheels stay held back
+    return e
+
+
+def test_rest_update_only_when_nothing_moves_the_robot():
+    """v = 0 is measured while the wheels are held back only if the step shows no force, no
+    turn and a velocity consistent with zero: uniform motion, a push's acceleration or a turn
+    (one wheel gripping) leave the inertial velocity alone."""
+    e = _held_back_step({2: 0.004, 3: -0.003})
+    assert e.n_rest == 1
+    assert abs(e.x[2]) < 5e-4 and abs(e.x[3]) < 5e-4
+    for kw in ({"x_extra": {2: 0.1}},                                 # coasting at 0.1 m/s
+               {"x_extra": {2: 0.004}, "accel": (0.5, 0.0)},           # a force
+               {"x_extra": {2: 0.004}, "gyro": 0.3}):                  # a turn
+        e = _held_back_step(**kw)
+        assert e.n_rest == 0, kw
+    # the wheels trusted (no event): the wheels measure the velocity, no rest update
+    e = _c_filter(None, (0.0, 0.0, 0.0), x_extra={2: 0.004})
+    acc = ffi.new("float[2]", [0.0, 0.0])
+    for _ in range(5):
+        lib.pose_ekf_predict(e, 0.0, acc, 0.0)
+    lib.pose_ekf_update(e, 0.004, 0.0, 0.1, 5)
+    assert e.event == 0 and e.n_rest == 0
+
+
+@pytest.mark.qemu
+@pytest.mark.skipif(shutil.which("qemu-system-arm") is None
+                    or shutil.which("arm-none-eabi-gcc") is None,
+                    reason="needs qemu-system-arm and arm-none-eabi-gcc")
+def test_slip_with_rest_updates_is_bit_identical_on_the_emulated_m4(tmp_path):
+    """The slip set (both wheels spinning: the rest updates run) through the replay firmware on
+    QEMU against the host core, every app_output_t bit for bit."""
+    sys.path.insert(0, str(ROOT))
+    from tests.firmware_helpers import qemu_compare as qc
+
+    p = subprocess.run(["make", "-s", "mps2"], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0, p.stdout + p.stderr
+    res = sim("slip", seed=2)
+    recs = np.zeros(len(res.imu), qc.RECORD)
+    recs["imu"], recs["enc"], recs["truth"] = res.imu, res.enc, res.truth
+    tid = qc.trajectory_ids()["l-curves"]
+    fb, ct = qc.FEEDBACK["ekf"], qc.CONTROLLER["lqr"]
+    fin, fout = tmp_path / "in.bin", tmp_path / "out.bin"
+    qc.write_input(fin, recs, fb, ct, tid)
+    qc.run_replay(ROOT / "build" / "mps2" / "firmware-replay.elf", fin, fout)
+    fw = qc.read_output(fout, len(recs))
+    rep = qc.compare(fw, qc.host_outputs(recs, fb, ct, tid), len(recs))
+    assert rep["bit_exact"], rep
+    # the replayed host run is the simulated one: its rest updates happened (the pose held)
+    from host.core.app import OUTPUT_DTYPE
+    out = np.frombuffer(fw, OUTPUT_DTYPE)
+    assert np.array_equal(out["pose_ekf"], res.rec["pose_ekf"].astype(np.float32))
 
 
 def test_thesis_feedbacks_do_not_depend_on_the_filter():

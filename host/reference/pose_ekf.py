@@ -106,15 +106,18 @@ class PoseEkfRef:
         self.ev_start_pos = np.zeros(2)
         self.ev_start_tick = 0
         self.n_events = 0
+        self.n_rest = 0                        # zero-velocity updates applied
         self.last = (0, 0, np.zeros(2))        # start tick, end tick, displacement
         self.d2 = 0.0
 
     def _clear(self):
         self.sum_v = np.zeros(2)
+        self.sum_a = np.zeros(2)
         self.sum_gyro = 0.0
         self.n = 0
 
     def predict(self, gyro_z: float, accel_body, mag_yaw: float) -> None:
+        self.sum_a += np.asarray(accel_body[:2], float) - self.x[[BAX, BAY]]
         self.x, F, _ = transition(self.d, self.x, gyro_z, accel_body)
         self.P = F @ self.P @ F.T + self.Q
         self.sum_v += self.x[VX:VY + 1]
@@ -197,6 +200,7 @@ class PoseEkfRef:
                 self.odo_since = np.zeros(2)
         elif self.event:
             self._reanchor()
+            self._rest(dt_c)
         # magnetometer, once per mag_steps: the mean innovation of its samples, each less the
         # wheel updates' heading changes since; white noise r / n plus the local field's
         # direction error (codegen/pose_ekf.py)
@@ -208,6 +212,27 @@ class PoseEkfRef:
                          np.array([[d.r_mag_rad2 / m + d.r_mag_field_rad2]]))
             self.sum_mag, self.n_mag, self.mag_run = 0.0, 0, 0
         self._clear()
+
+    def _rest(self, dt_c: float) -> None:
+        """While an event holds the wheels back: v = 0 when the step shows neither force nor
+        turn and the mean velocity is consistent with zero (codegen/pose_ekf.py)."""
+        d, n, x = self.d, self.n, self.x
+        a = self.sum_a / n
+        w = self.sum_gyro / n - x[BIAS]
+        kb = BIAS - C0
+        t_imu = n * (a @ a) / d.r_accel_m2_s4 + w * w / (d.r_rate_rad2_s2 / n + self.P[kb, kb])
+        self.still_imu = t_imu
+        if t_imu > d.still_imu_chi2:
+            return
+        vm = self.sum_v / n
+        Pv = self.P[0:2, 0:2] + d.r_still_m2_s2 * np.eye(2)
+        if float(vm @ np.linalg.solve(Pv, vm)) > d.still_v_chi2:
+            return
+        H = np.zeros((2, M))
+        H[0, VX - C0] = H[1, VY - C0] = 1.0
+        dx = self._kalman(H, -vm, d.r_still_m2_s2 * np.eye(2))
+        x[PX:PY + 1] += dx[0:2] * dt_c
+        self.n_rest += 1
 
     @staticmethod
     def _e(k: int) -> np.ndarray:

@@ -17,7 +17,11 @@
  * slip model. A chi-square gate on the wheel innovation detects a push, a turn or a wheel slip:
  * while it trips the wheels are not used (the inertial side is trusted; d is re-anchored at
  * every step, so the heading row then tests the step's turn only), and the event's start, end
- * and the displacement the wheels did not explain are kept. Matrices and noise figures:
+ * and the displacement the wheels did not explain are kept. While the wheels are held back and a
+ * step's inertial data show neither force nor turn and the velocity is consistent with zero, the
+ * robot is at rest (it moves over the floor only by its wheels' grip or an outside force): v = 0
+ * is measured (a zero-velocity update; else a both-wheel slip leaves the pose to the
+ * accelerometer's double integral). Matrices and noise figures:
  * firmware/generated/pose_ekf_params.h (codegen/pose_ekf.py). Static, no malloc, fw_math only. */
 #ifndef POSE_EKF_H
 #define POSE_EKF_H
@@ -44,6 +48,11 @@ typedef struct {
                                  * event closes after end_updates in a row below it */
     float quiet_chi2;           /* below it an update is "quiet": an event starting later is
                                  * counted from here and the corrections since are undone */
+    float r_accel_m2_s4;        /* accelerometer variance per sample (the rest test) */
+    float r_rate_rad2_s2;       /* gyro rate variance per sample (the rest test) */
+    float still_imu_chi2;       /* 3 dof: the step's mean accel x/y and rate show no force/turn */
+    float still_v_chi2;         /* 2 dof: the step's mean velocity is consistent with zero */
+    float r_still_m2_s2;        /* variance of the zero-velocity measurement per axis */
     float half_base_m;          /* wheel base / 2 */
     float p0_diag[POSE_EKF_M - 1]; /* initial covariance of x[2..7] (d starts as -(phi's error)) */
     uint16_t end_updates;       /* consecutive passing updates that end an event */
@@ -62,6 +71,7 @@ typedef struct {
     float x[POSE_EKF_N];
     float P[POSE_EKF_M * POSE_EKF_M];  /* of x[2..7] */
     float sum_v[2];             /* predicted nav velocity summed over the control step */
+    float sum_a[2];             /* body accel x/y less its bias states, summed over the step */
     float sum_gyro;             /* gyro z summed over the step */
     float sum_mag;              /* wrapped magnetometer heading innovations summed since the
                                  * last magnetometer update, less the wheel updates' turns */
@@ -83,6 +93,7 @@ typedef struct {
     float ev_start_pos[2];
     uint32_t ev_start_tick;
     uint32_t n_events;
+    uint32_t n_rest;            /* zero-velocity updates applied (robot at rest, wheels held back) */
     pose_ekf_event_t last;
 } pose_ekf_t;
 

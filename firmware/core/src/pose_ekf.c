@@ -44,6 +44,11 @@ void pose_ekf_default_params(pose_ekf_params_t *prm)
     prm->gate_chi2 = POSE_EKF_GATE_CHI2;
     prm->suspect_chi2 = POSE_EKF_SUSPECT_CHI2;
     prm->quiet_chi2 = POSE_EKF_QUIET_CHI2;
+    prm->r_accel_m2_s4 = POSE_EKF_R_ACCEL_M2_S4;
+    prm->r_rate_rad2_s2 = POSE_EKF_R_RATE_RAD2_S2;
+    prm->still_imu_chi2 = POSE_EKF_STILL_IMU_CHI2;
+    prm->still_v_chi2 = POSE_EKF_STILL_V_CHI2;
+    prm->r_still_m2_s2 = POSE_EKF_R_STILL_M2_S2;
     prm->half_base_m = POSE_EKF_HALF_BASE_M;
     memcpy(prm->p0_diag, p0, sizeof(prm->p0_diag));
     prm->end_updates = POSE_EKF_END_UPDATES;
@@ -55,6 +60,8 @@ static void clear_step(pose_ekf_t *e)
 {
     e->sum_v[0] = 0.0f;
     e->sum_v[1] = 0.0f;
+    e->sum_a[0] = 0.0f;
+    e->sum_a[1] = 0.0f;
     e->sum_gyro = 0.0f;
     e->n_acc = 0u;
 }
@@ -134,6 +141,8 @@ void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_bod
 
     ekf->sum_v[0] += x[VX];
     ekf->sum_v[1] += x[VY];
+    ekf->sum_a[0] += abx;
+    ekf->sum_a[1] += aby;
     ekf->sum_gyro += gyro_z_rad_s;
     ekf->sum_mag += fw_wrap_pi(mag_yaw_rad - x[PHI]);
     ekf->n_mag++;
@@ -231,6 +240,47 @@ static void reanchor(pose_ekf_t *ekf)
     P[CD * M + CD] = P[CPHI * M + CPHI];
 }
 
+/* Rest while an event holds the wheels back (codegen/pose_ekf.py): when the step's mean body
+ * acceleration and rate show neither force nor turn and its mean velocity is consistent with zero
+ * (chi-square tests), v = 0 is measured, as two scalar updates (R is diagonal: the same as the
+ * joint one), the second with the mean velocity the first left; the step's displacement moves
+ * with its mean velocity. */
+static void rest(pose_ekf_t *ekf, float dt_s)
+{
+    const pose_ekf_params_t *prm = &ekf->prm;
+    const float n = (float)ekf->n_acc;
+    const float inv_n = 1.0f / n;
+    const float r = prm->r_still_m2_s2;
+    float *x = ekf->x;
+    const float *P = ekf->P;
+    const float ax = ekf->sum_a[0] * inv_n, ay = ekf->sum_a[1] * inv_n;
+    const float w = ekf->sum_gyro * inv_n - x[BIAS];
+    const float vxm = ekf->sum_v[0] * inv_n, vym = ekf->sum_v[1] * inv_n;
+    const float vx0 = x[VX], vy0 = x[VY];
+    float s00, s01, s11, det;
+
+    if (!(n * (ax * ax + ay * ay) / prm->r_accel_m2_s4 +
+          w * w / (prm->r_rate_rad2_s2 * inv_n + P[CB * M + CB]) <= prm->still_imu_chi2)) {
+        return;
+    }
+    s00 = P[CVX * M + CVX] + r;
+    s01 = P[CVX * M + CVY];
+    s11 = P[CVY * M + CVY] + r;
+    det = s00 * s11 - s01 * s01;
+    /* v' S^-1 v <= chi2, times det > 0 */
+    if (!(det > 0.0f) ||
+        !(s11 * vxm * vxm - 2.0f * s01 * vxm * vym + s00 * vym * vym <= prm->still_v_chi2 * det)) {
+        return;
+    }
+    if (scalar_update(ekf, CVX, -vxm, r) != 0 ||
+        scalar_update(ekf, CVY, -(vym + (x[VY] - vy0)), r) != 0) {
+        return;
+    }
+    x[PX] += (x[VX] - vx0) * dt_s;
+    x[PY] += (x[VY] - vy0) * dt_s;
+    ekf->n_rest++;
+}
+
 /* Wheel update: z = [v, phi_w, 0] (mean rim speed, the wheels' heading, no side slip), h = [v_f,
  * phi + d, v_lat] at the step's mean velocity, applied when decide() accepts it; s, c = sin, cos
  * of the mid-step heading (the Jacobian takes it as the state's); r_v: variance of the speed and
@@ -288,6 +338,7 @@ static int wheel_update(pose_ekf_t *ekf, float v, float s, float c, float r_v, f
         if (!decide(ekf, y[0] * t0 + y[1] * t1 + y[2] * t2, tick)) {
             if (ekf->event) {
                 reanchor(ekf);
+                rest(ekf, dt_s);
             }
             return 0;
         }

@@ -6,13 +6,15 @@ typedef struct {
     float r_speed_m2_s2; float r_head_rad2; float slip_var; float r_mag_rad2;
     float r_mag_field_rad2;
     float gate_chi2; float suspect_chi2; float quiet_chi2;
+    float r_accel_m2_s4; float r_rate_rad2_s2; float still_imu_chi2; float still_v_chi2;
+    float r_still_m2_s2;
     float half_base_m; float p0_diag[...]; uint16_t end_updates; uint16_t max_event_updates;
     uint16_t mag_steps;
 } pose_ekf_params_t;
 typedef struct { uint32_t start_tick; uint32_t end_tick; float disp_m[2]; } pose_ekf_event_t;
 typedef struct {
     pose_ekf_params_t prm; float x[...]; float P[...]; uint8_t event; float d2;
-    uint32_t n_events; pose_ekf_event_t last; ...;
+    uint32_t n_events; uint32_t n_rest; pose_ekf_event_t last; ...;
 } pose_ekf_t;
 void pose_ekf_default_params(pose_ekf_params_t *prm);
 void pose_ekf_init(pose_ekf_t *ekf, const pose_ekf_params_t *prm, const float pose0[3]);
