@@ -194,12 +194,12 @@ def not_met(lines: list[dict]) -> str:
         f" of truth, push error {_f(ln.get('ekf_push_worst_rel_err'), '{:.1%}')}, invented "
         f"{_f(ln.get('ekf_invented_max_m'), '{:.4f}')} m)" for ln in bad) + "."]
     if any(ln["set"] == "slip" for ln in bad):
-        out.append(" Slip: while both wheels spin (2 s) nothing measures the robot's motion, so "
-                   "the pose is the accelerometer's double integral; its noise (and the bias "
-                   "left after 12 s of driving) leaves an offset of 1-3.5 cm that no later "
-                   "measurement observes (there is no absolute position sensor), and the RMS "
-                   "over the rest of the run carries it. The error growth per second of slip "
-                   "(the slip target) stays far below 5 cm/s.")
+        out.append(" Slip: while the wheels are held back and the robot moves (one wheel "
+                   "slipping, the robot turning about the other), nothing but the inertial data "
+                   "measures its motion: the accelerometer's double integral leaves an offset "
+                   "that no later measurement observes (the wheels measure velocity, not "
+                   "position), and the RMS over the rest of the run carries it (while both "
+                   "wheels spin the robot is at rest and the rest update holds it).")
     return "".join(out) + "\n"
 
 
@@ -231,7 +231,13 @@ def section(config_path=None, seeds=(1, 2, 3), engine: str = "core", log=None) -
         "50 Hz, corrected at 10 Hz with the mean wheel speed, the wheels' own heading (from the "
         f"cumulative counts), no side slip and, once per {mag_s:g} s, the magnetometer heading. A "
         "chi-square gate on the wheel innovation opens a push/slip event: the wheels are not "
-        "used while it lasts and the displacement they did not explain is reported.\n",
+        "used while it lasts and the displacement they did not explain is reported. While the "
+        "wheels are held back, a step whose inertial data show neither force nor turn and whose "
+        "velocity is consistent with zero is the robot at rest (it moves over the floor only by "
+        "its wheels' grip or an outside force): v = 0 is measured, so a slip of both wheels "
+        "no longer leaves the pose to the accelerometer's double integral (before: 1-3.5 cm "
+        "of offset over 2 s that nothing observes later, 1.28x the truth RMS on the worst of "
+        "20 L-curve seeds).\n",
         "Noise figures, none fitted to a scenario (codegen/pose_ekf.py): gyro angle random walk "
         "and bias walk from [fusion] (FXAS21002C density), the accelerometer from the thesis's "
         "accel_kf.r, the magnetometer from yaw_kf.r plus the local field's direction error the "
