@@ -233,6 +233,39 @@ def test_missing_image_is_built_with_make(tmp_path, monkeypatch, capsys):
         S.ensure_image(tmp_path / "build" / "mps2" / "nothing.elf", build=False)
 
 
+def test_stale_image_is_rebuilt_and_a_fresh_one_is_not(tmp_path, monkeypatch, capsys):
+    """An image older than a source (the stand-in Makefile's src.c) is rebuilt with make before
+    QEMU starts; a fresh one is used as it is; without the ARM toolchain a stale image runs
+    with a note (it cannot be rebuilt here)."""
+    if not shutil.which("make"):
+        pytest.skip("make missing")
+    (tmp_path / "Makefile").write_text("build/mps2/firmware-sim.elf: src.c\n\tmkdir -p "
+                                       "build/mps2 && cat src.c > $@\n")
+    src = tmp_path / "src.c"
+    elf = tmp_path / "build" / "mps2" / "firmware-sim.elf"
+    elf.parent.mkdir(parents=True)
+    src.write_text("new\n")
+    elf.write_text("old\n")
+    os.utime(src, (1_000_000_000, 1_000_000_000))           # the image is newer: fresh
+    monkeypatch.setattr(S, "ROOT", tmp_path)
+    real_which = shutil.which
+    monkeypatch.setattr(S.shutil, "which",
+                        lambda n: "/usr/bin/" + n if n == "arm-none-eabi-gcc" else real_which(n))
+    assert S.ensure_image(elf) == elf and elf.read_text() == "old\n"
+    assert "rebuilding" not in capsys.readouterr().err
+    os.utime(src, (2_000_000_000, 2_000_000_000))           # a source edited after the build
+    monkeypatch.setattr(S.shutil, "which",
+                        lambda n: None if n == "arm-none-eabi-gcc" else real_which(n))
+    assert S.ensure_image(elf) == elf and elf.read_text() == "old\n"
+    assert "older than its sources and arm-none-eabi-gcc is missing" in capsys.readouterr().err
+    monkeypatch.setattr(S.shutil, "which",
+                        lambda n: "/usr/bin/" + n if n == "arm-none-eabi-gcc" else real_which(n))
+    assert S.ensure_image(elf) == elf and elf.read_text() == "new\n"
+    err = capsys.readouterr().err
+    assert "older than its sources: rebuilding" in err and "built build/mps2/firmware-sim.elf" in err
+    assert S.ensure_image(elf, build=False) == elf                 # build=False never runs make
+
+
 @needs_sim
 def test_make_sim_robot_target():
     if not shutil.which("make"):

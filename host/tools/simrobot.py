@@ -156,23 +156,42 @@ def stop_process(proc: subprocess.Popen, timeout_s: float = 5.0) -> int | None:
     return proc.returncode
 
 
+def _stale(target: str) -> bool:
+    """`make -q` (question mode, about 0.1 s): the image is older than a source, a generated
+    header or the config it was built from. A Makefile that cannot answer counts as fresh."""
+    try:
+        res = subprocess.run(["make", "-q", "-C", str(ROOT), target], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL, timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return res.returncode == 1
+
+
 def ensure_image(elf: Path, *, build: bool = True, stream=None) -> Path:
-    """The image, built with `make` (this checkout's Makefile) when it is missing and
-    ``build``; otherwise UserError saying how to build it."""
+    """The image, built with `make` (this checkout's Makefile) when it is missing, or rebuilt
+    when it is older than its sources, and ``build``; otherwise UserError saying how to build
+    it (a missing image) or a note on stderr (a stale one that cannot be rebuilt here)."""
     elf = Path(elf)
-    if elf.exists():
-        return elf
+    stream = sys.stderr if stream is None else stream
     how = "build it with `make mps2` in a checkout (needs the ARM toolchain: sudo apt-get " \
           "install gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm)"
     can_make = (build and (ROOT / "Makefile").exists() and shutil.which("make")
                 and elf.resolve().parent == (ROOT / "build" / "mps2").resolve())
-    if not can_make:
+    target = f"build/mps2/{elf.name}"
+    if elf.exists():
+        # An edited core or config would otherwise run the old firmware without a word.
+        if not (can_make and _stale(target)):
+            return elf
+        if not shutil.which("arm-none-eabi-gcc"):
+            print(f"note: {target} is older than its sources and arm-none-eabi-gcc is missing "
+                  "to rebuild it: running the old image", file=stream, flush=True)
+            return elf
+        print(f"{target} is older than its sources: rebuilding", file=stream, flush=True)
+    elif not can_make:
         raise UserError(f"{elf} not found: {how}")
-    if not shutil.which("arm-none-eabi-gcc"):
+    elif not shutil.which("arm-none-eabi-gcc"):
         raise UserError(f"{elf} not found and arm-none-eabi-gcc is missing to build it: sudo "
                         "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
-    target = f"build/mps2/{elf.name}"
-    stream = sys.stderr if stream is None else stream
     print(f"building {target} (make {target}, about 10-30 s) ...", file=stream, flush=True)
     t0 = time.monotonic()
     res = subprocess.run(["make", "-C", str(ROOT), target], stdout=subprocess.PIPE,
