@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
 
 from .config import LqrCfg
@@ -87,10 +86,38 @@ def error_model(v_r_m_s: float, w_r_rad_s: float) -> tuple[np.ndarray, np.ndarra
 
 
 def discretize(A: np.ndarray, B: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold discretization (control.c2d) of (A, B) at ``dt_s``."""
-    sys_c = control.ss(A, B, np.eye(A.shape[0]), np.zeros((A.shape[0], B.shape[1])))
-    sys_d = control.c2d(sys_c, dt_s, method="zoh")
-    return np.asarray(sys_d.A), np.asarray(sys_d.B)
+    """Zero-order-hold discretization of (A, B) at ``dt_s``: expm of the block matrix
+    [[A, B], [0, 0]] dt (what control.c2d(method="zoh") computes; tests compare the two)."""
+    import scipy.linalg as sl
+
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = sl.expm(M * dt_s)
+    return E[:n, :n], E[:n, n:]
+
+
+def controllability_matrix(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """[B, AB, ..., A^(n-1) B] (control.ctrb)."""
+    blocks = [B]
+    for _ in range(A.shape[0] - 1):
+        blocks.append(A @ blocks[-1])
+    return np.hstack(blocks)
+
+
+def _riccati_gain(A, B, Q, R, discrete: bool):
+    """K and the Riccati solution P by SciPy's solvers, the equations python-control's lqr /
+    dlqr solve (without slycot they call the same SciPy routines; tests compare the gains).
+    SciPy directly: importing python-control costs about 1-2 s of every command's start."""
+    import scipy.linalg as sl
+
+    if discrete:
+        P = sl.solve_discrete_are(A, B, Q, R)
+        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    else:
+        P = sl.solve_continuous_are(A, B, Q, R)
+        K = np.linalg.solve(R, B.T @ P)
+    return K, P
 
 
 def is_stable(E: np.ndarray, discrete: bool, margin: float = 1e-9) -> bool:
@@ -131,7 +158,7 @@ def design_lqr(v_r_m_s: float, w_r_rad_s: float, q_diag, r_diag, *, discrete: bo
     A, B = error_model(v_r_m_s, w_r_rad_s)
     Q = np.diag(np.asarray(q_diag, dtype=float))
     R = np.diag(np.asarray(r_diag, dtype=float))
-    rank = np.linalg.matrix_rank(control.ctrb(A, B))
+    rank = np.linalg.matrix_rank(controllability_matrix(A, B))
     if rank < A.shape[0]:
         raise ConfigError("lqr.v_r_m_s", f"operating point (v_r, w_r) = ({v_r_m_s:g}, "
                           f"{w_r_rad_s:g}) is not controllable (rank {rank} < 3): the lateral "
@@ -144,11 +171,8 @@ def design_lqr(v_r_m_s: float, w_r_rad_s: float, q_diag, r_diag, *, discrete: bo
     else:
         A_use, B_use = A, B
     try:
-        if discrete:
-            K, S, E = control.dlqr(A_use, B_use, Q, R)
-        else:
-            K, S, E = control.lqr(A_use, B_use, Q, R)
-    except (ValueError, np.linalg.LinAlgError, control.ControlArgument) as exc:
+        K, S = _riccati_gain(A_use, B_use, Q, R, discrete)
+    except (ValueError, np.linalg.LinAlgError) as exc:
         raise ConfigError("lqr.q_diag", f"no stabilizing LQR gain for Q = diag{tuple(q_diag)}: "
                           f"{exc}") from None
     K = clean_roundoff(K)
