@@ -210,6 +210,12 @@ def test_design_derives_the_noise_from_sensor_and_robot_figures(design):
     assert design.r_mag_rad2 == t["yaw_kf"]["r"]
     assert design.r_mag_field_rad2 == pytest.approx(t["fusion"]["mag_dip_tol_rad"] ** 2)
     assert design.mag_steps == round(t["fusion"]["mag_ref_tau_s"] / tc)
+    # the rest test's per-sample variances are the predict's, the zero velocity's the wheels'
+    # mean speed row at rest (two rims' quantisation averaged)
+    assert design.r_accel_m2_s4 == t["accel_kf"]["r"]
+    assert design.r_rate_rad2_s2 == pytest.approx(
+        t["fusion"]["gyro_noise_density_rad_s_sqrt_hz"] ** 2 / dt)
+    assert design.r_still_m2_s2 == pytest.approx(count ** 2 / 12 / tc ** 2)
     # none of the simulator's figures is read: [pose_ekf] names no sensor noise
     for key in t["pose_ekf"]:
         assert "noise" not in key and "zupt" not in key and "lateral" not in key, key
@@ -410,11 +416,15 @@ def test_design_gate_is_the_chi_square_quantile(design):
     t = load_config().tables["pose_ekf"]
     assert abs(cdf(design.gate_chi2) - t["gate_probability"]) < 1e-9
     assert abs(cdf(design.suspect_chi2) - t["suspect_probability"]) < 1e-9
+    # the rest tests: 3 dof (accel x/y, rate) and 2 dof (velocity x/y: 1 - exp(-x/2))
+    assert abs(cdf(design.still_imu_chi2) - t["still_probability"]) < 1e-9
+    assert abs(1 - math.exp(-design.still_v_chi2 / 2) - t["still_probability"]) < 1e-9
     # the header the firmware is built with carries the same numbers (as float32)
     import re
     hdr = (ROOT / "firmware" / "generated" / "pose_ekf_params.h").read_text()
     for name, want in (("GATE_CHI2", design.gate_chi2), ("SUSPECT_CHI2", design.suspect_chi2),
-                       ("QUIET_CHI2", design.quiet_chi2)):
+                       ("QUIET_CHI2", design.quiet_chi2), ("STILL_IMU_CHI2", design.still_imu_chi2),
+                       ("STILL_V_CHI2", design.still_v_chi2)):
         got = float(re.search(rf"#define POSE_EKF_{name} ([0-9.e+-]+)f", hdr).group(1))
         assert got == pytest.approx(want, rel=1e-6), name
 
@@ -426,6 +436,13 @@ def test_bad_pose_ekf_value_names_the_key(tmp_path):
     doc = tomlkit.parse((ROOT / "codegen" / "robot.toml").read_text())
     doc["pose_ekf"]["suspect_probability"] = 0.99999
     with pytest.raises(ConfigError, match="pose_ekf.suspect_probability"):
+        design_mod.design(doc, 0.4, 0.02, 0.1)
+    doc = tomlkit.parse((ROOT / "codegen" / "robot.toml").read_text())
+    doc["pose_ekf"]["still_probability"] = 1.0
+    with pytest.raises(ConfigError, match="pose_ekf.still_probability"):
+        design_mod.design(doc, 0.4, 0.02, 0.1)
+    del doc["pose_ekf"]["still_probability"]
+    with pytest.raises(ConfigError, match="pose_ekf.still_probability"):
         design_mod.design(doc, 0.4, 0.02, 0.1)
 
 
