@@ -15,6 +15,11 @@ nanosecond of virtual time):
            around every app_step of the whole scenario: mean and max over all steps, +-40.
 A control step's own cost is (control tick) - (mean fusion tick): app_step runs fusion on every
 tick and odometry + control on every 5th.
+Worst case: the control step's cost depends on the pose EKF's path (wheel update applied or
+gated, event, rest update, magnetometer update once per mag_steps): whole l-curves runs are
+traced where each path happens (the config's disturbances, the pushes and slip sets, a slip over
+a magnetometer update), each control tick labelled with its path by the host core stepped over
+the same records (whose outputs must equal the firmware's); per path mean and max, and the worst.
 Stack: -fstack-usage frame sizes on the call graph of -fcallgraph-info (K64F objects), worst
 path from main, plus nested interrupts (PORTB > UART3/UART4 > PIT0 by priority) with the
 Cortex-M4F exception frame of 26 words (FP context reserved) each.
@@ -100,56 +105,80 @@ def systick_run(elf, tmp, qemu):
             "control_tick_max": int(instr[ctrl].max()), "resolution": 40}
 
 
-def trace_run(elf, tmp, qemu, steps):
-    recs, source, fin = run_inputs(elf, steps, tmp, qemu)
-    fout, logf = tmp / "tout.bin", tmp / "exec.log"
+def trace_steps(elf, fin, fout, n, tmp, qemu):
+    """One traced QEMU run of the replay firmware over the n records of fin: per app_step, the
+    instructions (self) of each function and the inclusive ones of each call app_step makes. The
+    exec log goes through a FIFO (a whole scenario is ~10 M lines)."""
+    import os
+    fifo = tmp / "exec.fifo"
+    if fifo.exists():
+        fifo.unlink()
+    os.mkfifo(fifo)
     cmd = qc.qemu_command(qemu, elf, [str(fin), str(fout)], icount=True)
-    cmd[1:1] = ["-singlestep", "-d", "exec,nochain", "-D", str(logf)]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    if p.returncode != 0:
-        raise SystemExit(f"error: traced QEMU run failed ({p.returncode}): {p.stderr.strip()}")
-    from host.core.app import OUTPUT_DTYPE
-    out = np.frombuffer(qc.read_output(fout, len(recs)), OUTPUT_DTYPE)
+    cmd[1:1] = ["-singlestep", "-d", "exec,nochain", "-D", str(fifo)]
     starts, funcs = symbols(elf)
-    step_addr = next(a for a, _, n in funcs if n == "app_step")
+    step_addr = next(a for a, _, n_ in funcs if n_ == "app_step")
     main_name = "main"
-    pc_re = re.compile(r"\[[0-9a-f]+/([0-9a-f]+)/")
     counts, per_func, per_call = [], [], []
     cur, inside = None, False
     calls, module = None, None
     entry = {a for a, _, _ in funcs}
-    cache: dict[int, str] = {}
-    with open(logf) as fh:
-        for line in fh:
-            m = pc_re.search(line)
-            if not m:
-                continue
-            pc = int(m.group(1), 16)
-            name = cache.get(pc)
-            if name is None:
-                name = cache[pc] = func_at(starts, funcs, pc)
-            if not inside:
-                if pc == step_addr:
-                    inside, cur, calls, module = True, Counter(), Counter(), "app_step (self)"
+    cache: dict[str, tuple[int, str]] = {}
+    with tempfile.TemporaryFile() as err:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err)
+        try:
+            with open(fifo) as fh:
+                for line in fh:
+                    # "Trace 0: 0x... [flags/PC/.../...] name": the PC is the second field
+                    if not line.startswith("Trace"):
+                        continue
+                    i = line.find("[")
+                    j = line.find("/", i)
+                    key = line[j + 1:line.find("/", j + 1)]
+                    hit = cache.get(key)
+                    if hit is None:
+                        pc_ = int(key, 16)
+                        hit = cache[key] = (pc_, func_at(starts, funcs, pc_))
+                    pc, name = hit
+                    if not inside:
+                        if pc == step_addr:
+                            inside, cur, calls, module = True, Counter(), Counter(), "app_step (self)"
+                            cur[name] += 1
+                            calls[module] += 1
+                        continue
+                    if name == main_name:
+                        inside = False
+                        counts.append(sum(cur.values()))
+                        per_func.append(cur)
+                        per_call.append(calls)
+                        continue
                     cur[name] += 1
+                    # inclusive cost of each call made directly by app_step
+                    if name == "app_step":
+                        module = "app_step (self)"
+                    elif module == "app_step (self)" and pc in entry:
+                        module = name
                     calls[module] += 1
-                continue
-            if name == main_name:
-                inside = False
-                counts.append(sum(cur.values()))
-                per_func.append(cur)
-                per_call.append(calls)
-                continue
-            cur[name] += 1
-            # inclusive cost of each call made directly by app_step
-            if name == "app_step":
-                module = "app_step (self)"
-            elif module == "app_step (self)" and pc in entry:
-                module = name
-            calls[module] += 1
-    if len(counts) != len(recs):
-        raise SystemExit(f"error: traced {len(counts)} app_step calls for {len(recs)} records")
-    counts = np.array(counts)
+            rc = proc.wait(timeout=600)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        if rc != 0:
+            err.seek(0)
+            raise SystemExit(f"error: traced QEMU run failed ({rc}): "
+                             f"{err.read().decode(errors='replace').strip()}")
+    if len(counts) != n:
+        raise SystemExit(f"error: traced {len(counts)} app_step calls for {n} records")
+    from host.core.app import OUTPUT_DTYPE
+    out = np.frombuffer(qc.read_output(fout, n), OUTPUT_DTYPE)
+    return np.array(counts), per_func, per_call, out
+
+
+def trace_run(elf, tmp, qemu, steps):
+    recs, source, fin = run_inputs(elf, steps, tmp, qemu)
+    counts, per_func, per_call, out = trace_steps(elf, fin, tmp / "tout.bin", len(recs), tmp,
+                                                  qemu)
     ctrl = out["control_ran"].astype(bool)
 
     def breakdown(mask, table=None):
@@ -182,6 +211,190 @@ def trace_run(elf, tmp, qemu, steps):
             "calls_fusion_tick": breakdown(~ctrl, per_call),
             "calls_control_tick": breakdown(ctrl, per_call),
             "breakdown_control_part": control_part[:25]}
+
+
+# ---------------------------------------------------------------- worst-case control step
+# The control step's cost depends on the pose EKF's path through pose_ekf_update: the wheel
+# update applied (its covariance update), held back (suspect), an event opening or running (the
+# wheel update gated off, the re-anchoring and the rest test), the rest (zero-velocity) update,
+# and the magnetometer update once every mag_steps control steps. Whole scenarios are traced
+# where each happens: l-curves with the config's disturbances (AGM feedback, as above), with the
+# pushes set and with the slip set (EKF feedback), and a both-wheel slip placed over a
+# magnetometer update (the slip set's first slip moved there), so that the rest update and the
+# magnetometer update meet in one step. Every control tick's path is read from the host core
+# stepped over the same records (bit-identical to the firmware: checked on each run).
+WORST_SCENARIO = "l-curves"
+
+
+def _lqr_schedule_enabled() -> bool:
+    text = (ROOT / "firmware" / "generated" / "lqr_gain.h").read_text()
+    m = re.search(r"#define LQR_SCHED_ENABLED (\d+)", text)
+    return bool(m and int(m.group(1)))
+
+
+def _mag_steps() -> int:
+    text = (ROOT / "firmware" / "generated" / "pose_ekf_params.h").read_text()
+    return int(re.search(r"#define POSE_EKF_MAG_STEPS (\d+)u", text).group(1))
+
+
+def worst_inputs():
+    """[(name, feedback, records)] of the traced worst-case runs (host/sim closed loops)."""
+    import dataclasses
+
+    from host.sim import config as simcfg
+    from host.sim.disturbances import apply_disturbance_set
+    from host.sim.runner import simulate
+
+    base = simcfg.load()
+    runs = [("config's disturbances, agm", "agm", base),
+            ("pushes set, ekf", "ekf", apply_disturbance_set(base, "pushes")),
+            ("slip set, ekf", "ekf", apply_disturbance_set(base, "slip"))]
+    slip = apply_disturbance_set(base, "slip")
+    if slip.slips:
+        # the second magnetometer update (control step 2 mag_steps) inside the first slip,
+        # its rest updates (they start a few steps into the slip, once the event is open)
+        t_mag = 2 * _mag_steps() * base.imu_dt_s * base.decimation
+        first = slip.slips[0]
+        moved = dataclasses.replace(first, t_s=t_mag - 0.5 * first.duration_s)
+        runs.append(("slip over a magnetometer update, ekf", "ekf",
+                     dataclasses.replace(slip, slips=(moved,) + tuple(slip.slips[1:]))))
+    out = []
+    for name, fb, cfg in runs:
+        res = simulate(cfg, WORST_SCENARIO, "lqr", fb, engine="core", seed=1,
+                       estimator=ESTIMATOR)
+        recs = np.zeros(len(res.imu), qc.RECORD)
+        recs["imu"], recs["enc"], recs["truth"] = res.imu, res.enc, res.truth
+        out.append((name, fb, recs))
+    return out
+
+
+def host_paths(recs, fb: int, ct: int, tid: int, est: int):
+    """The host core stepped record by record: (outputs as bytes, per step the pose EKF's path
+    through the control tick, None on fusion-only ticks)."""
+    from host.core import ffi, lib
+
+    n = len(recs)
+    app = ffi.new("app_t *")
+    prm = ffi.new("app_params_t *")
+    lib.app_default_params(prm)
+    if est != qc.DEFAULT:
+        prm.estimator = est
+    if lib.app_init(app, prm, ffi.NULL) != 0 or lib.app_load_builtin_trajectory(app, tid) != 0:
+        raise SystemExit("error: app_init failed on the host")
+    lib.app_set_feedback(app, fb)
+    lib.app_set_controller(app, ct)
+    lib.app_start(app)
+    imu = np.ascontiguousarray(recs["imu"], np.float32)
+    enc = np.ascontiguousarray(recs["enc"], np.int32)
+    truth = np.ascontiguousarray(recs["truth"], np.float32)
+    pi = ffi.cast("imu_sample_t *", ffi.from_buffer(imu))
+    pe = ffi.cast("encoder_sample_t *", ffi.from_buffer(enc))
+    pt = ffi.cast("float *", ffi.from_buffer(truth))
+    out = ffi.new("app_output_t[]", n)
+    e = app.ekf
+    paths: list[str | None] = []
+    for k in range(n):
+        ev0, sus0, rest0 = e.event, e.suspect_run, e.n_rest
+        lib.app_run(app, pi + k, pe + k, pt + k, 1, out + k)
+        if not out[k].control_ran:
+            paths.append(None)
+            continue
+        if ev0 and not e.event:
+            part = ["event closes (wheel update)"]
+        elif not ev0 and e.event:
+            part = ["event opens"]
+        elif ev0:
+            part = ["event step (wheels gated)"]
+        elif e.suspect_run > sus0:
+            part = ["wheel update held back"]
+        else:
+            part = ["wheel update"]
+        if e.n_rest > rest0:
+            part.append("rest update")
+        if e.mag_run == 0:
+            part.append("magnetometer update")
+        paths.append(" + ".join(part))
+    return bytes(ffi.buffer(out)), paths
+
+
+def worst_case(elf: Path, tmp: Path, qemu: str) -> dict:
+    tid = qc.trajectory_ids()[WORST_SCENARIO]
+    est = qc.DEFAULT if ESTIMATOR is None else qc.estimator_id(ESTIMATOR)
+    ct = qc.CONTROLLER["lqr"]
+    by_path: dict[str, list[float]] = defaultdict(list)
+    by_path_tick: dict[str, list[float]] = defaultdict(list)
+    worst = None
+    runs = []
+    for name, fb_name, recs in worst_inputs():
+        fb = qc.FEEDBACK[fb_name]
+        fin, fout = tmp / "win.bin", tmp / "wout.bin"
+        qc.write_input(fin, recs, fb, ct, tid, estimator=est)
+        log(f"bench: instruction trace of the whole {WORST_SCENARIO} run, {name} "
+            f"({len(recs)} steps)")
+        counts, _, per_call, out = trace_steps(elf, fin, fout, len(recs), tmp, qemu)
+        host, paths = host_paths(recs, fb, ct, tid, est)
+        if host != fout.read_bytes()[16:]:
+            raise SystemExit(f"error: {name}: the firmware's outputs differ from the host core's")
+        ctrl = out["control_ran"].astype(bool)
+        fusion = float(counts[~ctrl].mean())
+        # the tick's own control step: the calls app_step makes on control ticks only, plus
+        # app_step's own instructions over its mean on fusion ticks (independent of how much
+        # the tick's fusion part happened to cost)
+        fusion_calls = set().union(*(per_call[k] for k in np.nonzero(~ctrl)[0]))
+        self_fusion = float(np.mean([per_call[k]["app_step (self)"]
+                                     for k in np.nonzero(~ctrl)[0]]))
+        run_paths = Counter()
+        run_parts = []
+        for k in np.nonzero(ctrl)[0]:
+            own = sum(v for f, v in per_call[k].items() if f not in fusion_calls)
+            part = own + per_call[k]["app_step (self)"] - self_fusion
+            by_path[paths[k]].append(part)
+            by_path_tick[paths[k]].append(float(counts[k]) - fusion)
+            run_paths[paths[k]] += 1
+            run_parts.append(part)
+            if worst is None or part > worst["instructions"]:
+                worst = {"instructions": round(part, 1), "path": paths[k], "run": name,
+                         "tick": int(k), "control_tick": int(counts[k]),
+                         "tick_minus_mean_fusion": round(float(counts[k]) - fusion, 1),
+                         "fusion_mean_of_run": round(fusion, 1),
+                         "control_calls": sorted(set(per_call[k]) - fusion_calls),
+                         "calls": [{"function": f, "instructions": v}
+                                   for f, v in per_call[k].most_common()]}
+        runs.append({"run": name, "feedback": fb_name, "steps": int(len(recs)),
+                     "fusion_mean": round(fusion, 1), "fusion_min": int(counts[~ctrl].min()),
+                     "fusion_max": int(counts[~ctrl].max()),
+                     "control_part_mean": round(float(np.mean(run_parts)), 1),
+                     "control_part_max": round(float(np.max(run_parts)), 1),
+                     "tick_minus_mean_fusion_max": round(float(counts[ctrl].max()) - fusion, 1),
+                     "paths": dict(run_paths)})
+    allp = [v for vs in by_path.values() for v in vs]
+    table = [{"path": p, "ticks": len(v), "mean": round(float(np.mean(v)), 1),
+              "max": round(float(np.max(v)), 1),
+              "tick_minus_mean_fusion_max": round(float(np.max(by_path_tick[p])), 1)}
+             for p, v in sorted(by_path.items(), key=lambda kv: -max(kv[1]))]
+    return {"scenario": WORST_SCENARIO, "definition": "exact instruction traces of whole runs; "
+            "a control tick's control step = the instructions of the calls app_step makes on "
+            "control ticks only (odometry, pose_ekf_update, trajectory, controller) + app_step's "
+            "own over its mean on the run's fusion ticks; tick_minus_mean_fusion: the control "
+            "tick less the run's mean fusion tick (the mean figure's definition)",
+            "instructions": worst["instructions"], "path": worst["path"],
+            "mean": round(float(np.mean(allp)), 1), "ticks": len(allp), "worst": worst,
+            "paths": table, "runs": runs, "lqr_schedule": _lqr_schedule_enabled(),
+            "budget": TARGETS["control_step_instructions"]}
+
+
+def log_worst(w: dict, ok: str) -> None:
+    log(f"control step, worst case: {w['instructions']:8.1f} instructions on top of fusion "
+        f"({w['path']}; {w['worst']['run']}, tick {w['worst']['tick']}; that tick less the mean "
+        f"fusion tick {w['worst']['tick_minus_mean_fusion']:.0f}); mean {w['mean']:.1f} over "
+        f"{w['ticks']} control ticks of {len(w['runs'])} whole traced {w['scenario']} runs  "
+        f"target < {w['budget']}: {ok}")
+    for row in w["paths"]:
+        log(f"  {row['path']}: max {row['max']:.0f}, mean {row['mean']:.0f} ({row['ticks']} ticks)")
+    pe = next((d["instructions"] for d in w["worst"]["calls"]
+               if d["function"] == "pose_ekf_update"), 0)
+    log(f"  worst tick: pose_ekf_update {pe} instructions (inclusive); lqr.schedule "
+        f"{'on: its lookup is in every traced control tick' if w['lqr_schedule'] else 'off in this build: no gain lookup on the path'}")
 
 
 # ------------------------------------------------------------- attitude part (speed-core)
@@ -322,6 +535,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="build/bench.json")
     ap.add_argument("--estimator", default=None, help="attitude estimator to trace: qkf | thesis "
                     "(default: the config's [fusion] estimator)")
+    ap.add_argument("--no-worst", action="store_true", help="skip the whole-run traces of the "
+                    "worst-case control step (about a minute)")
     args = ap.parse_args(argv)
     global ESTIMATOR
     ESTIMATOR = args.estimator
@@ -339,6 +554,7 @@ def main(argv: list[str] | None = None) -> int:
         st = systick_run(Path(args.elf), tmp, args.qemu)
         log(f"bench: instruction trace of the first {args.trace_steps} steps (-singlestep -d exec)")
         tr = trace_run(Path(args.elf), tmp, args.qemu, args.trace_steps)
+        worst = None if args.no_worst else worst_case(Path(args.elf), tmp, args.qemu)
     fusion = tr["fusion_mean"]
     control = tr["control_tick_mean"] - fusion
     res["fusion_step"] = {"instructions": round(fusion, 1), "min": tr["fusion_min"],
@@ -351,6 +567,8 @@ def main(argv: list[str] | None = None) -> int:
                            "systick_control_tick_mean": round(st["control_tick_mean"], 1),
                            "systick_control_tick_max": st["control_tick_max"],
                            "systick_control_part": round(st["control_tick_mean"] - st["fusion_mean"], 1)}
+    if worst is not None:
+        res["control_step_worst"] = worst
     res["breakdown_fusion_tick"] = tr["breakdown_fusion_tick"]
     res["breakdown_control_part"] = tr["breakdown_control_part"]
     res["calls_fusion_tick"] = tr["calls_fusion_tick"]
@@ -368,6 +586,8 @@ def main(argv: list[str] | None = None) -> int:
     res["targets"] = TARGETS
     res["pass"] = {"fusion_step": fusion < TARGETS["fusion_step_instructions"],
                    "control_step": control < TARGETS["control_step_instructions"],
+                   **({} if worst is None else {"control_step_worst": worst["instructions"] <
+                                                TARGETS["control_step_instructions"]}),
                    "flash": img["flash_bytes"] < TARGETS["flash_bytes"],
                    "ram": img["ram_bytes"] < TARGETS["ram_bytes"],
                    "stack": res["stack"]["total_worst_bytes"] <= (res["stack"]["reserved_bytes"] or 0)}
@@ -383,6 +603,8 @@ def main(argv: list[str] | None = None) -> int:
     log(f"control step (10 Hz): {control:8.1f} instructions on top of fusion (control tick "
         f"{tr['control_tick_mean']:.0f}, max {tr['control_tick_max']})  target < 2000: "
         f"{ok('control_step')}")
+    if worst is not None:
+        log_worst(worst, ok("control_step_worst"))
     log("  fusion tick, top functions: " + ", ".join(
         f"{d['function']} {d['instructions_per_step']:.0f}" for d in tr["breakdown_fusion_tick"][:8]))
     log("  fusion tick by call from app_step (inclusive): " + ", ".join(

@@ -387,6 +387,38 @@ def test_slip_with_rest_updates_is_bit_identical_on_the_emulated_m4(tmp_path):
     assert np.array_equal(out["pose_ekf"], res.rec["pose_ekf"].astype(np.float32))
 
 
+def test_bench_labels_each_control_tick_with_the_filters_path(design):
+    """bench/bench_firmware.py's worst-case table reads each control tick's path from the host
+    core stepped record by record: on the slip set, the rest-update ticks are the filter's own
+    count, the magnetometer updates fall every mag_steps control steps, the events open and close
+    as often as the core counts them, and the stepped outputs are app_run's over the whole run."""
+    sys.path.insert(0, str(ROOT / "bench"))
+    sys.path.insert(0, str(ROOT))
+    import bench_firmware as bf
+    from tests.firmware_helpers import qemu_compare as qc
+
+    res = sim("slip", seed=2)
+    recs = np.zeros(len(res.imu), qc.RECORD)
+    recs["imu"], recs["enc"], recs["truth"] = res.imu, res.enc, res.truth
+    tid = qc.trajectory_ids()["l-curves"]
+    fb, ct = qc.FEEDBACK["ekf"], qc.CONTROLLER["lqr"]
+    out, paths = bf.host_paths(recs, fb, ct, tid, qc.DEFAULT)
+    assert out == qc.host_outputs(recs, fb, ct, tid)
+    ctrl = [k for k, p in enumerate(paths) if p is not None]
+    assert ctrl == list(np.nonzero(res.rec["control_ran"])[0])
+    rest = [k for k in ctrl if "rest update" in paths[k]]
+    _, e = replay_c(res)
+    assert len(rest) == e.n_rest > 0
+    mag = [i for i, k in enumerate(ctrl) if "magnetometer update" in paths[k]]
+    assert mag == list(range(design.mag_steps - 1, len(ctrl), design.mag_steps))
+    opens = sum("event opens" in paths[k] for k in ctrl)
+    closes = sum("event closes" in paths[k] for k in ctrl)
+    assert closes == int(res.rec["ekf_events"][-1]) > 0
+    assert opens - closes == int(res.rec["ekf_event"][-1])
+    # rest updates only while an event holds the wheels back
+    assert all(paths[k].startswith(("event step", "event opens")) for k in rest)
+
+
 def test_thesis_feedbacks_do_not_depend_on_the_filter():
     """Changing every EKF figure leaves an AGM run bit-identical except the EKF's own fields."""
     from host.core import params as P

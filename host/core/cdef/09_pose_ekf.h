@@ -14,6 +14,7 @@ typedef struct {
 typedef struct { uint32_t start_tick; uint32_t end_tick; float disp_m[2]; } pose_ekf_event_t;
 typedef struct {
     pose_ekf_params_t prm; float x[...]; float P[...]; uint8_t event; float d2;
+    uint16_t mag_run; uint16_t suspect_run;     /* the paths of an update (bench_firmware.py) */
     uint32_t n_events; uint32_t n_rest; pose_ekf_event_t last; ...;
 } pose_ekf_t;
 void pose_ekf_default_params(pose_ekf_params_t *prm);
