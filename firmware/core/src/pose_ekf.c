@@ -154,28 +154,30 @@ void pose_ekf_predict(pose_ekf_t *ekf, float gyro_z_rad_s, const float accel_bod
 static int scalar_update(pose_ekf_t *ekf, int k, float y, float r)
 {
     float *P = ekf->P;
+    float *xv = &ekf->x[VX];
     float pk[M], kk[M], s, inv, v;
-    int i;
     s = P[k * M + k] + r;
     if (!(s > 0.0f)) {
         return -1;
     }
     inv = 1.0f / s;
-    for (i = 0; i < M; i++) {
-        pk[i] = P[i * M + k];
-        kk[i] = pk[i] * inv;
-        ekf->x[VX + i] += kk[i] * y;
-    }
-    /* P -= K pk', upper triangle written out (M = 7) and mirrored */
+    /* written out (M = 7), as below: the column and the gain stay in registers (a loop kept them
+     * on the stack, about 80 instructions of the control step's worst case, bench_firmware.py) */
+#define SK(i) pk[i] = P[(i) * M + k]; kk[i] = pk[i] * inv; xv[i] += kk[i] * y
+    SK(0); SK(1); SK(2); SK(3); SK(4); SK(5); SK(6);
+#undef SK
+    /* P -= K pk', upper triangle written out (M = 7) and mirrored (the diagonal stored once) */
+#define SD(i) P[(i) * M + (i)] -= kk[i] * pk[i]
 #define SU(i, j) v = P[(i) * M + (j)] - kk[i] * pk[j]; P[(i) * M + (j)] = v; P[(j) * M + (i)] = v
-    SU(0, 0); SU(0, 1); SU(0, 2); SU(0, 3); SU(0, 4); SU(0, 5); SU(0, 6);
-    SU(1, 1); SU(1, 2); SU(1, 3); SU(1, 4); SU(1, 5); SU(1, 6);
-    SU(2, 2); SU(2, 3); SU(2, 4); SU(2, 5); SU(2, 6);
-    SU(3, 3); SU(3, 4); SU(3, 5); SU(3, 6);
-    SU(4, 4); SU(4, 5); SU(4, 6);
-    SU(5, 5); SU(5, 6);
-    SU(6, 6);
+    SD(0); SU(0, 1); SU(0, 2); SU(0, 3); SU(0, 4); SU(0, 5); SU(0, 6);
+    SD(1); SU(1, 2); SU(1, 3); SU(1, 4); SU(1, 5); SU(1, 6);
+    SD(2); SU(2, 3); SU(2, 4); SU(2, 5); SU(2, 6);
+    SD(3); SU(3, 4); SU(3, 5); SU(3, 6);
+    SD(4); SU(4, 5); SU(4, 6);
+    SD(5); SU(5, 6);
+    SD(6);
 #undef SU
+#undef SD
     return 0;
 }
 
@@ -294,7 +296,6 @@ static int wheel_update(pose_ekf_t *ekf, float v, float s, float c, float r_v, f
     float *P = ekf->P;
     float vxm, vym, vf, vlat;
     float PHt[M][3], S[6], Si[9], y[3], det;
-    int i;
 
     vxm = ekf->sum_v[0] * inv_n;
     vym = ekf->sum_v[1] * inv_n;
@@ -303,13 +304,15 @@ static int wheel_update(pose_ekf_t *ekf, float v, float s, float c, float r_v, f
     y[0] = v - vf;
     y[1] = fw_wrap_pi(ekf->phi_w - x[PHI] - x[DW]);
     y[2] = -vlat;
-    /* H rows: [c, s, vlat, 0 ...], [0, 0, 1, 0, 0, 0, 1], [-s, c, -vf, 0 ...] */
-    for (i = 0; i < M; i++) {
-        const float *r = &P[i * M];
-        PHt[i][0] = c * r[CVX] + s * r[CVY] + vlat * r[CPHI];
-        PHt[i][1] = r[CPHI] + r[CD];
-        PHt[i][2] = c * r[CVY] - s * r[CVX] - vf * r[CPHI];
-    }
+    /* H rows: [c, s, vlat, 0 ...], [0, 0, 1, 0, 0, 0, 1], [-s, c, -vf, 0 ...]. This and the
+     * products below are written out for M = 7 (loops kept them on the stack and reloaded the
+     * flags: about 150 instructions of the control step's worst case, bench_firmware.py); the
+     * arithmetic and its order are the loops' (bit-identical). */
+#define PH(i) PHt[i][0] = c * P[(i) * M + CVX] + s * P[(i) * M + CVY] + vlat * P[(i) * M + CPHI]; \
+              PHt[i][1] = P[(i) * M + CPHI] + P[(i) * M + CD]; \
+              PHt[i][2] = c * P[(i) * M + CVY] - s * P[(i) * M + CVX] - vf * P[(i) * M + CPHI]
+    PH(0); PH(1); PH(2); PH(3); PH(4); PH(5); PH(6);
+#undef PH
     S[0] = c * PHt[CVX][0] + s * PHt[CVY][0] + vlat * PHt[CPHI][0] + r_v;
     S[1] = PHt[CPHI][0] + PHt[CD][0];
     S[2] = c * PHt[CVX][2] + s * PHt[CVY][2] + vlat * PHt[CPHI][2];
@@ -342,35 +345,37 @@ static int wheel_update(pose_ekf_t *ekf, float v, float s, float c, float r_v, f
             }
             return 0;
         }
-        for (i = 0; i < M; i++) {
-            const float dx = PHt[i][0] * t0 + PHt[i][1] * t1 + PHt[i][2] * t2;
-            x[VX + i] += dx;
-            if (i <= CVY) {
-                /* the step's mean velocity moves with the state's: so does its displacement */
-                x[PX + i] += dx * dt_s;
-                ekf->undo[i] = ekf->quiet ? 0.0f : ekf->undo[i] + dx;
-            }
-        }
+        const int quiet = ekf->quiet;
+        float dx;
+        /* the step's mean velocity moves with the state's: so does its displacement */
+#define XV(i) dx = PHt[i][0] * t0 + PHt[i][1] * t1 + PHt[i][2] * t2; x[VX + (i)] += dx; \
+              x[PX + (i)] += dx * dt_s; ekf->undo[i] = quiet ? 0.0f : ekf->undo[i] + dx
+#define XS(i) x[VX + (i)] += PHt[i][0] * t0 + PHt[i][1] * t1 + PHt[i][2] * t2
+        XV(0); XV(1); XS(2); XS(3); XS(4); XS(5); XS(6);
+#undef XV
+#undef XS
     }
     {
         float K[M][3], v2;
-        for (i = 0; i < M; i++) {
-            K[i][0] = PHt[i][0] * Si[0] + PHt[i][1] * Si[3] + PHt[i][2] * Si[6];
-            K[i][1] = PHt[i][0] * Si[1] + PHt[i][1] * Si[4] + PHt[i][2] * Si[7];
-            K[i][2] = PHt[i][0] * Si[2] + PHt[i][1] * Si[5] + PHt[i][2] * Si[8];
-        }
-        /* P -= K PHt', upper triangle written out (M = 7) and mirrored */
+#define KR(i) K[i][0] = PHt[i][0] * Si[0] + PHt[i][1] * Si[3] + PHt[i][2] * Si[6]; \
+              K[i][1] = PHt[i][0] * Si[1] + PHt[i][1] * Si[4] + PHt[i][2] * Si[7]; \
+              K[i][2] = PHt[i][0] * Si[2] + PHt[i][1] * Si[5] + PHt[i][2] * Si[8]
+        KR(0); KR(1); KR(2); KR(3); KR(4); KR(5); KR(6);
+#undef KR
+        /* P -= K PHt', upper triangle written out (M = 7) and mirrored (the diagonal once) */
+#define WD(i) P[(i) * M + (i)] -= K[i][0] * PHt[i][0] + K[i][1] * PHt[i][1] + K[i][2] * PHt[i][2]
 #define WU(i, j) v2 = P[(i) * M + (j)] - (K[i][0] * PHt[j][0] + K[i][1] * PHt[j][1] + \
                                           K[i][2] * PHt[j][2]); \
                  P[(i) * M + (j)] = v2; P[(j) * M + (i)] = v2
-        WU(0, 0); WU(0, 1); WU(0, 2); WU(0, 3); WU(0, 4); WU(0, 5); WU(0, 6);
-        WU(1, 1); WU(1, 2); WU(1, 3); WU(1, 4); WU(1, 5); WU(1, 6);
-        WU(2, 2); WU(2, 3); WU(2, 4); WU(2, 5); WU(2, 6);
-        WU(3, 3); WU(3, 4); WU(3, 5); WU(3, 6);
-        WU(4, 4); WU(4, 5); WU(4, 6);
-        WU(5, 5); WU(5, 6);
-        WU(6, 6);
+        WD(0); WU(0, 1); WU(0, 2); WU(0, 3); WU(0, 4); WU(0, 5); WU(0, 6);
+        WD(1); WU(1, 2); WU(1, 3); WU(1, 4); WU(1, 5); WU(1, 6);
+        WD(2); WU(2, 3); WU(2, 4); WU(2, 5); WU(2, 6);
+        WD(3); WU(3, 4); WU(3, 5); WU(3, 6);
+        WD(4); WU(4, 5); WU(4, 6);
+        WD(5); WU(5, 6);
+        WD(6);
 #undef WU
+#undef WD
     }
     return 1;
 }
