@@ -34,7 +34,7 @@ source, and is turned into the per-step covariances the filter adds:
   filter would take 10 s of samples for a 7 mrad absolute heading, and a robot whose wheels hold
   the heading to 0.5 mrad would be pulled off by the field (and, with qkf, by the tilt error it
   compensates the field with while the robot accelerates: 10-90 mrad measured on far-start);
-* a chi-square gate at probability gate_probability for 3 degrees of freedom (scipy.stats.chi2)
+* a chi-square gate at probability gate_probability for 3 degrees of freedom (chi2_ppf below)
   opens a push/slip event; updates between suspect_probability and the gate are held back, and
   an event closes after end_updates in a row below suspect_probability; the event is counted
   from the last update below quiet_probability, whose later wheel corrections are undone;
@@ -56,10 +56,17 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
-from scipy.stats import chi2
 
 from . import config as cc
 from .errors import ConfigError
+
+
+def chi2_ppf(p: float, k: int) -> float:
+    """The chi-square quantile P(chi2_k <= x) = p: 2 gammaincinv(k/2, p), what scipy.stats.chi2.ppf
+    computes (chi2_gen._ppf, SciPy 1.17), without importing scipy.stats (0.7-3 s of every
+    `python -m codegen` start, -X importtime); tests/test_pose_ekf.py checks it bit for bit."""
+    from scipy.special import gammaincinv
+    return float(2.0 * gammaincinv(0.5 * k, p))
 
 KEYS = ("accel_bias_walk_m_s2_sqrt_s", "wheel_slip_std", "gate_probability",
         "suspect_probability", "quiet_probability", "still_probability", "end_updates", "max_event_s",
@@ -159,10 +166,10 @@ def design(tables: Mapping, wheel_base_m: float, dt_s: float, control_dt_s: floa
         r_head_rad2=count_m * count_m / (6.0 * wheel_base_m * wheel_base_m),
         slip_var=s_slip * s_slip, r_mag_rad2=r_mag,
         r_mag_field_rad2=dip * dip, mag_steps=mag_steps,
-        gate_chi2=float(chi2.ppf(p_gate, 3)), suspect_chi2=float(chi2.ppf(p_sus, 3)),
-        quiet_chi2=float(chi2.ppf(p_q, 3)), r_accel_m2_s4=r_acc,
-        r_rate_rad2_s2=n_g * n_g / dt_s, still_imu_chi2=float(chi2.ppf(p_still, 3)),
-        still_v_chi2=float(chi2.ppf(p_still, 2)),
+        gate_chi2=chi2_ppf(p_gate, 3), suspect_chi2=chi2_ppf(p_sus, 3),
+        quiet_chi2=chi2_ppf(p_q, 3), r_accel_m2_s4=r_acc,
+        r_rate_rad2_s2=n_g * n_g / dt_s, still_imu_chi2=chi2_ppf(p_still, 3),
+        still_v_chi2=chi2_ppf(p_still, 2),
         r_still_m2_s2=0.5 * count_m * count_m / (6.0 * control_dt_s * control_dt_s),
         half_base_m=0.5 * wheel_base_m, p0_diag=p0,
         end_updates=end, max_event_updates=max(1, max_updates), count_m=count_m)

@@ -461,6 +461,26 @@ def test_design_gate_is_the_chi_square_quantile(design):
         assert got == pytest.approx(want, rel=1e-6), name
 
 
+def test_chi2_ppf_is_scipy_stats_quantile_bit_for_bit():
+    """codegen's chi-square quantile (scipy.special, no scipy.stats import) against
+    scipy.stats.chi2.ppf itself, over probabilities the config can take and the dof used."""
+    from scipy.stats import chi2
+    rng = np.random.default_rng(3)
+    ps = np.r_[rng.uniform(0.0, 1.0, 300), 1.0 - 10.0 ** -np.arange(1, 13), 1e-6, 0.5]
+    for k in (1, 2, 3, 4, 6):
+        for p in ps:
+            assert design_mod.chi2_ppf(float(p), k) == float(chi2.ppf(p, k)), (p, k)
+
+
+def test_codegen_design_does_not_import_scipy_stats():
+    """The pose EKF's design (and so `python -m codegen`) runs without importing scipy.stats."""
+    code = ("import sys; from codegen import pose_ekf; from codegen.config import load_config; "
+            "pose_ekf.design_from_config(load_config()); print('scipy.stats' in sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "False"
+
+
 def test_bad_pose_ekf_value_names_the_key(tmp_path):
     from codegen.errors import ConfigError
     import tomlkit
