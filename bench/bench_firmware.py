@@ -383,6 +383,80 @@ def worst_case(elf: Path, tmp: Path, qemu: str) -> dict:
             "budget": TARGETS["control_step_instructions"]}
 
 
+def scheduled_elf(tmp: Path) -> Path:
+    """The replay firmware built with the gain schedule on, over (v_r, w_r) (lqr.schedule and
+    lqr.schedule_w true: the bilinear lookup, the costlier one), from headers rendered by codegen
+    from a copy of the config into tmp; the objects compiled with the commands `make -n` prints
+    for build/mps2/firmware-replay.elf, the rendered headers searched first."""
+    import shlex
+
+    import tomlkit
+    cfg = ROOT / "codegen" / "robot.toml"
+    doc = tomlkit.parse(cfg.read_text())
+    doc["lqr"]["schedule"] = True
+    doc["lqr"]["schedule_w"] = True
+    sched_cfg = tmp / "robot-sched.toml"
+    sched_cfg.write_text(tomlkit.dumps(doc))
+    gen = tmp / "gen-sched"
+    p = subprocess.run([sys.executable, "-m", "codegen", "--config", str(sched_cfg), "--out",
+                        str(gen)], cwd=ROOT, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise SystemExit(f"error: codegen of the scheduled variant failed: {p.stderr.strip()}")
+    p = subprocess.run(["make", "-n", "-B", "build/mps2/firmware-replay.elf"], cwd=ROOT,
+                       capture_output=True, text=True)
+    cmds = [shlex.split(line) for line in p.stdout.replace("\\\n", " ").splitlines()
+            if line.strip().startswith("arm-none-eabi-gcc")]
+    if p.returncode != 0 or not cmds:
+        raise SystemExit(f"error: make -n build/mps2/firmware-replay.elf: {p.stderr.strip()}")
+    out_root = tmp / "mps2-sched"
+    for cmd in cmds:
+        cmd = [a.replace("build/mps2/", f"{out_root}/") for a in cmd
+               if a not in ("-MMD", "-MP", "-fstack-usage") and not a.startswith("-fcallgraph")]
+        cmd = [x for a in cmd for x in ([f"-I{gen}", a] if a == "-Ifirmware/generated" else [a])]
+        if "-o" in cmd:
+            Path(cmd[cmd.index("-o") + 1]).parent.mkdir(parents=True, exist_ok=True)
+        p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        if p.returncode != 0:
+            raise SystemExit(f"error: building the scheduled variant: {p.stderr.strip()}")
+    elf = out_root / "firmware-replay.elf"
+    if not elf.is_file():
+        raise SystemExit("error: the scheduled variant's ELF was not linked")
+    return elf
+
+
+def schedule_case(tmp: Path, qemu: str, worst: dict) -> dict:
+    """The worst run again on the firmware with the gain schedule on: the same records (the replay
+    is open loop: the pose EKF's inputs and so its paths are the same; its outputs are checked
+    equal to the host's), the control step of each tick with the lookup in it."""
+    elf = scheduled_elf(tmp)
+    tid = qc.trajectory_ids()[WORST_SCENARIO]
+    est = qc.DEFAULT if ESTIMATOR is None else qc.estimator_id(ESTIMATOR)
+    ct = qc.CONTROLLER["lqr"]
+    name = worst["worst"]["run"]
+    fb_name, recs = next((fb, r) for n_, fb, r in worst_inputs() if n_ == name)
+    fb = qc.FEEDBACK[fb_name]
+    fin, fout = tmp / "sin.bin", tmp / "sout.bin"
+    qc.write_input(fin, recs, fb, ct, tid, estimator=est)
+    log(f"bench: the same with the gain schedule on (lqr.schedule, schedule_w): {name}")
+    counts, _, per_call, out = trace_steps(elf, fin, fout, len(recs), tmp, qemu)
+    host, paths = host_paths(recs, fb, ct, tid, est)
+    from host.core.app import OUTPUT_DTYPE
+    hout = np.frombuffer(host, OUTPUT_DTYPE)
+    if not np.array_equal(hout["pose_ekf"].view(np.uint32), out["pose_ekf"].view(np.uint32)):
+        raise SystemExit("error: the scheduled variant's pose EKF differs from the host's")
+    ctrl = out["control_ran"].astype(bool)
+    fusion_calls = set().union(*(per_call[k] for k in np.nonzero(~ctrl)[0]))
+    self_fusion = float(np.mean([per_call[k]["app_step (self)"] for k in np.nonzero(~ctrl)[0]]))
+    parts = {int(k): sum(v for f, v in per_call[k].items() if f not in fusion_calls)
+             + per_call[k]["app_step (self)"] - self_fusion for k in np.nonzero(ctrl)[0]}
+    k = max(parts, key=parts.get)
+    lookup = [per_call[j].get("control_step", 0) for j in parts]
+    return {"lqr_schedule": True, "lqr_schedule_w": True, "run": name,
+            "instructions": round(parts[k], 1), "path": paths[k], "tick": k,
+            "mean": round(float(np.mean(list(parts.values()))), 1),
+            "control_step_call_mean": round(float(np.mean(lookup)), 1)}
+
+
 def log_worst(w: dict, ok: str) -> None:
     log(f"control step, worst case: {w['instructions']:8.1f} instructions on top of fusion "
         f"({w['path']}; {w['worst']['run']}, tick {w['worst']['tick']}; that tick less the mean "
@@ -395,6 +469,11 @@ def log_worst(w: dict, ok: str) -> None:
                if d["function"] == "pose_ekf_update"), 0)
     log(f"  worst tick: pose_ekf_update {pe} instructions (inclusive); lqr.schedule "
         f"{'on: its lookup is in every traced control tick' if w['lqr_schedule'] else 'off in this build: no gain lookup on the path'}")
+    sc = w.get("schedule_on")
+    if sc:
+        log(f"  with the gain schedule on (lqr.schedule + schedule_w, bilinear lookup; a variant "
+            f"build, {sc['run']}): worst {sc['instructions']:.1f} ({sc['path']}), mean "
+            f"{sc['mean']:.1f}; control_step {sc['control_step_call_mean']:.0f} per tick")
 
 
 # ------------------------------------------------------------- attitude part (speed-core)
@@ -537,6 +616,8 @@ def main(argv: list[str] | None = None) -> int:
                     "(default: the config's [fusion] estimator)")
     ap.add_argument("--no-worst", action="store_true", help="skip the whole-run traces of the "
                     "worst-case control step (about a minute)")
+    ap.add_argument("--no-schedule", action="store_true", help="skip the worst run on a "
+                    "variant build with the gain schedule on (when the config has it off)")
     args = ap.parse_args(argv)
     global ESTIMATOR
     ESTIMATOR = args.estimator
@@ -555,6 +636,8 @@ def main(argv: list[str] | None = None) -> int:
         log(f"bench: instruction trace of the first {args.trace_steps} steps (-singlestep -d exec)")
         tr = trace_run(Path(args.elf), tmp, args.qemu, args.trace_steps)
         worst = None if args.no_worst else worst_case(Path(args.elf), tmp, args.qemu)
+        if worst is not None and not worst["lqr_schedule"] and not args.no_schedule:
+            worst["schedule_on"] = schedule_case(tmp, args.qemu, worst)
     fusion = tr["fusion_mean"]
     control = tr["control_tick_mean"] - fusion
     res["fusion_step"] = {"instructions": round(fusion, 1), "min": tr["fusion_min"],
