@@ -366,6 +366,8 @@ def worst_case(elf: Path, tmp: Path, qemu: str) -> dict:
                      "control_part_mean": round(float(np.mean(run_parts)), 1),
                      "control_part_max": round(float(np.max(run_parts)), 1),
                      "tick_minus_mean_fusion_max": round(float(counts[ctrl].max()) - fusion, 1),
+                     "control_step_call_mean": round(float(np.mean(
+                         [per_call[k].get("control_step", 0) for k in np.nonzero(ctrl)[0]])), 1),
                      "paths": dict(run_paths)})
     allp = [v for vs in by_path.values() for v in vs]
     table = [{"path": p, "ticks": len(v), "mean": round(float(np.mean(v)), 1),
@@ -454,7 +456,9 @@ def schedule_case(tmp: Path, qemu: str, worst: dict) -> dict:
     return {"lqr_schedule": True, "lqr_schedule_w": True, "run": name,
             "instructions": round(parts[k], 1), "path": paths[k], "tick": k,
             "mean": round(float(np.mean(list(parts.values()))), 1),
-            "control_step_call_mean": round(float(np.mean(lookup)), 1)}
+            "control_step_call_mean": round(float(np.mean(lookup)), 1),
+            "control_step_call_mean_fixed": next(r["control_step_call_mean"]
+                                                 for r in worst["runs"] if r["run"] == name)}
 
 
 def log_worst(w: dict, ok: str) -> None:
@@ -473,7 +477,8 @@ def log_worst(w: dict, ok: str) -> None:
     if sc:
         log(f"  with the gain schedule on (lqr.schedule + schedule_w, bilinear lookup; a variant "
             f"build, {sc['run']}): worst {sc['instructions']:.1f} ({sc['path']}), mean "
-            f"{sc['mean']:.1f}; control_step {sc['control_step_call_mean']:.0f} per tick")
+            f"{sc['mean']:.1f}; control_step (inclusive) {sc['control_step_call_mean']:.0f} per "
+            f"tick, {sc['control_step_call_mean_fixed']:.0f} with the fixed gain")
 
 
 # ------------------------------------------------------------- attitude part (speed-core)
