@@ -385,21 +385,22 @@ def worst_case(elf: Path, tmp: Path, qemu: str) -> dict:
             "budget": TARGETS["control_step_instructions"]}
 
 
-def scheduled_elf(tmp: Path) -> Path:
-    """The replay firmware built with the gain schedule on, over (v_r, w_r) (lqr.schedule and
-    lqr.schedule_w true: the bilinear lookup, the costlier one), from headers rendered by codegen
-    from a copy of the config into tmp; the objects compiled with the commands `make -n` prints
-    for build/mps2/firmware-replay.elf, the rendered headers searched first."""
+def scheduled_elf(tmp: Path, schedule_w: bool) -> Path:
+    """The replay firmware built with the gain schedule on (lqr.schedule; schedule_w: over
+    (v_r, w_r), the bilinear lookup, else over v_r only, the config's table), from headers
+    rendered by codegen from a copy of the config into tmp; the objects compiled with the
+    commands `make -n` prints for build/mps2/firmware-replay.elf, the rendered headers first."""
     import shlex
 
     import tomlkit
     cfg = ROOT / "codegen" / "robot.toml"
     doc = tomlkit.parse(cfg.read_text())
     doc["lqr"]["schedule"] = True
-    doc["lqr"]["schedule_w"] = True
-    sched_cfg = tmp / "robot-sched.toml"
+    doc["lqr"]["schedule_w"] = schedule_w
+    tag = "sched-w" if schedule_w else "sched"
+    sched_cfg = tmp / f"robot-{tag}.toml"
     sched_cfg.write_text(tomlkit.dumps(doc))
-    gen = tmp / "gen-sched"
+    gen = tmp / f"gen-{tag}"
     p = subprocess.run([sys.executable, "-m", "codegen", "--config", str(sched_cfg), "--out",
                         str(gen)], cwd=ROOT, capture_output=True, text=True)
     if p.returncode != 0:
@@ -410,7 +411,7 @@ def scheduled_elf(tmp: Path) -> Path:
             if line.strip().startswith("arm-none-eabi-gcc")]
     if p.returncode != 0 or not cmds:
         raise SystemExit(f"error: make -n build/mps2/firmware-replay.elf: {p.stderr.strip()}")
-    out_root = tmp / "mps2-sched"
+    out_root = tmp / f"mps2-{tag}"
     for cmd in cmds:
         cmd = [a.replace("build/mps2/", f"{out_root}/") for a in cmd
                if a not in ("-MMD", "-MP", "-fstack-usage") and not a.startswith("-fcallgraph")]
@@ -426,11 +427,11 @@ def scheduled_elf(tmp: Path) -> Path:
     return elf
 
 
-def schedule_case(tmp: Path, qemu: str, worst: dict) -> dict:
+def schedule_case(tmp: Path, qemu: str, worst: dict, schedule_w: bool) -> dict:
     """The worst run again on the firmware with the gain schedule on: the same records (the replay
     is open loop: the pose EKF's inputs and so its paths are the same; its outputs are checked
     equal to the host's), the control step of each tick with the lookup in it."""
-    elf = scheduled_elf(tmp)
+    elf = scheduled_elf(tmp, schedule_w)
     tid = qc.trajectory_ids()[WORST_SCENARIO]
     est = qc.DEFAULT if ESTIMATOR is None else qc.estimator_id(ESTIMATOR)
     ct = qc.CONTROLLER["lqr"]
@@ -439,7 +440,8 @@ def schedule_case(tmp: Path, qemu: str, worst: dict) -> dict:
     fb = qc.FEEDBACK[fb_name]
     fin, fout = tmp / "sin.bin", tmp / "sout.bin"
     qc.write_input(fin, recs, fb, ct, tid, estimator=est)
-    log(f"bench: the same with the gain schedule on (lqr.schedule, schedule_w): {name}")
+    log(f"bench: the same with the gain schedule on (lqr.schedule"
+        f"{', schedule_w' if schedule_w else ', over v_r'}): {name}")
     counts, _, per_call, out = trace_steps(elf, fin, fout, len(recs), tmp, qemu)
     host, paths = host_paths(recs, fb, ct, tid, est)
     from host.core.app import OUTPUT_DTYPE
@@ -453,7 +455,7 @@ def schedule_case(tmp: Path, qemu: str, worst: dict) -> dict:
              + per_call[k]["app_step (self)"] - self_fusion for k in np.nonzero(ctrl)[0]}
     k = max(parts, key=parts.get)
     lookup = [per_call[j].get("control_step", 0) for j in parts]
-    return {"lqr_schedule": True, "lqr_schedule_w": True, "run": name,
+    return {"lqr_schedule": True, "lqr_schedule_w": schedule_w, "run": name,
             "instructions": round(parts[k], 1), "path": paths[k], "tick": k,
             "mean": round(float(np.mean(list(parts.values()))), 1),
             "control_step_call_mean": round(float(np.mean(lookup)), 1),
@@ -473,9 +475,10 @@ def log_worst(w: dict, ok: str) -> None:
                if d["function"] == "pose_ekf_update"), 0)
     log(f"  worst tick: pose_ekf_update {pe} instructions (inclusive); lqr.schedule "
         f"{'on: its lookup is in every traced control tick' if w['lqr_schedule'] else 'off in this build: no gain lookup on the path'}")
-    sc = w.get("schedule_on")
-    if sc:
-        log(f"  with the gain schedule on (lqr.schedule + schedule_w, bilinear lookup; a variant "
+    for sc in w.get("schedule_on", []):
+        kind = ("lqr.schedule + schedule_w, bilinear lookup" if sc["lqr_schedule_w"]
+                else "lqr.schedule over v_r")
+        log(f"  with the gain schedule on ({kind}; a variant "
             f"build, {sc['run']}): worst {sc['instructions']:.1f} ({sc['path']}), mean "
             f"{sc['mean']:.1f}; control_step (inclusive) {sc['control_step_call_mean']:.0f} per "
             f"tick, {sc['control_step_call_mean_fixed']:.0f} with the fixed gain")
@@ -642,7 +645,8 @@ def main(argv: list[str] | None = None) -> int:
         tr = trace_run(Path(args.elf), tmp, args.qemu, args.trace_steps)
         worst = None if args.no_worst else worst_case(Path(args.elf), tmp, args.qemu)
         if worst is not None and not worst["lqr_schedule"] and not args.no_schedule:
-            worst["schedule_on"] = schedule_case(tmp, args.qemu, worst)
+            worst["schedule_on"] = [schedule_case(tmp, args.qemu, worst, sw)
+                                    for sw in (False, True)]
     fusion = tr["fusion_mean"]
     control = tr["control_tick_mean"] - fusion
     res["fusion_step"] = {"instructions": round(fusion, 1), "min": tr["fusion_min"],
