@@ -74,7 +74,11 @@ def cmd_generate(args: argparse.Namespace) -> int:
             raise CodegenError(f"{cfg.source_name}: the design cannot be written as C: "
                                f"{exc}") from None
     if args.json:                       # the same checks as rendering: --json renders too
-        json.dump(design_json(design), sys.stdout, indent=2, allow_nan=False)
+        from .lqr import schedule_json
+        payload = design_json(design)
+        # the gain table the core interpolates with lqr.schedule (grid, gains, design)
+        payload["lqr_schedule"] = schedule_json(design.lqr_schedule)
+        json.dump(payload, sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
         return 0
     out = Path(args.out) if args.out else _default_out()

@@ -316,6 +316,8 @@ RANGES: dict[str, Range] = {
     "lqr.v_r_m_s": Range(-5.0, 5.0, "m/s", "operating-point speed"),
     "lqr.w_r_rad_s": Range(-20.0, 20.0, "rad/s", "operating-point turn rate"),
     "lqr.schedule_v_min_m_s": Range(1e-3, 5.0, "m/s", "lowest speed of the gain schedule"),
+    "lqr.schedule_drive_lag_s": Range(0.0, 10.0, "s",
+                                      "the schedule design's wheel-speed lag (0: none)"),
     "klancar.zeta": Range(0.01, 10.0, "", "damping ratio"),
     "klancar.g": Range(0.001, 1e4, "", "gain g of (3.16)"),
     "yaw_kf.q": _VAR, "yaw_kf.r": _VAR_MEAS, "yaw_kf.p0_diag[i]": _VAR,
@@ -447,6 +449,15 @@ class LqrCfg:
     # false: every w_r column holds the w_r = 0 design of its v_r (schedule over speed only);
     # true: each grid point designed at its own (v_r, w_r) (the LTI model of an endless arc)
     schedule_w: bool = False
+    # weights of the schedule above v_r_m_s: "none" = Q at every speed, "distance" = Q (v_r /
+    # v_r_m_s)^2 (the same loop per metre of path at every speed; codegen/lqr.py LqrSchedule)
+    schedule_scale: str = "none"
+    # the design's model of the wheel-speed lag (s): > 0 designs the gains above v_r_m_s on the
+    # sampled model with that first-order lag (lqr.lag_aware_gain); 0 = the plain LQR
+    schedule_drive_lag_s: float = 0.0
+
+
+SCHEDULE_SCALES = ("none", "distance")
 
 
 @dataclass(frozen=True)
@@ -592,7 +603,8 @@ def _limits(data: Mapping) -> LimitsCfg:
 def _lqr(data: Mapping) -> LqrCfg:
     t = require_table(data, "lqr")
     reject_unknown(t, ("q_diag", "r_diag", "v_r_m_s", "w_r_rad_s", "discrete", "schedule",
-                       "schedule_v_min_m_s", "schedule_v_points", "schedule_w_points", "schedule_w"),
+                       "schedule_v_min_m_s", "schedule_v_points", "schedule_w_points", "schedule_w",
+                       "schedule_scale", "schedule_drive_lag_s"),
                    "lqr")
     q = require_number_list(t, "q_diag", "lqr", length=3)
     for i, v in enumerate(q):
@@ -621,7 +633,11 @@ def _lqr(data: Mapping) -> LqrCfg:
                                                  maximum=32)
                                      if "schedule_w_points" in t else 9),
                   schedule_w=(require_bool(t, "schedule_w", "lqr") if "schedule_w" in t
-                              else False))
+                              else False),
+                  schedule_scale=(require_string(t, "schedule_scale", "lqr", SCHEDULE_SCALES)
+                                  if "schedule_scale" in t else "none"),
+                  schedule_drive_lag_s=(_ranged(t, "schedule_drive_lag_s", "lqr")
+                                        if "schedule_drive_lag_s" in t else 0.0))
 
 
 def _klancar(data: Mapping) -> KlancarCfg:

@@ -184,16 +184,31 @@ class LqrSchedule:
     over_w: lqr.schedule_w.
 
     What is scheduled. With over_w false (the default) the table has one column (w_rad_s =
-    [0], nw = 1), the designs at (v_r, 0): the schedule follows the speed only, which keeps
-    the lateral loop of the fixed design (Q, R of [lqr]) at each speed: K_y = sqrt(alpha_y /
-    r_w), K_phi = sqrt(2 K_y v_r), damping 1/sqrt(2) at every v_r, where the fixed gain's damping falls from 0.71 at 0.1 m/s
-    to 0.41 at 0.3 m/s. With over_w true each point is designed at its own w_r: the LTI model
-    (3.5) of a reference that turns at w_r forever, for which the LQR corrects the lateral
-    error through the speed (|K[0, 1]| about 4-6 for |w_r| >= 0.1 rad/s) and lets the frame's
-    rotation turn it into along-track error. That pays off only after about a quarter turn of
-    the reference (pi / (2 |w_r|): 16 s at 0.1 rad/s), longer than the arcs between the sign
-    changes of the test trajectories, and its speed corrections saturate at v_max (0.1 m/s of
-    headroom at 0.3 m/s): measured worse than the fixed gain on every S-curve (README).
+    [0], nw = 1), the designs at (v_r, 0): the schedule follows the speed only. Two things
+    change with the speed above the fixed design's v_r_m_s (below it every point is the plain
+    LQR of [lqr]'s Q, R, the fixed gain at v_r_m_s):
+
+    1. schedule_scale = "distance": Q(v_r) = (v_r / v_r_m_s)^2 Q. For w_r = 0, A(s v) = s A(v);
+       with R fixed, Q -> s^2 Q gives P -> s P and K(s v) = s K(v): the closed loop of the
+       thesis's weights (tuned at 0.1 m/s) per metre of path, at every speed; the lateral
+       loop keeps the damping 1/sqrt(2) of the fixed design. With the same Q at every speed
+       ("none") the gains grow only as sqrt(v_r) and the loop per metre gets slower.
+    2. schedule_drive_lag_s > 0: the wheels reach a commanded speed with a first-order lag
+       (sim.wheels.tau_s simulates 0.2 s), and the core commands at 10 Hz. The continuous LQR
+       of the scaled weights ignores both; in that loop its damping falls to 0.09 at 0.4 m/s
+       (the fixed gain's to 0.12; at 0.1 m/s it is 0.69). Each point above v_r_m_s is
+       therefore the static 2x3 gain that minimises the same LQ cost on the ZOH-sampled model
+       with the lag (:func:`lag_aware_gain`, started from the LQR gain): damping 0.28-0.69 over
+       the grid (0.19-0.69 over (v_r, w_r)), at lateral gains about half the lag-free ones
+       (13.3 instead of 28.3 at 0.4 m/s: the lag cannot be hurried).
+
+    With over_w true each point is designed at its own w_r, with the same two steps: the LTI
+    model (3.5) of a reference that turns at w_r forever, for which the LQR corrects the
+    lateral error through the speed (|K[0, 1]| about 4-7 at |w_r| >= 0.2 rad/s) and lets the
+    frame's rotation turn it into along-track error. That pays off only after about a quarter
+    turn of the reference (pi / (2 |w_r|): 16 s at 0.1 rad/s), longer than the arcs between
+    the sign changes of the test trajectories, and its speed corrections saturate at v_max
+    (0.1 m/s of headroom at 0.3 m/s): see the report's verdict (README).
 
     Consistency with the fixed design: with schedule_v_min_m_s = lqr.v_r_m_s (0.1 m/s) and
     lqr.w_r_rad_s = 0, the first row is the fixed gain, so at and below the thesis's speed
@@ -213,6 +228,8 @@ class LqrSchedule:
     K: np.ndarray
     discrete: bool
     over_w: bool = False
+    scale: str = "none"
+    drive_lag_s: float = 0.0
 
     @property
     def inv_dv(self) -> float:
@@ -249,13 +266,120 @@ def _fast_gain(v_r: float, w_r: float, Q: np.ndarray, R: np.ndarray, discrete: b
     return clean_roundoff(K)
 
 
+# ------------------------------------------------------------------ drive-lag-aware static gain
+GAIN_DIGITS = 6         # significant digits of a lag-aware gain: a stable, readable header
+
+
+def lagged_model(v_r: float, w_r: float, lag_s: float, dt_s: float
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The error model (3.5) behind a first-order drive lag, ZOH-sampled at dt_s.
+
+    State z = [e (3), d (2)], d = [dv, dw] the speed deviations the wheels actually deliver,
+    lagging the commanded u' = K e by lag_s: de/dt = A e - B d, dd/dt = (u' - d) / lag_s, i.e.
+    F = [[A, -B], [0, -I/lag]], G = [[0], [I/lag]]. Returns (Fd, Gd, C) with C = [I3, 0] the
+    part the controller sees (it feeds back e only: a static output feedback u' = K C z)."""
+    import scipy.linalg as sl
+
+    A, B = error_model(v_r, w_r)
+    F = np.block([[A, -B], [np.zeros((2, 3)), -np.eye(2) / lag_s]])
+    G = np.vstack([np.zeros((3, 2)), np.eye(2) / lag_s])
+    M = sl.expm(np.block([[F, G], [np.zeros((2, 7))]]) * dt_s)
+    C = np.hstack([np.eye(3), np.zeros((3, 2))])
+    return M[:5, :5], M[:5, 5:], C
+
+
+def lagged_cost(K: np.ndarray, Fd: np.ndarray, Gd: np.ndarray, C: np.ndarray, Q: np.ndarray,
+                R: np.ndarray, dt_s: float) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """LQ cost of u' = K C z on the sampled lagged model: J = trace(P X0), X0 = C^T C (a unit
+    initial tracking error, the lag states at rest), P the cost-to-go of the per-step cost
+    dt (e^T Q e + u'^T R u'). Returns (J, gradient dJ/dK, P, L) with L the state
+    correlation (L = Acl L Acl^T + X0); J = inf when the loop is not stable."""
+    import scipy.linalg as sl
+
+    Acl = Fd + Gd @ K @ C
+    if not np.max(np.abs(np.linalg.eigvals(Acl))) < 1.0:
+        return float("inf"), np.full_like(K, np.nan), None, None
+    Qz = C.T @ Q @ C * dt_s
+    Rd = R * dt_s
+    P = sl.solve_discrete_lyapunov(Acl.T, Qz + C.T @ K.T @ Rd @ K @ C)
+    L = sl.solve_discrete_lyapunov(Acl, C.T @ C)
+    grad = 2.0 * (Rd @ K @ C @ L @ C.T + Gd.T @ P @ Acl @ L @ C.T)
+    return float(np.trace(P @ C.T @ C)), grad, P, L
+
+
+def lag_aware_gain(v_r: float, w_r: float, Q: np.ndarray, R: np.ndarray, lag_s: float,
+                   dt_s: float, K0, *, tol: float = 1e-8,
+                   max_iter: int = 500) -> np.ndarray:
+    """The 2x3 static gain minimising :func:`lagged_cost` (static output feedback LQR: the
+    controller feeds back e, not the lag states), from the first stabilising start of K0 (one
+    2x3 gain or a sequence of them, tried in order).
+
+    Deterministic: the Anderson-Moore iteration (stationarity of J solved for K with P and L
+    frozen, K+ = -(Rd + Gd^T P Gd)^-1 Gd^T P Fd L C^T (C L C^T)^-1) used as a direction
+    K+ - K, which is a descent direction (<grad, K+ - K> = -2 tr(D^T M D N), M, N > 0; Makila &
+    Toivonen 1987), with an Armijo backtracking step that keeps the loop stable. Stops when the
+    gradient is below tol relative to the cost or a step no longer lowers it. The gain is rounded to GAIN_DIGITS significant
+    digits, so the rendered header does not depend on the last bits of LAPACK."""
+    Fd, Gd, C = lagged_model(v_r, w_r, lag_s, dt_s)
+    Rd = R * dt_s
+    starts = [K0] if np.ndim(K0) == 2 else list(K0)
+    for K in starts:
+        K = np.array(K, float)
+        J, grad, P, L = lagged_cost(K, Fd, Gd, C, Q, R, dt_s)
+        if np.isfinite(J):
+            break
+    else:
+        raise ConfigError("lqr.schedule_drive_lag_s", f"the LQR gain at (v_r, w_r) = "
+                          f"({v_r:g}, {w_r:g}) does not stabilise the loop with a "
+                          f"{lag_s:g} s drive lag sampled at {dt_s:g} s, so no lag-aware gain "
+                          "can start from it; use a smaller lag or control period")
+    for _ in range(max_iter):
+        if np.linalg.norm(grad) <= tol * max(J, 1e-300):
+            break
+        CLC = C @ L @ C.T
+        K_am = -np.linalg.solve(Rd + Gd.T @ P @ Gd, Gd.T @ P @ Fd @ L @ C.T) @ np.linalg.inv(CLC)
+        D = K_am - K
+        slope = float(np.sum(grad * D))         # < 0: a descent direction
+        step = 1.0
+        while step > 1e-12:
+            J1, g1, P1, L1 = lagged_cost(K + step * D, Fd, Gd, C, Q, R, dt_s)
+            if J1 <= J + 1e-4 * step * slope:
+                break
+            step *= 0.5
+        else:
+            break                               # no further decrease: at the minimum
+        done = J - J1 <= 1e-15 * J              # round-off level: the minimum
+        K, J, grad, P, L = K + step * D, J1, g1, P1, L1
+        if done:
+            break
+    K = np.array([[float(f"{x:.{GAIN_DIGITS}g}") for x in row] for row in K])
+    if not np.isfinite(lagged_cost(K, Fd, Gd, C, Q, R, dt_s)[0]):   # cannot happen for a
+        raise ConfigError("lqr.schedule_drive_lag_s", "the lag-aware gain is not stable")
+    return clean_roundoff(K)
+
+
+def schedule_weights(Q: np.ndarray, v_r: float, v_design: float, scale: str) -> np.ndarray:
+    """Q at the schedule point v_r: "distance" scales it by (v_r / v_design)^2 above the fixed
+    design's speed (the same closed loop per metre of path, see LqrSchedule), "none" keeps it."""
+    if scale == "distance" and v_r > v_design:
+        return Q * (v_r / v_design) ** 2
+    return Q
+
+
 def design_schedule(cfg: LqrCfg, v_max_m_s: float, w_max_rad_s: float,
                     control_dt_s: float) -> LqrSchedule:
     """The gain table of [lqr] schedule_* over the [limits] (see LqrSchedule for what is
-    scheduled and why)."""
+    scheduled and why): at and below lqr.v_r_m_s the LQR at each point with [lqr]'s Q, R (the
+    fixed gain at (v_r_m_s, 0)); above it Q scaled by schedule_scale and, with
+    schedule_drive_lag_s > 0, the drive-lag-aware gain of :func:`lag_aware_gain`."""
     if not cfg.schedule_v_min_m_s < v_max_m_s:
         raise ConfigError("lqr.schedule_v_min_m_s", f"must be < limits.v_max_m_s = "
                           f"{v_max_m_s:g}")
+    scale = getattr(cfg, "schedule_scale", "none")
+    lag = float(getattr(cfg, "schedule_drive_lag_s", 0.0))
+    if scale == "distance" and not cfg.v_r_m_s > 0.0:
+        raise ConfigError("lqr.schedule_scale", f"\"distance\" scales Q by (v_r / "
+                          f"lqr.v_r_m_s)^2 and needs lqr.v_r_m_s > 0, got {cfg.v_r_m_s:g}")
     v = np.linspace(cfg.schedule_v_min_m_s, v_max_m_s, cfg.schedule_v_points)
     # over v_r only: one column, the (v_r, 0) designs (the core then interpolates linearly)
     w = (np.linspace(-w_max_rad_s, w_max_rad_s, cfg.schedule_w_points) if cfg.schedule_w
@@ -265,10 +389,32 @@ def design_schedule(cfg: LqrCfg, v_max_m_s: float, w_max_rad_s: float,
     K = np.zeros((len(v), len(w), 2, 3))
     dt = control_dt_s if cfg.discrete else None
     for i, vr in enumerate(v):
-        for j, wr in enumerate(w):
-            K[i, j] = _fast_gain(float(vr), float(wr), Q, R, cfg.discrete, dt)
+        above = float(vr) > cfg.v_r_m_s
+        Qi = schedule_weights(Q, float(vr), cfg.v_r_m_s, scale)
+        # from w_r = 0 outwards: where the LQR gain of an endless fast arc does not stabilise
+        # the lagged loop, the lag-aware gain of the neighbour towards w_r = 0 is the start
+        for j in sorted(range(len(w)), key=lambda j: (abs(w[j]), w[j])):
+            wr = float(w[j])
+            K[i, j] = _fast_gain(float(vr), wr, Qi, R, cfg.discrete, dt)
+            if above and lag > 0.0:
+                near = [K[i, k] for k in (j + 1, j - 1) if 0 <= k < len(w)
+                        and abs(w[k]) < abs(wr)]
+                K[i, j] = lag_aware_gain(float(vr), wr, Qi, R, lag, control_dt_s,
+                                         [K[i, j]] + near)
     return LqrSchedule(enabled=bool(cfg.schedule), v_m_s=v, w_rad_s=w, K=K,
-                       discrete=bool(cfg.discrete), over_w=bool(cfg.schedule_w))
+                       discrete=bool(cfg.discrete), over_w=bool(cfg.schedule_w),
+                       scale=scale, drive_lag_s=lag)
+
+
+def schedule_json(s: LqrSchedule) -> dict:
+    """The gain table as plain JSON data (``python -m codegen --json``: lqr_schedule)."""
+    return {"enabled": s.enabled, "over_w": s.over_w, "scale": s.scale,
+            "drive_lag_s": s.drive_lag_s, "discrete": s.discrete,
+            "v_m_s": [float(x) for x in s.v_m_s], "w_rad_s": [float(x) for x in s.w_rad_s],
+            "K": [[[[float(x) for x in row] for row in s.K[i, j]] for j in range(len(s.w_rad_s))]
+                  for i in range(len(s.v_m_s))],
+            "K_layout": "K[i][j] at (v_m_s[i], w_rad_s[j]), 2x3, u = u_r + K e",
+            "convention": CONVENTION}
 
 
 def schedule_from_config(cfg, control_dt_s: float | None = None) -> LqrSchedule:

@@ -35,11 +35,21 @@ def sched_w(tmp_path_factory):
         tmp_path_factory.mktemp("sw"), {"lqr.schedule_w": True})))
 
 
+@pytest.fixture(scope="module")
+def sched_plain(tmp_path_factory):
+    """The lag-free designs: the same Q at every speed (scale "none") over v_r and (v_r, w_r)."""
+    d = tmp_path_factory.mktemp("plain")
+    ch = {"lqr.schedule_scale": "none", "lqr.schedule_drive_lag_s": 0.0}
+    return (lqr.schedule_from_config(load_config(write_config(d, ch, name="v.toml"))),
+            lqr.schedule_from_config(load_config(write_config(
+                d, dict(ch, **{"lqr.schedule_w": True}), name="vw.toml"))))
+
+
 @pytest.mark.parametrize("over_w", [False, True])
-def test_table_equals_python_control_lqr_at_every_point(sched, sched_w, over_w):
+def test_lag_free_table_equals_python_control_lqr_at_every_point(sched_plain, over_w):
     cfg = load_config()
-    tab = sched_w if over_w else sched
-    assert tab.over_w is over_w
+    tab = sched_plain[over_w]
+    assert tab.over_w is over_w and tab.scale == "none" and tab.drive_lag_s == 0.0
     Q, Rm = np.diag(cfg.lqr.q_diag), np.diag(cfg.lqr.r_diag)
     assert tab.v_m_s[0] == cfg.lqr.schedule_v_min_m_s
     assert tab.v_m_s[-1] == cfg.limits.v_max_m_s
@@ -55,8 +65,37 @@ def test_table_equals_python_control_lqr_at_every_point(sched, sched_w, over_w):
             K, _, _ = control.lqr(A, B, Q, Rm)
             np.testing.assert_allclose(tab.K[i, j], K, rtol=1e-6, atol=1e-9)
     # over w_r the LQR corrects the lateral error through the speed (the reason it is off)
-    assert np.max(np.abs(sched_w.K[:, :, 0, 1])) > 4.0
-    assert np.max(np.abs(sched.K[:, :, 0, 1])) == 0.0
+    assert np.max(np.abs(sched_plain[True].K[:, :, 0, 1])) > 4.0
+    assert np.max(np.abs(sched_plain[False].K[:, :, 0, 1])) == 0.0
+
+
+def test_distance_scaled_design_is_the_fixed_gain_times_the_speed_ratio(tmp_path):
+    """No lag, w_r = 0: A(s v) = s A(v) and Q -> s^2 Q give K(s v) = s K(v), so every row is
+    the fixed gain times v_r / lqr.v_r_m_s; the same table from python-control with the scaled
+    Q; below v_r_m_s (v_min lowered) the unscaled LQR, never a gain shrinking towards 0."""
+    cfg = load_config(write_config(tmp_path, {"lqr.schedule_drive_lag_s": 0.0,
+                                              "lqr.schedule_v_min_m_s": 0.04,
+                                              "lqr.schedule_v_points": 13}))
+    tab = lqr.schedule_from_config(cfg)
+    assert tab.scale == "distance"
+    v0 = cfg.lqr.v_r_m_s
+    fixed = lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s).K
+    Q, Rm = np.diag(cfg.lqr.q_diag), np.diag(cfg.lqr.r_diag)
+    above = tab.v_m_s > v0 + 1e-12
+    assert above.sum() >= 8 and (~above).sum() >= 3
+    for i, v in enumerate(tab.v_m_s):
+        A, B = lqr.error_model(v, 0.0)
+        if above[i]:
+            np.testing.assert_allclose(tab.K[i, 0], v / v0 * fixed, rtol=1e-7, atol=1e-9)
+            K, _, _ = control.lqr(A, B, Q * (v / v0) ** 2, Rm)
+        else:
+            K, _, _ = control.lqr(A, B, Q, Rm)
+        np.testing.assert_allclose(tab.K[i, 0], K, rtol=1e-6, atol=1e-9)
+        # the lateral loop s^2 + K_phi s + v K_y keeps the fixed design's damping above v0
+        ky, kphi = tab.K[i, 0, 1, 1], tab.K[i, 0, 1, 2]
+        if above[i]:
+            assert kphi / (2.0 * math.sqrt(v * ky)) == pytest.approx(
+                fixed[1, 2] / (2.0 * math.sqrt(v0 * fixed[1, 1])), rel=1e-6)
 
 
 def test_shipped_schedule_starts_at_the_fixed_design(sched):
@@ -67,10 +106,166 @@ def test_shipped_schedule_starts_at_the_fixed_design(sched):
     fixed = lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s).K
     for j in range(len(sched.w_rad_s)):
         np.testing.assert_array_equal(np.float32(sched.K[0, j]), np.float32(fixed))
-    # the lateral loop's damping stays 1/sqrt(2) over speed (fixed gain: falls with v_r)
+    assert sched.scale == cfg.lqr.schedule_scale == "distance"
+    assert sched.drive_lag_s == cfg.lqr.schedule_drive_lag_s > 0.0
+
+
+def test_design_lag_models_the_simulated_drive():
+    """The design's lag is its model of the drive that sim.wheels.tau_s simulates: in the
+    shipped config they agree (a change of one without the other is a decision, not a slip)."""
+    from host.sim import config as SC
+    assert load_config().lqr.schedule_drive_lag_s == SC.load().wheel_tau_s
+
+
+# ------------------------------------------------------------------ the drive-lag-aware gains
+def _lagged_by_integration(v, w, lag, dt):
+    """Fd, Gd of the lagged error model by integrating its ODE over one hold period (an
+    independent construction: no matrix exponential)."""
+    from scipy.integrate import solve_ivp
+
+    A, B = lqr.error_model(v, w)
+
+    def f(_, x, u):
+        e, d = x[:3], x[3:]
+        return np.concatenate([A @ e - B @ d, (u - d) / lag])
+
+    cols = []
+    for k in range(7):          # 5 unit states with u = 0, then 2 unit inputs from rest
+        x0 = np.zeros(5)
+        u = np.zeros(2)
+        if k < 5:
+            x0[k] = 1.0
+        else:
+            u[k - 5] = 1.0
+        cols.append(solve_ivp(f, (0.0, dt), x0, args=(u,), rtol=1e-11, atol=1e-13).y[:, -1])
+    M = np.array(cols).T
+    return M[:, :5], M[:, 5:]
+
+
+def _eig_damping(K, v, w, lag, dt):
+    Fd, Gd = _lagged_by_integration(v, w, lag, dt)
+    C = np.hstack([np.eye(3), np.zeros((3, 2))])
+    E = np.linalg.eigvals(Fd + Gd @ K @ C)
+    s = np.log(E.astype(complex)) / dt
+    return np.max(np.abs(E)), float(np.min(-s.real / np.abs(s)))
+
+
+def test_lagged_model_is_the_sampled_ode():
+    for v, w in [(0.3, 0.0), (0.25, -0.6)]:
+        Fd, Gd, C = lqr.lagged_model(v, w, 0.2, 0.1)
+        F2, G2 = _lagged_by_integration(v, w, 0.2, 0.1)
+        np.testing.assert_allclose(Fd, F2, atol=1e-9)
+        np.testing.assert_allclose(Gd, G2, atol=1e-9)
+
+
+def _fd_grad(K, args, h=1e-6):
+    g = np.zeros_like(K)
+    for idx in np.ndindex(K.shape):
+        d = np.zeros_like(K)
+        d[idx] = h
+        g[idx] = (lqr.lagged_cost(K + d, *args)[0] - lqr.lagged_cost(K - d, *args)[0]) / (2 * h)
+    return g
+
+
+def test_lagged_cost_gradient_matches_finite_differences():
+    Q, Rm = np.diag([4.0, 200.0, 0.0]), np.eye(2)
+    Fd, Gd, C = lqr.lagged_model(0.2, 0.3, 0.2, 0.1)
+    K = np.array([[1.2, 0.3, -0.1], [0.2, 6.0, 1.5]])
+    J, g, _, _ = lqr.lagged_cost(K, Fd, Gd, C, Q, Rm, 0.1)
+    assert np.isfinite(J)
+    np.testing.assert_allclose(g, _fd_grad(K, (Fd, Gd, C, Q, Rm, 0.1)), rtol=1e-5, atol=1e-6)
+    # a gain that does not stabilise the loop has no finite cost
+    assert lqr.lagged_cost(-K, Fd, Gd, C, Q, Rm, 0.1)[0] == float("inf")
+
+
+@pytest.mark.parametrize("over_w", [False, True])
+def test_lag_aware_gains_minimise_the_lagged_cost(sched, sched_w, over_w):
+    """Above v_r_m_s every gain is a local minimum of the LQ cost on the lagged, sampled
+    model: its finite-difference gradient vanishes (to the 6 digits the gain is rounded to)
+    and no nearby gain costs less; it costs less than the lag-free LQR gain of the same
+    weights, which it started from."""
+    cfg = load_config()
+    tab = sched_w if over_w else sched
+    lag, dt = cfg.lqr.schedule_drive_lag_s, cfg.rates.control_dt_s
+    Q0, Rm = np.diag(cfg.lqr.q_diag), np.diag(cfg.lqr.r_diag)
+    rng = np.random.default_rng(3)
+    js = range(len(tab.w_rad_s)) if not over_w else (0, 2, 4, 7)
+    for i, v in enumerate(tab.v_m_s):
+        if not v > cfg.lqr.v_r_m_s:
+            continue
+        Q = Q0 * (v / cfg.lqr.v_r_m_s) ** 2
+        for j in js:
+            w = float(tab.w_rad_s[j])
+            Fd, Gd, C = lqr.lagged_model(v, w, lag, dt)
+            args = (Fd, Gd, C, Q, Rm, dt)
+            K = tab.K[i, j]
+            J = lqr.lagged_cost(K, *args)[0]
+            g = _fd_grad(K, args)
+            assert np.linalg.norm(g) < 1e-4 * J, (v, w, g)
+            for _ in range(20):
+                assert lqr.lagged_cost(K + 1e-3 * rng.standard_normal((2, 3)), *args)[0] > J
+            A, B = lqr.error_model(v, w)
+            K_lqr, _, _ = control.lqr(A, B, Q, Rm)
+            J_lqr = lqr.lagged_cost(np.asarray(K_lqr), *args)[0]
+            assert J < J_lqr
+
+
+def test_lag_aware_loop_is_stable_and_damped_over_the_grid(sched, sched_w):
+    """On the lagged, sampled loop (built by integration here): every gain of both tables is
+    stable (over (v_r, w_r) the lag-free first row is slow at |w_r| = w_max); over v_r the damping stays >= 0.25 where the lag-free scaled LQR falls below 0.1
+    at v_max (the reason for the lag-aware design)."""
+    cfg = load_config()
+    lag, dt = cfg.lqr.schedule_drive_lag_s, cfg.rates.control_dt_s
     for i, v in enumerate(sched.v_m_s):
-        ky, kphi = sched.K[i, 0, 1, 1], sched.K[i, 0, 1, 2]
-        assert kphi / (2.0 * math.sqrt(v * ky)) == pytest.approx(1 / math.sqrt(2), rel=1e-6)
+        rho, zeta = _eig_damping(sched.K[i, 0], v, 0.0, lag, dt)
+        assert rho < 0.95 and zeta > 0.25, (v, rho, zeta)
+    for i, v in enumerate(sched_w.v_m_s):
+        for j, w in enumerate(sched_w.w_rad_s):
+            rho, zeta = _eig_damping(sched_w.K[i, j], v, w, lag, dt)
+            assert rho < 1.0 and zeta > 0.15, (v, w, rho, zeta)
+    v = sched.v_m_s[-1]
+    A, B = lqr.error_model(v, 0.0)
+    K_plain, _, _ = control.lqr(A, B, np.diag(cfg.lqr.q_diag) * (v / cfg.lqr.v_r_m_s) ** 2,
+                                np.diag(cfg.lqr.r_diag))
+    assert _eig_damping(np.asarray(K_plain), v, 0.0, lag, dt)[1] < 0.1
+
+
+def test_lag_aware_design_is_deterministic_and_rounded(sched):
+    again = lqr.schedule_from_config(load_config())
+    np.testing.assert_array_equal(again.K, sched.K)
+    for x in sched.K[1:].ravel():
+        assert float(f"{x:.{lqr.GAIN_DIGITS}g}") == x
+
+
+@pytest.mark.parametrize("key,value,match", [
+    ("lqr.schedule_scale", "metre", "lqr.schedule_scale: must be one of 'none', 'distance'"),
+    ("lqr.schedule_scale", 2, "lqr.schedule_scale: must be a string"),
+    ("lqr.schedule_drive_lag_s", -0.1, "lqr.schedule_drive_lag_s"),
+    ("lqr.schedule_drive_lag_s", "0.2", "lqr.schedule_drive_lag_s"),
+])
+def test_bad_schedule_keys_are_one_line_config_errors(tmp_path, key, value, match):
+    with pytest.raises(ConfigError, match=match):
+        load_config(write_config(tmp_path, {key: value}))
+
+
+def test_a_lag_the_lqr_start_cannot_stabilise_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError, match="lqr.schedule_drive_lag_s: .*does not stabilise"):
+        lqr.schedule_from_config(load_config(write_config(
+            tmp_path, {"lqr.schedule_drive_lag_s": 5.0})))
+
+
+def test_codegen_json_carries_the_schedule(sched):
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "codegen", "--json"], capture_output=True,
+                         text=True, check=True).stdout
+    j = json.loads(out)["lqr_schedule"]
+    assert j["enabled"] is sched.enabled and j["over_w"] is False
+    assert j["scale"] == "distance" and j["drive_lag_s"] == sched.drive_lag_s
+    assert j["v_m_s"] == list(sched.v_m_s) and j["w_rad_s"] == [0.0]
+    np.testing.assert_array_equal(np.array(j["K"]), sched.K)
 
 
 def _c_sched(sched):

@@ -158,6 +158,26 @@ def gain_figure(config, path: Path) -> Path:
     return path
 
 
+def schedule_design_text(config) -> str:
+    """One or two sentences on how the shipped schedule is designed, from the config."""
+    from codegen.config import load_config
+
+    cfg = load_config(config)
+    q = cfg.lqr
+    v0 = f"{q.v_r_m_s:g} m/s"
+    t = f"At and below {v0} the schedule is the fixed gain;"
+    if q.schedule_scale == "distance":
+        t += (f" above it Q is scaled by (v_r / {v0})^2 (`lqr.schedule_scale = \"distance\"`: "
+              "the same loop per metre of path at every speed)")
+    else:
+        t += " above it the LQR of the same Q (`lqr.schedule_scale = \"none\"`)"
+    if q.schedule_drive_lag_s > 0.0:
+        t += (f" and the gain is optimised for the loop with a {q.schedule_drive_lag_s:g} s "
+              f"wheel-speed lag sampled at {1.0 / cfg.rates.control_dt_s:g} Hz "
+              "(`lqr.schedule_drive_lag_s`, codegen/lqr.py lag_aware_gain)")
+    return t + "."
+
+
 def section(config, out_dir, level: str = "reduced", workers: int | None = None,
             stream=None) -> str:
     """Runs the sweeps and returns the markdown section (figures written into out_dir)."""
@@ -211,16 +231,14 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
     L += ["### Gain scheduling", "",
           "LQR designed at one operating point (v_r = 0.1 m/s, w_r = 0: the thesis) against "
           "LQR gains scheduled by codegen/lqr.py and interpolated by the core each control step "
-          "(`lqr.schedule = true`): over the speed only (`lqr.schedule_w = false`, the default: "
-          "the w_r = 0 design of each v_r, the fixed gain at and below 0.1 m/s) and designed at "
-          "each (v_r, w_r) (`lqr.schedule_w = true`), and Klancar. Every variant has the same "
+          "(`lqr.schedule = true`): over the speed only (`lqr.schedule_w = false`, the default) "
+          "and designed at each (v_r, w_r) (`lqr.schedule_w = true`), and Klancar. "
+          + schedule_design_text(config) + " Every variant has the same "
           "feedforward u_r (2.18); only the feedback gain differs. figure-eight: a lemniscate at "
-          "0.35 m/s, |w_r| up to 0.69 rad/s; s-curve-fast: the S-curve at 0.3 m/s, 0.3 rad/s; "
-          "s-curve and l-curves: the thesis's slow runs. Disturbed: every disturbance of [sim] "
-          "(the 0.5 rad turn at 10 s, the kicks at 20 s and 30 s; on s-curve-fast the 20 s kick "
-          "lands as the trajectory ends, when no controller drives any more: that kick alone makes "
-          "an RMS of about 0.14 m over the run for every variant). Undisturbed: kicks and turn "
-          "off. "
+          "0.35 m/s, |w_r| up to 0.68 rad/s, two laps (45 s); s-curve-fast: the S-curve at "
+          "0.3 m/s, 0.3 rad/s, two S's (40 s); s-curve and l-curves: the thesis's slow runs. "
+          "Disturbed: every disturbance of [sim] (the 0.5 rad turn at 10 s, the kicks at 20 s "
+          "and 30 s), each landing while the reference runs. Undisturbed: kicks and turn off. "
           f"Seeds {seeds}.", "", f"![gains]({gfig.relative_to(out)})", "",
           f"![scheduling]({fig.relative_to(out)})", "",
           "| condition | scenario | feedback | controller | RMS error median (m) | p95 (m) | "
