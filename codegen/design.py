@@ -137,6 +137,8 @@ def design_json(d: Design) -> dict[str, Any]:
                 "convention": lqr.CONVENTION, "A": _m(d.lqr.A), "B": _m(d.lqr.B),
                 "Q": _m(d.lqr.Q), "R": _m(d.lqr.R), "v_r_m_s": d.lqr.v_r_m_s,
                 "w_r_rad_s": d.lqr.w_r_rad_s, "discrete": d.lqr.discrete, "dt_s": d.lqr.dt_s},
+        # the gain table the core interpolates with lqr.schedule (grid, gains, how designed)
+        "lqr_schedule": lqr.schedule_json(d.lqr_schedule),
         "klancar": {"zeta": d.klancar.zeta, "g": d.klancar.g, "convention": klancar.CONVENTION,
                     "schedule": "w_n = sqrt(w_r^2 + g v_r^2), K_x = K_phi = 2 zeta w_n, "
                                 "K_y = g v_r",

@@ -384,3 +384,20 @@ def test_a_table_larger_than_the_core_holds_is_a_user_error(tmp_path):
     from host.core.app import fill_app_params
     with pytest.raises(UserError, match="python -m codegen"):
         fill_app_params(prm, ps)
+
+
+def test_every_sim_disturbance_lands_while_the_fast_trajectories_run():
+    """The fast scenarios run long enough that [sim]'s turn and kicks land and settle
+    (sim.metrics.kick_settle_s) while the reference still moves; the report says so."""
+    from codegen.enums import TRAJ_MAX_SEGMENTS
+    from codegen.trajectories import normalise
+    from host.tools import report_sweep as RS
+
+    sim = C.load()
+    ends = [p.t_s + p.duration_s for p in (sim.turn, *sim.kicks)]
+    for name in RS.FAST:
+        i, tc = next((i, t) for i, t in enumerate(sim.base.trajectories) if t.name == name)
+        assert len(tc.segments) <= TRAJ_MAX_SEGMENTS
+        assert max(ends) + sim.kick_settle_s < normalise(tc, i).duration_s, name
+    assert RS.disturbance_text(None).endswith("each lands while every compared trajectory "
+                                              "still runs")

@@ -178,6 +178,43 @@ def schedule_design_text(config) -> str:
     return t + "."
 
 
+def scenario_text(config) -> str:
+    """Speed, largest |w_r| and duration of each compared trajectory, from the config."""
+    from codegen.trajectories import normalise
+    from host.sim import config as SC
+
+    cfg = SC.load(config).base
+    out = []
+    for sc in SCHED_SCENARIOS:
+        i, tc = next((i, t) for i, t in enumerate(cfg.trajectories) if t.name == sc)
+        tr = normalise(tc, i)
+        w = max(abs(r[3]) for r in tr.segments)
+        out.append(f"{sc} {abs(tr.v_m_s):g} m/s, |w_r| <= {w:.3g} rad/s, {tr.duration_s:.1f} s")
+    return "; ".join(out)
+
+
+def disturbance_text(config) -> str:
+    """When [sim]'s turn and kicks land, and on which compared trajectory they land after the
+    reference has ended (then no controller drives against them any more)."""
+    from codegen.trajectories import normalise
+    from host.sim import config as SC
+
+    sim = SC.load(config)
+    events = ([f"the {sim.turn.amount[0]:g} rad turn at {sim.turn.t_s:g} s"] if sim.turn else [])
+    events += [f"a {float(np.hypot(*k.amount)):g} m kick at {k.t_s:g} s" for k in sim.kicks]
+    times = ([sim.turn.t_s] if sim.turn else []) + [k.t_s for k in sim.kicks]
+    late = []
+    for sc in SCHED_SCENARIOS:
+        i, tc = next((i, t) for i, t in enumerate(sim.base.trajectories) if t.name == sc)
+        dur = normalise(tc, i).duration_s
+        n = sum(1 for t in times if t >= dur)
+        if n:
+            late.append(f"{n} after the end of {sc} ({dur:.1f} s)")
+    where = ("; " + ", ".join(late) + ", when no controller drives any more" if late else
+             ": each lands while every compared trajectory still runs")
+    return ", ".join(events) + where
+
+
 def section(config, out_dir, level: str = "reduced", workers: int | None = None,
             stream=None) -> str:
     """Runs the sweeps and returns the markdown section (figures written into out_dir)."""
@@ -234,11 +271,11 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
           "(`lqr.schedule = true`): over the speed only (`lqr.schedule_w = false`, the default) "
           "and designed at each (v_r, w_r) (`lqr.schedule_w = true`), and Klancar. "
           + schedule_design_text(config) + " Every variant has the same "
-          "feedforward u_r (2.18); only the feedback gain differs. figure-eight: a lemniscate at "
-          "0.35 m/s, |w_r| up to 0.68 rad/s, two laps (45 s); s-curve-fast: the S-curve at "
-          "0.3 m/s, 0.3 rad/s, two S's (40 s); s-curve and l-curves: the thesis's slow runs. "
-          "Disturbed: every disturbance of [sim] (the 0.5 rad turn at 10 s, the kicks at 20 s "
-          "and 30 s), each landing while the reference runs. Undisturbed: kicks and turn off. "
+          "feedforward u_r (2.18); only the feedback gain differs. figure-eight: a lemniscate, "
+          "two laps; s-curve-fast: the thesis's S-curve three times faster, two S's; s-curve "
+          "and l-curves: the thesis's slow runs (" + scenario_text(config) + "). Disturbed: "
+          "every disturbance of [sim] (" + disturbance_text(config) + "). Undisturbed: kicks "
+          "and turn off. "
           f"Seeds {seeds}.", "", f"![gains]({gfig.relative_to(out)})", "",
           f"![scheduling]({fig.relative_to(out)})", "",
           "| condition | scenario | feedback | controller | RMS error median (m) | p95 (m) | "
