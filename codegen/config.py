@@ -450,14 +450,15 @@ class LqrCfg:
     # true: each grid point designed at its own (v_r, w_r) (the LTI model of an endless arc)
     schedule_w: bool = False
     # weights of the schedule above v_r_m_s: "none" = Q at every speed, "distance" = Q (v_r /
-    # v_r_m_s)^2 (the same loop per metre of path at every speed; codegen/lqr.py LqrSchedule)
+    # v_r_m_s)^2 (the same loop per metre of path at every speed), "lateral" = only alpha_y and
+    # alpha_phi scaled so (the along-track loop as designed; codegen/lqr.py LqrSchedule)
     schedule_scale: str = "none"
     # the design's model of the wheel-speed lag (s): > 0 designs the gains above v_r_m_s on the
     # sampled model with that first-order lag (lqr.lag_aware_gain); 0 = the plain LQR
     schedule_drive_lag_s: float = 0.0
 
 
-SCHEDULE_SCALES = ("none", "distance")
+SCHEDULE_SCALES = ("none", "distance", "lateral")
 
 
 @dataclass(frozen=True)

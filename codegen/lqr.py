@@ -188,11 +188,17 @@ class LqrSchedule:
     change with the speed above the fixed design's v_r_m_s (below it every point is the plain
     LQR of [lqr]'s Q, R, the fixed gain at v_r_m_s):
 
-    1. schedule_scale = "distance": Q(v_r) = (v_r / v_r_m_s)^2 Q. For w_r = 0, A(s v) = s A(v);
-       with R fixed, Q -> s^2 Q gives P -> s P and K(s v) = s K(v): the closed loop of the
-       thesis's weights (tuned at 0.1 m/s) per metre of path, at every speed; the lateral
-       loop keeps the damping 1/sqrt(2) of the fixed design. With the same Q at every speed
-       ("none") the gains grow only as sqrt(v_r) and the loop per metre gets slower.
+    1. schedule_scale: for w_r = 0, A(s v) = s A(v); with R fixed, Q -> s^2 Q gives P -> s P
+       and K(s v) = s K(v): the closed loop of the thesis's weights (tuned at 0.1 m/s) per
+       metre of path, at every speed ("distance"). The lateral error is kinematic in v_r
+       (de_y/dt = v_r e_phi at w_r = 0), the along-track one is not (de_x/dt = -dv): "lateral"
+       (shipped) scales only alpha_y and alpha_phi by (v_r / v_r_m_s)^2, so the lateral loop
+       is the same per metre (K_y, K_phi times v_r / v_r_m_s without lag; damping 1/sqrt(2)
+       of the fixed design) while the along-track loop keeps its design, which the drive lag
+       limits and not the path. Measured why: with AGM feedback a harder along-track
+       reaction to a push is added by the accelerometer integration to the push it measures
+       ("distance": +32 % RMS on the disturbed s-curve-fast, README). With the same Q at
+       every speed ("none") the lateral gains grow only as sqrt(v_r).
     2. schedule_drive_lag_s > 0: the wheels reach a commanded speed with a first-order lag
        (sim.wheels.tau_s simulates 0.2 s), and the core commands at 10 Hz. The continuous LQR
        of the scaled weights ignores both; in that loop its damping falls to 0.09 at 0.4 m/s
@@ -200,7 +206,7 @@ class LqrSchedule:
        therefore the static 2x3 gain that minimises the same LQ cost on the ZOH-sampled model
        with the lag (:func:`lag_aware_gain`, started from the LQR gain): damping 0.28-0.69 over
        the grid (0.19-0.69 over (v_r, w_r)), at lateral gains about half the lag-free ones
-       (13.3 instead of 28.3 at 0.4 m/s: the lag cannot be hurried).
+       (13.3 instead of 28.3 at 0.4 m/s: the lag cannot be hurried) and K_x 0.83.
 
     With over_w true each point is designed at its own w_r, with the same two steps: the LTI
     model (3.5) of a reference that turns at w_r forever, for which the LQR corrects the
@@ -318,7 +324,12 @@ def lag_aware_gain(v_r: float, w_r: float, Q: np.ndarray, R: np.ndarray, lag_s: 
     frozen, K+ = -(Rd + Gd^T P Gd)^-1 Gd^T P Fd L C^T (C L C^T)^-1) used as a direction
     K+ - K, which is a descent direction (<grad, K+ - K> = -2 tr(D^T M D N), M, N > 0; Makila &
     Toivonen 1987), with an Armijo backtracking step that keeps the loop stable. Stops when the
-    gradient is below tol relative to the cost or a step no longer lowers it. The gain is rounded to GAIN_DIGITS significant
+    gradient is below tol relative to the cost or a step no longer lowers it. The iteration
+    keeps the structure of its start: at w_r = 0 the mirror-symmetric gain (K_vy = K_vphi =
+    K_wx = 0, a left offset corrected like a right one), which is the minimum among such gains;
+    at the top speeds it is a saddle of the full 6-entry cost (at 0.4 m/s a pair of mirrored
+    asymmetric gains costs 0.5 % less: not worth a controller that treats left and right
+    differently). The gain is rounded to GAIN_DIGITS significant
     digits, so the rendered header does not depend on the last bits of LAPACK."""
     Fd, Gd, C = lagged_model(v_r, w_r, lag_s, dt_s)
     Rd = R * dt_s
@@ -359,11 +370,18 @@ def lag_aware_gain(v_r: float, w_r: float, Q: np.ndarray, R: np.ndarray, lag_s: 
 
 
 def schedule_weights(Q: np.ndarray, v_r: float, v_design: float, scale: str) -> np.ndarray:
-    """Q at the schedule point v_r: "distance" scales it by (v_r / v_design)^2 above the fixed
-    design's speed (the same closed loop per metre of path, see LqrSchedule), "none" keeps it."""
-    if scale == "distance" and v_r > v_design:
-        return Q * (v_r / v_design) ** 2
-    return Q
+    """Q at the schedule point v_r above the fixed design's speed v_design (see LqrSchedule):
+    "distance" scales all of it by (v_r / v_design)^2 (the same closed loop per metre of path),
+    "lateral" only the lateral and heading weights (alpha_y, alpha_phi: the same lateral loop
+    per metre, the along-track loop as designed), "none" keeps it."""
+    if v_r <= v_design or scale == "none":
+        return Q
+    s2 = (v_r / v_design) ** 2
+    if scale == "distance":
+        return Q * s2
+    if scale == "lateral":
+        return Q * np.diag([1.0, s2, s2])
+    raise ConfigError("lqr.schedule_scale", f"unknown scale {scale!r}")
 
 
 def design_schedule(cfg: LqrCfg, v_max_m_s: float, w_max_rad_s: float,
@@ -377,8 +395,8 @@ def design_schedule(cfg: LqrCfg, v_max_m_s: float, w_max_rad_s: float,
                           f"{v_max_m_s:g}")
     scale = getattr(cfg, "schedule_scale", "none")
     lag = float(getattr(cfg, "schedule_drive_lag_s", 0.0))
-    if scale == "distance" and not cfg.v_r_m_s > 0.0:
-        raise ConfigError("lqr.schedule_scale", f"\"distance\" scales Q by (v_r / "
+    if scale != "none" and not cfg.v_r_m_s > 0.0:
+        raise ConfigError("lqr.schedule_scale", f"{scale!r} scales Q by (v_r / "
                           f"lqr.v_r_m_s)^2 and needs lqr.v_r_m_s > 0, got {cfg.v_r_m_s:g}")
     v = np.linspace(cfg.schedule_v_min_m_s, v_max_m_s, cfg.schedule_v_points)
     # over v_r only: one column, the (v_r, 0) designs (the core then interpolates linearly)

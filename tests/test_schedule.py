@@ -69,15 +69,25 @@ def test_lag_free_table_equals_python_control_lqr_at_every_point(sched_plain, ov
     assert np.max(np.abs(sched_plain[False].K[:, :, 0, 1])) == 0.0
 
 
-def test_distance_scaled_design_is_the_fixed_gain_times_the_speed_ratio(tmp_path):
+def _scaled_q(q_diag, v, v0, scale):
+    q = np.array(q_diag, float)
+    s2 = (v / v0) ** 2 if v > v0 else 1.0
+    return np.diag(q * {"distance": [s2, s2, s2], "lateral": [1.0, s2, s2],
+                        "none": [1.0, 1.0, 1.0]}[scale])
+
+
+@pytest.mark.parametrize("scale", ["distance", "lateral"])
+def test_distance_scaled_design_is_the_fixed_gain_times_the_speed_ratio(tmp_path, scale):
     """No lag, w_r = 0: A(s v) = s A(v) and Q -> s^2 Q give K(s v) = s K(v), so every row is
-    the fixed gain times v_r / lqr.v_r_m_s; the same table from python-control with the scaled
-    Q; below v_r_m_s (v_min lowered) the unscaled LQR, never a gain shrinking towards 0."""
+    the fixed gain times v_r / lqr.v_r_m_s ("lateral": its lateral row; w_r = 0 decouples the
+    along-track gain, which stays the fixed one); the same table from python-control with the
+    scaled Q; below v_r_m_s (v_min lowered) the unscaled LQR, never a gain shrinking to 0."""
     cfg = load_config(write_config(tmp_path, {"lqr.schedule_drive_lag_s": 0.0,
+                                              "lqr.schedule_scale": scale,
                                               "lqr.schedule_v_min_m_s": 0.04,
                                               "lqr.schedule_v_points": 13}))
     tab = lqr.schedule_from_config(cfg)
-    assert tab.scale == "distance"
+    assert tab.scale == scale
     v0 = cfg.lqr.v_r_m_s
     fixed = lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s).K
     Q, Rm = np.diag(cfg.lqr.q_diag), np.diag(cfg.lqr.r_diag)
@@ -86,8 +96,11 @@ def test_distance_scaled_design_is_the_fixed_gain_times_the_speed_ratio(tmp_path
     for i, v in enumerate(tab.v_m_s):
         A, B = lqr.error_model(v, 0.0)
         if above[i]:
-            np.testing.assert_allclose(tab.K[i, 0], v / v0 * fixed, rtol=1e-7, atol=1e-9)
-            K, _, _ = control.lqr(A, B, Q * (v / v0) ** 2, Rm)
+            want = v / v0 * fixed
+            if scale == "lateral":
+                want[0] = fixed[0]
+            np.testing.assert_allclose(tab.K[i, 0], want, rtol=1e-7, atol=1e-9)
+            K, _, _ = control.lqr(A, B, _scaled_q(cfg.lqr.q_diag, v, v0, scale), Rm)
         else:
             K, _, _ = control.lqr(A, B, Q, Rm)
         np.testing.assert_allclose(tab.K[i, 0], K, rtol=1e-6, atol=1e-9)
@@ -106,7 +119,7 @@ def test_shipped_schedule_starts_at_the_fixed_design(sched):
     fixed = lqr.design_from_config(cfg.lqr, cfg.rates.control_dt_s).K
     for j in range(len(sched.w_rad_s)):
         np.testing.assert_array_equal(np.float32(sched.K[0, j]), np.float32(fixed))
-    assert sched.scale == cfg.lqr.schedule_scale == "distance"
+    assert sched.scale == cfg.lqr.schedule_scale == "lateral"
     assert sched.drive_lag_s == cfg.lqr.schedule_drive_lag_s > 0.0
 
 
@@ -187,13 +200,13 @@ def test_lag_aware_gains_minimise_the_lagged_cost(sched, sched_w, over_w):
     cfg = load_config()
     tab = sched_w if over_w else sched
     lag, dt = cfg.lqr.schedule_drive_lag_s, cfg.rates.control_dt_s
-    Q0, Rm = np.diag(cfg.lqr.q_diag), np.diag(cfg.lqr.r_diag)
+    Rm = np.diag(cfg.lqr.r_diag)
     rng = np.random.default_rng(3)
     js = range(len(tab.w_rad_s)) if not over_w else (0, 2, 4, 7)
     for i, v in enumerate(tab.v_m_s):
         if not v > cfg.lqr.v_r_m_s:
             continue
-        Q = Q0 * (v / cfg.lqr.v_r_m_s) ** 2
+        Q = _scaled_q(cfg.lqr.q_diag, v, cfg.lqr.v_r_m_s, cfg.lqr.schedule_scale)
         for j in js:
             w = float(tab.w_rad_s[j])
             Fd, Gd, C = lqr.lagged_model(v, w, lag, dt)
@@ -202,12 +215,29 @@ def test_lag_aware_gains_minimise_the_lagged_cost(sched, sched_w, over_w):
             J = lqr.lagged_cost(K, *args)[0]
             g = _fd_grad(K, args)
             assert np.linalg.norm(g) < 1e-4 * J, (v, w, g)
+            # at w_r = 0 among mirror-symmetric gains (K_vy = K_vphi = K_wx = 0: the full
+            # cost has a saddle there, see lag_aware_gain), elsewhere among all
+            mask = (np.array([[1, 0, 0], [0, 1, 1]], float) if w == 0.0 else np.ones((2, 3)))
             for _ in range(20):
-                assert lqr.lagged_cost(K + 1e-3 * rng.standard_normal((2, 3)), *args)[0] > J
+                dK = 1e-3 * rng.standard_normal((2, 3)) * mask
+                assert lqr.lagged_cost(K + dK, *args)[0] > J
             A, B = lqr.error_model(v, w)
             K_lqr, _, _ = control.lqr(A, B, Q, Rm)
             J_lqr = lqr.lagged_cost(np.asarray(K_lqr), *args)[0]
             assert J < J_lqr
+
+
+def test_schedule_over_w_is_mirror_symmetric(sched_w):
+    """Mirroring the world (y -> -y) maps (e_x, e_y, e_phi) -> (e_x, -e_y, -e_phi), (v, w) ->
+    (v, -w) and w_r -> -w_r: the design at -w_r is the mirrored design at w_r, and at w_r = 0
+    it is its own mirror image (a left offset is corrected like a right one)."""
+    Me, Mu = np.diag([1.0, -1.0, -1.0]), np.diag([1.0, -1.0])
+    nw = len(sched_w.w_rad_s)
+    np.testing.assert_allclose(sched_w.w_rad_s, -sched_w.w_rad_s[::-1], atol=1e-15)
+    for i in range(len(sched_w.v_m_s)):
+        for j in range(nw):
+            np.testing.assert_allclose(sched_w.K[i, nw - 1 - j], Mu @ sched_w.K[i, j] @ Me,
+                                       rtol=1e-5, atol=1e-6)
 
 
 def test_lag_aware_loop_is_stable_and_damped_over_the_grid(sched, sched_w):
@@ -225,7 +255,8 @@ def test_lag_aware_loop_is_stable_and_damped_over_the_grid(sched, sched_w):
             assert rho < 1.0 and zeta > 0.15, (v, w, rho, zeta)
     v = sched.v_m_s[-1]
     A, B = lqr.error_model(v, 0.0)
-    K_plain, _, _ = control.lqr(A, B, np.diag(cfg.lqr.q_diag) * (v / cfg.lqr.v_r_m_s) ** 2,
+    K_plain, _, _ = control.lqr(A, B, _scaled_q(cfg.lqr.q_diag, v, cfg.lqr.v_r_m_s,
+                                                cfg.lqr.schedule_scale),
                                 np.diag(cfg.lqr.r_diag))
     assert _eig_damping(np.asarray(K_plain), v, 0.0, lag, dt)[1] < 0.1
 
@@ -238,7 +269,8 @@ def test_lag_aware_design_is_deterministic_and_rounded(sched):
 
 
 @pytest.mark.parametrize("key,value,match", [
-    ("lqr.schedule_scale", "metre", "lqr.schedule_scale: must be one of 'none', 'distance'"),
+    ("lqr.schedule_scale", "metre",
+     "lqr.schedule_scale: must be one of 'none', 'distance', 'lateral'"),
     ("lqr.schedule_scale", 2, "lqr.schedule_scale: must be a string"),
     ("lqr.schedule_drive_lag_s", -0.1, "lqr.schedule_drive_lag_s"),
     ("lqr.schedule_drive_lag_s", "0.2", "lqr.schedule_drive_lag_s"),
@@ -263,7 +295,7 @@ def test_codegen_json_carries_the_schedule(sched):
                          text=True, check=True).stdout
     j = json.loads(out)["lqr_schedule"]
     assert j["enabled"] is sched.enabled and j["over_w"] is False
-    assert j["scale"] == "distance" and j["drive_lag_s"] == sched.drive_lag_s
+    assert j["scale"] == "lateral" and j["drive_lag_s"] == sched.drive_lag_s
     assert j["v_m_s"] == list(sched.v_m_s) and j["w_rad_s"] == [0.0]
     np.testing.assert_array_equal(np.array(j["K"]), sched.K)
 

@@ -169,6 +169,10 @@ def schedule_design_text(config) -> str:
     if q.schedule_scale == "distance":
         t += (f" above it Q is scaled by (v_r / {v0})^2 (`lqr.schedule_scale = \"distance\"`: "
               "the same loop per metre of path at every speed)")
+    elif q.schedule_scale == "lateral":
+        t += (f" above it the lateral and heading weights are scaled by (v_r / {v0})^2 "
+              "(`lqr.schedule_scale = \"lateral\"`: the same lateral loop per metre of path at "
+              "every speed, the along-track weight as designed)")
     else:
         t += " above it the LQR of the same Q (`lqr.schedule_scale = \"none\"`)"
     if q.schedule_drive_lag_s > 0.0:
