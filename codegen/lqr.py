@@ -210,7 +210,7 @@ class LqrSchedule:
 
     With over_w true each point is designed at its own w_r, with the same two steps: the LTI
     model (3.5) of a reference that turns at w_r forever, for which the LQR corrects the
-    lateral error through the speed (|K[0, 1]| about 4-7 at |w_r| >= 0.2 rad/s) and lets the
+    lateral error through the speed (|K[0, 1]| about 4-8 at |w_r| >= 0.2 rad/s) and lets the
     frame's rotation turn it into along-track error. That pays off only after about a quarter
     turn of the reference (pi / (2 |w_r|): 16 s at 0.1 rad/s), longer than the arcs between
     the sign changes of the test trajectories, and its speed corrections saturate at v_max
