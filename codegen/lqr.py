@@ -353,8 +353,8 @@ def lag_aware_gain(v_r: float, w_r: float, Q: np.ndarray, R: np.ndarray, lag_s: 
     K_wx = 0, a left offset corrected like a right one), which is the minimum among such gains;
     at the top speeds it is a saddle of the full 6-entry cost (at 0.4 m/s a pair of mirrored
     asymmetric gains costs 0.5 % less: not worth a controller that treats left and right
-    differently). The gain is rounded to GAIN_DIGITS significant
-    digits, so the rendered header does not depend on the last bits of LAPACK."""
+    differently). The gain is rounded to GAIN_DIGITS significant digits, so the rendered
+    header does not depend on the last bits of LAPACK."""
     Fd, Gd, C = lagged_model(v_r, w_r, lag_s, dt_s)
     Rd = R * dt_s
     starts = [K0] if np.ndim(K0) == 2 else list(K0)
@@ -388,8 +388,10 @@ def lag_aware_gain(v_r: float, w_r: float, Q: np.ndarray, R: np.ndarray, lag_s: 
         if done:
             break
     K = np.array([[float(f"{x:.{GAIN_DIGITS}g}") for x in row] for row in K])
-    if not np.isfinite(lagged_cost(K, Fd, Gd, C, Q, R, dt_s)[0]):   # cannot happen for a
-        raise ConfigError("lqr.schedule_drive_lag_s", "the lag-aware gain is not stable")
+    # checked, not assumed: the rounded gain still stabilises the lagged loop
+    if not np.isfinite(lagged_cost(K, Fd, Gd, C, Q, R, dt_s)[0]):
+        raise ConfigError("lqr.schedule_drive_lag_s", f"the lag-aware gain at (v_r, w_r) = "
+                          f"({v_r:g}, {w_r:g}) does not stabilise the loop once rounded")
     return clean_roundoff(K)
 
 
@@ -417,8 +419,8 @@ def design_schedule(cfg: LqrCfg, v_max_m_s: float, w_max_rad_s: float,
     if not cfg.schedule_v_min_m_s < v_max_m_s:
         raise ConfigError("lqr.schedule_v_min_m_s", f"must be < limits.v_max_m_s = "
                           f"{v_max_m_s:g}")
-    scale = getattr(cfg, "schedule_scale", "none")
-    lag = float(getattr(cfg, "schedule_drive_lag_s", 0.0))
+    scale = cfg.schedule_scale
+    lag = float(cfg.schedule_drive_lag_s)
     if scale != "none" and not cfg.v_r_m_s > 0.0:
         raise ConfigError("lqr.schedule_scale", f"{scale!r} scales Q by (v_r / "
                           f"lqr.v_r_m_s)^2 and needs lqr.v_r_m_s > 0, got {cfg.v_r_m_s:g}")

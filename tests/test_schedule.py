@@ -242,8 +242,9 @@ def test_schedule_over_w_is_mirror_symmetric(sched_w):
 
 def test_lag_aware_loop_is_stable_and_damped_over_the_grid(sched, sched_w):
     """On the lagged, sampled loop (built by integration here): every gain of both tables is
-    stable (over (v_r, w_r) the lag-free first row is slow at |w_r| = w_max); over v_r the damping stays >= 0.25 where the lag-free scaled LQR falls below 0.1
-    at v_max (the reason for the lag-aware design)."""
+    stable (over (v_r, w_r) the lag-free first row is slow at |w_r| = w_max); over v_r the
+    damping stays >= 0.25 where the lag-free scaled LQR falls below 0.1 at v_max (the reason
+    for the lag-aware design)."""
     cfg = load_config()
     lag, dt = cfg.lqr.schedule_drive_lag_s, cfg.rates.control_dt_s
     for i, v in enumerate(sched.v_m_s):
