@@ -37,12 +37,39 @@ def summary_lines(m: dict) -> list[str]:
 
 
 def wrap(a):
-    """Angle(s) to [-pi, pi)."""
-    return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
+    """Angle(s) to [-pi, pi): (a + pi) mod 2 pi - pi. When every a + pi is already in
+    [0, 2 pi) (angle errors nearly always are) the mod returns it unchanged, so it is skipped
+    (the mod is most of the cost: a sweep wraps five run-length arrays per run); same bits."""
+    x = np.asarray(a) + math.pi
+    if x.size and np.min(x) >= 0.0 and np.max(x) < 2.0 * math.pi:
+        return x - math.pi
+    return x % (2.0 * math.pi) - math.pi
 
 
 def _rms(x: np.ndarray) -> float:
     return float(math.sqrt(np.mean(np.square(x)))) if len(x) else float("nan")
+
+
+def _rms_wrapped(d: np.ndarray) -> float:
+    """_rms(wrap(d)) for a fresh float64 array d (overwritten: wrap and square in place, the
+    same operations, so the same bits, without three run-length temporaries)."""
+    if not len(d):
+        return float("nan")
+    np.add(d, math.pi, out=d)
+    if np.min(d) >= 0.0 and np.max(d) < 2.0 * math.pi:
+        np.subtract(d, math.pi, out=d)
+    else:
+        d = d % (2.0 * math.pi) - math.pi
+    return float(math.sqrt(np.mean(np.square(d, out=d))))
+
+
+def _all_finite(x: np.ndarray) -> bool:
+    """np.all(np.isfinite(x)) for a record field, one component at a time: a (n, k) field of a
+    record array is strided, and a ufunc over it runs its inner loop k elements at a time (the
+    nonfinite check was a quarter of compute())."""
+    if x.ndim == 1:
+        return bool(np.isfinite(x).all())
+    return all(np.isfinite(x[:, j]).all() for j in range(x.shape[1]))
 
 
 def _finite(x) -> float | None:
@@ -58,10 +85,12 @@ def feedback_displacement(pose_fb: np.ndarray, pose_odo: np.ndarray, ctl: np.nda
     k = ctl[(ctl >= i0) & (ctl <= i1)]
     if len(k) < 2:
         return np.zeros(2)
-    dp = np.diff(pose_odo[k, :2], axis=0)
-    mid = pose_odo[k[:-1], 2] + 0.5 * np.diff(pose_odo[k, 2])
+    odo = pose_odo[k]                   # the ticks' rows once (the record fields are strided)
+    half = 0.5 * np.diff(odo[:, 2])
+    dp = np.diff(odo[:, :2], axis=0)
+    mid = odo[:-1, 2] + half
     dist = dp[:, 0] * np.cos(mid) + dp[:, 1] * np.sin(mid)
-    hf = pose_fb[k[1:], 2] - 0.5 * np.diff(pose_odo[k, 2])
+    hf = pose_fb[k[1:], 2] - half
     own = np.array([np.sum(dist * np.cos(hf)), np.sum(dist * np.sin(hf))])
     return (pose_fb[k[-1], :2] - pose_fb[k[0], :2]) - own
 
@@ -100,7 +129,7 @@ def compute(res) -> dict:
     }
     faults = int(np.bitwise_or.reduce(rec["faults"].astype(np.int64)))
     fields = ("pose_fb", "pose_ref", "yaw_rad", "accel_disp_m", "wheel_rad_s")
-    nonfinite = any(not np.all(np.isfinite(rec[f])) for f in fields)
+    nonfinite = not all(_all_finite(rec[f]) for f in fields)
     far = (not nonfinite) and (np.max(track) > cfg.divergence_m or np.max(est) > cfg.divergence_m)
     diverged = bool(nonfinite or far or faults)
     reason = []
@@ -117,8 +146,8 @@ def compute(res) -> dict:
     # yaw of every source against the truth, at every sample
     yaw_true = truth[:, 2]
     sources = {"fused": rec["yaw_rad"], "gyro": rec["gyro_yaw_rad"], "mag": rec["mag_yaw_rad"]}
-    yaw_src = {k: _rms(wrap(v - yaw_true)) for k, v in sources.items()}
-    yaw_src["odometry"] = _rms(wrap(rec["pose_odo"][ctl, 2] - tr[:, 2]))
+    yaw_src = {k: _rms_wrapped(v - yaw_true) for k, v in sources.items()}
+    yaw_src["odometry"] = _rms_wrapped(rec["pose_odo"][ctl, 2] - tr[:, 2])
 
     fb_all = rec["pose_fb"]
     odo_all = rec["pose_odo"]
