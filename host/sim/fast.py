@@ -115,12 +115,10 @@ _CONST: dict[int, tuple] = {}
 
 
 def _plant_constants(cfg: C.SimConfig, plant: Plant):
-    """The run-independent fields of sim_plant_t for a config (cached by identity)."""
+    """The run-independent fields of sim_plant_t for a config and the plant's exponential
+    tables of one control period (cached by identity: a Plant is only built on a miss)."""
     from host.core import ffi
 
-    hit = _CONST.get(id(cfg))
-    if hit is not None and hit[0] is cfg:
-        return hit[1]
     sens = SensorSet(cfg, 1, 0)                 # its constants (mount, soft iron, slope)
     p = ffi.new("sim_plant_t *")
     p.substeps, p.decimation = plant.S, cfg.decimation
@@ -138,10 +136,25 @@ def _plant_constants(cfg: C.SimConfig, plant: Plant):
         _copy(p.g_plane, (0.0, 0.0, sens.g))
         _copy(p.B_plane, (sens.B_h, 0.0, sens.B_z))
     _copy(p.motor_k, sens.motor_k)
+    # the sensor error model of SensorSet (host/simc/sim_plant.h)
+    p.gyro_std = cfg.gyro_noise_std_rad_s
+    p.walk_step = cfg.gyro_bias_walk * math.sqrt(cfg.imu_dt_s)
+    p.accel_std, p.mag_std = cfg.accel_noise_std_m_s2, cfg.mag_noise_std_uT
+    _copy(p.gyro_bias, cfg.gyro_bias_rad_s)
+    _copy(p.accel_bias, cfg.accel_bias_m_s2)
+    _copy(p.hard_iron, cfg.mag_hard_iron_uT)
+    return p, plant._table(cfg.decimation)
+
+
+def _constants(cfg: C.SimConfig, pose0, dist):
+    hit = _CONST.get(id(cfg))
+    if hit is not None and hit[0] is cfg:
+        return hit[1], hit[2]
+    p, tables = _plant_constants(cfg, Plant(cfg, 1, pose0, dist))
     if len(_CONST) >= 64:
         _CONST.pop(next(iter(_CONST)))
-    _CONST[id(cfg)] = (cfg, p)
-    return p
+    _CONST[id(cfg)] = (cfg, p, tables)
+    return p, tables
 
 
 def _dbl(ffi, arr):
@@ -163,28 +176,13 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
     from .runner import SimResult
 
     dt = cfg.imu_dt_s
-    D = cfg.decimation
     ref0 = np.asarray(cfg.trajectory(scenario).start, float)
     pose0 = ref0 + cfg.start_pose_error
     dist = disturbances(cfg, n)
-    plant = Plant(cfg, n, pose0, dist)          # its truth arrays are the C loop's buffers
-    mean_fac, t_smp, e_smp, ang_fac = plant._table(D)
-    # the noise of SensorSet(cfg, n, seed): one draw of its four (n, 3) blocks in its order,
-    # scaled and summed in C with its operations
+    const, tables = _constants(cfg, pose0, dist)
+    # the unit normals of SensorSet(cfg, n, seed): one draw of its four (n, 3) blocks in its
+    # order, scaled and summed in the loop with its operations
     z = np.random.default_rng(seed).standard_normal((4, n, 3))
-    gyro_err, accel_err, mag_err = (np.empty((n, 3)) for _ in range(3))
-    gb, ab, hi = (np.ascontiguousarray(v, float) for v in (
-        cfg.gyro_bias_rad_s, cfg.accel_bias_m_s2, cfg.mag_hard_iron_uT))
-    lib.sim_sensor_errors(_dbl(ffi, z), n, cfg.gyro_noise_std_rad_s,
-                          cfg.gyro_bias_walk * math.sqrt(dt), _dbl(ffi, gb),
-                          cfg.accel_noise_std_m_s2, _dbl(ffi, ab), cfg.mag_noise_std_uT,
-                          _dbl(ffi, hi), *(ffi.cast("double *", ffi.from_buffer(a))
-                                           for a in (gyro_err, accel_err, mag_err)))
-    kick_vel = np.ascontiguousarray(dist.kick_vel)
-    turn_inc = np.ascontiguousarray(dist.turn_inc)
-    kick_inc = np.ascontiguousarray(dist.kick_inc)
-    grip_sub = np.ascontiguousarray(dist.grip)          # slip windows (a disturbance set's)
-    grip_smp = np.ascontiguousarray(dist.grip_smp)
 
     _, prm, cseg, nseg, start = _prepared(params)
     app = ffi.new("app_t *")
@@ -196,32 +194,33 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
     if lib.app_load_trajectory(app, start, cseg, nseg) != 0:
         raise ValueError("app_load_trajectory rejected the trajectory")
     p = ffi.new("sim_plant_t *")
-    ffi.memmove(p, _plant_constants(cfg, plant), ffi.sizeof("sim_plant_t"))
+    ffi.memmove(p, const, ffi.sizeof("sim_plant_t"))
     p.n = n
     p.use_truth = 1 if feedback == "truth" else 0
-    p.any_turn, p.any_kick = int(dist.any_turn), int(dist.any_kick)
-    p.any_slip = int(dist.any_slip)
-    keep = (mean_fac, t_smp, e_smp, ang_fac, turn_inc, kick_inc, kick_vel, gyro_err,
-            accel_err, mag_err, z, grip_sub, grip_smp)
-    p.mean_fac, p.t_smp, p.e_smp, p.ang_fac = (_dbl(ffi, a) for a in keep[:4])
+    p.any_turn, p.any_kick, p.any_slip = int(dist.any_turn), int(dist.any_kick), int(dist.any_slip)
+    p.pose0 = [float(v) for v in pose0]
+    turn_inc, kick_inc, kick_vel, grip_sub, grip_smp = (np.ascontiguousarray(a) for a in (
+        dist.turn_inc, dist.kick_inc, dist.kick_vel, dist.grip, dist.grip_smp))
+    keep = (*tables, turn_inc, kick_inc, kick_vel, grip_sub, grip_smp, z)
+    p.mean_fac, p.t_smp, p.e_smp, p.ang_fac = (_dbl(ffi, a) for a in tables)
     p.turn_inc = _dbl(ffi, turn_inc) if dist.any_turn else ffi.NULL
     p.kick_inc = _dbl(ffi, kick_inc) if dist.any_kick else ffi.NULL
     p.kick_vel = _dbl(ffi, kick_vel)
-    p.grip_sub = _dbl(ffi, grip_sub) if dist.any_slip else ffi.NULL
+    p.grip_sub = _dbl(ffi, grip_sub) if dist.any_slip else ffi.NULL     # slip windows
     p.grip_smp = _dbl(ffi, grip_smp) if dist.any_slip else ffi.NULL
-    p.gyro_err, p.accel_err, p.mag_err = (_dbl(ffi, a) for a in keep[7:10])
+    p.z = _dbl(ffi, z)
 
-    imu = np.zeros((n, 9))
-    enc = np.zeros((n, 2), dtype=np.int64)
+    # every row of these is written by the loop (row 0 as Plant.__init__): one block, no zeroing
+    blk = np.empty(20 * n)
+    pose, wheel_angle, wheel_rad_s, vel_nav, imu, trig = (
+        blk[a * n:(a + w) * n].reshape(n, w) for a, w in ((0, 3), (3, 2), (5, 2), (7, 2),
+                                                         (9, 9), (18, 2)))
+    enc = np.empty((n, 2), dtype=np.int64)
     rec = np.zeros(n, dtype=OUTPUT_DTYPE)
     b = ffi.new("sim_buffers_t *")
-    b.pose = ffi.cast("double *", ffi.from_buffer(plant.pose))
-    b.wheel_angle = ffi.cast("double *", ffi.from_buffer(plant.wheel_angle_rad))
-    b.wheel_rad_s = ffi.cast("double *", ffi.from_buffer(plant.wheel_rad_s))
-    b.vel_nav = ffi.cast("double *", ffi.from_buffer(plant.vel_nav))
-    b.imu = ffi.cast("double *", ffi.from_buffer(imu))
-    trig = np.empty((n, 2))
-    b.trig = ffi.cast("double *", ffi.from_buffer(trig))
+    b.pose, b.wheel_angle, b.wheel_rad_s, b.vel_nav, b.imu, b.trig = (
+        ffi.cast("double *", ffi.from_buffer(a))
+        for a in (pose, wheel_angle, wheel_rad_s, vel_nav, imu, trig))
     b.enc = ffi.cast("int64_t *", ffi.from_buffer(enc))
     b.out = ffi.cast("app_output_t *", ffi.from_buffer(rec))
     t0 = time.perf_counter()
@@ -230,7 +229,7 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
     wall = time.perf_counter() - t0
     del keep
     return SimResult(cfg=cfg, scenario=scenario, controller=controller, feedback=feedback,
-                     engine="core", seed=seed, t=np.arange(n) * dt, truth=plant.pose,
-                     imu=imu, enc=enc, rec=rec, wheel_rad_s=plant.wheel_rad_s,
-                     vel_nav=plant.vel_nav, wall_s=wall,
+                     engine="core", seed=seed, t=np.arange(n) * dt, truth=pose,
+                     imu=imu, enc=enc, rec=rec, wheel_rad_s=wheel_rad_s,
+                     vel_nav=vel_nav, wall_s=wall,
                      extra={"estimator": estimator} if estimator is not None else {})

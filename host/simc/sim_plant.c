@@ -9,9 +9,13 @@
 /* IMU sample i from the truth: wz, mean nav acceleration (plane coordinates) and headings.
  * Follows SensorSet.imu's general path (mount, slope, motor field, soft iron): with identity
  * matrices and zero slope/field every extra term is an exact zero or one. */
-static void sensor_sample(const sim_plant_t *p, const sim_buffers_t *b, uint32_t i, double c,
-                          double s, double wz, double anx, double any, double mid)
+static void sensor_sample(const sim_plant_t *p, const sim_buffers_t *b, double walk[3],
+                          uint32_t i, double c, double s, double wz, double anx, double any,
+                          double mid)
 {
+    const uint32_t n = p->n;
+    const double *zg = &p->z[3u * i], *zw = &p->z[3u * (n + i)];
+    const double *za = &p->z[3u * (2u * n + i)], *zm = &p->z[3u * (3u * n + i)];
     const double cm = cos(mid), sm = sin(mid);
     const double *M = p->mount, *W = p->mag_lin;
     double ax = anx * cm + any * sm;
@@ -30,9 +34,12 @@ static void sensor_sample(const sim_plant_t *p, const sim_buffers_t *b, uint32_t
         o[j] = wz * M[3 * j + 2];
         o[3 + j] = lvl[0] * M[3 * j] + lvl[1] * M[3 * j + 1] + lvl[2] * M[3 * j + 2];
     }
-    for (j = 0; j < 3; j++) {
-        o[j] += p->gyro_err[3u * i + (uint32_t)j];
-        o[3 + j] += p->accel_err[3u * i + (uint32_t)j];
+    for (j = 0; j < 3; j++) {     /* the sensor errors of sample i (sim_plant.h) */
+        if (i > 0u) {
+            walk[j] = walk[j] + zw[j] * p->walk_step;
+        }
+        o[j] += (p->gyro_bias[j] + walk[j]) + zg[j] * p->gyro_std;
+        o[3 + j] += p->accel_bias[j] + za[j] * p->accel_std;
     }
     bx = p->B_plane[0] * c + p->B_plane[1] * s;
     by = -p->B_plane[0] * s + p->B_plane[1] * c;
@@ -45,17 +52,18 @@ static void sensor_sample(const sim_plant_t *p, const sim_buffers_t *b, uint32_t
     bz = bz + d[2];
     for (j = 0; j < 3; j++) {
         o[6 + j] = bx * W[3 * j] + by * W[3 * j + 1] + bz * W[3 * j + 2];
-        o[6 + j] += p->mag_err[3u * i + (uint32_t)j];
+        o[6 + j] += p->hard_iron[j] + zm[j] * p->mag_std;
     }
     b->enc[2u * i] = (int64_t)floor(b->wheel_angle[2u * i] * p->cpr_scale);
     b->enc[2u * i + 1u] = (int64_t)floor(b->wheel_angle[2u * i + 1u] * p->cpr_scale);
 }
 
-static void sensors_from_truth(const sim_plant_t *p, const sim_buffers_t *b, uint32_t i)
+static void sensors_from_truth(const sim_plant_t *p, const sim_buffers_t *b, double walk[3],
+                               uint32_t i)
 {
     const double phi = b->pose[3u * i + 2u], prev = b->pose[3u * (i - 1u) + 2u];
     const double *v1 = &b->vel_nav[2u * i], *v0 = &b->vel_nav[2u * (i - 1u)];
-    sensor_sample(p, b, i, b->trig[2u * i], b->trig[2u * i + 1u], (phi - prev) / p->dt,
+    sensor_sample(p, b, walk, i, b->trig[2u * i], b->trig[2u * i + 1u], (phi - prev) / p->dt,
                   (v1[0] - v0[0]) / p->dt,
                   (v1[1] - v0[1]) / p->dt, 0.5 * (phi + prev));
 }
@@ -65,67 +73,75 @@ static void sensors_from_truth(const sim_plant_t *p, const sim_buffers_t *b, uin
 static void plant_advance(const sim_plant_t *p, const sim_buffers_t *b, const double c[2],
                           uint32_t i0, uint32_t m)
 {
-    const uint32_t S = p->substeps, M = m * S, j0 = i0 * S;
+    const uint32_t S = p->substeps, j0 = i0 * S;
     const double *w0 = &b->wheel_rad_s[2u * i0];
-    const double dw[2] = { w0[0] - c[0], w0[1] - c[1] };
+    const double c0 = c[0], c1 = c[1];
+    const double dw[2] = { w0[0] - c0, w0[1] - c1 };
+    const double rg0 = p->rgrip[0], rg1 = p->rgrip[1], h = p->h, h_over_L = p->h_over_L;
     const double x0 = b->pose[3u * i0], y0 = b->pose[3u * i0 + 1u], phi0 = b->pose[3u * i0 + 2u];
     const double *wa0 = &b->wheel_angle[2u * i0];
-    double cs_phi = 0.0, cs_x = 0.0, cs_y = 0.0;
-    uint32_t j, q;
+    const double *mean_fac = p->mean_fac;
+    /* the disturbance tables from sub-step j0 on (NULL: none in this run) */
+    const double *turn = p->any_turn ? &p->turn_inc[j0] : NULL;
+    const double *kick = p->any_kick ? &p->kick_inc[2u * j0] : NULL;
+    const double *grip = p->any_slip ? &p->grip_sub[2u * j0] : NULL;
+    double cs_phi = 0.0, cs_x = 0.0, cs_y = 0.0, phi_end = phi0;
+    uint32_t j = 0, q, k;
 
-    for (j = 0; j < M; j++) {
-        double rim0 = (c[0] + p->mean_fac[j] * dw[0]) * p->rgrip[0];
-        double rim1 = (c[1] + p->mean_fac[j] * dw[1]) * p->rgrip[1];
-        double v, dphi;
-        double phi_end, phi_mid, chord, dx, dy;
-        if (p->any_slip) {      /* Plant.advance: rim * dist.grip (slip windows) */
-            rim0 = rim0 * p->grip_sub[2u * (j0 + j)];
-            rim1 = rim1 * p->grip_sub[2u * (j0 + j) + 1u];
+    for (q = 0; q < m; q++) {
+        double *ps = &b->pose[3u * (i0 + 1u + q)];
+        for (k = 0; k < S; k++, j++) {
+            double rim0 = (c0 + mean_fac[j] * dw[0]) * rg0;
+            double rim1 = (c1 + mean_fac[j] * dw[1]) * rg1;
+            double v, dphi, phi_mid, chord, dx, dy;
+            if (grip != NULL) {         /* Plant.advance: rim * dist.grip (slip windows) */
+                rim0 = rim0 * grip[2u * j];
+                rim1 = rim1 * grip[2u * j + 1u];
+            }
+            v = 0.5 * (rim0 + rim1);
+            dphi = (rim0 - rim1) * h_over_L;
+            if (turn != NULL) {
+                dphi = dphi + turn[j];
+            }
+            cs_phi += dphi;
+            phi_end = phi0 + cs_phi;
+            phi_mid = phi_end - 0.5 * dphi;
+            chord = v * h * (1.0 - dphi * dphi * (1.0 / 24.0));
+            dx = chord * cos(phi_mid);
+            dy = chord * sin(phi_mid);
+            if (kick != NULL) {
+                dx = dx + kick[2u * j];
+                dy = dy + kick[2u * j + 1u];
+            }
+            cs_x += dx;
+            cs_y += dy;
         }
-        v = 0.5 * (rim0 + rim1);
-        dphi = (rim0 - rim1) * p->h_over_L;
-        if (p->any_turn) {
-            dphi = dphi + p->turn_inc[j0 + j];
-        }
-        cs_phi += dphi;
-        phi_end = phi0 + cs_phi;
-        phi_mid = phi_end - 0.5 * dphi;
-        chord = v * p->h * (1.0 - dphi * dphi * (1.0 / 24.0));
-        dx = chord * cos(phi_mid);
-        dy = chord * sin(phi_mid);
-        if (p->any_kick) {
-            dx = dx + p->kick_inc[2u * (j0 + j)];
-            dy = dy + p->kick_inc[2u * (j0 + j) + 1u];
-        }
-        cs_x += dx;
-        cs_y += dy;
-        if (j % S == S - 1u) {
-            double *ps = &b->pose[3u * (i0 + 1u + j / S)];
-            ps[0] = x0 + cs_x;
-            ps[1] = y0 + cs_y;
-            ps[2] = phi_end;
-        }
+        ps[0] = x0 + cs_x;              /* the sample at the end of its S sub-steps */
+        ps[1] = y0 + cs_y;
+        ps[2] = phi_end;
     }
     for (q = 0; q < m; q++) {
         const uint32_t i = i0 + 1u + q;
         double *wa = &b->wheel_angle[2u * i], *ws = &b->wheel_rad_s[2u * i];
         double *vn = &b->vel_nav[2u * i];
         const double phi = b->pose[3u * i + 2u];
-        double gv;
-        wa[0] = wa0[0] + p->t_smp[q] * c[0] + p->ang_fac[q] * dw[0];
-        wa[1] = wa0[1] + p->t_smp[q] * c[1] + p->ang_fac[q] * dw[1];
-        ws[0] = c[0] + p->e_smp[q] * dw[0];
-        ws[1] = c[1] + p->e_smp[q] * dw[1];
+        double gv, cp, sp;
+        wa[0] = wa0[0] + p->t_smp[q] * c0 + p->ang_fac[q] * dw[0];
+        wa[1] = wa0[1] + p->t_smp[q] * c1 + p->ang_fac[q] * dw[1];
+        ws[0] = c0 + p->e_smp[q] * dw[0];
+        ws[1] = c1 + p->e_smp[q] * dw[1];
         if (p->any_slip) {      /* Plant.advance: sum(wsm * grip * dist.grip_smp) */
             gv = p->half_r * (ws[0] * p->grip[0] * p->grip_smp[2u * i] +
                               ws[1] * p->grip[1] * p->grip_smp[2u * i + 1u]);
         } else {
             gv = p->half_r * (ws[0] * p->grip[0] + ws[1] * p->grip[1]);
         }
-        b->trig[2u * i] = cos(phi);          /* kept for the sensors of sample i */
-        b->trig[2u * i + 1u] = sin(phi);
-        vn[0] = gv * b->trig[2u * i];
-        vn[1] = gv * b->trig[2u * i + 1u];
+        cp = cos(phi);
+        sp = sin(phi);
+        b->trig[2u * i] = cp;           /* kept for the sensors of sample i */
+        b->trig[2u * i + 1u] = sp;
+        vn[0] = gv * cp;
+        vn[1] = gv * sp;
         if (p->any_kick) {
             vn[0] += p->kick_vel[2u * i];
             vn[1] += p->kick_vel[2u * i + 1u];
@@ -154,37 +170,25 @@ static void core_step(app_t *app, const sim_plant_t *p, const sim_buffers_t *b, 
     app_step(app, &s, &e, &b->out[i]);
 }
 
-void sim_sensor_errors(const double *z, uint32_t n, double gyro_std, double walk_step,
-                       const double gyro_bias[3], double accel_std, const double accel_bias[3],
-                       double mag_std, const double hard_iron[3], double *gyro_err,
-                       double *accel_err, double *mag_err)
-{
-    const double *zg = z, *zw = z + 3u * n, *za = z + 6u * n, *zm = z + 9u * n;
-    double cs[3] = { 0.0, 0.0, 0.0 };
-    uint32_t i, j;
-    for (i = 0; i < n; i++) {
-        for (j = 0; j < 3u; j++) {
-            const uint32_t k = 3u * i + j;
-            if (i > 0u) {
-                cs[j] = cs[j] + zw[k] * walk_step;
-            }
-            gyro_err[k] = (gyro_bias[j] + cs[j]) + zg[k] * gyro_std;
-            accel_err[k] = accel_bias[j] + za[k] * accel_std;
-            mag_err[k] = hard_iron[j] + zm[k] * mag_std;
-        }
-    }
-}
-
 uint32_t sim_closed_loop(app_t *app, const sim_plant_t *p, const sim_buffers_t *b)
 {
     const uint32_t n = p->n, D = p->decimation;
     uint32_t k = 0, i;
-    double cmd[2];
+    double cmd[2], walk[3] = { 0.0, 0.0, 0.0 }, gv0;
 
     if (n == 0u) {
         return 0u;
     }
-    sensor_sample(p, b, 0u, cos(b->pose[2]), sin(b->pose[2]), 0.0, 0.0, 0.0, b->pose[2]);
+    /* row 0: Plant.__init__ with the wheels at rest (wheel0_rad_s = (0, 0)) */
+    b->pose[0] = p->pose0[0];
+    b->pose[1] = p->pose0[1];
+    b->pose[2] = p->pose0[2];
+    b->wheel_angle[0] = b->wheel_angle[1] = 0.0;
+    b->wheel_rad_s[0] = b->wheel_rad_s[1] = 0.0;
+    gv0 = p->half_r * (b->wheel_rad_s[0] * p->grip[0] + b->wheel_rad_s[1] * p->grip[1]);
+    b->vel_nav[0] = gv0 * cos(b->pose[2]) + p->kick_vel[0];
+    b->vel_nav[1] = gv0 * sin(b->pose[2]) + p->kick_vel[1];
+    sensor_sample(p, b, walk, 0u, cos(b->pose[2]), sin(b->pose[2]), 0.0, 0.0, 0.0, b->pose[2]);
     core_step(app, p, b, 0u);
     cmd[0] = (double)b->out[0].ctrl.wheel_rad_s[0];
     cmd[1] = (double)b->out[0].ctrl.wheel_rad_s[1];
@@ -192,7 +196,7 @@ uint32_t sim_closed_loop(app_t *app, const sim_plant_t *p, const sim_buffers_t *
         const uint32_t m = (D < n - 1u - k) ? D : n - 1u - k;
         plant_advance(p, b, cmd, k, m);
         for (i = k + 1u; i <= k + m; i++) {
-            sensors_from_truth(p, b, i);
+            sensors_from_truth(p, b, walk, i);
             core_step(app, p, b, i);
         }
         k += m;

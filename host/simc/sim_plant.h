@@ -35,33 +35,31 @@ typedef struct {
     const double *kick_vel;     /* n x 2, m/s */
     const double *grip_sub;     /* (n - 1) * substeps x 2: slip windows' grip per sub-step (NULL if !any_slip) */
     const double *grip_smp;     /* n x 2: the same at the samples (NULL if !any_slip) */
-    const double *gyro_err;     /* n x 3: bias (with walk) + noise, rad/s */
-    const double *accel_err;    /* n x 3: bias + noise, m/s^2 */
-    const double *mag_err;      /* n x 3: hard iron + noise, uT */
+    /* sensor errors, from unit normals drawn up front (z: 4 x n x 3 in the draw order of
+     * host/sim/sensors.SensorSet: gyro noise, gyro bias walk, accelerometer noise,
+     * magnetometer noise), with SensorSet's operations, sample by sample inside the loop:
+     * gyro = (b_g + cumsum(walk)) + z0 s_g with walk[0] = 0, accel = b_a + z2 s_a,
+     * mag = hard + z3 s_m */
+    const double *z;
+    double gyro_std, walk_step, accel_std, mag_std;
+    double gyro_bias[3], accel_bias[3], hard_iron[3];
+    double pose0[3];            /* the true start pose (row 0 of the truth) */
 } sim_plant_t;
 
 typedef struct {
-    double *pose;               /* n x 3: x_m, y_m, phi_rad (pose[0] set by the caller) */
-    double *wheel_angle;        /* n x 2 (row 0 set by the caller) */
-    double *wheel_rad_s;        /* n x 2 (row 0 set by the caller) */
-    double *vel_nav;            /* n x 2 (row 0 set by the caller) */
+    double *pose;               /* n x 3: x_m, y_m, phi_rad */
+    double *wheel_angle;        /* n x 2 */
+    double *wheel_rad_s;        /* n x 2 */
+    double *vel_nav;            /* n x 2 */
     double *imu;                /* n x 9 */
     double *trig;               /* n x 2: cos, sin of the true heading (scratch) */
     int64_t *enc;               /* n x 2 */
     app_output_t *out;          /* n */
 } sim_buffers_t;
 
-/* Sensor error streams from unit normals drawn up front (z: 4 x n x 3 in the draw order of
- * host/sim/sensors.SensorSet: gyro noise, gyro bias walk, accelerometer noise, magnetometer
- * noise), with SensorSet's operations: gyro_err = (b_g + cumsum(walk)) + z0 s_g with walk[0] = 0,
- * accel_err = b_a + z2 s_a, mag_err = hard + z3 s_m. */
-void sim_sensor_errors(const double *z, uint32_t n, double gyro_std, double walk_step,
-                       const double gyro_bias[3], double accel_std, const double accel_bias[3],
-                       double mag_std, const double hard_iron[3], double *gyro_err,
-                       double *accel_err, double *mag_err);
-
 /* The whole closed loop of host/sim/runner.simulate: app must be initialised, loaded and
- * started. Returns the number of samples written (n). */
+ * started. Writes every row of every buffer (row 0 as Plant.__init__ with the wheels at rest).
+ * Returns the number of samples written (n). */
 uint32_t sim_closed_loop(app_t *app, const sim_plant_t *p, const sim_buffers_t *b);
 
 #endif
