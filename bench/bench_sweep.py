@@ -7,6 +7,7 @@ real time per core on l-curves; a 10,000-run sweep in < 5 min on 8 cores).
 not count against it; wall-clock figures are printed beside it.
 
     .venv/bin/python bench/bench_sweep.py [--runs N] [--sweep-runs N] [--workers 1,2,4]
+                                          [--per-run-only]
 """
 from __future__ import annotations
 
@@ -25,15 +26,37 @@ from host.sim import metrics as M  # noqa: E402
 from host.sim import runner as R  # noqa: E402
 
 
-def per_run(cfg, scenario: str, plant: str, runs: int) -> tuple[float, float, float]:
-    """(simulated s per run, CPU s per run, wall s per run) for simulate + metrics."""
+def per_run(cfg, scenario: str, plant: str, runs: int) -> dict:
+    """Per run of simulate + metrics: simulated s, CPU s and wall s, and where the CPU time
+    goes: the closed loop ("loop": the C loop of the fast path, the stepping of the NumPy one,
+    SimResult.loop_cpu_s), the set-up around it ("setup": simulate minus the loop; "noise": of
+    which the draw of the unit normals, timed apart by drawing the run's normals once more)
+    and metrics.compute ("metrics"); "effort": what a sweep row adds
+    (host.tools.sweep.control_effort_rad_s)."""
+    import numpy as np
+
+    from host.tools.sweep import control_effort_rad_s
+
     R.simulate(cfg, scenario, "lqr", "agm", plant=plant)          # warm up, design cached
-    c0, w0 = time.process_time(), time.perf_counter()
+    n = R.n_samples_for(cfg, scenario)
+    tot = {k: 0.0 for k in ("cpu", "wall", "loop", "setup", "noise", "metrics", "effort")}
     for s in range(runs):
+        c0, w0 = time.process_time(), time.perf_counter()
         res = R.simulate(cfg, scenario, "lqr", "agm", seed=100 + s, plant=plant)
+        c1 = time.process_time()
         M.compute(res)
-    c1, w1 = time.process_time(), time.perf_counter()
-    return float(res.t[-1]), (c1 - c0) / runs, (w1 - w0) / runs
+        c2, w2 = time.process_time(), time.perf_counter()
+        control_effort_rad_s(res)
+        c3 = time.process_time()
+        np.random.default_rng(100 + s).standard_normal((4, n, 3))
+        c4 = time.process_time()
+        for k, v in (("cpu", c2 - c0), ("wall", w2 - w0), ("loop", res.loop_cpu_s),
+                     ("setup", c1 - c0 - res.loop_cpu_s), ("noise", c4 - c3),
+                     ("metrics", c2 - c1), ("effort", c3 - c2)):
+            tot[k] += v
+    out = {k: v / runs for k, v in tot.items()}
+    out["sim_s"] = float(res.t[-1])
+    return out
 
 
 def _cpu() -> float:
@@ -105,19 +128,29 @@ def main() -> int:
     ap.add_argument("--sweep-runs", type=int, default=2000,
                     help="runs of the scaling sweep (default 2000: 10 settings x 200 seeds)")
     ap.add_argument("--workers", default="1,2,4", help="worker counts to time (default 1,2,4)")
+    ap.add_argument("--per-run-only", action="store_true",
+                    help="only the per-run table (no M4 gain lookup, no sweep scaling)")
     args = ap.parse_args()
     cfg = C.load()
     print(f"closed loop, lqr + agm feedback, simulate + metrics per run ({args.runs} runs), "
           f"{os.cpu_count()} cores here")
+    print("CPU ms/run = loop + set-up + metrics (CPU time); set-up includes the noise draw; "
+          "effort: what a sweep row adds on top")
     print(f"{'scenario':9s} {'plant':7s} {'sim s':>6s} {'CPU ms/run':>11s} "
-          f"{'x real time/core':>17s} {'wall ms/run':>12s} {'x wall':>8s}")
+          f"{'x real time/core':>17s} {'wall ms/run':>12s} {'x wall':>8s} "
+          f"{'loop':>7s} {'set-up':>7s} {'(noise)':>8s} {'metrics':>8s} {'effort':>7s}")
     for sc in C.SCENARIOS:
         for plant, label in (("c", "C"), ("python", "NumPy")):
             n = args.runs if plant == "c" else max(3, args.runs // 8)
-            sim_s, cpu, wall = per_run(cfg, sc, plant, n)
-            print(f"{sc:9s} {label:7s} {sim_s:6.1f} {cpu * 1e3:11.2f} {sim_s / cpu:17.0f} "
-                  f"{wall * 1e3:12.2f} {sim_s / wall:8.0f}")
+            r = per_run(cfg, sc, plant, n)
+            print(f"{sc:9s} {label:7s} {r['sim_s']:6.1f} {r['cpu'] * 1e3:11.2f} "
+                  f"{r['sim_s'] / r['cpu']:17.0f} {r['wall'] * 1e3:12.2f} "
+                  f"{r['sim_s'] / r['wall']:8.0f} {r['loop'] * 1e3:7.2f} "
+                  f"{r['setup'] * 1e3:7.2f} {r['noise'] * 1e3:8.2f} {r['metrics'] * 1e3:8.2f} "
+                  f"{r['effort'] * 1e3:7.2f}")
     print("goal: l-curves with the C plant >= 20000x real time per core")
+    if args.per_run_only:
+        return 0
     ins = schedule_instructions()
     if ins is not None:
         ins_w = schedule_instructions(kind="over-w")

@@ -137,11 +137,15 @@ def test_metrics_on_constructed_records(tmp_path):
     json.dumps(m)                                                   # JSON-ready
 
 
-@pytest.mark.parametrize("how", ["nan", "far", "fault"])
+@pytest.mark.parametrize("how", ["nan", "nan-heading", "inf-left-wheel", "far", "fault"])
 def test_a_diverged_run_has_null_metrics(cfg, how):
     res = FakeResult(cfg)
     if how == "nan":
         res.rec["pose_fb"][200:, 0] = np.nan
+    elif how == "nan-heading":          # the last component of a (n, 3) field, one sample
+        res.rec["pose_fb"][333, 2] = np.nan
+    elif how == "inf-left-wheel":
+        res.rec["wheel_rad_s"][77, 1] = -np.inf
     elif how == "far":
         res.rec["pose_fb"][200:, 0] += 10.0
     else:
@@ -230,3 +234,30 @@ def test_simulate_cli_json_and_plots(tmp_path):
     pngs = sorted(p.name for p in (tmp_path / "p").glob("*.png"))
     assert len(pngs) == 5 and all(p.startswith("square_klancar_gm_") for p in pngs)
     assert all((tmp_path / "p" / p).read_bytes()[:4] == b"\x89PNG" for p in pngs)
+
+
+def test_wrap_is_the_mod_formula_bit_for_bit():
+    """metrics.wrap skips the mod when every a + pi is in [0, 2 pi); the result must be the
+    plain (a + pi) % 2 pi - pi to the bit (dtype, NaN, the +-pi edges, far angles, scalars),
+    and _rms_wrapped(d) must be _rms(wrap(d))."""
+    def plain(a):
+        return (np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi
+
+    rng = np.random.default_rng(11)
+    edges = [math.pi, -math.pi, np.nextafter(math.pi, 0.0), np.nextafter(-math.pi, 0.0),
+             np.nextafter(-math.pi, -4.0), 0.0, -0.0, 2.0 * math.pi, 7.0, -1e3]
+    for dtype in (np.float64, np.float32):
+        for scale in (0.05, 1.0, 3.0, 3.2, 50.0):
+            for size in (0, 1, 5, 400):
+                a = (rng.standard_normal(size) * scale).astype(dtype)
+                for extra in ([], [np.nan], edges):
+                    x = np.concatenate([a, np.asarray(extra, dtype)]) if extra else a
+                    got, want = M.wrap(x), plain(x)
+                    assert got.dtype == want.dtype
+                    assert got.tobytes() == want.tobytes(), (dtype, scale, size, extra)
+                    if dtype is np.float64:
+                        r1, r0 = M._rms_wrapped(x.copy()), M._rms(plain(x))
+                        assert r1 == r0 or (math.isnan(r1) and math.isnan(r0))
+    for v in edges + [np.float32(3.0), np.float32(-3.2)]:
+        got, want = M.wrap(v), plain(v)
+        assert type(got) is type(want) and np.asarray(got).tobytes() == np.asarray(want).tobytes()

@@ -223,13 +223,13 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
         for a in (pose, wheel_angle, wheel_rad_s, vel_nav, imu, trig))
     b.enc = ffi.cast("int64_t *", ffi.from_buffer(enc))
     b.out = ffi.cast("app_output_t *", ffi.from_buffer(rec))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     lib.app_start(app)
     lib.sim_closed_loop(app, p, b)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     del keep
     return SimResult(cfg=cfg, scenario=scenario, controller=controller, feedback=feedback,
                      engine="core", seed=seed, t=np.arange(n) * dt, truth=pose,
                      imu=imu, enc=enc, rec=rec, wheel_rad_s=wheel_rad_s,
-                     vel_nav=vel_nav, wall_s=wall,
+                     vel_nav=vel_nav, wall_s=wall, loop_cpu_s=cpu,
                      extra={"estimator": estimator} if estimator is not None else {})

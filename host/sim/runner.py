@@ -42,8 +42,9 @@ class SimResult:
     rec: np.ndarray             # (n,) app output records
     wheel_rad_s: np.ndarray     # (n, 2) true wheel speeds
     vel_nav: np.ndarray         # (n, 2) true nav velocity
-    wall_s: float = 0.0
+    wall_s: float = 0.0         # wall-clock time of the closed loop (the stepping), s
     extra: dict = field(default_factory=dict)
+    loop_cpu_s: float = 0.0     # CPU time of the same (time.process_time), s: bench/bench_sweep.py
 
 
 def check_choice(value: str, options: tuple[str, ...], what: str) -> str:
@@ -146,7 +147,7 @@ def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
              wheel_rad_s=plant.wheel_rad_s[0:1])
     enc[0] = sens.encoders(plant.wheel_angle_rad[0:1])[0]
     use_truth = feedback == "truth"
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     app.start()
     first = app.step(imu[0], enc[0], plant.pose[0] if use_truth else None)
     rec = np.zeros(n, dtype=first.dtype)
@@ -167,9 +168,9 @@ def simulate(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
         if progress is not None and k / n >= next_report:
             progress(k / n)
             next_report += 0.1
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return SimResult(cfg=cfg, scenario=scenario, controller=controller, feedback=feedback,
                      engine=engine, seed=seed, t=np.arange(n) * dt, truth=plant.pose.copy(),
                      imu=imu, enc=enc, rec=rec, wheel_rad_s=plant.wheel_rad_s.copy(),
-                     vel_nav=plant.vel_nav.copy(), wall_s=wall,
+                     vel_nav=plant.vel_nav.copy(), wall_s=wall, loop_cpu_s=cpu,
                      extra={"estimator": estimator} if estimator is not None else {})
