@@ -258,6 +258,12 @@ def test_wrap_is_the_mod_formula_bit_for_bit():
                     if dtype is np.float64:
                         r1, r0 = M._rms_wrapped(x.copy()), M._rms(plain(x))
                         assert r1 == r0 or (math.isnan(r1) and math.isnan(r0))
+    for size in (0, 1, 9, 3351):                    # rows: each as its own 1-D array
+        for scale in (0.05, 3.2):
+            rows = rng.standard_normal((3, size)) * scale
+            want = [M._rms(plain(r)) for r in rows]
+            got = M._rms_wrapped(rows.copy())
+            assert all(g == w or (math.isnan(g) and math.isnan(w)) for g, w in zip(got, want))
     for v in edges + [np.float32(3.0), np.float32(-3.2)]:
         got, want = M.wrap(v), plain(v)
         assert type(got) is type(want) and np.asarray(got).tobytes() == np.asarray(want).tobytes()

@@ -50,17 +50,19 @@ def _rms(x: np.ndarray) -> float:
     return float(math.sqrt(np.mean(np.square(x)))) if len(x) else float("nan")
 
 
-def _rms_wrapped(d: np.ndarray) -> float:
+def _rms_wrapped(d: np.ndarray):
     """_rms(wrap(d)) for a fresh float64 array d (overwritten: wrap and square in place, the
-    same operations, so the same bits, without three run-length temporaries)."""
-    if not len(d):
-        return float("nan")
+    same operations, so the same bits, without run-length temporaries); for a (k, n) d the k
+    rows' values as a list (each row's mean is the same pairwise sum as a 1-D one's)."""
+    if not d.shape[-1]:
+        return float("nan") if d.ndim == 1 else [float("nan")] * d.shape[0]
     np.add(d, math.pi, out=d)
     if np.min(d) >= 0.0 and np.max(d) < 2.0 * math.pi:
         np.subtract(d, math.pi, out=d)
     else:
         d = d % (2.0 * math.pi) - math.pi
-    return float(math.sqrt(np.mean(np.square(d, out=d))))
+    ms = np.mean(np.square(d, out=d), axis=-1)
+    return float(math.sqrt(ms)) if d.ndim == 1 else [float(math.sqrt(v)) for v in ms]
 
 
 def _all_finite(x: np.ndarray) -> bool:
@@ -145,8 +147,11 @@ def compute(res) -> dict:
 
     # yaw of every source against the truth, at every sample
     yaw_true = truth[:, 2]
-    sources = {"fused": rec["yaw_rad"], "gyro": rec["gyro_yaw_rad"], "mag": rec["mag_yaw_rad"]}
-    yaw_src = {k: _rms_wrapped(v - yaw_true) for k, v in sources.items()}
+    sources = {"fused": "yaw_rad", "gyro": "gyro_yaw_rad", "mag": "mag_yaw_rad"}
+    d = np.empty((len(sources), len(yaw_true)))     # the three as rows: wrapped in one go
+    for row, f in zip(d, sources.values()):
+        np.subtract(rec[f], yaw_true, out=row)
+    yaw_src = dict(zip(sources, _rms_wrapped(d)))
     yaw_src["odometry"] = _rms_wrapped(rec["pose_odo"][ctl, 2] - tr[:, 2])
 
     fb_all = rec["pose_fb"]
