@@ -50,6 +50,10 @@ BUILD_DIR = ROOT / "build" / "cffi" if IN_CHECKOUT else cache_dir()
 # The same numeric flags as the firmware builds (the Makefile's CORE_FP reads the same file).
 CORE_FLAGS_FILE = ROOT / "firmware" / "core" / "core.flags"
 CORE_CFLAGS = CORE_FLAGS_FILE.read_text().split()
+# Host only and not numeric: calls between the extension's own global functions (core and plant)
+# may be inlined, as no other library can interpose them; the same float operations, so the same
+# bits (tests/test_sim_fast.py, the QEMU bit-identity tests). About -2.6 % of a run's C loop.
+HOST_ONLY_CFLAGS = ["-fno-semantic-interposition"]
 
 
 def sources() -> list[Path]:
@@ -96,7 +100,7 @@ def make_ffi():
         headers + f'static const char FWCORE_SOURCE_HASH[] = "{digest}";\n',
         sources=[str(p) for p in sources() + sorted(SIM_DIR.glob("*.c"))],
         include_dirs=[str(CORE_INC), str(GEN_INC), str(SIM_DIR)],
-        extra_compile_args=CORE_CFLAGS,
+        extra_compile_args=CORE_CFLAGS + HOST_ONLY_CFLAGS,
         libraries=["m"],
     )
     return ffi
