@@ -158,6 +158,67 @@ def gain_figure(config, path: Path) -> Path:
     return path
 
 
+def schedule_design_text(config) -> str:
+    """One or two sentences on how the shipped schedule is designed, from the config."""
+    from codegen.config import load_config
+
+    cfg = load_config(config)
+    q = cfg.lqr
+    v0 = f"{q.v_r_m_s:g} m/s"
+    t = f"At and below {v0} the schedule is the fixed gain;"
+    if q.schedule_scale == "distance":
+        t += (f" above it Q is scaled by (v_r / {v0})^2 (`lqr.schedule_scale = \"distance\"`: "
+              "the same loop per metre of path at every speed)")
+    elif q.schedule_scale == "lateral":
+        t += (f" above it the lateral and heading weights are scaled by (v_r / {v0})^2 "
+              "(`lqr.schedule_scale = \"lateral\"`: the same lateral loop per metre of path at "
+              "every speed, the along-track weight as designed)")
+    else:
+        t += " above it the LQR of the same Q (`lqr.schedule_scale = \"none\"`)"
+    if q.schedule_drive_lag_s > 0.0:
+        t += (f" and the gain is optimised for the loop with a {q.schedule_drive_lag_s:g} s "
+              f"wheel-speed lag sampled at {1.0 / cfg.rates.control_dt_s:g} Hz "
+              "(`lqr.schedule_drive_lag_s`, codegen/lqr.py lag_aware_gain)")
+    return t + "."
+
+
+def scenario_text(config) -> str:
+    """Speed, largest |w_r| and duration of each compared trajectory, from the config."""
+    from codegen.trajectories import normalise
+    from host.sim import config as SC
+
+    cfg = SC.load(config).base
+    out = []
+    for sc in SCHED_SCENARIOS:
+        i, tc = next((i, t) for i, t in enumerate(cfg.trajectories) if t.name == sc)
+        tr = normalise(tc, i)
+        w = max(abs(r[3]) for r in tr.segments)
+        out.append(f"{sc} {abs(tr.v_m_s):g} m/s, |w_r| <= {w:.3g} rad/s, {tr.duration_s:.1f} s")
+    return "; ".join(out)
+
+
+def disturbance_text(config) -> str:
+    """When [sim]'s turn and kicks land, and on which compared trajectory they land after the
+    reference has ended (then no controller drives against them any more)."""
+    from codegen.trajectories import normalise
+    from host.sim import config as SC
+
+    sim = SC.load(config)
+    events = ([f"the {sim.turn.amount[0]:g} rad turn at {sim.turn.t_s:g} s"] if sim.turn else [])
+    events += [f"a {float(np.hypot(*k.amount)):g} m kick at {k.t_s:g} s" for k in sim.kicks]
+    times = ([sim.turn.t_s] if sim.turn else []) + [k.t_s for k in sim.kicks]
+    late = []
+    for sc in SCHED_SCENARIOS:
+        i, tc = next((i, t) for i, t in enumerate(sim.base.trajectories) if t.name == sc)
+        dur = normalise(tc, i).duration_s
+        n = sum(1 for t in times if t >= dur)
+        if n:
+            late.append(f"{n} after the end of {sc} ({dur:.1f} s)")
+    where = ("; " + ", ".join(late) + ", when no controller drives any more" if late else
+             ": each lands while every compared trajectory still runs")
+    return ", ".join(events) + where
+
+
 def section(config, out_dir, level: str = "reduced", workers: int | None = None,
             stream=None) -> str:
     """Runs the sweeps and returns the markdown section (figures written into out_dir)."""
@@ -211,16 +272,14 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
     L += ["### Gain scheduling", "",
           "LQR designed at one operating point (v_r = 0.1 m/s, w_r = 0: the thesis) against "
           "LQR gains scheduled by codegen/lqr.py and interpolated by the core each control step "
-          "(`lqr.schedule = true`): over the speed only (`lqr.schedule_w = false`, the default: "
-          "the w_r = 0 design of each v_r, the fixed gain at and below 0.1 m/s) and designed at "
-          "each (v_r, w_r) (`lqr.schedule_w = true`), and Klancar. Every variant has the same "
-          "feedforward u_r (2.18); only the feedback gain differs. figure-eight: a lemniscate at "
-          "0.35 m/s, |w_r| up to 0.69 rad/s; s-curve-fast: the S-curve at 0.3 m/s, 0.3 rad/s; "
-          "s-curve and l-curves: the thesis's slow runs. Disturbed: every disturbance of [sim] "
-          "(the 0.5 rad turn at 10 s, the kicks at 20 s and 30 s; on s-curve-fast the 20 s kick "
-          "lands as the trajectory ends, when no controller drives any more: that kick alone makes "
-          "an RMS of about 0.14 m over the run for every variant). Undisturbed: kicks and turn "
-          "off. "
+          "(`lqr.schedule = true`): over the speed only (`lqr.schedule_w = false`, the default) "
+          "and designed at each (v_r, w_r) (`lqr.schedule_w = true`), and Klancar. "
+          + schedule_design_text(config) + " Every variant has the same "
+          "feedforward u_r (2.18); only the feedback gain differs. figure-eight: a lemniscate, "
+          "two laps; s-curve-fast: the thesis's S-curve three times faster, two S's; s-curve "
+          "and l-curves: the thesis's slow runs (" + scenario_text(config) + "). Disturbed: "
+          "every disturbance of [sim] (" + disturbance_text(config) + "). Undisturbed: kicks "
+          "and turn off. "
           f"Seeds {seeds}.", "", f"![gains]({gfig.relative_to(out)})", "",
           f"![scheduling]({fig.relative_to(out)})", "",
           "| condition | scenario | feedback | controller | RMS error median (m) | p95 (m) | "
