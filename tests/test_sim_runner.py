@@ -267,3 +267,25 @@ def test_wrap_is_the_mod_formula_bit_for_bit():
     for v in edges + [np.float32(3.0), np.float32(-3.2)]:
         got, want = M.wrap(v), plain(v)
         assert type(got) is type(want) and np.asarray(got).tobytes() == np.asarray(want).tobytes()
+
+
+def test_a_push_the_run_ends_inside_counts_only_what_it_applied(tmp_path):
+    """kicks[].true_m of a push still running when the run ends is the displacement it applied
+    until the last sample (what moved the robot, what a feedback could register), with
+    complete = false; a push that ends and settles in the run keeps its full amount. Here the
+    robot stands (trajectory done, odometry feedback, no reaction) while the late push moves it,
+    so the truth's displacement is the measure."""
+    t_end = C.trajectory_duration_s(C.load(), "square") + C.load().tail_s
+    cfg = load_with(tmp_path, {"sim.angular_disturbance.enabled": False,
+                               "sim.kicks.events": [
+                                   {"t_s": 20.0, "dx_m": 0.5, "dy_m": 0.0},
+                                   {"t_s": t_end - 0.5, "dx_m": 0.0, "dy_m": 0.5}],
+                               "sim.kicks.duration_s": 1.0, "sim.tail_s": 2.0})
+    res = R.simulate(cfg, "square", "lqr", "odometry", seed=1)
+    m = M.compute(res)
+    full, late = m["kicks"]
+    assert full["complete"] is True and full["true_m"] == 0.5
+    assert late["complete"] is False and 0.05 < late["true_m"] < 0.45
+    i0 = int(math.floor(late["t"] / cfg.imu_dt_s))
+    moved = float(np.hypot(*(res.truth[-1, :2] - res.truth[i0, :2])))
+    assert late["true_m"] == pytest.approx(moved, abs=2e-3)

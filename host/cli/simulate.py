@@ -15,8 +15,11 @@ section, the encoders x4 quadrature. The disturbances of 6.1 are applied: a 0.5 
 10 s (seen by gyro and magnetometer, not by the wheels) and 0.5 m kicks along nav X at 20 s and
 nav Y at 30 s (seen by the accelerometer only). --json prints one object with
 rms_tracking_error_m, max_tracking_error_m, final_error_m, yaw_rmse_rad,
-position_estimate_rmse_m, kicks [{t, true_m, detected_m}], saturated_fraction and diverged
-(a diverged run has null metrics). Exit status 2 on bad input.
+position_estimate_rmse_m, kicks [{t, true_m, detected_m, complete}], saturated_fraction and diverged
+(a diverged run has null metrics). A kick's true_m is the displacement it applied, detected_m
+what the feedback pose registered of it (its change minus what the commanded motion explains),
+both in m; complete is false when the run ends before the push and its settling time do, and
+true_m is then what the push applied until the end. Exit status 2 on bad input.
 
 --log FILE.csv (or FILE.csv.gz) writes the sensor stream the core was fed, one row per IMU
 sample, plain CSV with a header, so `python -m host replay FILE.csv` runs on it:

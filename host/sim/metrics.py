@@ -159,14 +159,21 @@ def compute(res) -> dict:
     kicks = []
     for p in cfg.kicks:
         i0 = max(0, int(math.floor(p.t_s / dt)))
-        i1 = min(len(rec) - 1, int(math.ceil((p.t_s + p.duration_s + cfg.kick_settle_s) / dt)))
-        true_m = float(np.linalg.norm(p.amount))
+        i_end = int(math.ceil((p.t_s + p.duration_s + cfg.kick_settle_s) / dt))
+        i1 = min(len(rec) - 1, i_end)
         if i0 >= len(rec) - 1:
             continue
+        full_m = float(np.linalg.norm(p.amount))
+        # A push the run ends inside of moved the robot only by what it applied until then
+        # (the plant applies the same profile): that, not its full amount, is what a feedback
+        # could register. "complete": it ended and settled within the run.
+        complete = i_end <= len(rec) - 1
+        true_m = full_m if complete else float(
+            np.linalg.norm(dist.displacement(p, np.array([float(res.t[i1])]))[0]))
         d = feedback_displacement(fb_all, odo_all, ctl, i0, i1)
         a = rec["accel_disp_m"][i1] - rec["accel_disp_m"][i0]
-        u = p.amount / true_m if true_m > 0 else np.zeros(2)
-        kicks.append({"t": p.t_s, "true_m": true_m,
+        u = p.amount / full_m if full_m > 0 else np.zeros(2)
+        kicks.append({"t": p.t_s, "true_m": true_m, "complete": complete,
                       "detected_m": None if diverged else _finite(d @ u),
                       "detected_xy_m": None if diverged else [_finite(d[0]), _finite(d[1])],
                       "accel_channel_m": None if diverged else _finite(a @ u),
