@@ -39,6 +39,10 @@ CASES = (
     ("l-curves", "none"), ("square", "none"), ("s-curve", "none"),
     ("l-curves", "slip"), ("square", "slip"),
     ("l-curves-exp", "exp-l-curves"), ("s-curve", "exp-s-curve"), ("l-curves", "far-start"),
+    # the fast trajectories of the scheduling comparison (0.3-0.35 m/s, issue 11)
+    ("figure-eight", "thesis"), ("s-curve-fast", "thesis"), ("figure-eight", "pushes"),
+    ("s-curve-fast", "pushes"), ("figure-eight", "none"), ("s-curve-fast", "none"),
+    ("figure-eight", "slip"), ("s-curve-fast", "slip"),
 )
 TARGETS = {"push_rel_err": 0.10, "invented_m": 0.02, "rms_vs_truth": 1.25,
            "slip_growth_m_per_s": 0.05}
@@ -92,7 +96,9 @@ def evaluate(seeds, cases=CASES, feedbacks=FEEDBACKS, controller: str = "lqr",
                     continue
                 per["rms_m"].append(m["rms_tracking_error_m"])
                 per["final_error_m"].append(m["final_error_m"])
-                per["push_ratio"] += [k["detected_m"] / k["true_m"] for k in m["kicks"]]
+                # a push the run ends inside (complete false) has no settled displacement
+                per["push_ratio"] += [k["detected_m"] / k["true_m"] for k in m["kicks"]
+                                      if k["complete"]]
                 if fb == "ekf":
                     per["events"].append(int(res.rec["ekf_events"][-1]))
                     if not cfg.kicks and not cfg.slips and cfg.turn is None:
