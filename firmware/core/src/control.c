@@ -73,33 +73,49 @@ static uint32_t sched_cell(float x, float x0, float inv_dx, uint8_t n, float *fr
     return i;
 }
 
-void control_scheduled_gain(const lqr_schedule_t *s, float v_r_m_s, float w_r_rad_s,
-                            float K[6])
+/* control_scheduled_gain's body, also inlined into control_step: the gains then stay in
+ * registers for u = u_r + K e (no call, no store and reload of K). */
+#if defined(__GNUC__)
+#define CONTROL_INLINE static inline __attribute__((always_inline))
+#else
+#define CONTROL_INLINE static inline
+#endif
+CONTROL_INLINE void sched_gain(const lqr_schedule_t *s, float v_r_m_s, float w_r_rad_s,
+                              float K[6])
 {
     float tv, tw;
     const uint32_t iv = sched_cell(v_r_m_s, s->v0_m_s, s->inv_dv_s_m, s->nv, &tv);
-    uint32_t iw;
     const float *k00, *k01, *k10, *k11;
-    int j;
+    float a, b;
     if (s->nw < 2u) {
-        /* one turn-rate column: a schedule over v_r only (lqr.schedule_w = false), linear */
-        const float *k0 = &s->K[iv * 6u];
-        const float *k1 = k0 + 6;
-        for (j = 0; j < 6; j++) {
-            K[j] = k0[j] + tv * (k1[j] - k0[j]);
-        }
+        /* one turn-rate column: a schedule over v_r only (lqr.schedule_w = false), linear.
+         * Written out (6 gains), as below: the loop's pointer steps and compares were about a
+         * third of the lookup (bench/bench_firmware.py); the arithmetic and its order are the
+         * loop's (bit-identical). */
+        k00 = &s->K[iv * 6u];
+        k10 = k00 + 6;
+#define LIN(j) K[j] = k00[j] + tv * (k10[j] - k00[j])
+        LIN(0); LIN(1); LIN(2); LIN(3); LIN(4); LIN(5);
+#undef LIN
         return;
     }
-    iw = sched_cell(w_r_rad_s, s->w0_rad_s, s->inv_dw_s_rad, s->nw, &tw);
-    k00 = &s->K[(iv * s->nw + iw) * 6u];
-    k01 = k00 + 6;
-    k10 = k00 + 6u * s->nw;
-    k11 = k10 + 6;
-    for (j = 0; j < 6; j++) {
-        const float a = k00[j] + tw * (k01[j] - k00[j]);
-        const float b = k10[j] + tw * (k11[j] - k10[j]);
-        K[j] = a + tv * (b - a);
+    {
+        const uint32_t iw = sched_cell(w_r_rad_s, s->w0_rad_s, s->inv_dw_s_rad, s->nw, &tw);
+        k00 = &s->K[(iv * s->nw + iw) * 6u];
+        k01 = k00 + 6;
+        k10 = k00 + 6u * s->nw;
+        k11 = k10 + 6;
     }
+#define BIL(j) a = k00[j] + tw * (k01[j] - k00[j]); b = k10[j] + tw * (k11[j] - k10[j]); \
+               K[j] = a + tv * (b - a)
+    BIL(0); BIL(1); BIL(2); BIL(3); BIL(4); BIL(5);
+#undef BIL
+}
+
+void control_scheduled_gain(const lqr_schedule_t *s, float v_r_m_s, float w_r_rad_s,
+                            float K[6])
+{
+    sched_gain(s, v_r_m_s, w_r_rad_s, K);
 }
 
 void control_step(const control_params_t *prm, const float pose_ref[3], float v_r_m_s,
@@ -110,27 +126,31 @@ void control_step(const control_params_t *prm, const float pose_ref[3], float v_
 
     control_error(pose_ref, pose, out->e);
     /* Feedforward u_r = [v_r cos(e_phi), w_r] (2.18). */
-    out->v_ff_m_s = v_r_m_s * fw_cosf(e[2]);
     out->w_ff_rad_s = w_r_rad_s;
 
     if (prm->kind == CONTROLLER_KLANCAR) {
         /* w_n = sqrt(w_r^2 + g v_r^2) (3.20), K_x = K_phi = 2 zeta w_n, gain on e_y = g v_r:
-         * matching (3.12) to (3.13) needs K_22 v_r = w_n^2 - w_r^2 = g v_r^2. */
+         * matching (3.12) to (3.13) needs K_22 v_r = w_n^2 - w_r^2 = g v_r^2. sin and cos of
+         * e_phi from one reduction (fw_sincosf: the same bits as fw_sinf, fw_cosf). */
         const float wn = fw_sqrtf(w_r_rad_s * w_r_rad_s + prm->g * v_r_m_s * v_r_m_s);
         const float kx = 2.0f * prm->zeta * wn;
+        float se, ce;
+        fw_sincosf(e[2], &se, &ce);
+        out->v_ff_m_s = v_r_m_s * ce;
         v = out->v_ff_m_s + kx * e[0];
-        w = out->w_ff_rad_s + prm->g * v_r_m_s * e[1] + kx * fw_sinf(e[2]);
+        w = out->w_ff_rad_s + prm->g * v_r_m_s * e[1] + kx * se;
     } else {
         /* u = u_r + K e, K = R^-1 B' P from the LQR design of (3.5); scheduled: K at the
          * reference's operating point (v_r, w_r), interpolated in the gain table. */
         float Ks[6];
         const float *K = prm->K;
+        out->v_ff_m_s = v_r_m_s * fw_cosf(e[2]);
         /* any nv x nw table that fits the compiled capacity (the layout follows the nw in use;
          * nw = 1: over v_r only) */
         if (prm->sched.enabled != 0u && prm->sched.nv >= 2u && prm->sched.nw >= 1u &&
             (uint32_t)prm->sched.nv * prm->sched.nw <=
                 (uint32_t)LQR_SCHED_NV * LQR_SCHED_MAX_NW) {
-            control_scheduled_gain(&prm->sched, v_r_m_s, w_r_rad_s, Ks);
+            sched_gain(&prm->sched, v_r_m_s, w_r_rad_s, Ks);
             K = Ks;
         }
         v = out->v_ff_m_s + K[0] * e[0] + K[1] * e[1] + K[2] * e[2];

@@ -286,12 +286,12 @@ static void rest(pose_ekf_t *ekf, float dt_s)
 /* Wheel update: z = [v, phi_w, 0] (mean rim speed, the wheels' heading, no side slip), h = [v_f,
  * phi + d, v_lat] at the step's mean velocity, applied when decide() accepts it; s, c = sin, cos
  * of the mid-step heading (the Jacobian takes it as the state's); r_v: variance of the speed and
- * side-speed rows. Returns -1 when S is singular (nothing changed), else the accept flag. */
+ * side-speed rows; inv_n = 1 / n_acc. Returns -1 when S is singular (nothing changed), else
+ * the accept flag. */
 static int wheel_update(pose_ekf_t *ekf, float v, float s, float c, float r_v, float dt_s,
-                        uint32_t tick)
+                        float inv_n, uint32_t tick)
 {
     const pose_ekf_params_t *prm = &ekf->prm;
-    const float inv_n = 1.0f / (float)ekf->n_acc;
     float *x = ekf->x;
     float *P = ekf->P;
     float vxm, vym, vf, vlat;
@@ -356,26 +356,26 @@ static int wheel_update(pose_ekf_t *ekf, float v, float s, float c, float r_v, f
 #undef XS
     }
     {
-        float K[M][3], v2;
-#define KR(i) K[i][0] = PHt[i][0] * Si[0] + PHt[i][1] * Si[3] + PHt[i][2] * Si[6]; \
-              K[i][1] = PHt[i][0] * Si[1] + PHt[i][1] * Si[4] + PHt[i][2] * Si[7]; \
-              K[i][2] = PHt[i][0] * Si[2] + PHt[i][1] * Si[5] + PHt[i][2] * Si[8]
-        KR(0); KR(1); KR(2); KR(3); KR(4); KR(5); KR(6);
-#undef KR
-        /* P -= K PHt', upper triangle written out (M = 7) and mirrored (the diagonal once) */
-#define WD(i) P[(i) * M + (i)] -= K[i][0] * PHt[i][0] + K[i][1] * PHt[i][1] + K[i][2] * PHt[i][2]
-#define WU(i, j) v2 = P[(i) * M + (j)] - (K[i][0] * PHt[j][0] + K[i][1] * PHt[j][1] + \
-                                          K[i][2] * PHt[j][2]); \
+        /* P -= K PHt' with K = PHt S^-1, upper triangle written out (M = 7) and mirrored (the
+         * diagonal once); row i's gain k0..k2 is formed just before its row (K is not stored:
+         * keeping all of K beside PHt spilled both to the stack), the same products and sums */
+        float k0, k1, k2, v2;
+#define KR(i) k0 = PHt[i][0] * Si[0] + PHt[i][1] * Si[3] + PHt[i][2] * Si[6]; \
+              k1 = PHt[i][0] * Si[1] + PHt[i][1] * Si[4] + PHt[i][2] * Si[7]; \
+              k2 = PHt[i][0] * Si[2] + PHt[i][1] * Si[5] + PHt[i][2] * Si[8]
+#define WD(i) P[(i) * M + (i)] -= k0 * PHt[i][0] + k1 * PHt[i][1] + k2 * PHt[i][2]
+#define WU(i, j) v2 = P[(i) * M + (j)] - (k0 * PHt[j][0] + k1 * PHt[j][1] + k2 * PHt[j][2]); \
                  P[(i) * M + (j)] = v2; P[(j) * M + (i)] = v2
-        WD(0); WU(0, 1); WU(0, 2); WU(0, 3); WU(0, 4); WU(0, 5); WU(0, 6);
-        WD(1); WU(1, 2); WU(1, 3); WU(1, 4); WU(1, 5); WU(1, 6);
-        WD(2); WU(2, 3); WU(2, 4); WU(2, 5); WU(2, 6);
-        WD(3); WU(3, 4); WU(3, 5); WU(3, 6);
-        WD(4); WU(4, 5); WU(4, 6);
-        WD(5); WU(5, 6);
-        WD(6);
+        KR(0); WD(0); WU(0, 1); WU(0, 2); WU(0, 3); WU(0, 4); WU(0, 5); WU(0, 6);
+        KR(1); WD(1); WU(1, 2); WU(1, 3); WU(1, 4); WU(1, 5); WU(1, 6);
+        KR(2); WD(2); WU(2, 3); WU(2, 4); WU(2, 5); WU(2, 6);
+        KR(3); WD(3); WU(3, 4); WU(3, 5); WU(3, 6);
+        KR(4); WD(4); WU(4, 5); WU(4, 6);
+        KR(5); WD(5); WU(5, 6);
+        KR(6); WD(6);
 #undef WU
 #undef WD
+#undef KR
     }
     return 1;
 }
@@ -417,7 +417,7 @@ int pose_ekf_update(pose_ekf_t *ekf, float v_m_s, float w_rad_s, float dt_s, uin
     ekf->P[CD * M + CD] += rim2 * dt_s * dt_s / (4.0f * prm->half_base_m * prm->half_base_m);
 
     phi0 = ekf->x[PHI];
-    accept = wheel_update(ekf, v_m_s, s, c, r_v, dt_s, tick);
+    accept = wheel_update(ekf, v_m_s, s, c, r_v, dt_s, inv_n, tick);
     if (accept < 0) {
         clear_step(ekf);
         return -1;
