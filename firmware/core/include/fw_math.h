@@ -71,4 +71,143 @@ float fw_fabsf(float x);
  * unchanged, so a caller can still detect it with fw_isfinite. */
 float fw_clampf(float x, float lo, float hi);
 
+/* The trig core, inline so the control step's callers (control_error, odometry, the trajectory)
+ * keep sin and cos in registers (no call, no store and reload through pointers: about 12
+ * instructions a call on the M4, bench/bench_firmware.py); fw_sinf, fw_cosf and fw_sincosf
+ * (fw_math.c) are built on the same functions, so all agree bit for bit. The coefficients are
+ * printed by tests/fw_math_coeffs.py (tests/test_fw_math.py checks them). */
+
+/* sin r = r + r^3 p(r^2), relative minimax on |r| <= 0.800 (error 7.5e-9). */
+#define FW_SIN_C0 (-0.166666538f)
+#define FW_SIN_C1 (0.00833200756f)
+#define FW_SIN_C2 (-0.000194914071f)
+/* cos r = 1 - r^2/2 + r^4 p(r^2), absolute minimax on |r| <= 0.800 (error 1.2e-10). */
+#define FW_COS_C0 (0.0416666456f)
+#define FW_COS_C1 (-0.00138872513f)
+#define FW_COS_C2 (2.4424924e-05f)
+/* Cody-Waite: pi/2 = P1 + P2 + P3 + 5.4e-15. P1 = 201/128 and P2 = 127/2^18 have at most 8
+ * significant bits, so k*P1 and k*P2 are exact for |k| < 2^16, and x - k*P1 - k*P2 is exact
+ * too (it is a multiple of the coarser grid and smaller than 2^6); only k*P3 rounds. */
+#define FW_HALF_PI_P1 (1.5703125f)
+#define FW_HALF_PI_P2 (0.000484466553f)
+#define FW_HALF_PI_P3 (-6.39757843e-07f)
+#define FW_TWO_OVER_PI (0.636619747f)
+#define FW_QUARTER_PI_F (0.785398185f)
+
+/* One NaN bit pattern for every NaN result: x86 makes 0xffc00000 on invalid operations and
+ * ARM 0x7fc00000, and input NaN payloads propagate differently, so never let arithmetic make
+ * the NaN we return. */
+static inline float fw_nan(void)
+{
+    union {
+        float f;
+        uint32_t u;
+    } v;
+    v.u = 0x7fc00000u;
+    return v.f;
+}
+
+/* r = x - k pi/2 with k = nearest integer to x 2/pi; |r| <= 0.796 for |x| <= 1e5.
+ * Precondition |x| <= FW_TRIG_MAX_ARG_RAD, so the int conversion cannot overflow. */
+static inline float fw_reduce_half_pi(float x, uint32_t *quadrant)
+{
+    float kx = x * FW_TWO_OVER_PI;
+    int32_t k = (int32_t)(kx + ((kx >= 0.0f) ? 0.5f : -0.5f));
+    float kf = (float)k;
+    *quadrant = (uint32_t)k & 3u;
+    return ((x - kf * FW_HALF_PI_P1) - kf * FW_HALF_PI_P2) - kf * FW_HALF_PI_P3;
+}
+
+static inline float fw_sin_kernel(float r)
+{
+    float z = r * r;
+    float p = (FW_SIN_C2 * z + FW_SIN_C1) * z + FW_SIN_C0;
+    if (z == 0.0f) {
+        return r;   /* sin r = r in float32; and r + (+0) would turn -0 into +0 */
+    }
+    /* r is exact, the correction is < 11 % of it: the sum rounds once at the end. */
+    return r + (r * z) * p;
+}
+
+static inline float fw_cos_kernel(float r)
+{
+    float z = r * r;
+    float p = (FW_COS_C2 * z + FW_COS_C1) * z + FW_COS_C0;
+    return (1.0f - 0.5f * z) + (z * z) * p;
+}
+
+/* Returns 0 and sets r, quadrant; returns 1 when the answer is NaN. */
+static inline int fw_trig_reduce(float x, float *r, uint32_t *quadrant)
+{
+    union {
+        float f;
+        uint32_t u;
+    } ax;
+    ax.f = x;
+    ax.u &= 0x7fffffffu;                  /* |x| (fw_fabsf) */
+    if (!(ax.f <= FW_TRIG_MAX_ARG_RAD)) { /* also NaN and +-inf */
+        return 1;
+    }
+    if (ax.f <= FW_QUARTER_PI_F) {        /* keeps -0 and tiny x exact */
+        *r = x;
+        *quadrant = 0u;
+    } else {
+        *r = fw_reduce_half_pi(x, quadrant);
+    }
+    return 0;
+}
+
+/* fw_sincosf with both outputs required (not NULL), inline. */
+static inline void fw_sincosf_inline(float x_rad, float *s, float *c)
+{
+    float r;
+    uint32_t q;
+    float sr, cr, sv, cv;
+    if (fw_trig_reduce(x_rad, &r, &q)) {
+        sv = fw_nan();
+        cv = sv;
+    } else {
+        sr = fw_sin_kernel(r);
+        cr = fw_cos_kernel(r);
+        sv = (q & 1u) ? cr : sr;
+        cv = (q & 1u) ? sr : cr;
+        sv = (q & 2u) ? -sv : sv;
+        cv = (((q + 1u) & 2u) != 0u) ? -cv : cv;
+    }
+    *s = sv;
+    *c = cv;
+}
+
+/* fw_cosf, inline (the control step's feedforward). */
+static inline float fw_cosf_inline(float x_rad)
+{
+    float r;
+    uint32_t q;
+    float v;
+    if (fw_trig_reduce(x_rad, &r, &q)) {
+        return fw_nan();
+    }
+    v = (q & 1u) ? fw_sin_kernel(r) : fw_cos_kernel(r);
+    /* cos(r + q pi/2): +cos, -sin, -cos, +sin */
+    return (((q + 1u) & 2u) != 0u) ? -v : v;
+}
+
+/* fw_clampf, inline. Written so a NaN x falls through both tests unchanged. */
+static inline float fw_clampf_inline(float x, float lo, float hi)
+{
+    float y = (x > hi) ? hi : x;
+    return (y < lo) ? lo : y;
+}
+
+/* fw_wrap_pi's out-of-range part (fw_math.c); fw_wrap_pi_inline is fw_wrap_pi with the in-range
+ * test inline: the usual angle (an error, an innovation) is returned without a call. */
+float fw_wrap_pi_reduce(float x_rad);
+static inline float fw_wrap_pi_inline(float x_rad)
+{
+    if (x_rad >= -FW_PI_F && x_rad < FW_PI_F) {
+        return x_rad;               /* untouched: wrapping an in-range angle changes no bit */
+    }
+    return fw_wrap_pi_reduce(x_rad);
+}
+
 #endif

@@ -39,10 +39,10 @@ void control_error(const float pose_ref[3], const float pose[3], float e[3])
     float s, c;
     const float dx = pose_ref[0] - pose[0];
     const float dy = pose_ref[1] - pose[1];
-    fw_sincosf(pose[2], &s, &c);
+    fw_sincosf_inline(pose[2], &s, &c);
     e[0] = c * dx + s * dy;
     e[1] = -s * dx + c * dy;
-    e[2] = fw_wrap_pi(pose_ref[2] - pose[2]);
+    e[2] = fw_wrap_pi_inline(pose_ref[2] - pose[2]);
 }
 
 void control_wheel_speeds(float v_m_s, float w_rad_s, float wheel_base_m, float wheel_radius_m,
@@ -144,7 +144,7 @@ void control_step(const control_params_t *prm, const float pose_ref[3], float v_
          * reference's operating point (v_r, w_r), interpolated in the gain table. */
         float Ks[6];
         const float *K = prm->K;
-        out->v_ff_m_s = v_r_m_s * fw_cosf(e[2]);
+        out->v_ff_m_s = v_r_m_s * fw_cosf_inline(e[2]);
         /* any nv x nw table that fits the compiled capacity (the layout follows the nw in use;
          * nw = 1: over v_r only) */
         if (prm->sched.enabled != 0u && prm->sched.nv >= 2u && prm->sched.nw >= 1u &&
@@ -157,8 +157,8 @@ void control_step(const control_params_t *prm, const float pose_ref[3], float v_
         w = out->w_ff_rad_s + K[3] * e[0] + K[4] * e[1] + K[5] * e[2];
     }
 
-    v_sat = fw_clampf(v, -prm->v_max_m_s, prm->v_max_m_s);
-    w_sat = fw_clampf(w, -prm->w_max_rad_s, prm->w_max_rad_s);
+    v_sat = fw_clampf_inline(v, -prm->v_max_m_s, prm->v_max_m_s);
+    w_sat = fw_clampf_inline(w, -prm->w_max_rad_s, prm->w_max_rad_s);
     out->saturated = (uint8_t)(((v_sat != v) ? 1u : 0u) | ((w_sat != w) ? 2u : 0u));
     out->v_m_s = v_sat;
     out->w_rad_s = w_sat;

@@ -3,19 +3,12 @@
  *
  * Only IEEE float32 + - * /, compares, float<->int conversions and sqrt are used; each is
  * correctly rounded on both targets, so with FLT_EVAL_METHOD 0 and -ffp-contract=off the
- * results cannot differ. The coefficients below are printed by tests/fw_math_coeffs.py
- * (weighted Remez on Taylor-summed targets); tests/test_fw_math.py checks they still match. */
+ * results cannot differ. The coefficients below and the sin/cos ones in fw_math.h (the inline
+ * trig core) are printed by tests/fw_math_coeffs.py (weighted Remez on Taylor-summed targets);
+ * tests/test_fw_math.py checks they still match. */
 #include <stdint.h>
 #include "fw_math.h"
 
-/* sin r = r + r^3 p(r^2), relative minimax on |r| <= 0.800 (error 7.5e-9). */
-#define FW_SIN_C0 (-0.166666538f)
-#define FW_SIN_C1 (0.00833200756f)
-#define FW_SIN_C2 (-0.000194914071f)
-/* cos r = 1 - r^2/2 + r^4 p(r^2), absolute minimax on |r| <= 0.800 (error 1.2e-10). */
-#define FW_COS_C0 (0.0416666456f)
-#define FW_COS_C1 (-0.00138872513f)
-#define FW_COS_C2 (2.4424924e-05f)
 /* atan t = t + t^3 p(t^2), relative minimax on |t| <= 0.4145 (error 1.2e-9). */
 #define FW_ATAN_C0 (-0.333333194f)
 #define FW_ATAN_C1 (0.199985251f)
@@ -23,20 +16,12 @@
 #define FW_ATAN_C3 (0.105802581f)
 #define FW_ATAN_C4 (-0.0603001565f)
 
-/* Cody-Waite: pi/2 = P1 + P2 + P3 + 5.4e-15. P1 = 201/128 and P2 = 127/2^18 have at most 8
- * significant bits, so k*P1 and k*P2 are exact for |k| < 2^16, and x - k*P1 - k*P2 is exact
- * too (it is a multiple of the coarser grid and smaller than 2^6); only k*P3 rounds. */
-#define FW_HALF_PI_P1 (1.5703125f)
-#define FW_HALF_PI_P2 (0.000484466553f)
-#define FW_HALF_PI_P3 (-6.39757843e-07f)
 /* 2 pi = 4 (P1 + P2 + P3); scaling by 4 is exact. */
 #define FW_TWO_PI_P1 (6.28125f)
 #define FW_TWO_PI_P2 (0.00193786621f)
 #define FW_TWO_PI_P3 (-2.55903137e-06f)
-#define FW_TWO_OVER_PI (0.636619747f)
 #define FW_INV_TWO_PI (0.159154937f)
 #define FW_TAN_PI_8 (0.414213568f)
-#define FW_QUARTER_PI_F (0.785398185f)
 
 /* j*pi/4 as float32 hi + lo pairs, so pi - atan(a) etc. round once, at the end. */
 static const float fw_qpi_hi[5] = { 0.0f, 0.785398185f, 1.57079637f, 2.3561945f, 3.14159274f };
@@ -47,16 +32,6 @@ typedef union {
     float f;
     uint32_t u;
 } fw_bits_t;
-
-/* One NaN bit pattern for every NaN result: x86 makes 0xffc00000 on invalid operations and
- * ARM 0x7fc00000, and input NaN payloads propagate differently, so never let arithmetic make
- * the NaN we return. */
-static float fw_nan(void)
-{
-    fw_bits_t v;
-    v.u = 0x7fc00000u;
-    return v.f;
-}
 
 static uint32_t fw_bits(float x)
 {
@@ -80,9 +55,7 @@ float fw_fabsf(float x)
 
 float fw_clampf(float x, float lo, float hi)
 {
-    /* Written so a NaN x falls through both tests unchanged. */
-    float y = (x > hi) ? hi : x;
-    return (y < lo) ? lo : y;
+    return fw_clampf_inline(x, lo, hi);
 }
 
 float fw_sqrtf(float x)
@@ -99,52 +72,6 @@ float fw_sqrtf(float x)
     return fw_nan();
 }
 
-/* r = x - k pi/2 with k = nearest integer to x 2/pi; |r| <= 0.796 for |x| <= 1e5.
- * Precondition |x| <= FW_TRIG_MAX_ARG_RAD, so the int conversion cannot overflow. */
-static float fw_reduce_half_pi(float x, uint32_t *quadrant)
-{
-    float kx = x * FW_TWO_OVER_PI;
-    int32_t k = (int32_t)(kx + ((kx >= 0.0f) ? 0.5f : -0.5f));
-    float kf = (float)k;
-    *quadrant = (uint32_t)k & 3u;
-    return ((x - kf * FW_HALF_PI_P1) - kf * FW_HALF_PI_P2) - kf * FW_HALF_PI_P3;
-}
-
-static float fw_sin_kernel(float r)
-{
-    float z = r * r;
-    float p = (FW_SIN_C2 * z + FW_SIN_C1) * z + FW_SIN_C0;
-    if (z == 0.0f) {
-        return r;   /* sin r = r in float32; and r + (+0) would turn -0 into +0 */
-    }
-    /* r is exact, the correction is < 11 % of it: the sum rounds once at the end. */
-    return r + (r * z) * p;
-}
-
-static float fw_cos_kernel(float r)
-{
-    float z = r * r;
-    float p = (FW_COS_C2 * z + FW_COS_C1) * z + FW_COS_C0;
-    return (1.0f - 0.5f * z) + (z * z) * p;
-}
-
-/* Shared by fw_sinf, fw_cosf and fw_sincosf so the three agree bit for bit.
- * Returns 0 and sets r, quadrant; returns 1 when the answer is NaN. */
-static int fw_trig_reduce(float x, float *r, uint32_t *quadrant)
-{
-    float ax = fw_fabsf(x);
-    if (!(ax <= FW_TRIG_MAX_ARG_RAD)) {   /* also NaN and +-inf */
-        return 1;
-    }
-    if (ax <= FW_QUARTER_PI_F) {          /* keeps -0 and tiny x exact */
-        *r = x;
-        *quadrant = 0u;
-    } else {
-        *r = fw_reduce_half_pi(x, quadrant);
-    }
-    return 0;
-}
-
 float fw_sinf(float x_rad)
 {
     float r;
@@ -159,33 +86,13 @@ float fw_sinf(float x_rad)
 
 float fw_cosf(float x_rad)
 {
-    float r;
-    uint32_t q;
-    float v;
-    if (fw_trig_reduce(x_rad, &r, &q)) {
-        return fw_nan();
-    }
-    v = (q & 1u) ? fw_sin_kernel(r) : fw_cos_kernel(r);
-    /* cos(r + q pi/2): +cos, -sin, -cos, +sin */
-    return (((q + 1u) & 2u) != 0u) ? -v : v;
+    return fw_cosf_inline(x_rad);
 }
 
 void fw_sincosf(float x_rad, float *s, float *c)
 {
-    float r;
-    uint32_t q;
-    float sr, cr, sv, cv;
-    if (fw_trig_reduce(x_rad, &r, &q)) {
-        sv = fw_nan();
-        cv = sv;
-    } else {
-        sr = fw_sin_kernel(r);
-        cr = fw_cos_kernel(r);
-        sv = (q & 1u) ? cr : sr;
-        cv = (q & 1u) ? sr : cr;
-        sv = (q & 2u) ? -sv : sv;
-        cv = (((q + 1u) & 2u) != 0u) ? -cv : cv;
-    }
+    float sv, cv;
+    fw_sincosf_inline(x_rad, &sv, &cv);
     if (s != 0) {
         *s = sv;
     }
@@ -312,11 +219,13 @@ static float fw_reduce_two_pi(float x, int32_t k)
 
 float fw_wrap_pi(float x_rad)
 {
+    return fw_wrap_pi_inline(x_rad);
+}
+
+float fw_wrap_pi_reduce(float x_rad)
+{
     float kx, r;
     int32_t k;
-    if (x_rad >= -FW_PI_F && x_rad < FW_PI_F) {
-        return x_rad;               /* untouched: wrapping an in-range angle changes no bit */
-    }
     if (!(fw_fabsf(x_rad) <= FW_TRIG_MAX_ARG_RAD)) {
         return fw_nan();
     }

@@ -65,7 +65,7 @@ void odometry_step(odometry_t *od, const encoder_sample_t *enc, float dt_s,
         phi_mid = *heading_end_rad - 0.5f * dphi;
         od->pose[2] = *heading_end_rad;
     }
-    fw_sincosf(phi_mid, &s, &c);
+    fw_sincosf_inline(phi_mid, &s, &c);
     od->pose[0] += d_m * c;
     od->pose[1] += d_m * s;
 }

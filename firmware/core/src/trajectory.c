@@ -18,7 +18,7 @@ static void advance(const float p0[3], float v, float w, float tau, float p[3])
     } else {
         sinc = fw_sinf(half) / half;
     }
-    fw_sincosf(p0[2] + half, &s, &c);
+    fw_sincosf_inline(p0[2] + half, &s, &c);
     p[0] = p0[0] + v * tau * sinc * c;
     p[1] = p0[1] + v * tau * sinc * s;
     p[2] = p0[2] + w * tau;
