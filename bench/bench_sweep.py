@@ -115,8 +115,10 @@ def schedule_instructions(n_inputs: int = 40, kind: str = "shipped") -> float | 
                         str(tmp / "log"), "-kernel", str(elf)], capture_output=True, timeout=300)
         pcs = [int(m.group(1), 16) for m in
                re.finditer(r"\[[0-9a-f]+/([0-9a-f]+)/", (tmp / "log").read_text())]
-        # the driver calls it twice per input: inside control_step and directly
-        return sum(1 for pc in pcs if lo <= pc < hi) / (2 * len(x))
+        # per call: the driver calls it directly for each input, control_step may call it or
+        # have the lookup inlined; the calls counted are the entries into the function
+        calls = sum(1 for pc in pcs if pc == lo)
+        return sum(1 for pc in pcs if lo <= pc < hi) / max(calls, 1)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
