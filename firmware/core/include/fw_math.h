@@ -107,6 +107,18 @@ static inline float fw_nan(void)
     return v.f;
 }
 
+/* fw_fabsf, inline: the sign bit cleared. */
+static inline float fw_fabsf_inline(float x)
+{
+    union {
+        float f;
+        uint32_t u;
+    } v;
+    v.f = x;
+    v.u &= 0x7fffffffu;
+    return v.f;
+}
+
 /* r = x - k pi/2 with k = nearest integer to x 2/pi; |r| <= 0.796 for |x| <= 1e5.
  * Precondition |x| <= FW_TRIG_MAX_ARG_RAD, so the int conversion cannot overflow. */
 static inline float fw_reduce_half_pi(float x, uint32_t *quadrant)
@@ -139,16 +151,11 @@ static inline float fw_cos_kernel(float r)
 /* Returns 0 and sets r, quadrant; returns 1 when the answer is NaN. */
 static inline int fw_trig_reduce(float x, float *r, uint32_t *quadrant)
 {
-    union {
-        float f;
-        uint32_t u;
-    } ax;
-    ax.f = x;
-    ax.u &= 0x7fffffffu;                  /* |x| (fw_fabsf) */
-    if (!(ax.f <= FW_TRIG_MAX_ARG_RAD)) { /* also NaN and +-inf */
+    const float ax = fw_fabsf_inline(x);
+    if (!(ax <= FW_TRIG_MAX_ARG_RAD)) {   /* also NaN and +-inf */
         return 1;
     }
-    if (ax.f <= FW_QUARTER_PI_F) {        /* keeps -0 and tiny x exact */
+    if (ax <= FW_QUARTER_PI_F) {          /* keeps -0 and tiny x exact */
         *r = x;
         *quadrant = 0u;
     } else {

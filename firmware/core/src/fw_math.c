@@ -47,10 +47,7 @@ static int fw_isnan(float x)
 
 float fw_fabsf(float x)
 {
-    fw_bits_t v;
-    v.f = x;
-    v.u &= 0x7fffffffu;
-    return v.f;
+    return fw_fabsf_inline(x);
 }
 
 float fw_clampf(float x, float lo, float hi)

@@ -12,7 +12,7 @@ static void advance(const float p0[3], float v, float w, float tau, float p[3])
 {
     const float half = 0.5f * w * tau;
     float sinc, s, c;
-    if (fw_fabsf(half) < 1.0e-3f) {
+    if (fw_fabsf_inline(half) < 1.0e-3f) {
         const float h2 = half * half;
         sinc = 1.0f - h2 * (1.0f / 6.0f) * (1.0f - h2 * (1.0f / 20.0f));
     } else {
