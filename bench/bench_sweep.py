@@ -134,8 +134,13 @@ def main() -> int:
                     help="only the per-run table (no M4 gain lookup, no sweep scaling)")
     args = ap.parse_args()
     cfg = C.load()
+    from host.tools import sweep as SW
+
+    # what every sweep worker does first (host/tools/sweep.py keep_heap: no page faults per run)
+    kept = SW.keep_heap()
     print(f"closed loop, lqr + agm feedback, simulate + metrics per run ({args.runs} runs), "
-          f"{os.cpu_count()} cores here")
+          f"{os.cpu_count()} cores here; heap kept between runs as in the sweep workers: "
+          f"{'yes' if kept else 'no (not glibc)'}")
     print("CPU ms/run = loop + set-up + metrics (CPU time); set-up includes the noise draw; "
           "effort: what a sweep row adds on top")
     print(f"{'scenario':9s} {'plant':7s} {'sim s':>6s} {'CPU ms/run':>11s} "

@@ -273,3 +273,30 @@ def test_report_sweep_section_has_the_figures_and_a_verdict_computed_from_its_ta
         n += 1
     assert n == 2 * len(RS.SCHEDULED)
     assert text.count("no worse anywhere:") == len(RS.SCHEDULED)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc malloc")
+def test_keep_heap_spares_a_runs_page_faults():
+    """After keep_heap (what every sweep worker does first) a run after the first touches no
+    fresh pages; without it glibc trims the heap top after each run and the next faults its
+    arrays in again (about 380 faults per l-curves run; not asserted: it depends on where the
+    heap top happens to lie)."""
+    code = ("import resource, sys\n"
+            "from host.tools import sweep as S\n"
+            "from host.sim import config as C, runner as R, metrics as M\n"
+            "kept = S.keep_heap() if sys.argv[1] == '1' else False\n"
+            "cfg = C.load()\n"
+            "for s in (1, 2, 3):\n"
+            "    M.compute(R.simulate(cfg, 'l-curves', 'lqr', 'agm', seed=s))\n"
+            "f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+            "for s in range(4, 14):\n"
+            "    M.compute(R.simulate(cfg, 'l-curves', 'lqr', 'agm', seed=s))\n"
+            "print(kept, (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / 10)\n")
+    out = {}
+    for flag in ("1",):
+        r = subprocess.run([sys.executable, "-c", code, flag], capture_output=True, text=True,
+                           timeout=300, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+        assert r.returncode == 0, r.stderr[-2000:]
+        kept, faults = r.stdout.split()
+        out[flag] = (kept, float(faults))
+    assert out["1"][0] == "True" and out["1"][1] < 20, out

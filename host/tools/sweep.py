@@ -411,10 +411,35 @@ def write_shard(shard_dir: Path, row: dict) -> None:
     os.replace(tmp, final)
 
 
+_HEAP_KEPT = False
+
+
+def keep_heap() -> bool:
+    """Once per process that runs sweep chunks: glibc's malloc gives the heap top back to the
+    kernel after a run frees its arrays and the next run touches fresh pages again, about 380
+    page faults and 1.3-1.9 ms of system CPU per l-curves run (a quarter of its CPU; measured
+    with getrusage). Trim and mmap thresholds of 64 MB keep those pages for the next run (0
+    faults); the process keeps up to that much heap. No effect (False) off glibc."""
+    global _HEAP_KEPT
+    if not _HEAP_KEPT:
+        _HEAP_KEPT = True
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None)
+            m_trim_threshold, m_mmap_threshold = -1, -3          # glibc malloc.h
+            return bool(libc.mallopt(m_trim_threshold, 64 << 20)
+                        and libc.mallopt(m_mmap_threshold, 64 << 20))
+        except (OSError, AttributeError):
+            return False
+    return True
+
+
 def run_chunk(task: dict) -> list[dict]:
     """Runs of one setting for some seeds (the unit of work sent to a worker). With
     task["shard_dir"] (a folder the worker shares with the caller) each row is also written as
     its shard as soon as it is done."""
+    keep_heap()
     cfg = _config_for(task["config_text"], task["config_name"])
     rows = []
     for seed in task["seeds"]:
