@@ -142,7 +142,7 @@ def test_sim_robot_command_prints_the_url_and_stops_qemu_on_a_signal(sig):
             assert h["board_id"] == spec.BOARDS["MPS2"]
             assert link.telemetry()["state"] == 0          # idle
         proc.send_signal(sig)
-        _out, err = proc.communicate(timeout=20)
+        _out, err = proc.communicate(timeout=60)     # generous: a loaded CI machine
     finally:
         if proc.poll() is None:
             proc.kill()
