@@ -276,21 +276,16 @@ class LqrSchedule:
 
 def _fast_gain(v_r: float, w_r: float, Q: np.ndarray, R: np.ndarray, discrete: bool,
                dt_s: float | None) -> np.ndarray:
-    """K of design_lqr by SciPy's Riccati solvers directly (the same equations as control.lqr /
-    control.dlqr, without their per-call overhead: a schedule needs nv * nw of them)."""
-    import scipy.linalg as sl
-
+    """K of design_lqr at one schedule point (the same _riccati_gain, without design_lqr's
+    checks and record: a schedule needs nv * nw of them)."""
     A, B = error_model(v_r, w_r)
     if discrete:
         A, B = discretize(A, B, dt_s)
-        P = sl.solve_discrete_are(A, B, Q, R)
-        K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-        E = np.linalg.eigvals(A - B @ K)
-    else:
-        P = sl.solve_continuous_are(A, B, Q, R)
-        K = np.linalg.solve(R, B.T @ P)
-        E = np.linalg.eigvals(A - B @ K)
-    if not (np.all(np.isfinite(K)) and is_stable(E, discrete)):
+    try:
+        K, _ = _riccati_gain(A, B, Q, R, discrete)
+    except (ValueError, np.linalg.LinAlgError):
+        K = np.full((B.shape[1], A.shape[0]), np.nan)
+    if not (np.all(np.isfinite(K)) and is_stable(np.linalg.eigvals(A - B @ K), discrete)):
         raise ConfigError("lqr.q_diag", f"no stabilizing scheduled gain at (v_r, w_r) = "
                           f"({v_r:g}, {w_r:g})")
     return clean_roundoff(K)

@@ -411,7 +411,7 @@ def write_shard(shard_dir: Path, row: dict) -> None:
     os.replace(tmp, final)
 
 
-_HEAP_KEPT = False
+_HEAP_KEPT: bool | None = None         # keep_heap's result, once per process
 
 
 def keep_heap() -> bool:
@@ -421,18 +421,17 @@ def keep_heap() -> bool:
     with getrusage). Trim and mmap thresholds of 64 MB keep those pages for the next run (0
     faults); the process keeps up to that much heap. No effect (False) off glibc."""
     global _HEAP_KEPT
-    if not _HEAP_KEPT:
-        _HEAP_KEPT = True
+    if _HEAP_KEPT is None:
         try:
             import ctypes
 
             libc = ctypes.CDLL(None)
             m_trim_threshold, m_mmap_threshold = -1, -3          # glibc malloc.h
-            return bool(libc.mallopt(m_trim_threshold, 64 << 20)
-                        and libc.mallopt(m_mmap_threshold, 64 << 20))
+            _HEAP_KEPT = bool(libc.mallopt(m_trim_threshold, 64 << 20)
+                              and libc.mallopt(m_mmap_threshold, 64 << 20))
         except (OSError, AttributeError):
-            return False
-    return True
+            _HEAP_KEPT = False
+    return _HEAP_KEPT
 
 
 def run_chunk(task: dict) -> list[dict]:
