@@ -20,6 +20,9 @@ gated, event, rest update, magnetometer update once per mag_steps): whole l-curv
 traced where each path happens (the config's disturbances, the pushes and slip sets, a slip over
 a magnetometer update), each control tick labelled with its path by the host core stepped over
 the same records (whose outputs must equal the firmware's); per path mean and max, and the worst.
+Fast trajectories: figure-eight (32 segments) and s-curve-fast, whole runs traced on the
+config's build and on the gain-schedule variant builds (over v_r; over (v_r, w_r)): worst and
+mean control step per scenario and build (--no-fast skips them).
 Stack: -fstack-usage frame sizes on the call graph of -fcallgraph-info (K64F objects), worst
 path from main, plus nested interrupts (PORTB > UART3/UART4 > PIT0 by priority) with the
 Cortex-M4F exception frame of 26 words (FP context reserved) each.
@@ -385,6 +388,9 @@ def worst_case(elf: Path, tmp: Path, qemu: str) -> dict:
             "budget": TARGETS["control_step_instructions"]}
 
 
+_SCHEDULED_ELF: dict[tuple[Path, bool], Path] = {}
+
+
 def scheduled_elf(tmp: Path, schedule_w: bool) -> Path:
     """The replay firmware built with the gain schedule on (lqr.schedule; schedule_w: over
     (v_r, w_r), the bilinear lookup, else over v_r only, the config's table), from headers
@@ -393,6 +399,9 @@ def scheduled_elf(tmp: Path, schedule_w: bool) -> Path:
     import shlex
 
     import tomlkit
+    cached = _SCHEDULED_ELF.get((tmp, schedule_w))
+    if cached is not None:
+        return cached
     cfg = ROOT / "codegen" / "robot.toml"
     doc = tomlkit.parse(cfg.read_text())
     doc["lqr"]["schedule"] = True
@@ -424,6 +433,7 @@ def scheduled_elf(tmp: Path, schedule_w: bool) -> Path:
     elf = out_root / "firmware-replay.elf"
     if not elf.is_file():
         raise SystemExit("error: the scheduled variant's ELF was not linked")
+    _SCHEDULED_ELF[(tmp, schedule_w)] = elf
     return elf
 
 
@@ -461,6 +471,102 @@ def schedule_case(tmp: Path, qemu: str, worst: dict, schedule_w: bool) -> dict:
             "control_step_call_mean": round(float(np.mean(lookup)), 1),
             "control_step_call_mean_fixed": next(r["control_step_call_mean"]
                                                  for r in worst["runs"] if r["run"] == name)}
+
+
+# ------------------------------------------------------------ fast trajectories (per build)
+# The l-curves runs above have 5 trajectory segments at 0.1 m/s; the fast trajectories have
+# more segments (figure-eight: 32, TRAJ_MAX_SEGMENTS) and larger v_r, w_r (the gain schedule's
+# lookup moves over its table). Each is traced whole (config's disturbances, AGM feedback, the
+# closed loop of host/sim with the config's controller, seed 1) on the config's build and, when
+# the config has the schedule off, on the two variant builds (over v_r; over (v_r, w_r)): the
+# same records replayed open loop, so the pose EKF's paths are the same on every build. The
+# config's build is checked bit for bit against the host core on every output, the variants on
+# the pose EKF's outputs (the controller's differ: other gains).
+FAST_SCENARIOS = ("figure-eight", "s-curve-fast")
+
+
+def _control_parts(counts, per_call, ctrl) -> dict[int, float]:
+    """Per control tick k: its control step (the worst-case section's definition)."""
+    fusion_calls = set().union(*(per_call[k] for k in np.nonzero(~ctrl)[0]))
+    self_fusion = float(np.mean([per_call[k]["app_step (self)"] for k in np.nonzero(~ctrl)[0]]))
+    return {int(k): sum(v for f, v in per_call[k].items() if f not in fusion_calls)
+            + per_call[k]["app_step (self)"] - self_fusion for k in np.nonzero(ctrl)[0]}
+
+
+def fast_cases(tmp: Path, qemu: str, elf: Path, variants: bool) -> dict:
+    from host.core.app import OUTPUT_DTYPE
+    from host.sim import config as simcfg
+    from host.sim.runner import simulate
+
+    base = simcfg.load()
+    est = qc.DEFAULT if ESTIMATOR is None else qc.estimator_id(ESTIMATOR)
+    ct = qc.CONTROLLER["lqr"]
+    fb = qc.FEEDBACK["agm"]
+    builds = [("schedule (config)" if _lqr_schedule_enabled() else "fixed gain", elf, True)]
+    if variants:
+        builds += [("schedule over v_r", scheduled_elf(tmp, False), False),
+                   ("schedule over (v_r, w_r)", scheduled_elf(tmp, True), False)]
+    ids = qc.trajectory_ids()
+    rows = []
+    for sc in FAST_SCENARIOS:
+        if sc not in ids:
+            log(f"bench: {sc} is not a trajectory of the config: skipped")
+            continue
+        res = simulate(base, sc, "lqr", "agm", engine="core", seed=1, estimator=ESTIMATOR)
+        recs = np.zeros(len(res.imu), qc.RECORD)
+        recs["imu"], recs["enc"], recs["truth"] = res.imu, res.enc, res.truth
+        host, paths = host_paths(recs, fb, ct, ids[sc], est)
+        hout = np.frombuffer(host, OUTPUT_DTYPE)
+        fin, fout = tmp / "fin.bin", tmp / "fout.bin"
+        qc.write_input(fin, recs, fb, ct, ids[sc], estimator=est)
+        for build, belf, full_check in builds:
+            log(f"bench: instruction trace of the whole {sc} run, config's disturbances, agm, "
+                f"{build} ({len(recs)} steps)")
+            counts, _, per_call, out = trace_steps(belf, fin, fout, len(recs), tmp, qemu)
+            if full_check:
+                if host != fout.read_bytes()[16:]:
+                    raise SystemExit(f"error: {sc}: the firmware's outputs differ from the host "
+                                     "core's")
+            elif not np.array_equal(hout["pose_ekf"].view(np.uint32),
+                                    out["pose_ekf"].view(np.uint32)):
+                raise SystemExit(f"error: {sc}, {build}: the pose EKF differs from the host's")
+            ctrl = out["control_ran"].astype(bool)
+            parts = _control_parts(counts, per_call, ctrl)
+            k = max(parts, key=parts.get)
+            traj = [per_call[j].get("trajectory_eval", 0) for j in parts]
+            cstep = [per_call[j].get("control_step", 0) for j in parts]
+            rows.append({"scenario": sc, "build": build, "steps": int(len(recs)),
+                         "control_ticks": len(parts),
+                         "instructions": round(parts[k], 1), "path": paths[k], "tick": k,
+                         "mean": round(float(np.mean(list(parts.values()))), 1),
+                         "trajectory_eval_mean": round(float(np.mean(traj)), 1),
+                         "trajectory_eval_max": int(np.max(traj)),
+                         "control_step_call_mean": round(float(np.mean(cstep)), 1),
+                         "control_step_call_max": int(np.max(cstep)),
+                         "worst_calls": [{"function": f, "instructions": v}
+                                         for f, v in per_call[k].most_common()
+                                         if f in ("pose_ekf_update", "odometry_step",
+                                                  "control_step", "trajectory_eval",
+                                                  "app_step (self)")]})
+    worst = max(rows, key=lambda r: r["instructions"]) if rows else None
+    return {"definition": "whole runs, config's disturbances, agm, seed 1; control step as in "
+            "control_step_worst; trajectory_eval_* and control_step_call_*: those calls' "
+            "inclusive instructions per control tick",
+            "cases": rows, "instructions": None if worst is None else worst["instructions"],
+            "worst": None if worst is None else {k_: worst[k_] for k_ in
+                                                 ("scenario", "build", "path", "tick")},
+            "budget": TARGETS["control_step_instructions"]}
+
+
+def log_fast(f: dict, ok: str) -> None:
+    log(f"control step on the fast trajectories (whole runs, config's disturbances, agm): worst "
+        f"{f['instructions']:.1f} ({f['worst']['scenario']}, {f['worst']['build']}, "
+        f"{f['worst']['path']})  target < {f['budget']}: {ok}")
+    for r in f["cases"]:
+        log(f"  {r['scenario']:13s} {r['build']:25s} worst {r['instructions']:7.1f} mean "
+            f"{r['mean']:7.1f} ({r['control_ticks']} ticks); trajectory_eval mean "
+            f"{r['trajectory_eval_mean']:.0f} max {r['trajectory_eval_max']}, control_step mean "
+            f"{r['control_step_call_mean']:.0f} max {r['control_step_call_max']}")
 
 
 def log_worst(w: dict, ok: str) -> None:
@@ -626,6 +732,9 @@ def main(argv: list[str] | None = None) -> int:
                     "worst-case control step (about a minute)")
     ap.add_argument("--no-schedule", action="store_true", help="skip the worst run on a "
                     "variant build with the gain schedule on (when the config has it off)")
+    ap.add_argument("--no-fast", action="store_true", help="skip the whole-run traces of the "
+                    "fast trajectories (figure-eight, s-curve-fast) on each build (about two "
+                    "minutes)")
     args = ap.parse_args(argv)
     global ESTIMATOR
     ESTIMATOR = args.estimator
@@ -647,6 +756,9 @@ def main(argv: list[str] | None = None) -> int:
         if worst is not None and not worst["lqr_schedule"] and not args.no_schedule:
             worst["schedule_on"] = [schedule_case(tmp, args.qemu, worst, sw)
                                     for sw in (False, True)]
+        fast = None if args.no_fast else fast_cases(
+            tmp, args.qemu, Path(args.elf), variants=not _lqr_schedule_enabled()
+            and not args.no_schedule)
     fusion = tr["fusion_mean"]
     control = tr["control_tick_mean"] - fusion
     res["fusion_step"] = {"instructions": round(fusion, 1), "min": tr["fusion_min"],
@@ -661,6 +773,8 @@ def main(argv: list[str] | None = None) -> int:
                            "systick_control_part": round(st["control_tick_mean"] - st["fusion_mean"], 1)}
     if worst is not None:
         res["control_step_worst"] = worst
+    if fast is not None:
+        res["control_step_fast"] = fast
     res["breakdown_fusion_tick"] = tr["breakdown_fusion_tick"]
     res["breakdown_control_part"] = tr["breakdown_control_part"]
     res["calls_fusion_tick"] = tr["calls_fusion_tick"]
@@ -680,6 +794,9 @@ def main(argv: list[str] | None = None) -> int:
                    "control_step": control < TARGETS["control_step_instructions"],
                    **({} if worst is None else {"control_step_worst": worst["instructions"] <
                                                 TARGETS["control_step_instructions"]}),
+                   **({} if not fast or fast["instructions"] is None else {
+                       "control_step_fast": fast["instructions"] <
+                       TARGETS["control_step_instructions"]}),
                    "flash": img["flash_bytes"] < TARGETS["flash_bytes"],
                    "ram": img["ram_bytes"] < TARGETS["ram_bytes"],
                    "stack": res["stack"]["total_worst_bytes"] <= (res["stack"]["reserved_bytes"] or 0)}
@@ -697,6 +814,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{ok('control_step')}")
     if worst is not None:
         log_worst(worst, ok("control_step_worst"))
+    if fast and fast["instructions"] is not None:
+        log_fast(fast, ok("control_step_fast"))
     log("  fusion tick, top functions: " + ", ".join(
         f"{d['function']} {d['instructions_per_step']:.0f}" for d in tr["breakdown_fusion_tick"][:8]))
     log("  fusion tick by call from app_step (inclusive): " + ", ".join(
