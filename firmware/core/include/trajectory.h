@@ -16,6 +16,10 @@ typedef struct {
     float w_rad_s;
 } traj_segment_t;
 
+/* Segment lookup (trajectory_eval): time buckets of total_s / TRAJ_LOOKUP_BUCKETS, each with
+ * the range of segments a time in it can be in (trajectory.c). */
+#define TRAJ_LOOKUP_BUCKETS (2 * TRAJ_MAX_SEGMENTS)
+
 typedef struct {
     uint16_t n_segments;
     float start_pose[3];
@@ -24,6 +28,8 @@ typedef struct {
     float seg_start_t_s[TRAJ_MAX_SEGMENTS];
     float end_pose[3];
     float total_s;
+    float bucket_per_s;         /* TRAJ_LOOKUP_BUCKETS / total_s (0 when that is not finite) */
+    uint8_t bucket_first[TRAJ_LOOKUP_BUCKETS + 1];   /* segments of bucket b: [b], ..., [b + 1] */
 } trajectory_t;
 
 typedef struct {

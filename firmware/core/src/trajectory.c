@@ -6,22 +6,106 @@
 #include "fw_math.h"
 #include "trajectories.h"
 
+/* Inlined into trajectory_eval (the control step's path; no call, no spills around it). */
+#if defined(__GNUC__)
+#define TRAJ_INLINE static inline __attribute__((always_inline))
+#else
+#define TRAJ_INLINE static inline
+#endif
+
+/* bucket_first holds segment indices */
+typedef char traj_lookup_fits_uint8[(TRAJ_MAX_SEGMENTS <= 256) ? 1 : -1];
+
+/* fw_sinf (fw_math.c) written out from the same inline parts, so bit for bit the same. */
+TRAJ_INLINE float sin_inline(float x_rad)
+{
+    float r;
+    uint32_t q;
+    float v;
+    if (fw_trig_reduce(x_rad, &r, &q)) {
+        return fw_nan();
+    }
+    v = (q & 1u) ? fw_cos_kernel(r) : fw_sin_kernel(r);
+    return (q & 2u) ? -v : v;
+}
+
 /* Pose after moving tau seconds at (v, w) from p0: the exact unicycle solution written with
  * sin(a)/a so that w -> 0 is continuous: chord length v tau sinc(w tau / 2) along phi0 + w tau / 2. */
-static void advance(const float p0[3], float v, float w, float tau, float p[3])
+TRAJ_INLINE void advance(const float p0[3], float v, float w, float tau, float p[3])
 {
     const float half = 0.5f * w * tau;
+    const float ah = fw_fabsf_inline(half);
     float sinc, s, c;
-    if (fw_fabsf_inline(half) < 1.0e-3f) {
+    if (ah < 1.0e-3f) {
         const float h2 = half * half;
         sinc = 1.0f - h2 * (1.0f / 6.0f) * (1.0f - h2 * (1.0f / 20.0f));
+    } else if (ah <= FW_QUARTER_PI_F) {
+        /* fw_sinf(half) where it takes no reduction (|half| <= pi/4: r = half, quadrant 0) and
+         * the kernel's sin 0 = 0 case cannot happen (half^2 >= 1e-6): fw_sin_kernel's very
+         * operations, without the two tests */
+        const float z = half * half;
+        const float pz = (FW_SIN_C2 * z + FW_SIN_C1) * z + FW_SIN_C0;
+        sinc = (half + (half * z) * pz) / half;
     } else {
-        sinc = fw_sinf(half) / half;
+        sinc = sin_inline(half) / half;
     }
     fw_sincosf_inline(p0[2] + half, &s, &c);
     p[0] = p0[0] + v * tau * sinc * c;
     p[1] = p0[1] + v * tau * sinc * s;
     p[2] = p0[2] + w * tau;
+}
+
+/* Segment lookup. trajectory_eval takes the last segment whose start is not after t
+ * (0 <= t < total_s, not NaN): zero-duration segments are skipped over, and t exactly at a start
+ * is in the segment starting there (the last one of those starting there). That is the segment
+ * the linear scan "i = 0; while (i + 1 < n && !(t < start[i + 1])) i++;" stops at, i.e. the
+ * number of j in 1..n-1 with !(t < start[j]): the starts are non-decreasing (trajectory_init
+ * sums durations >= 0, and adding a non-negative float never decreases a sum, up to +inf), so
+ * those j are a prefix 1..i.
+ *
+ * Cost independent of the segment count: bucket(t) = floor(t * bucket_per_s), limited to
+ * TRAJ_LOOKUP_BUCKETS - 1, is non-decreasing in t (a product with a constant >= 0, rounded, and
+ * the conversion are monotone; NaN, from inf * 0, goes to the last bucket). bucket_first[b] is
+ * the number of starts j >= 1 with bucket(start[j]) < b. For t in bucket b: a start in an
+ * earlier bucket is before t (start >= t would put it in bucket >= b), one in a later bucket is
+ * after t, so the answer is in [bucket_first[b], bucket_first[b + 1]], found by bisection in that
+ * range (no step when the bucket holds no start; ceil(log2 n) steps at the very worst). */
+static uint32_t bucket_of(const trajectory_t *tr, float t_s)
+{
+    const float x = t_s * tr->bucket_per_s;
+    /* !(x < B) also catches NaN; otherwise 0 <= x < B and the conversion is defined */
+    return (x < (float)TRAJ_LOOKUP_BUCKETS) ? (uint32_t)x : (uint32_t)(TRAJ_LOOKUP_BUCKETS - 1);
+}
+
+static void lookup_init(trajectory_t *tr)
+{
+    uint32_t b, j = 1u;
+    const float per_s = (float)TRAJ_LOOKUP_BUCKETS / tr->total_s;
+    /* total_s = 0 (no segments or all of zero duration) or +inf: one bucket's worth, bisection */
+    tr->bucket_per_s = (tr->total_s > 0.0f && fw_isfinite(tr->total_s) && fw_isfinite(per_s))
+                           ? per_s : 0.0f;
+    for (b = 0u; b <= (uint32_t)TRAJ_LOOKUP_BUCKETS; b++) {
+        while (j < tr->n_segments && bucket_of(tr, tr->seg_start_t_s[j]) < b) {
+            j++;
+        }
+        tr->bucket_first[b] = (uint8_t)(j - 1u);
+    }
+}
+
+static uint32_t segment_at(const trajectory_t *tr, float t_s)
+{
+    const uint32_t b = bucket_of(tr, t_s);
+    uint32_t lo = tr->bucket_first[b];
+    uint32_t hi = tr->bucket_first[b + 1u];
+    while (lo < hi) {
+        const uint32_t mid = (lo + hi + 1u) >> 1;   /* lo < mid <= hi */
+        if (t_s < tr->seg_start_t_s[mid]) {
+            hi = mid - 1u;
+        } else {
+            lo = mid;
+        }
+    }
+    return lo;
 }
 
 int trajectory_init(trajectory_t *tr, const float start_pose[3], const traj_segment_t *seg,
@@ -53,6 +137,7 @@ int trajectory_init(trajectory_t *tr, const float start_pose[3], const traj_segm
     }
     tr->total_s = t;
     memcpy(tr->end_pose, p, sizeof(p));
+    lookup_init(tr);
     return 0;
 }
 
@@ -75,7 +160,7 @@ int trajectory_load_builtin(trajectory_t *tr, uint16_t id)
 
 void trajectory_eval(const trajectory_t *tr, float t_s, traj_point_t *pt)
 {
-    uint16_t i;
+    uint32_t i;
     if (tr->n_segments == 0u || !(t_s < tr->total_s)) {
         memcpy(pt->pose, (tr->n_segments == 0u) ? tr->start_pose : tr->end_pose, sizeof(pt->pose));
         pt->v_m_s = 0.0f;
@@ -86,11 +171,7 @@ void trajectory_eval(const trajectory_t *tr, float t_s, traj_point_t *pt)
     if (t_s < 0.0f) {
         t_s = 0.0f;
     }
-    /* Last segment whose start is not after t; zero-duration segments are skipped over. */
-    i = 0u;
-    while ((uint16_t)(i + 1u) < tr->n_segments && !(t_s < tr->seg_start_t_s[i + 1u])) {
-        i++;
-    }
+    i = segment_at(tr, t_s);
     advance(tr->seg_start_pose[i], tr->seg[i].v_m_s, tr->seg[i].w_rad_s,
             t_s - tr->seg_start_t_s[i], pt->pose);
     pt->v_m_s = tr->seg[i].v_m_s;
