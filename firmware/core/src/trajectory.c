@@ -68,8 +68,9 @@ TRAJ_INLINE void advance(const float p0[3], float v, float w, float tau, float p
  * the conversion are monotone; NaN, from inf * 0, goes to the last bucket). bucket_first[b] is
  * the number of starts j >= 1 with bucket(start[j]) < b. For t in bucket b: a start in an
  * earlier bucket is before t (start >= t would put it in bucket >= b), one in a later bucket is
- * after t, so the answer is in [bucket_first[b], bucket_first[b + 1]], found by bisection in that
- * range (no step when the bucket holds no start; ceil(log2 n) steps at the very worst). */
+ * after t, so the answer is in [bucket_first[b], bucket_first[b + 1]]: no test when the bucket
+ * holds no start, one when it holds one (the usual case with TRAJ_LOOKUP_BUCKETS = twice the
+ * segments), else bisection in the range (ceil(log2 n) steps at the very worst). */
 static uint32_t bucket_of(const trajectory_t *tr, float t_s)
 {
     const float x = t_s * tr->bucket_per_s;
@@ -97,6 +98,13 @@ static uint32_t segment_at(const trajectory_t *tr, float t_s)
     const uint32_t b = bucket_of(tr, t_s);
     uint32_t lo = tr->bucket_first[b];
     uint32_t hi = tr->bucket_first[b + 1u];
+    if (lo == hi) {
+        return lo;                  /* no start in the bucket */
+    }
+    if (!(t_s < tr->seg_start_t_s[hi])) {
+        return hi;                  /* at or after the bucket's last start */
+    }
+    hi--;                           /* one start in the bucket: lo == hi now */
     while (lo < hi) {
         const uint32_t mid = (lo + hi + 1u) >> 1;   /* lo < mid <= hi */
         if (t_s < tr->seg_start_t_s[mid]) {
