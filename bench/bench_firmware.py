@@ -535,6 +535,10 @@ def fast_cases(tmp: Path, qemu: str, elf: Path, variants: bool) -> dict:
             k = max(parts, key=parts.get)
             traj = [per_call[j].get("trajectory_eval", 0) for j in parts]
             cstep = [per_call[j].get("control_step", 0) for j in parts]
+            # the worst tick (an EKF path) with trajectory_eval and control_step at their
+            # maxima of the run (other ticks: reference heading, error and gain-cell paths)
+            meet = (parts[k] - per_call[k].get("trajectory_eval", 0)
+                    - per_call[k].get("control_step", 0) + max(traj) + max(cstep))
             rows.append({"scenario": sc, "build": build, "steps": int(len(recs)),
                          "control_ticks": len(parts),
                          "instructions": round(parts[k], 1), "path": paths[k], "tick": k,
@@ -543,6 +547,7 @@ def fast_cases(tmp: Path, qemu: str, elf: Path, variants: bool) -> dict:
                          "trajectory_eval_max": int(np.max(traj)),
                          "control_step_call_mean": round(float(np.mean(cstep)), 1),
                          "control_step_call_max": int(np.max(cstep)),
+                         "worst_with_maxima_meeting": round(float(meet), 1),
                          "worst_calls": [{"function": f, "instructions": v}
                                          for f, v in per_call[k].most_common()
                                          if f in ("pose_ekf_update", "odometry_step",
@@ -551,7 +556,9 @@ def fast_cases(tmp: Path, qemu: str, elf: Path, variants: bool) -> dict:
     worst = max(rows, key=lambda r: r["instructions"]) if rows else None
     return {"definition": "whole runs, config's disturbances, agm, seed 1; control step as in "
             "control_step_worst; trajectory_eval_* and control_step_call_*: those calls' "
-            "inclusive instructions per control tick",
+            "inclusive instructions per control tick; worst_with_maxima_meeting: the worst "
+            "tick with those two calls at their maxima of the run instead (not traced: a "
+            "bound if they met the worst EKF path on one tick)",
             "cases": rows, "instructions": None if worst is None else worst["instructions"],
             "worst": None if worst is None else {k_: worst[k_] for k_ in
                                                  ("scenario", "build", "path", "tick")},
@@ -566,7 +573,8 @@ def log_fast(f: dict, ok: str) -> None:
         log(f"  {r['scenario']:13s} {r['build']:25s} worst {r['instructions']:7.1f} mean "
             f"{r['mean']:7.1f} ({r['control_ticks']} ticks); trajectory_eval mean "
             f"{r['trajectory_eval_mean']:.0f} max {r['trajectory_eval_max']}, control_step mean "
-            f"{r['control_step_call_mean']:.0f} max {r['control_step_call_max']}")
+            f"{r['control_step_call_mean']:.0f} max {r['control_step_call_max']}; both maxima "
+            f"on the worst tick {r['worst_with_maxima_meeting']:.0f}")
 
 
 def log_worst(w: dict, ok: str) -> None:
