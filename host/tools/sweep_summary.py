@@ -13,7 +13,8 @@ import numpy as np
 from host.tools.sweep import SUMMARY_METRICS
 
 UNITS = {"rms_tracking_error_m": "m", "max_tracking_error_m": "m", "final_error_m": "m",
-         "yaw_rmse_rad": "rad", "position_estimate_rmse_m": "m", "control_effort_rad_s": "rad/s"}
+         "yaw_rmse_rad": "rad", "position_estimate_rmse_m": "m", "control_effort_rad_s": "rad/s",
+         "rms_control_error_m": "m"}
 
 
 def _stats(vals: list) -> dict:
