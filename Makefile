@@ -56,7 +56,7 @@ REPORT_IN  := $(GEN_STAMP) $(CONFIG) $(CORE_SRCS) $(wildcard firmware/core/inclu
               $(shell find host codegen -name '*.py' -not -path '*/__pycache__/*' 2>/dev/null) \
               $(wildcard host/simc/*) $(wildcard build/evaluate/evaluate.json)
 
-# REPORT_SWEEP=full: the report's sweep section on the full grid with 20 seeds (default reduced)
+# REPORT_SWEEP=full: the report's sweep section on the full grid: 20 seeds for Fig. 4, 100 for the scheduling comparison (default reduced: 2 and 8)
 REPORT_SWEEP ?= reduced
 $(REPORT): $(REPORT_IN)
 	NWMR_EVAL_DATA=$(EVAL_DATA) $(PY) -m host report --out build/report --sweep $(REPORT_SWEEP)

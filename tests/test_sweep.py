@@ -266,13 +266,47 @@ def test_report_sweep_section_has_the_figures_and_a_verdict_computed_from_its_ta
     assert len(med) == 2 * len(RS.VARIANTS)
     n = 0
     for m in re.finditer(r"^- (\w+) s-curve-fast, truth: (.+?) is (better than|worse than|no "
-                         r"different \(within 1 %\) from) fixed LQR", text, re.M):
+                         r"different from) fixed LQR", text, re.M):
         cond, name, word = m.groups()
         rel = 100 * (med[(cond, name)] / med[(cond, "fixed LQR")] - 1)
-        assert word == RS.verdict_word(rel) or abs(abs(rel) - RS.SAME_PCT) < 0.2, (m.group(0), rel)
+        # truth feedback: no noise, every seed the same change, judged by its sign
+        want = "better than" if rel < -0.05 else "worse than" if rel > 0.05 else None
+        assert want is None or word == want, (m.group(0), rel)
         n += 1
     assert n == 2 * len(RS.SCHEDULED)
     assert text.count("no worse anywhere:") == len(RS.SCHEDULED)
+    assert "Kick recoveries against the best found" in text
+    rows = re.findall(r"^\| s-curve-fast \| (.+?) \| 20 \| 21-30\.0 \| ([0-9.]+) \| ([0-9.]+) \| "
+                      r"([0-9.]+) \|", text, re.M)
+    assert {r[0] for r in rows} == {v[0] for v in RS.VARIANTS}
+    for _, ctl, replay, best in rows:
+        assert abs(float(replay) / float(ctl) - 1) < 2e-3 and float(best) <= float(replay)
+
+
+def test_paired_changes_are_judged_by_sign_when_noiseless_and_by_a_test_when_noisy():
+    from host.tools import report_sweep as RS
+
+    rng = np.random.default_rng(3)
+    assert RS.significance(np.zeros(20)) == ("identical", 1.0)
+    assert RS.significance(np.full(20, -0.7)) == ("deterministic", 0.0)
+    assert RS.judge(-0.7, "deterministic", 0.0, 20) == "better"
+    assert RS.judge(+0.2, "deterministic", 0.0, 20) == "worse"
+    assert RS.judge(0.0, "identical", 1.0, 20) == "same"
+    # a -1 % change under 2 % noise over 100 seeds is found; pure noise is not a change
+    kind, p = RS.significance(-1.0 + 2.0 * rng.standard_normal(100))
+    assert kind == "noisy" and p < 1e-3 and RS.judge(-1.0, kind, p, 100) == "better"
+    kind, p = RS.significance(2.0 * rng.standard_normal(100))
+    assert p > RS.ALPHA and RS.judge(0.1, kind, p, 100) == "same"
+    # with 2 seeds no signed-rank test can reach ALPHA: undecided, not "the same"
+    kind, p = RS.significance(np.array([-3.0, -5.0]))
+    assert kind == "noisy" and RS.judge(-4.0, kind, p, 2) == "undecided"
+
+
+def test_holm_adjusts_as_the_step_down_procedure():
+    from host.tools import report_sweep as RS
+
+    assert RS.holm([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert RS.holm([]) == [] and RS.holm([0.2]) == [0.2] and RS.holm([0.6, 0.6]) == [1.0, 1.0]
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc malloc")

@@ -5,7 +5,8 @@ LQR designs vs Klancar on trajectories whose speed and curvature vary (disturbed
 fast ones, undisturbed), with the scheduled gains and a verdict computed from the runs. Every
 number comes from `python -m host sweep` runs (host/tools/sweep.py) under DIR/sweeps/, so the
 tables there are the report's sources. "reduced" (make's default) is a few seeds on a small
-grid; "full" the larger grid with 20 seeds.
+grid; "full" the larger grid with 20 seeds for Fig. 4 and 100 for the scheduling comparison
+(whose AGM cases need them: a change of 1 % under 10 % of estimator noise).
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ FIG4 = {"reduced": (["lqr.q_diag[1]=10,50,200", "lqr.q_diag[0]=0.5,1,4"], "1-2")
 SCHED_SCENARIOS = ("figure-eight", "s-curve-fast", "s-curve", "l-curves")
 FAST = ("figure-eight", "s-curve-fast")          # "better on the fast trajectories"
 SCHED_FEEDBACKS = ("truth", "agm")
-SCHED_SEEDS = {"reduced": "1-2", "full": "1-20"}
+SCHED_SEEDS = {"reduced": "1-8", "full": "1-100"}
 # label, controller, grid (one setting each); the scheduled variants differ in lqr.schedule_w
 VARIANTS = (("fixed LQR", "lqr", []),
             ("scheduled LQR (v_r)", "lqr", ["lqr.schedule=true", "lqr.schedule_w=false"]),
@@ -32,7 +33,9 @@ SCHEDULED = ("scheduled LQR (v_r)", "scheduled LQR (v_r, w_r)")
 CONDITIONS = (("disturbed", [], SCHED_SCENARIOS),
               ("undisturbed", ["sim.kicks.enabled=false", "sim.angular_disturbance.enabled=false"],
                FAST))
-SAME_PCT = 1.0          # paired median change within +-1 %: "no different"
+SAME_PCT = 1.0          # a paired median change beyond +-1 % is also counted ("by > 1 %")
+ALPHA = 0.05            # two-sided significance of a paired change over noisy seeds
+MIN_SEEDS = 6           # the fewest seeds whose signed-rank test can reach ALPHA (2 / 2^6 < 0.05)
 
 
 def _run(config, out: Path, scenario, controller, feedback, grid, seeds, workers, stream):
@@ -49,39 +52,93 @@ def _run(config, out: Path, scenario, controller, feedback, grid, seeds, workers
 def _stat(table, setting: int | None = None) -> dict:
     d = table.to_pydict()
     sel = [i for i, s in enumerate(d["setting"]) if setting is None or s == setting]
-    x = np.array([d["rms_tracking_error_m"][i] for i in sel
-                  if d["rms_tracking_error_m"][i] is not None], float)
-    eff = np.array([d["control_effort_rad_s"][i] for i in sel
-                    if d["control_effort_rad_s"][i] is not None], float)
-    sat = np.array([d["saturated_fraction"][i] for i in sel
-                    if d["saturated_fraction"][i] is not None], float)
+
+    def col(key):
+        return np.array([d[key][i] for i in sel if d[key][i] is not None], float)
+
+    x, eff, sat = col("rms_tracking_error_m"), col("control_effort_rad_s"), col("saturated_fraction")
+    ctl = col("rms_control_error_m")
     div = sum(1 for i in sel if d["status"][i] != "ok")
+    med = (lambda v: float(np.median(v)) if len(v) else None)
     return {"n": len(sel), "bad": div,
-            "median": float(np.median(x)) if len(x) else None,
+            "median": med(x),
             "p95": float(np.percentile(x, 95)) if len(x) else None,
             "worst": float(np.max(x)) if len(x) else None,
-            "effort": float(np.median(eff)) if len(eff) else None,
-            "saturated": float(np.median(sat)) if len(sat) else None,
-            "by_seed": {d["seed"][i]: d["rms_tracking_error_m"][i] for i in sel}}
+            "effort": med(eff), "saturated": med(sat), "control": med(ctl),
+            "by_seed": {d["seed"][i]: d["rms_tracking_error_m"][i] for i in sel},
+            "control_by_seed": {d["seed"][i]: d["rms_control_error_m"][i] for i in sel}}
+
+
+def _rel(a: dict, b: dict) -> np.ndarray:
+    return np.array([100.0 * (b[s] / a[s] - 1.0) for s in a
+                     if a[s] and b.get(s) is not None], float)
+
+
+def significance(rel: np.ndarray) -> tuple[str, float]:
+    """How a paired change per seed (%) is judged: ("identical", 1) when every seed gives the
+    same bits; ("deterministic", 0) when every seed gives the same nonzero change (the seeds
+    only draw sensor noise, which e.g. truth feedback never sees: there is no noise to test
+    against); else ("noisy", p) with p the two-sided Wilcoxon signed-rank p-value of "the
+    median change is zero" (seeds where both runs are equal drop out, SciPy's default)."""
+    if not len(rel) or np.all(rel == 0.0):
+        return "identical", 1.0
+    if float(np.ptp(rel)) <= 1e-9 * float(np.max(np.abs(rel))):
+        return "deterministic", 0.0
+    from scipy.stats import wilcoxon
+
+    return "noisy", float(wilcoxon(rel).pvalue)
 
 
 def paired(a: dict, b: dict) -> dict | None:
-    """b against a on the same seeds: relative change of the RMS error per seed, %, its median
-    and worst, and how many seeds b is worse by more than SAME_PCT (None: no common seed where
-    both ran)."""
-    rel = [100.0 * (b["by_seed"][s] / a["by_seed"][s] - 1.0) for s in a["by_seed"]
-           if a["by_seed"][s] and b["by_seed"].get(s) is not None]
-    if not rel:
+    """b against a on the same seeds: relative change of the RMS error per seed, %, its median,
+    best and worst, how many seeds b is worse by more than SAME_PCT, the significance of the
+    change (see significance) and the same for the control error (reference against the feedback
+    pose: what the gain acts on). None: no common seed where both ran."""
+    rel = _rel(a["by_seed"], b["by_seed"])
+    if not len(rel):
         return None
-    rel = np.array(rel)
+    kind, p = significance(rel)
+    crel = _rel(a["control_by_seed"], b["control_by_seed"])
+    ckind, cp = significance(crel) if len(crel) else ("identical", 1.0)
     return {"median_pct": float(np.median(rel)), "worst_pct": float(np.max(rel)),
             "best_pct": float(np.min(rel)), "n_worse": int(np.sum(rel > SAME_PCT)),
-            "n": len(rel)}
+            "n": len(rel), "kind": kind, "p": p,
+            "control_median_pct": float(np.median(crel)) if len(crel) else None,
+            "control_kind": ckind, "control_p": cp}
 
 
-def verdict_word(pct: float) -> str:
-    return ("better than" if pct < -SAME_PCT else "worse than" if pct > SAME_PCT
-            else f"no different (within {SAME_PCT:g} %) from")
+def holm(p: list[float]) -> list[float]:
+    """Holm's step-down adjusted p-values (the same order as p): a family of tests whose
+    adjusted p < ALPHA rejects with a family-wise error rate of at most ALPHA."""
+    order = sorted(range(len(p)), key=lambda i: p[i])
+    out = [0.0] * len(p)
+    run = 0.0
+    for k, i in enumerate(order):
+        run = max(run, min(1.0, (len(p) - k) * p[i]))
+        out[i] = run
+    return out
+
+
+def judge(median_pct: float, kind: str, p: float, n: int) -> str:
+    """"better" | "worse" | "same" | "undecided" for a paired change: identical runs are the
+    same; a deterministic change counts by its sign; a noisy one when its signed-rank test
+    rejects "no change" at ALPHA, and is undecided when fewer than MIN_SEEDS seeds cannot."""
+    if kind == "identical" or median_pct == 0.0:
+        return "same"
+    if kind == "noisy" and not p < ALPHA:
+        return "undecided" if n < MIN_SEEDS else "same"
+    return "better" if median_pct < 0.0 else "worse"
+
+
+def verdict_word(result: str) -> str:
+    return {"better": "better than", "worse": "worse than", "same": "no different from",
+            "undecided": "undecided (too few seeds to tell) against"}[result]
+
+
+def _evidence(kind: str, p: float) -> str:
+    return ("every seed the same run" if kind == "identical" else
+            "the same change on every seed: no sensor noise reaches this loop" if
+            kind == "deterministic" else f"signed-rank p = {p:.2g}")
 
 
 def _f(v, nd=4) -> str:
@@ -219,6 +276,48 @@ def disturbance_text(config) -> str:
     return ", ".join(events) + where
 
 
+def recoveries(config) -> list[dict]:
+    """Every variant's kick recoveries on the disturbed fast trajectories with truth feedback
+    (deterministic: no sensor noise reaches that loop) against the best recovery found from
+    the same state (host/tools/recovery_bound.py)."""
+    from host.sim import runner as R
+    from host.tools import recovery_bound as RB
+    from host.tools import sweep as S
+
+    out = []
+    for sc in FAST:
+        for label, ctl, vgrid in VARIANTS:
+            sw = S.build(config, sc, ctl, "truth", vgrid, [], None, 0, "1")
+            cfg = S._config_for(S.setting_text(sw.config_text, sw.keys, sw.settings[0]),
+                                sw.config_name)
+            res = R.simulate(cfg, sc, ctl, "truth", seed=1)
+            lim = cfg.base.limits
+            for w in RB.windows(res):
+                r = RB.best_recovery(res, w, lim.v_max_m_s, lim.w_max_rad_s)
+                out.append({"scenario": sc, "controller": label, **r})
+    return out
+
+
+def recovery_text(rows: list[dict]) -> list[str]:
+    L = ["#### Kick recoveries against the best found", "",
+         "How much room each recovery leaves any controller (truth feedback, disturbed): from "
+         "the end of each push to the next push or the reference's end, the best open-loop "
+         "commands an optimiser finds knowing the whole future reference, within the same "
+         "speed and turn-rate limits, wheel lag and control rate, from the state the run had "
+         "when the push ended (host/tools/recovery_bound.py: L-BFGS-B with the exact gradient "
+         "from two starts; not convex, so an upper bound of the optimum: a controller can do at "
+         "least that well). Replayed through the same model, each controller's own commands "
+         "give its recorded error (the replay column).", "",
+         "| scenario | controller | push at (s) | window (s) | controller RMS (m) | replay (m) "
+         "| best found (m) | controller above best |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        L.append(f"| {r['scenario']} | {r['controller']} | {r['t_push_s']:g} | "
+                 f"{r['t0_s']:g}-{r['t_end_s']:.1f} | {r['controller_rms_m']:.4f} | "
+                 f"{r['replay_rms_m']:.4f} | {r['best_rms_m']:.4f} | "
+                 f"{100 * (r['controller_rms_m'] / r['best_rms_m'] - 1):+.1f} % |")
+    return L + [""]
+
+
 def section(config, out_dir, level: str = "reduced", workers: int | None = None,
             stream=None) -> str:
     """Runs the sweeps and returns the markdown section (figures written into out_dir)."""
@@ -237,7 +336,8 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
     SS.write_summary(t4, root / f"fig4-{level}")
     keys, rows = SS.summarise(t4)
     L = ["", f"## Sweeps ({level}: `python -m host report --sweep full` for the full grid, "
-         f"seeds {FIG4['full'][1]})", "",
+         f"seeds {FIG4['full'][1]} for Fig. 4 and {SCHED_SEEDS['full']} for the scheduling "
+         f"comparison; here {FIG4[level][1]} and {SCHED_SEEDS[level]})", "",
          "### Q-tuning (thesis Fig. 4)", "",
          f"Square, LQR, AGM feedback, R = I, alpha_phi = 0; {len(rows)} weight settings x "
          f"seeds {seeds} (table: `{root / f'fig4-{level}' / 'runs.parquet'}`).", ""]
@@ -283,48 +383,94 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
           f"Seeds {seeds}.", "", f"![gains]({gfig.relative_to(out)})", "",
           f"![scheduling]({fig.relative_to(out)})", "",
           "| condition | scenario | feedback | controller | RMS error median (m) | p95 (m) | "
-          "worst (m) | effort (rad/s) | saturated | not ok |",
-          "|---|---|---|---|---|---|---|---|---|---|"]
+          "worst (m) | control error median (m) | effort (rad/s) | saturated | not ok |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
     for cond, _, scs in CONDITIONS:
         for sc in scs:
             for fb in SCHED_FEEDBACKS:
                 for label, _, _ in VARIANTS:
                     r = results[(cond, sc, fb, label)]
                     L.append(f"| {cond} | {sc} | {fb} | {label} | {_f(r['median'])} | "
-                             f"{_f(r['p95'])} | {_f(r['worst'])} | {_f(r['effort'], 3)} | "
-                             f"{_f(r['saturated'], 3)} | {r['bad']}/{r['n']} |")
-    L += ["", "Verdict (computed from the runs above, not written in advance; paired: the "
-          "change of the RMS error seed by seed):", ""]
-    goal = {name: {"no_worse": True, "better_fast": True} for name in SCHEDULED}
-    for cond, _, scs in CONDITIONS:
-        for sc in scs:
-            for fb in SCHED_FEEDBACKS:
-                a = results[(cond, sc, fb, "fixed LQR")]
-                for name in SCHEDULED:
-                    b = results[(cond, sc, fb, name)]
-                    pr = paired(a, b)
-                    if pr is None or a["bad"] or b["bad"]:
-                        L.append(f"- {cond} {sc}, {fb}: {name}: runs not ok (fixed "
-                                 f"{a['bad']}/{a['n']}, scheduled {b['bad']}/{b['n']})")
-                        goal[name]["no_worse"] = goal[name]["better_fast"] = False
-                        continue
-                    word = verdict_word(pr["median_pct"])
-                    L.append(f"- {cond} {sc}, {fb}: {name} is {word} fixed LQR "
-                             f"({_f(b['median'])} vs {_f(a['median'])} m median; paired "
-                             f"{pr['median_pct']:+.1f} %, seeds from {pr['best_pct']:+.1f} to "
-                             f"{pr['worst_pct']:+.1f} %, worse by > {SAME_PCT:g} % on "
-                             f"{pr['n_worse']}/{pr['n']})")
-                    if pr["median_pct"] > SAME_PCT:
-                        goal[name]["no_worse"] = False
-                    if sc in FAST and not pr["median_pct"] < -SAME_PCT:
-                        goal[name]["better_fast"] = False
+                             f"{_f(r['p95'])} | {_f(r['worst'])} | {_f(r['control'])} | "
+                             f"{_f(r['effort'], 3)} | {_f(r['saturated'], 3)} | "
+                             f"{r['bad']}/{r['n']} |")
+    L += ["", "RMS error: the reference against the true pose. Control error: the reference "
+          "against the feedback pose, the part of it the controller acts on; the rest is the "
+          "estimator's (with truth feedback the two are one).", "",
+          "Verdict (computed from the runs above, not written in advance; paired: the change of "
+          "the RMS error seed by seed; better or worse when the change is the same on every "
+          f"seed, or, over noisy seeds, when a two-sided Wilcoxon signed-rank test rejects \"no "
+          f"change\" at p < {ALPHA:g} after Holm's adjustment over the noisy comparisons of "
+          f"the same variant; undecided with fewer than {MIN_SEEDS} noisy seeds):", ""]
+    goal = {name: {"worse": [], "fast": [], "undecided": []} for name in SCHEDULED}
+    cases = [(cond, sc, fb) for cond, _, scs in CONDITIONS for sc in scs
+             for fb in SCHED_FEEDBACKS]
+    pairs = {(c, name): paired(results[c + ("fixed LQR",)], results[c + (name,)])
+             for c in cases for name in SCHEDULED}
+    for name in SCHEDULED:            # one family of tests per scheduled variant
+        noisy = [pr for (c, n), pr in pairs.items() if n == name and pr and pr["kind"] == "noisy"]
+        for pr, q in zip(noisy, holm([pr["p"] for pr in noisy])):
+            pr["p_holm"] = q
+    for c in cases:
+        cond, sc, fb = c
+        a = results[c + ("fixed LQR",)]
+        for name in SCHEDULED:
+            b = results[c + (name,)]
+            pr = pairs[(c, name)]
+            case = f"{cond} {sc}, {fb}"
+            if pr is None or a["bad"] or b["bad"]:
+                L.append(f"- {case}: {name}: runs not ok (fixed "
+                         f"{a['bad']}/{a['n']}, scheduled {b['bad']}/{b['n']})")
+                goal[name]["worse"].append(case)
+                continue
+            p = pr.get("p_holm", pr["p"])
+            res = judge(pr["median_pct"], pr["kind"], p, pr["n"])
+            ev = _evidence(pr["kind"], pr["p"])
+            if "p_holm" in pr:
+                ev += f", Holm-adjusted {pr['p_holm']:.2g}"
+            line = (f"- {case}: {name} is {verdict_word(res)} fixed LQR "
+                    f"({_f(b['median'])} vs {_f(a['median'])} m median; paired "
+                    f"{pr['median_pct']:+.1f} %, seeds from {pr['best_pct']:+.1f} to "
+                    f"{pr['worst_pct']:+.1f} %, {ev}; worse by > {SAME_PCT:g} % on "
+                    f"{pr['n_worse']}/{pr['n']})")
+            if fb != "truth" and pr["control_median_pct"] is not None:
+                line += (f"; control error {_f(b['control'])} vs {_f(a['control'])} m, "
+                         f"paired {pr['control_median_pct']:+.1f} % "
+                         f"({_evidence(pr['control_kind'], pr['control_p'])})")
+            L.append(line)
+            if res == "worse":
+                goal[name]["worse"].append(case)
+            if res == "undecided":
+                goal[name]["undecided"].append(case)
+            if sc in FAST:
+                goal[name]["fast"].append((case, res, pr["median_pct"]))
     L += ["", "Against the goal \"no worse than fixed LQR anywhere on the sweep and better on "
-          "the fast trajectories\" (paired median, +-1 %):", ""]
+          "the fast trajectories\" (as judged above):", ""]
     for name in SCHEDULED:
         g = goal[name]
-        L.append(f"- {name}: no worse anywhere: {'met' if g['no_worse'] else 'NOT met'}; "
-                 f"better on every fast case: {'met' if g['better_fast'] else 'NOT met'}")
+        fast = g["fast"]
+        better = [c for c in fast if c[1] == "better"]
+        big = [c for c in better if c[2] < -SAME_PCT]
+        und = [c for c in fast if c[1] == "undecided"]
+        if g["worse"]:
+            no_worse = "NOT met: " + ", ".join(g["worse"])
+        elif g["undecided"]:
+            no_worse = (f"undecided ({len(g['undecided'])} cases with too few seeds; none "
+                        "worse)")
+        else:
+            no_worse = "met"
+        if fast and len(better) == len(fast):
+            bf = f"met ({len(fast)} of {len(fast)}; by more than {SAME_PCT:g} % in {len(big)})"
+        elif len(better) + len(und) == len(fast):
+            bf = (f"undecided ({len(better)} of {len(fast)} better, {len(und)} with too few "
+                  "seeds to tell)")
+        else:
+            bf = (f"NOT met ({len(better)} of {len(fast)}; not better: "
+                  + "; ".join(f"{c[0]} {c[1]}" for c in fast if c[1] != "better") + ")")
+        L.append(f"- {name}: no worse anywhere: {no_worse}; better on every fast case: {bf}")
     L.append("")
+    print("report: sweep section: kick recoveries against the best found", file=stream)
+    L += recovery_text(recoveries(config))
     from host.tools.report import claim                 # the span README.md's sweep claims cite
 
     return claim("sweeps", "\n".join(L), block=True)
