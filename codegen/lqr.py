@@ -18,6 +18,8 @@ K then being the gain of the sampled loop.
 """
 from __future__ import annotations
 
+import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -407,6 +409,16 @@ def schedule_weights(Q: np.ndarray, v_r: float, v_design: float, scale: str) -> 
 
 def design_schedule(cfg: LqrCfg, v_max_m_s: float, w_max_rad_s: float,
                     control_dt_s: float) -> LqrSchedule:
+    """The gain table of [lqr] schedule_* (see _design_schedule), designed once per process for
+    the same inputs (the lag-aware table takes about a second; a report or a sweep asks for the
+    same one many times); each caller gets its own arrays."""
+    s = _design_schedule(cfg, float(v_max_m_s), float(w_max_rad_s), float(control_dt_s))
+    return dataclasses.replace(s, v_m_s=s.v_m_s.copy(), w_rad_s=s.w_rad_s.copy(), K=s.K.copy())
+
+
+@functools.lru_cache(maxsize=32)
+def _design_schedule(cfg: LqrCfg, v_max_m_s: float, w_max_rad_s: float,
+                     control_dt_s: float) -> LqrSchedule:
     """The gain table of [lqr] schedule_* over the [limits] (see LqrSchedule for what is
     scheduled and why): at and below lqr.v_r_m_s the LQR at each point with [lqr]'s Q, R (the
     fixed gain at (v_r_m_s, 0)); above it Q scaled by schedule_scale and, with

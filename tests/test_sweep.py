@@ -265,8 +265,8 @@ def test_report_sweep_section_has_the_figures_and_a_verdict_computed_from_its_ta
         med[(m.group(1), m.group(3).strip())] = float(m.group(4))
     assert len(med) == 2 * len(RS.VARIANTS)
     n = 0
-    for m in re.finditer(r"^- (\w+) s-curve-fast, truth: (.+?) is (better than|worse than|no "
-                         r"different from) fixed LQR", text, re.M):
+    for m in re.finditer(r"^- (\w+) s-curve-fast, truth: (.+?) is (better than|worse than|"
+                         r"the same as|not shown to differ from) fixed LQR", text, re.M):
         cond, name, word = m.groups()
         rel = 100 * (med[(cond, name)] / med[(cond, "fixed LQR")] - 1)
         # truth feedback: no noise, every seed the same change, judged by its sign
@@ -296,10 +296,10 @@ def test_paired_changes_are_judged_by_sign_when_noiseless_and_by_a_test_when_noi
     kind, p = RS.significance(-1.0 + 2.0 * rng.standard_normal(100))
     assert kind == "noisy" and p < 1e-3 and RS.judge(-1.0, kind, p, 100) == "better"
     kind, p = RS.significance(2.0 * rng.standard_normal(100))
-    assert p > RS.ALPHA and RS.judge(0.1, kind, p, 100) == "same"
-    # with 2 seeds no signed-rank test can reach ALPHA: undecided, not "the same"
+    assert p > RS.ALPHA and RS.judge(0.1, kind, p, 100) == "not shown"
+    # with 2 seeds no signed-rank test can reach ALPHA: not shown, never "the same"
     kind, p = RS.significance(np.array([-3.0, -5.0]))
-    assert kind == "noisy" and RS.judge(-4.0, kind, p, 2) == "undecided"
+    assert kind == "noisy" and RS.judge(-4.0, kind, p, 2) == "not shown"
 
 
 def test_holm_adjusts_as_the_step_down_procedure():

@@ -89,8 +89,8 @@ def register(sub) -> None:
     r.add_argument("--sweep", default="reduced", metavar="LEVEL",
                    help="sweep section (Fig. 4 Q-tuning, fixed vs scheduled LQR vs Klancar): "
                    "reduced (default: 2 seeds for Fig. 4, 8 for the scheduling comparison) | full "
-                   "(20 seeds on a larger Fig. 4 grid, 100 for the comparison; about 1.5 min "
-                   "on 2 cores) | none")
+                   "(20 seeds on a larger Fig. 4 grid, 100 for the comparison; the section takes "
+                   "about 40 s on 2 cores) | none")
     _common(r)
     r.set_defaults(func=run_report)
 

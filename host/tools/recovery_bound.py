@@ -84,50 +84,48 @@ class _Model:
     def cost_grad(self, z: np.ndarray) -> tuple[float, np.ndarray]:
         """Cost and its exact gradient: the forward pass, then the adjoint of each step. Per IMU
         sample: each wheel's lag in closed form (its mean speed over the sample, as the plant
-        has), the heading at the sample's midpoint for the chord."""
+        has), the heading at the sample's midpoint for the chord. Every recursion is linear
+        (the lag: lfilter) or a sum (heading, position), so both passes are vectorised."""
+        from scipy.signal import lfilter
+
         U = z.reshape(self.nc, 2)
         n, D, dt, a, L, r = self.n, self.D, self.dt, self.a, self.L, self.r
         bm = self.b_mean
-        x, y, ph = self.x0
-        wr, wl = self.ws0
-        th = np.empty(n); vs = np.empty(n)
-        cost = 0.0
-        g = np.zeros((n, 2))
-        for k in range(n):
-            if self.ctl[k]:
-                ex, ey = x - self.ref[k, 0], y - self.ref[k, 1]
-                cost += ex * ex + ey * ey
-                g[k] = 2.0 * ex, 2.0 * ey
-            v_c, w_c = U[k // D]
-            cr = (v_c + w_c * 0.5 * L) / r
-            cl = (v_c - w_c * 0.5 * L) / r
-            mr = cr + (wr - cr) * bm            # mean wheel speeds over the sample
-            ml = cl + (wl - cl) * bm
-            wr = cr + (wr - cr) * a
-            wl = cl + (wl - cl) * a
-            v = r * (mr + ml) * 0.5
-            dph = r * (mr - ml) / L * dt
-            t = ph + 0.5 * dph
-            th[k], vs[k] = t, v
-            x += v * math.cos(t) * dt
-            y += v * math.sin(t) * dt
-            ph += dph
+        u = U[np.arange(n) // D]                                   # the held command per sample
+        cw = np.stack([(u[:, 0] + u[:, 1] * 0.5 * L) / r, (u[:, 0] - u[:, 1] * 0.5 * L) / r], 1)
+        # wheel speed at the start of each sample: w_{k+1} = a w_k + (1 - a) c_k
+        ws = np.empty((n, 2))
+        for j in range(2):
+            nxt = lfilter([1.0 - a], [1.0, -a], cw[:, j], zi=[a * self.ws0[j]])[0]
+            ws[0, j] = self.ws0[j]
+            ws[1:, j] = nxt[:-1]
+        mw = cw + (ws - cw) * bm                                   # mean over each sample
+        v = r * (mw[:, 0] + mw[:, 1]) * 0.5
+        dph = r * (mw[:, 0] - mw[:, 1]) / L * dt
+        ph = self.x0[2] + np.concatenate([[0.0], np.cumsum(dph)[:-1]])
+        th = ph + 0.5 * dph
+        c, s = np.cos(th), np.sin(th)
+        dx, dy = v * c * dt, v * s * dt
+        x = self.x0[0] + np.concatenate([[0.0], np.cumsum(dx)[:-1]])
+        y = self.x0[1] + np.concatenate([[0.0], np.cumsum(dy)[:-1]])
+        ex = np.where(self.ctl, x - self.ref[:, 0], 0.0)
+        ey = np.where(self.ctl, y - self.ref[:, 1], 0.0)
+        cost = float(np.sum(ex * ex + ey * ey))
+        g = np.stack([2.0 * ex, 2.0 * ey], 1)
         # P[k] = d cost / d p_{k+1} through every later position (p_{k+1} = p_k + ...)
         P = np.cumsum(g[::-1], axis=0)[::-1]
         P = np.vstack([P[1:], np.zeros((1, 2))])
-        c, s = np.cos(th), np.sin(th)
         g_v = (P[:, 0] * c + P[:, 1] * s) * dt
-        h = (P[:, 0] * -s + P[:, 1] * c) * vs * dt          # d cost / d theta_k
+        h = (P[:, 0] * -s + P[:, 1] * c) * v * dt              # d cost / d theta_k
         Phi = np.cumsum(h[::-1])[::-1]                         # d cost / d phi_k, in all
         g_dph = 0.5 * h + np.append(Phi[1:], 0.0)              # dphi_k: theta_k, phi_{k+1}...
-        g_mr = g_v * r * 0.5 + g_dph * r * dt / L              # d cost / d mean wheel speed k
-        g_ml = g_v * r * 0.5 - g_dph * r * dt / L
-        Mr = Ml = 0.0                                          # d cost / d wheel speed k+1
-        gc = np.empty((n, 2))
-        for k in range(n - 1, -1, -1):                         # the lag's adjoint
-            gc[k] = (1.0 - bm) * g_mr[k] + (1.0 - a) * Mr, (1.0 - bm) * g_ml[k] + (1.0 - a) * Ml
-            Mr = bm * g_mr[k] + a * Mr
-            Ml = bm * g_ml[k] + a * Ml
+        g_m = np.stack([g_v * r * 0.5 + g_dph * r * dt / L,   # d cost / d mean wheel speed k
+                        g_v * r * 0.5 - g_dph * r * dt / L], 1)
+        # the lag's adjoint: M_k = d cost / d w_{k+1} = bm g_m[k+1] + a M_{k+1}, M_{n-1} = 0
+        M = np.zeros((n, 2))
+        if n > 1:
+            M[:-1] = lfilter([bm], [1.0, -a], g_m[:0:-1], axis=0)[::-1]
+        gc = (1.0 - bm) * g_m + (1.0 - a) * M
         gU = np.zeros((self.nc, 2))
         blk = np.arange(n) // D
         np.add.at(gU[:, 0], blk, (gc[:, 0] + gc[:, 1]) / r)

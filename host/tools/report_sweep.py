@@ -120,19 +120,26 @@ def holm(p: list[float]) -> list[float]:
 
 
 def judge(median_pct: float, kind: str, p: float, n: int) -> str:
-    """"better" | "worse" | "same" | "undecided" for a paired change: identical runs are the
+    """"better" | "worse" | "same" | "not shown" for a paired change: identical runs are the
     same; a deterministic change counts by its sign; a noisy one when its signed-rank test
-    rejects "no change" at ALPHA, and is undecided when fewer than MIN_SEEDS seeds cannot."""
+    rejects "no change" at ALPHA, else it is not shown either way (no evidence of a change is
+    not evidence of none: more seeds decide; below MIN_SEEDS no test can)."""
     if kind == "identical" or median_pct == 0.0:
         return "same"
     if kind == "noisy" and not p < ALPHA:
-        return "undecided" if n < MIN_SEEDS else "same"
+        return "not shown"
     return "better" if median_pct < 0.0 else "worse"
 
 
 def verdict_word(result: str) -> str:
-    return {"better": "better than", "worse": "worse than", "same": "no different from",
-            "undecided": "undecided (too few seeds to tell) against"}[result]
+    return {"better": "better than", "worse": "worse than", "same": "the same as",
+            "not shown": "not shown to differ from"}[result]
+
+
+def S_seeds(spec: str) -> list[int]:
+    from host.tools.sweep import parse_seeds
+
+    return parse_seeds(spec)
 
 
 def _evidence(kind: str, p: float) -> str:
@@ -401,8 +408,9 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
           "the RMS error seed by seed; better or worse when the change is the same on every "
           f"seed, or, over noisy seeds, when a two-sided Wilcoxon signed-rank test rejects \"no "
           f"change\" at p < {ALPHA:g} after Holm's adjustment over the noisy comparisons of "
-          f"the same variant; undecided with fewer than {MIN_SEEDS} noisy seeds):", ""]
-    goal = {name: {"worse": [], "fast": [], "undecided": []} for name in SCHEDULED}
+          f"the same variant; \"not shown\" when it does not, which more seeds may change; with "
+          f"fewer than {MIN_SEEDS} noisy seeds no test can):", ""]
+    goal = {name: {"worse": [], "fast": [], "open": []} for name in SCHEDULED}
     cases = [(cond, sc, fb) for cond, _, scs in CONDITIONS for sc in scs
              for fb in SCHED_FEEDBACKS]
     pairs = {(c, name): paired(results[c + ("fixed LQR",)], results[c + (name,)])
@@ -440,30 +448,33 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
             L.append(line)
             if res == "worse":
                 goal[name]["worse"].append(case)
-            if res == "undecided":
-                goal[name]["undecided"].append(case)
+            if res == "not shown":
+                goal[name]["open"].append(case)
             if sc in FAST:
                 goal[name]["fast"].append((case, res, pr["median_pct"]))
     L += ["", "Against the goal \"no worse than fixed LQR anywhere on the sweep and better on "
           "the fast trajectories\" (as judged above):", ""]
+    n_seeds = len(S_seeds(seeds))
     for name in SCHEDULED:
         g = goal[name]
         fast = g["fast"]
         better = [c for c in fast if c[1] == "better"]
         big = [c for c in better if c[2] < -SAME_PCT]
-        und = [c for c in fast if c[1] == "undecided"]
+        open_ = [c for c in fast if c[1] == "not shown"]
+        more = (f"{n_seeds} seeds here; `python -m host report --sweep full` runs "
+                f"{len(S_seeds(SCHED_SEEDS['full']))}")
         if g["worse"]:
             no_worse = "NOT met: " + ", ".join(g["worse"])
-        elif g["undecided"]:
-            no_worse = (f"undecided ({len(g['undecided'])} cases with too few seeds; none "
-                        "worse)")
+        elif g["open"]:
+            no_worse = (f"met (none significantly worse; {len(g['open'])} noisy cases "
+                        f"not significant either way, {more})")
         else:
             no_worse = "met"
         if fast and len(better) == len(fast):
             bf = f"met ({len(fast)} of {len(fast)}; by more than {SAME_PCT:g} % in {len(big)})"
-        elif len(better) + len(und) == len(fast):
-            bf = (f"undecided ({len(better)} of {len(fast)} better, {len(und)} with too few "
-                  "seeds to tell)")
+        elif len(better) + len(open_) == len(fast):
+            bf = (f"not shown yet ({len(better)} of {len(fast)} better, none worse or the same; "
+                  f"not significant: " + "; ".join(c[0] for c in open_) + f"; {more})")
         else:
             bf = (f"NOT met ({len(better)} of {len(fast)}; not better: "
                   + "; ".join(f"{c[0]} {c[1]}" for c in fast if c[1] != "better") + ")")

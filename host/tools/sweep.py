@@ -17,6 +17,7 @@ locally or on a Dask cluster.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
 import json
@@ -247,8 +248,16 @@ def code_fingerprint() -> str:
 
 def setting_text(base_text: str, keys: list[str], values: list) -> str:
     """The config text with the swept keys set (comments and layout kept)."""
+    return _setting_text(base_text, tuple(keys), json.dumps(values))
+
+
+@functools.lru_cache(maxsize=256)
+def _setting_text(base_text: str, keys: tuple, values_json: str) -> str:
+    # cached: tomlkit takes ~50 ms to parse the config, and a sweep's validation, its workers
+    # and the report ask for the same setting's text again and again
     import tomlkit
 
+    values = json.loads(values_json)
     doc = tomlkit.parse(base_text)
     for dotted, v in zip(keys, values):
         parts, idx = _split_key(dotted)
