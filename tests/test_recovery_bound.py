@@ -90,3 +90,9 @@ def test_best_recovery_of_the_figure_eight_push(run):
     assert r["ticks"] == 90 and r["replay_rms_m"] == pytest.approx(r["controller_rms_m"],
                                                                    rel=1e-3)
     assert 0.0 < r["best_rms_m"] <= r["replay_rms_m"]
+    # the figure's series: per control tick, their RMS the window's figures
+    assert len(r["t_s"]) == len(r["controller_error_m"]) == len(r["best_error_m"]) == 90
+    assert math.sqrt(np.mean(r["controller_error_m"] ** 2)) == pytest.approx(
+        r["controller_rms_m"], rel=1e-9)
+    assert math.sqrt(np.mean(r["best_error_m"] ** 2)) == pytest.approx(r["best_rms_m"],
+                                                                         rel=1e-9)

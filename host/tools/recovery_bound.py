@@ -81,11 +81,8 @@ class _Model:
         d = self.ref[self.ctl] - tr[self.ctl, :2]
         self.actual = float(np.sum(d * d))
 
-    def cost_grad(self, z: np.ndarray) -> tuple[float, np.ndarray]:
-        """Cost and its exact gradient: the forward pass, then the adjoint of each step. Per IMU
-        sample: each wheel's lag in closed form (its mean speed over the sample, as the plant
-        has), the heading at the sample's midpoint for the chord. Every recursion is linear
-        (the lag: lfilter) or a sum (heading, position), so both passes are vectorised."""
+    def _forward(self, z: np.ndarray):
+        """Positions at the start of each IMU sample and what the adjoint needs."""
         from scipy.signal import lfilter
 
         U = z.reshape(self.nc, 2)
@@ -108,6 +105,23 @@ class _Model:
         dx, dy = v * c * dt, v * s * dt
         x = self.x0[0] + np.concatenate([[0.0], np.cumsum(dx)[:-1]])
         y = self.x0[1] + np.concatenate([[0.0], np.cumsum(dy)[:-1]])
+        return x, y, v, c, s
+
+    def errors(self, z: np.ndarray) -> np.ndarray:
+        """Distance to the reference at each control tick of the window, m, for commands z."""
+        x, y = self._forward(z)[:2]
+        return np.hypot(x - self.ref[:, 0], y - self.ref[:, 1])[self.ctl]
+
+    def cost_grad(self, z: np.ndarray) -> tuple[float, np.ndarray]:
+        """Cost and its exact gradient: the forward pass, then the adjoint of each step. Per IMU
+        sample: each wheel's lag in closed form (its mean speed over the sample, as the plant
+        has), the heading at the sample's midpoint for the chord. Every recursion is linear
+        (the lag: lfilter) or a sum (heading, position), so both passes are vectorised."""
+        from scipy.signal import lfilter
+
+        n, D, dt, a, L, r = self.n, self.D, self.dt, self.a, self.L, self.r
+        bm = self.b_mean
+        x, y, v, c, s = self._forward(z)
         ex = np.where(self.ctl, x - self.ref[:, 0], 0.0)
         ey = np.where(self.ctl, y - self.ref[:, 1], 0.0)
         cost = float(np.sum(ex * ex + ey * ey))
@@ -135,7 +149,8 @@ class _Model:
 
 def best_recovery(res, w: Window, v_max: float, w_max: float, maxiter: int = 300) -> dict:
     """The window's RMS error of the controller (recorded and replayed through the model) and
-    of the best commands found, m, over the window's control ticks."""
+    of the best commands found, m, over the window's control ticks, and both errors per tick
+    (t_s, controller_error_m, best_error_m: the figure's series)."""
     from scipy.optimize import minimize
 
     m = _Model(res, w)
@@ -143,14 +158,18 @@ def best_recovery(res, w: Window, v_max: float, w_max: float, maxiter: int = 300
     bounds = [(-v_max, v_max), (-w_max, w_max)] * m.nc
     replay = m.cost_grad(np.clip(m.u_rec, [-v_max, -w_max], [v_max, w_max]).ravel())[0]
     starts = [m.u_rec, np.stack([np.full(m.nc, v_max), np.clip(m.w_ref, -w_max, w_max)], 1)]
-    best = math.inf
-    for u0 in starts:
+    best, z_best = replay, np.clip(m.u_rec, [-v_max, -w_max], [v_max, w_max]).ravel()
+    for u0 in starts:                   # the controller's own commands are one candidate
         z0 = np.clip(u0, [-v_max, -w_max], [v_max, w_max]).ravel()
         o = minimize(m.cost_grad, z0, jac=True, method="L-BFGS-B", bounds=bounds,
                      options={"maxiter": maxiter})
-        best = min(best, float(o.fun))
-    best = min(best, replay)            # the controller's own commands are one candidate
+        if float(o.fun) < best:
+            best, z_best = float(o.fun), o.x
     rms = (lambda c: math.sqrt(c / ticks))
+    tr = res.truth[m.i0:m.i1][m.ctl]
     return {"t_push_s": w.t_push_s, "t0_s": w.t0_s, "t_end_s": w.t_end_s, "ticks": ticks,
             "controller_rms_m": rms(m.actual), "replay_rms_m": rms(replay),
-            "best_rms_m": rms(best)}
+            "best_rms_m": rms(best),
+            "t_s": res.rec["t_s"][m.i0:m.i1][m.ctl].astype(float),
+            "controller_error_m": np.hypot(*(m.ref[m.ctl] - tr[:, :2]).T),
+            "best_error_m": m.errors(z_best)}

@@ -305,7 +305,39 @@ def recoveries(config) -> list[dict]:
     return out
 
 
-def recovery_text(rows: list[dict]) -> list[str]:
+def recovery_figure(rows: list[dict], path: Path) -> Path:
+    """Distance to the reference after each push: each controller's (solid) and the best found
+    from its state (dashed), one panel per fast trajectory."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(FAST), figsize=(6.2 * len(FAST), 3.8), squeeze=False)
+    colors = {label: f"C{i}" for i, (label, _, _) in enumerate(VARIANTS)}
+    for ax, sc in zip(axes[0], FAST):
+        seen = set()
+        for r in (r for r in rows if r["scenario"] == sc):
+            c = colors[r["controller"]]
+            first = r["controller"] not in seen
+            seen.add(r["controller"])
+            ax.plot(r["t_s"], r["controller_error_m"], "-", color=c, lw=1.2,
+                    label=r["controller"] if first else None)
+            ax.plot(r["t_s"], r["best_error_m"], "--", color=c, lw=0.9)
+        ax.plot([], [], "k--", lw=0.9, label="best found from the same state")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("distance to the reference (m)")
+        ax.set_title(f"{sc}, truth feedback: after each push", fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("Kick recoveries: each controller (solid) against the best recovery found "
+                 "from the same state (dashed; same limits, lag and control rate)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def recovery_text(rows: list[dict], figure: Path | None = None) -> list[str]:
     L = ["#### Kick recoveries against the best found", "",
          "How much room each recovery leaves any controller (truth feedback, disturbed): from "
          "the end of each push to the next push or the reference's end, the best open-loop "
@@ -315,6 +347,7 @@ def recovery_text(rows: list[dict]) -> list[str]:
          "from two starts; not convex, so an upper bound of the optimum: a controller can do at "
          "least that well). Replayed through the same model, each controller's own commands "
          "give its recorded error (the replay column).", "",
+         *([f"![recoveries]({figure})", ""] if figure else []),
          "| scenario | controller | push at (s) | window (s) | controller RMS (m) | replay (m) "
          "| best found (m) | controller above best |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -481,7 +514,9 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
         L.append(f"- {name}: no worse anywhere: {no_worse}; better on every fast case: {bf}")
     L.append("")
     print("report: sweep section: kick recoveries against the best found", file=stream)
-    L += recovery_text(recoveries(config))
+    rec = recoveries(config)
+    rfig = recovery_figure(rec, out / "kick_recoveries.png")
+    L += recovery_text(rec, rfig.relative_to(out))
     from host.tools.report import claim                 # the span README.md's sweep claims cite
 
     return claim("sweeps", "\n".join(L), block=True)
