@@ -81,10 +81,15 @@ static uint32_t bucket_of(const trajectory_t *tr, float t_s)
 static void lookup_init(trajectory_t *tr)
 {
     uint32_t b, j = 1u;
-    const float per_s = (float)TRAJ_LOOKUP_BUCKETS / tr->total_s;
-    /* total_s = 0 (no segments or all of zero duration) or +inf: one bucket's worth, bisection */
-    tr->bucket_per_s = (tr->total_s > 0.0f && fw_isfinite(tr->total_s) && fw_isfinite(per_s))
-                           ? per_s : 0.0f;
+    /* total_s = 0 (no segments, or all of zero duration), +inf, or so small that B / total_s
+     * overflows: bucket_per_s = 0 puts every t into bucket 0, i.e. bisection over all segments */
+    tr->bucket_per_s = 0.0f;
+    if (tr->total_s > 0.0f && fw_isfinite(tr->total_s)) {
+        const float per_s = (float)TRAJ_LOOKUP_BUCKETS / tr->total_s;
+        if (fw_isfinite(per_s)) {
+            tr->bucket_per_s = per_s;
+        }
+    }
     for (b = 0u; b <= (uint32_t)TRAJ_LOOKUP_BUCKETS; b++) {
         while (j < tr->n_segments && bucket_of(tr, tr->seg_start_t_s[j]) < b) {
             j++;
@@ -104,7 +109,7 @@ static uint32_t segment_at(const trajectory_t *tr, float t_s)
     if (!(t_s < tr->seg_start_t_s[hi])) {
         return hi;                  /* at or after the bucket's last start */
     }
-    hi--;                           /* one start in the bucket: lo == hi now */
+    hi--;                           /* before it: in [lo, hi]; lo == hi if it was the only one */
     while (lo < hi) {
         const uint32_t mid = (lo + hi + 1u) >> 1;   /* lo < mid <= hi */
         if (t_s < tr->seg_start_t_s[mid]) {
