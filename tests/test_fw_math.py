@@ -83,18 +83,39 @@ def c_float_defines() -> dict[str, float]:
     return out
 
 
+KERNELS = (("SIN", "sin_target", "sin_weight", "R_TRIG", 2),
+           ("COS", "cos_target", "cos_weight", "R_TRIG", 2),
+           ("ATAN", "atan_target", "atan_weight", "T_ATAN", 4))
+
+
 def test_coefficients_are_the_derived_ones():
+    """The split constants exactly; each polynomial kernel close to this machine's Remez and,
+    what matters, an approximation error far below float32's resolution.
+
+    The weighted Remez of tests/fw_math_coeffs.py is ill-conditioned for sin and cos (the
+    weight vanishes at z = 0): its output moves between machines. It gave the C constants to
+    2 ulp where they were derived and on the CI machine of 2026-12; on an AMD EPYC with AVX-512
+    (numpy 2.2.6 and 2.4.6 alike) it gives SIN_C2 0.06 % and COS_C2 0.11 % away, and it jumps by
+    as much for a 1 % change of the range. The coefficients' own error hardly moves: so each is
+    within 0.25 % of the derived one, and the kernel's error (float64 evaluation, the
+    derivation's weight: relative for sin and atan, absolute for cos) is below 2^-26, an eighth
+    of float32's ulp at 1: the float32 evaluation's rounding, not the polynomial, sets fw_sinf's
+    error (test_sin_cos_dense_grid_within_100, test_atan_against_numpy)."""
     derived = fw_math_coeffs.main(verbose=False)
     in_c = c_float_defines()
     for name, want in derived.items():
         assert name in in_c, f"FW_{name} missing from fw_math.c/h"
         have = in_c[name]
         if name[:-1].endswith(("SIN_C", "COS_C", "ATAN_C")):
-            # Remez in float64 may land an ulp apart on another numpy; more is a real change
-            ulp = float(np.spacing(np.float32(abs(want))))
-            assert abs(have - want) <= 2 * ulp, (name, have, want)
+            assert abs(have / want - 1.0) <= 2.5e-3, (name, have, want)
         else:
             assert have == want, (name, have, want)
+    for kernel, target, weight, rng, degree in KERNELS:
+        z = np.linspace(0.0, getattr(fw_math_coeffs, rng) ** 2, 200001)
+        c = np.array([in_c[f"{kernel}_C{j}"] for j in range(degree + 1)])
+        err = getattr(fw_math_coeffs, weight)(z) * (
+            np.polyval(c[::-1], z) - getattr(fw_math_coeffs, target)(z))
+        assert np.max(np.abs(err)) < 2.0 ** -26, (kernel, float(np.max(np.abs(err))))
 
 
 def test_cody_waite_split_is_exact_for_the_valid_range():
