@@ -152,6 +152,17 @@ def _f(v, nd=4) -> str:
     return "-" if v is None else f"{v:.{nd}f}"
 
 
+def _finish(fig, title: str, path: Path, fontsize: int) -> Path:
+    """Title, layout, PNG, close: the end of every figure of this section."""
+    import matplotlib.pyplot as plt
+
+    fig.suptitle(title, fontsize=fontsize)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def schedule_figure(results: dict, path: Path) -> Path:
     import matplotlib
     matplotlib.use("Agg")
@@ -173,11 +184,7 @@ def schedule_figure(results: dict, path: Path) -> Path:
         ax.set_title(f"{cond}, feedback {fb}", fontsize=9)
         ax.grid(True, axis="y", alpha=0.3)
     axes[0][0].legend(fontsize=7)
-    fig.suptitle("Fixed vs scheduled LQR vs Klancar over seeds", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, "Fixed vs scheduled LQR vs Klancar over seeds", path, 10)
 
 
 def gain_figure(config, path: Path) -> Path:
@@ -214,12 +221,8 @@ def gain_figure(config, path: Path) -> Path:
         ax.set_title(name, fontsize=9)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=6)
-    fig.suptitle("Scheduled LQR gains: solid over v_r only (lqr.schedule_w = false), dashed "
-                 "designed at each (v_r, w_r)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, "Scheduled LQR gains: solid over v_r only (lqr.schedule_w = false), dashed "
+                 "designed at each (v_r, w_r)", path, 9)
 
 
 def schedule_design_text(config) -> str:
@@ -329,12 +332,8 @@ def recovery_figure(rows: list[dict], path: Path) -> Path:
         ax.set_title(f"{sc}, truth feedback: after each push", fontsize=9)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    fig.suptitle("Kick recoveries: each controller (solid) against the best recovery found "
-                 "from the same state (dashed; same limits, lag and control rate)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _finish(fig, "Kick recoveries: each controller (solid) against the best recovery found "
+                 "from the same state (dashed; same limits, lag and control rate)", path, 9)
 
 
 def recovery_text(rows: list[dict], figure: Path | None = None) -> list[str]:
