@@ -221,8 +221,8 @@ def gain_figure(config, path: Path) -> Path:
         ax.set_title(name, fontsize=9)
         ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=6)
-    return _finish(fig, "Scheduled LQR gains: solid over v_r only (lqr.schedule_w = false), dashed "
-                 "designed at each (v_r, w_r)", path, 9)
+    return _finish(fig, "Scheduled LQR gains: solid over v_r only (lqr.schedule_w = false), "
+                   "dashed designed at each (v_r, w_r)", path, 9)
 
 
 def schedule_design_text(config) -> str:
@@ -332,8 +332,8 @@ def recovery_figure(rows: list[dict], path: Path) -> Path:
         ax.set_title(f"{sc}, truth feedback: after each push", fontsize=9)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
-    return _finish(fig, "Kick recoveries: each controller (solid) against the best recovery found "
-                 "from the same state (dashed; same limits, lag and control rate)", path, 9)
+    return _finish(fig, "Kick recoveries: each controller (solid) against the best recovery "
+                   "found from the same state (dashed; same limits, lag and control rate)", path, 9)
 
 
 def recovery_text(rows: list[dict], figure: Path | None = None) -> list[str]:
