@@ -37,9 +37,11 @@ def _packet(seq: int, tick: int, **over) -> Packet:
 @pytest.fixture(scope="module")
 def reinit_log(tmp_path_factory):
     """The README's logged run against the fake firmware: frames arrive while the commands are
-    acknowledged (idle, before the re-init), then the tick restarts with the run."""
+    acknowledged (idle, before the re-init), then the tick restarts with the run. Each reply
+    comes 10 ticks (2 telemetry frames) after its command, as over a slow link: without that a
+    fast host had every command acknowledged before the second frame, and no idle run."""
     log = tmp_path_factory.mktemp("reinit") / "run.csv"
-    with FakeFirmware("stream", tick_s=0.001) as fw:
+    with FakeFirmware("stream", tick_s=0.001, ack_delay_ticks=10) as fw:
         rc = main(["monitor", "--port", fw.url, "--duration", "1.5", "--log", str(log),
                    "--reset-fault", "--feedback", "gm", "--controller", "lqr", "--reinit",
                    "--trajectory", "square", "--start"])

@@ -20,7 +20,9 @@ truth for feedback "truth".
 Fault injection for tests: ``hello_version`` (answer HELLO_REQ with another protocol version),
 ``hello_schema`` (another layout hash), ``drop_acks`` (swallow the first n replies),
 ``mute_after`` (stop sending after n frames: a device that stops answering), ``raw_tx`` (bytes
-to send verbatim, e.g. frames with impossible content, once the first TELEMETRY is out).
+to send verbatim, e.g. frames with impossible content, once the first TELEMETRY is out);
+``ack_delay_ticks`` (stream mode: every reply to a command goes out that many ticks later, a
+slow link's round trip, with the frames of those ticks before it).
 """
 from __future__ import annotations
 
@@ -89,7 +91,8 @@ class FakeFirmware:
                  plant: SpinPlant | None = None, hello_at_boot: bool = True,
                  hello_version: int | None = None, hello_schema: int | None = None,
                  drop_acks: int = 0, mute_after: int | None = None, board_id: int = 0,
-                 link_timeout_ms: int | None = None, raw_tx: bytes = b""):
+                 link_timeout_ms: int | None = None, raw_tx: bytes = b"",
+                 ack_delay_ticks: int = 0):
         if mode not in ("stream", "pil"):
             raise ValueError(mode)
         from host.core import ffi, lib
@@ -109,6 +112,12 @@ class FakeFirmware:
             link_timeout_ms = spec.board_link_timeout_ms() or 0
         self.link_timeout_s = link_timeout_ms / 1000.0
         self.raw_tx = bytes(raw_tx)
+        # stream mode: replies to the host's commands go out this many ticks after the command
+        # (a slow link's round trip, counted in ticks so that the frames in between are there
+        # however the threads are scheduled); 0: at once
+        self.ack_delay_ticks = int(ack_delay_ticks)
+        self._deferring = False
+        self._pending: list[tuple[int, bytes]] = []
         self.link_faults = 0
         self.last_rx_s = time.monotonic()
         self.sent_frames = 0
@@ -158,17 +167,25 @@ class FakeFirmware:
 
     # -- firmware behaviour ----------------------------------------------------------------
     def _send(self, conn, msg) -> None:
-        if self.mute_after is not None and self.sent_frames >= self.mute_after:
-            return
         n = self.lib.proto_frame(msg, self.wire, self.lib.PROTO_MAX_FRAME)
-        conn.sendall(b"\x00" + bytes(self.ffi.buffer(self.wire, n)))
-        self.sent_frames += 1
+        self._write(conn, b"\x00" + bytes(self.ffi.buffer(self.wire, n)))
 
     def _send_py(self, conn, name: str, **fields) -> None:
+        self._write(conn, b"\x00" + frame(*pack(name, **fields)))
+
+    def _write(self, conn, data: bytes) -> None:
         if self.mute_after is not None and self.sent_frames >= self.mute_after:
             return
-        conn.sendall(b"\x00" + frame(*pack(name, **fields)))
+        if self._deferring:
+            self._pending.append((int(self.app.tick) + self.ack_delay_ticks, data))
+        else:
+            conn.sendall(data)
         self.sent_frames += 1
+
+    def _flush_due(self, conn) -> None:
+        """The deferred replies whose tick has come, in the order they were made."""
+        while self._pending and self._pending[0][0] <= int(self.app.tick):
+            conn.sendall(self._pending.pop(0)[1])
 
     def _hello(self, conn, seq: int) -> None:
         if self.hello_version is None and self.hello_schema is None:
@@ -274,7 +291,11 @@ class FakeFirmware:
                     for b in data:
                         if self.lib.proto_decoder_feed(self.dec, b, self.rx):
                             self.last_rx_s = time.monotonic()
-                            self._handle(conn)
+                            self._deferring = self.mode == "stream" and self.ack_delay_ticks > 0
+                            try:
+                                self._handle(conn)
+                            finally:
+                                self._deferring = False
                 except (socket.timeout, BlockingIOError):
                     pass
                 if self.mode == "stream" and time.monotonic() >= next_tick:
@@ -285,6 +306,7 @@ class FakeFirmware:
                     if self.raw_tx and self.seq > 0:
                         conn.sendall(self.raw_tx)
                         self.raw_tx = b""
+                    self._flush_due(conn)
                     wheels = tuple(self.out.ctrl.wheel_rad_s)
                     if self.app.state != self.lib.APP_RUNNING or self.app.faults:
                         wheels = (0.0, 0.0)
