@@ -21,6 +21,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from host.blas import blas_threads, env_single_thread  # noqa: E402
+
+# before NumPy is imported: one BLAS thread, as `python -m host` and the sweep workers run
+# (host/blas.py); --blas-pool keeps the library's default pool to show what it costs
+if "--blas-pool" not in sys.argv:
+    env_single_thread()
+
 from host.sim import config as C  # noqa: E402
 from host.sim import metrics as M  # noqa: E402
 from host.sim import runner as R  # noqa: E402
@@ -132,6 +139,9 @@ def main() -> int:
     ap.add_argument("--workers", default="1,2,4", help="worker counts to time (default 1,2,4)")
     ap.add_argument("--per-run-only", action="store_true",
                     help="only the per-run table (no M4 gain lookup, no sweep scaling)")
+    ap.add_argument("--blas-pool", action="store_true",
+                    help="keep NumPy's default BLAS thread pool (what the tools ran with before "
+                         "host/blas.py): its spinning threads' CPU shows in CPU ms/run")
     args = ap.parse_args()
     cfg = C.load()
     from host.tools import sweep as SW
@@ -140,7 +150,8 @@ def main() -> int:
     kept = SW.keep_heap()
     print(f"closed loop, lqr + agm feedback, simulate + metrics per run ({args.runs} runs), "
           f"{os.cpu_count()} cores here; heap kept between runs as in the sweep workers: "
-          f"{'yes' if kept else 'no (not glibc)'}")
+          f"{'yes' if kept else 'no (not glibc)'}; BLAS threads: {blas_threads() or '?'}"
+          f"{' (--blas-pool)' if args.blas_pool else ''}")
     print("CPU ms/run = loop + set-up + metrics (CPU time); set-up includes the noise draw; "
           "effort: what a sweep row adds on top")
     print(f"{'scenario':9s} {'plant':7s} {'sim s':>6s} {'CPU ms/run':>11s} "

@@ -82,8 +82,13 @@ def design(cfg: C.SimConfig, scenario: str, controller: str, feedback: str,
     key = (_config_digest(cfg.path), controller, feedback, scenario, tuple(sorted(ov.items())))
     ps = _DESIGNS.get(key)
     if ps is None:
-        ps = P.load(cfg.path, controller=controller, feedback=feedback, trajectory=scenario,
-                    **ov)
+        import scipy.linalg  # noqa: F401  (its own OpenBLAS loaded, so one_thread limits it too)
+
+        from host.blas import one_thread
+
+        with one_thread():          # no BLAS pool left spinning after the design (host/blas.py)
+            ps = P.load(cfg.path, controller=controller, feedback=feedback,
+                        trajectory=scenario, **ov)
         if len(_DESIGNS) >= _DESIGN_CACHE_MAX:
             _DESIGNS.pop(next(iter(_DESIGNS)))
         _DESIGNS[key] = ps

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from host.blas import single_thread
 from host.errors import UserError
 
 SPEC_FILE = "sweep.json"
@@ -439,6 +440,7 @@ def run_chunk(task: dict) -> list[dict]:
     task["shard_dir"] (a folder the worker shares with the caller) each row is also written as
     its shard as soon as it is done."""
     keep_heap()
+    single_thread()          # one BLAS thread in this worker process (host/blas.py)
     cfg = _config_for(task["config_text"], task["config_name"])
     rows = []
     for seed in task["seeds"]:
