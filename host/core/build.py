@@ -51,9 +51,14 @@ BUILD_DIR = ROOT / "build" / "cffi" if IN_CHECKOUT else cache_dir()
 CORE_FLAGS_FILE = ROOT / "firmware" / "core" / "core.flags"
 CORE_CFLAGS = CORE_FLAGS_FILE.read_text().split()
 # Host only and not numeric: calls between the extension's own global functions (core and plant)
-# may be inlined, as no other library can interpose them; the same float operations, so the same
-# bits (tests/test_sim_fast.py, the QEMU bit-identity tests). About -2.6 % of a run's C loop.
-HOST_ONLY_CFLAGS = ["-fno-semantic-interposition"]
+# may be inlined, as no other library can interpose them (-fno-semantic-interposition, about
+# -2.6 % of a run's C loop), and across files (-flto: fw_math, the filters and the plant into
+# app_step and the loop; with -O3 the loop of an l-curves run 19.68 -> 18.91 M instructions,
+# callgrind). Inlining and unrolling change no float operation (core.flags keeps
+# -ffp-contract=off, no -ffast-math, no -march), so the same bits: tests/test_sim_fast.py, the
+# QEMU bit-identity tests. GCC/Clang spelling; MSVC (os.name "nt") gets none of them.
+HOST_ONLY_CFLAGS = [] if os.name == "nt" else ["-fno-semantic-interposition", "-O3", "-flto"]
+HOST_ONLY_LDFLAGS = [] if os.name == "nt" else ["-O3", "-flto=auto"]
 
 
 def sources() -> list[Path]:
@@ -101,6 +106,7 @@ def make_ffi():
         sources=[str(p) for p in sources() + sorted(SIM_DIR.glob("*.c"))],
         include_dirs=[str(CORE_INC), str(GEN_INC), str(SIM_DIR)],
         extra_compile_args=CORE_CFLAGS + HOST_ONLY_CFLAGS,
+        extra_link_args=(CORE_CFLAGS + HOST_ONLY_LDFLAGS) if HOST_ONLY_LDFLAGS else [],
         libraries=["m"],
     )
     return ffi
