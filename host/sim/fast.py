@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from . import config as C
+from . import noise
 from .disturbances import DisturbanceTable
 from .plant import Plant
 from .sensors import SensorSet
@@ -186,8 +187,9 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
     dist = disturbances(cfg, n)
     const, tables = _constants(cfg, pose0, dist)
     # the unit normals of SensorSet(cfg, n, seed): one draw of its four (n, 3) blocks in its
-    # order, scaled and summed in the loop with its operations
-    z = np.random.default_rng(seed).standard_normal((4, n, 3))
+    # order (the same stream, drawn in C: host/sim/noise.py), scaled and summed in the loop
+    # with its operations
+    z = noise.standard_normal(seed, (4, n, 3))
 
     _, prm, cseg, nseg, start = _prepared(params)
     app = ffi.new("app_t *")

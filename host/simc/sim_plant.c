@@ -205,3 +205,89 @@ uint32_t sim_closed_loop(app_t *app, const sim_plant_t *p, const sim_buffers_t *
     }
     return n;
 }
+
+/* ---- unit normals: numpy.random.Generator(PCG64).standard_normal, the same stream ----
+ * PCG64 (XSL-RR 128/64: step, then output of the new state) and NumPy's 256-layer ziggurat
+ * (random_standard_normal: fast path, wedge test against exp, tail from two log1p draws),
+ * operation for operation; the three tables are NumPy's own, read from its extension by
+ * host/sim/noise.py, which checks this stream against NumPy's once per process. */
+static inline uint64_t pcg64_next(sim_pcg64_t *g)
+{
+    uint64_t x;
+    unsigned rot;
+#if defined(__SIZEOF_INT128__)
+    const unsigned __int128 mult =
+        ((unsigned __int128)0x2360ED051FC65DA4ULL << 64) | 0x4385DF649FCCF645ULL;
+    unsigned __int128 s = ((unsigned __int128)g->state_hi << 64) | g->state_lo;
+    s = s * mult + (((unsigned __int128)g->inc_hi << 64) | g->inc_lo);
+    g->state_hi = (uint64_t)(s >> 64);
+    g->state_lo = (uint64_t)s;
+#else   /* the same product modulo 2^128 from 64-bit halves (MSVC) */
+    const uint64_t m_hi = 0x2360ED051FC65DA4ULL, m_lo = 0x4385DF649FCCF645ULL;
+    const uint64_t a = g->state_lo, a0 = a & 0xffffffffu, a1 = a >> 32;
+    const uint64_t b0 = m_lo & 0xffffffffu, b1 = m_lo >> 32;
+    const uint64_t p00 = a0 * b0, p01 = a0 * b1, p10 = a1 * b0, p11 = a1 * b1;
+    const uint64_t mid = (p00 >> 32) + (p01 & 0xffffffffu) + (p10 & 0xffffffffu);
+    const uint64_t lo = (mid << 32) | (p00 & 0xffffffffu);
+    uint64_t hi = p11 + (p01 >> 32) + (p10 >> 32) + (mid >> 32);
+    uint64_t new_lo;
+    hi += g->state_hi * m_lo + a * m_hi;
+    new_lo = lo + g->inc_lo;
+    hi += g->inc_hi + (new_lo < lo ? 1u : 0u);
+    g->state_hi = hi;
+    g->state_lo = new_lo;
+#endif
+    x = g->state_hi ^ g->state_lo;
+    rot = (unsigned)(g->state_hi >> 58);
+    return (x >> rot) | (x << ((64u - rot) & 63u));
+}
+
+static inline double pcg64_double(sim_pcg64_t *g)
+{
+    return (double)(pcg64_next(g) >> 11) * (1.0 / 9007199254740992.0);
+}
+
+void sim_standard_normal(sim_pcg64_t *g, const sim_ziggurat_t *t, double *out, uint64_t count)
+{
+    const double zig_r = 3.6541528853610087963519472518;
+    const double zig_inv_r = 0.27366123732975827203338247596;
+    sim_pcg64_t st = *g;        /* a local copy: kept in registers (out cannot alias it) */
+    uint64_t k;
+    for (k = 0; k < count; k++) {
+        double x;
+        for (;;) {
+            uint64_t r = pcg64_next(&st);
+            const unsigned idx = (unsigned)(r & 0xffu);
+            uint64_t rabs, bits;
+            r >>= 8;
+            rabs = (r >> 1) & 0x000fffffffffffffULL;
+            x = (double)rabs * t->wi[idx];
+            /* x = -x when the sign bit of r is set, as a flip of the sign bit (what IEEE
+             * negation is, -0.0 included) instead of a branch taken half of the time */
+            memcpy(&bits, &x, sizeof bits);
+            bits ^= (r & 0x1u) << 63;
+            memcpy(&x, &bits, sizeof x);
+            if (rabs < t->ki[idx]) {
+                break;
+            }
+            if (idx == 0u) {
+                double xx, yy;
+                for (;;) {
+                    xx = -zig_inv_r * log1p(-pcg64_double(&st));
+                    yy = -log1p(-pcg64_double(&st));
+                    if (yy + yy > xx * xx) {
+                        break;
+                    }
+                }
+                x = ((rabs >> 8) & 0x1u) ? -(zig_r + xx) : zig_r + xx;
+                break;
+            }
+            if (((t->fi[idx - 1u] - t->fi[idx]) * pcg64_double(&st) + t->fi[idx]) <
+                exp(-0.5 * x * x)) {
+                break;
+            }
+        }
+        out[k] = x;
+    }
+    *g = st;
+}

@@ -62,4 +62,19 @@ typedef struct {
  * Returns the number of samples written (n). */
 uint32_t sim_closed_loop(app_t *app, const sim_plant_t *p, const sim_buffers_t *b);
 
+/* numpy.random.Generator(PCG64(...)).standard_normal(count) into out, from the bit
+ * generator's state (its 128-bit state and increment, as bit_generator.state gives them) and
+ * NumPy's ziggurat tables (host/sim/noise.py reads them from NumPy); advances the state. */
+typedef struct {
+    uint64_t state_hi, state_lo, inc_hi, inc_lo;
+} sim_pcg64_t;
+
+typedef struct {
+    uint64_t ki[256];
+    double wi[256];
+    double fi[256];
+} sim_ziggurat_t;
+
+void sim_standard_normal(sim_pcg64_t *g, const sim_ziggurat_t *t, double *out, uint64_t count);
+
 #endif
