@@ -142,6 +142,9 @@ def _plant_constants(cfg: C.SimConfig, plant: Plant):
         _copy(p.g_plane, (0.0, 0.0, sens.g))
         _copy(p.B_plane, (sens.B_h, 0.0, sens.B_z))
     _copy(p.motor_k, sens.motor_k)
+    # SensorSet.imu's level branch (the thesis runs): the C plant follows its operations
+    # rather than the general path's products with exact zeros and ones
+    p.level = int(not cfg.sloped and not sens.tilted and sens.mag_plain and not sens.motor_on)
     # the sensor error model of SensorSet (host/simc/sim_plant.h)
     p.gyro_std = cfg.gyro_noise_std_rad_s
     p.walk_step = cfg.gyro_bias_walk * math.sqrt(cfg.imu_dt_s)
@@ -223,7 +226,7 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
         blk[a * n:(a + w) * n].reshape(n, w) for a, w in ((0, 3), (3, 2), (5, 2), (7, 2),
                                                          (9, 9), (18, 2)))
     enc = np.empty((n, 2), dtype=np.int64)
-    rec = np.zeros(n, dtype=OUTPUT_DTYPE)
+    rec = np.empty(n, dtype=OUTPUT_DTYPE)          # each record zeroed by the loop (core_step)
     b = ffi.new("sim_buffers_t *")
     b.pose, b.wheel_angle, b.wheel_rad_s, b.vel_nav, b.imu, b.trig = (
         ffi.cast("double *", ffi.from_buffer(a))

@@ -25,6 +25,30 @@ static void sensor_sample(const sim_plant_t *p, const sim_buffers_t *b, double w
     const double *w = &b->wheel_rad_s[2u * i];
     int j;
 
+    if (p->level) {             /* SensorSet.imu, level branch: no matrix, no plane terms */
+        o[0] = 0.0;
+        o[1] = 0.0;
+        o[2] = wz;
+        o[3] = anx * cm + any * sm;
+        o[4] = -anx * sm + any * cm;
+        o[5] = p->g_plane[2];
+        for (j = 0; j < 3; j++) {
+            if (i > 0u) {
+                walk[j] = walk[j] + zw[j] * p->walk_step;
+            }
+            o[j] += (p->gyro_bias[j] + walk[j]) + zg[j] * p->gyro_std;
+            o[3 + j] += p->accel_bias[j] + za[j] * p->accel_std;
+        }
+        o[6] = p->B_plane[0] * c;
+        o[7] = -p->B_plane[0] * s;
+        o[8] = p->B_plane[2];
+        for (j = 0; j < 3; j++) {
+            o[6 + j] += p->hard_iron[j] + zm[j] * p->mag_std;
+        }
+        b->enc[2u * i] = (int64_t)floor(b->wheel_angle[2u * i] * p->cpr_scale);
+        b->enc[2u * i + 1u] = (int64_t)floor(b->wheel_angle[2u * i + 1u] * p->cpr_scale);
+        return;
+    }
     ax = ax + (p->g_plane[0] * cm + p->g_plane[1] * sm);
     ay = ay + (-p->g_plane[0] * sm + p->g_plane[1] * cm);
     lvl[0] = ax;
@@ -167,6 +191,10 @@ static void core_step(app_t *app, const sim_plant_t *p, const sim_buffers_t *b, 
                              (float)b->pose[3u * i + 2u] };
         app_set_truth(app, t);
     }
+    /* the record zeroed first, as the NumPy plant's np.zeros rows are (app_step writes every
+     * field; this keeps the padding bytes 0 too): cheaper here, in cache, than a calloc of
+     * the whole run's records up front */
+    memset(&b->out[i], 0, sizeof(b->out[i]));
     app_step(app, &s, &e, &b->out[i]);
 }
 
@@ -290,4 +318,52 @@ void sim_standard_normal(sim_pcg64_t *g, const sim_ziggurat_t *t, double *out, u
         out[k] = x;
     }
     *g = st;
+}
+
+/* ---- one pass over a run's records for host/sim/metrics.compute ---- */
+static int finite_f(const float *v, int k)
+{
+    int j;
+    for (j = 0; j < k; j++) {
+        if (!isfinite(v[j])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+uint32_t sim_record_scan(const app_output_t *out, uint32_t n, const double *truth,
+                         double *yaw_err, int64_t *ctl, double *cols, uint32_t *faults,
+                         uint8_t *nonfinite)
+{
+    uint32_t i, m = 0, f = 0;
+    uint8_t bad = 0;
+    for (i = 0; i < n; i++) {
+        const app_output_t *o = &out[i];
+        const double yt = truth[3u * i + 2u];
+        f |= o->faults;
+        if (!bad && !(finite_f(o->pose_fb, 3) && finite_f(o->pose_ref, 3) &&
+                      finite_f(&o->yaw_rad, 1) && finite_f(o->accel_disp_m, 2) &&
+                      finite_f(o->ctrl.wheel_rad_s, 2))) {
+            bad = 1;
+        }
+        yaw_err[i] = (double)o->yaw_rad - yt;
+        yaw_err[n + i] = (double)o->gyro_yaw_rad - yt;
+        yaw_err[2u * n + i] = (double)o->mag_yaw_rad - yt;
+        if (o->control_ran != 0u) {
+            ctl[m] = (int64_t)i;
+            cols[m] = (double)o->pose_ref[0];
+            cols[n + m] = (double)o->pose_ref[1];
+            cols[2u * n + m] = (double)o->pose_fb[0];
+            cols[3u * n + m] = (double)o->pose_fb[1];
+            cols[4u * n + m] = (double)o->pose_fb[2];
+            cols[5u * n + m] = (double)o->pose_odo[2];
+            cols[6u * n + m] = (double)o->state;
+            cols[7u * n + m] = (double)o->ctrl.saturated;
+            m++;
+        }
+    }
+    *faults = f;
+    *nonfinite = bad;
+    return m;
 }

@@ -18,6 +18,8 @@ typedef struct {
     uint32_t decimation;        /* IMU samples per control period */
     uint8_t use_truth;          /* feedback "truth": app_set_truth before each step */
     uint8_t any_turn, any_kick, any_slip;
+    uint8_t level;              /* no slope, no mount tilt, plain magnetometer, no motor field:
+                                 * SensorSet.imu's level branch (its operations exactly) */
     double dt, h, h_over_L;     /* s, s, s/m */
     double half_r;              /* 0.5 * wheel radius, m */
     double grip[2], rgrip[2];   /* 1 - slip, r (1 - slip): right, left */
@@ -74,6 +76,17 @@ typedef struct {
     double wi[256];
     double fi[256];
 } sim_ziggurat_t;
+
+/* One pass over a run's n records (and its n x 3 truth) for host/sim/metrics.compute, the
+ * same values NumPy computes from the record fields: yaw_err (3 x n) = fused, gyro-only and
+ * magnetometer yaw (as double) minus the true heading; for the m control ticks (returned):
+ * ctl[m] their indices and cols (8 x n, first m of each row) pose_ref x, y, pose_fb x, y,
+ * phi, pose_odo phi, state, ctrl.saturated as doubles; faults the OR of every record's faults,
+ * nonfinite 1 when pose_fb, pose_ref, yaw_rad, accel_disp_m or ctrl.wheel_rad_s holds a NaN
+ * or an infinity in any record. */
+uint32_t sim_record_scan(const app_output_t *out, uint32_t n, const double *truth,
+                         double *yaw_err, int64_t *ctl, double *cols, uint32_t *faults,
+                         uint8_t *nonfinite);
 
 void sim_standard_normal(sim_pcg64_t *g, const sim_ziggurat_t *t, double *out, uint64_t count);
 
