@@ -109,29 +109,80 @@ def _peak_accel(p) -> float:
     return v
 
 
-def compute(res) -> dict:
-    """Metrics of a host.sim.runner.SimResult as a JSON-ready dict."""
+_FIELDS = ("pose_fb", "pose_ref", "yaw_rad", "accel_disp_m", "wheel_rad_s")   # finite or diverged
+_SOURCES = {"fused": "yaw_rad", "gyro": "gyro_yaw_rad", "mag": "mag_yaw_rad"}
+
+
+def _columns_numpy(rec, truth) -> dict:
+    """What compute needs of the records, from their fields (any record array)."""
+    ctl = np.flatnonzero(rec["control_ran"] != 0)
+    ref = rec["pose_ref"][ctl]
+    fb = rec["pose_fb"][ctl]
+    yaw_true = truth[:, 2]
+    d = np.empty((len(_SOURCES), len(yaw_true)))     # the three as rows: wrapped in one go
+    for row, f in zip(d, _SOURCES.values()):
+        np.subtract(rec[f], yaw_true, out=row)
+    return {"ctl": ctl, "ref_x": ref[:, 0], "ref_y": ref[:, 1], "fb_x": fb[:, 0],
+            "fb_y": fb[:, 1], "fb_phi": fb[:, 2], "odo_phi": rec["pose_odo"][ctl, 2],
+            "running": rec["state"][ctl] == 1, "saturated": rec["saturated"][ctl],
+            "faults": int(np.bitwise_or.reduce(rec["faults"].astype(np.int64))),
+            "nonfinite": not all(_all_finite(rec[f]) for f in _FIELDS), "yaw_d": d}
+
+
+def _columns_c(rec, truth) -> dict | None:
+    """The same values in one C pass over the records (host/simc/sim_plant.c
+    sim_record_scan: the same float32 -> float64 conversions and subtractions, so the same
+    bits; about 2.4 -> 1.4 M instructions of compute for an l-curves run). None when the
+    records are not the core's C-contiguous app_output_t array or the C core is not built."""
+    try:
+        from host.core import ffi, lib
+        from host.core.app import OUTPUT_DTYPE
+    except Exception:           # no compiler, no build: the NumPy columns  # noqa: BLE001
+        return None
+    if (rec.dtype != OUTPUT_DTYPE or not rec.flags.c_contiguous or truth.dtype != np.float64
+            or truth.shape != (len(rec), 3) or not hasattr(lib, "sim_record_scan")):
+        return None
+    n = len(rec)
+    truth = np.ascontiguousarray(truth)
+    d = np.empty((len(_SOURCES), n))
+    ctl = np.empty(n, dtype=np.int64)
+    cols = np.empty((8, n))
+    faults = ffi.new("uint32_t *")
+    bad = ffi.new("uint8_t *")
+    m = lib.sim_record_scan(ffi.cast("const app_output_t *", ffi.from_buffer(rec)), n,
+                            ffi.cast("const double *", ffi.from_buffer(truth)),
+                            ffi.cast("double *", ffi.from_buffer(d)),
+                            ffi.cast("int64_t *", ffi.from_buffer(ctl)),
+                            ffi.cast("double *", ffi.from_buffer(cols)), faults, bad)
+    c = cols[:, :m]
+    return {"ctl": ctl[:m], "ref_x": c[0], "ref_y": c[1], "fb_x": c[2], "fb_y": c[3],
+            "fb_phi": c[4], "odo_phi": c[5], "running": c[6] == 1, "saturated": c[7],
+            "faults": int(faults[0]), "nonfinite": bool(bad[0]), "yaw_d": d}
+
+
+def compute(res, use_c: bool = True) -> dict:
+    """Metrics of a host.sim.runner.SimResult as a JSON-ready dict. use_c: read the records
+    in one C pass when they are the core's (the same numbers; False: from the NumPy fields,
+    what the tests compare it with)."""
     cfg = res.cfg
     rec = res.rec
     truth = res.truth
     dt = cfg.imu_dt_s
-    ctl = np.flatnonzero(rec["control_ran"] != 0)
+    col = (_columns_c(rec, truth) if use_c else None) or _columns_numpy(rec, truth)
+    ctl = col["ctl"]
     tr = truth[ctl]
-    ref = rec["pose_ref"][ctl]
-    fb = rec["pose_fb"][ctl]
-    track = np.hypot(tr[:, 0] - ref[:, 0], tr[:, 1] - ref[:, 1])
-    est = np.hypot(tr[:, 0] - fb[:, 0], tr[:, 1] - fb[:, 1])
-    yaw_err = wrap(fb[:, 2] - tr[:, 2])
-    running = rec["state"][ctl] == 1
+    track = np.hypot(tr[:, 0] - col["ref_x"], tr[:, 1] - col["ref_y"])
+    est = np.hypot(tr[:, 0] - col["fb_x"], tr[:, 1] - col["fb_y"])
+    yaw_err = wrap(col["fb_phi"] - tr[:, 2])
+    running = col["running"]
 
     out: dict = {
         "scenario": res.scenario, "controller": res.controller, "feedback": res.feedback,
         "engine": res.engine, "seed": res.seed, "duration_s": round(float(res.t[-1]), 6),
         "n_samples": int(len(rec)),
     }
-    faults = int(np.bitwise_or.reduce(rec["faults"].astype(np.int64)))
-    fields = ("pose_fb", "pose_ref", "yaw_rad", "accel_disp_m", "wheel_rad_s")
-    nonfinite = not all(_all_finite(rec[f]) for f in fields)
+    faults = col["faults"]
+    nonfinite = col["nonfinite"]
     far = (not nonfinite) and (np.max(track) > cfg.divergence_m or np.max(est) > cfg.divergence_m)
     diverged = bool(nonfinite or far or faults)
     reason = []
@@ -146,13 +197,8 @@ def compute(res) -> dict:
     out["faults"] = faults
 
     # yaw of every source against the truth, at every sample
-    yaw_true = truth[:, 2]
-    sources = {"fused": "yaw_rad", "gyro": "gyro_yaw_rad", "mag": "mag_yaw_rad"}
-    d = np.empty((len(sources), len(yaw_true)))     # the three as rows: wrapped in one go
-    for row, f in zip(d, sources.values()):
-        np.subtract(rec[f], yaw_true, out=row)
-    yaw_src = dict(zip(sources, _rms_wrapped(d)))
-    yaw_src["odometry"] = _rms_wrapped(rec["pose_odo"][ctl, 2] - tr[:, 2])
+    yaw_src = dict(zip(_SOURCES, _rms_wrapped(col["yaw_d"])))
+    yaw_src["odometry"] = _rms_wrapped(col["odo_phi"] - tr[:, 2])
 
     fb_all = rec["pose_fb"]
     odo_all = rec["pose_odo"]
@@ -189,7 +235,7 @@ def compute(res) -> dict:
                    None if diverged else _finite(np.mean(np.abs(yaw_err[sel])))}
     out["angular_disturbance"] = ang
 
-    sat = rec["saturated"][ctl][running]
+    sat = col["saturated"][running]
     vals = {
         "rms_tracking_error_m": _rms(track),
         "max_tracking_error_m": float(np.max(track)),
