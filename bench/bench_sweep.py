@@ -4,10 +4,13 @@ and a sweep's scaling over 1, 2 and 4 local workers. Prints figures only (goals:
 real time per core on l-curves; a 10,000-run sweep in < 5 min on 8 cores).
 
 "Per core" is CPU time of this process (time.process_time), so other load on the machine does
-not count against it; wall-clock figures are printed beside it.
+not count against it; wall-clock figures are printed beside it. --instructions counts
+instructions with callgrind instead (the same on a loaded machine). NumPy's BLAS runs one
+thread, as in `python -m host` and the sweep workers (host/blas.py); --blas-pool keeps its
+default pool, to see what that costs.
 
     .venv/bin/python bench/bench_sweep.py [--runs N] [--sweep-runs N] [--workers 1,2,4]
-                                          [--per-run-only]
+                                          [--per-run-only] [--blas-pool] [--instructions]
 """
 from __future__ import annotations
 
@@ -40,8 +43,7 @@ def per_run(cfg, scenario: str, plant: str, runs: int) -> dict:
     which the draw of the unit normals, timed apart by drawing the run's normals once more)
     and metrics.compute ("metrics"); "effort": what a sweep row adds
     (host.tools.sweep.control_effort_rad_s)."""
-    import numpy as np
-
+    from host.sim import noise
     from host.tools.sweep import control_effort_rad_s
 
     R.simulate(cfg, scenario, "lqr", "agm", plant=plant)          # warm up, design cached
@@ -55,7 +57,7 @@ def per_run(cfg, scenario: str, plant: str, runs: int) -> dict:
         c2, w2 = time.process_time(), time.perf_counter()
         control_effort_rad_s(res)
         c3 = time.process_time()
-        np.random.default_rng(100 + s).standard_normal((4, n, 3))
+        noise.standard_normal(100 + s, (4, n, 3))          # the run's draw once more
         c4 = time.process_time()
         for k, v in (("cpu", c2 - c0), ("wall", w2 - w0), ("loop", res.loop_cpu_s),
                      ("setup", c1 - c0 - res.loop_cpu_s), ("noise", c4 - c3),
@@ -130,6 +132,55 @@ def schedule_instructions(n_inputs: int = 40, kind: str = "shipped") -> float | 
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+ROW_MODES = ("row", "simulate", "metrics")
+
+
+def rows_only(mode: str, runs: int) -> None:
+    """What --instructions counts, in this process: one warm-up l-curves sweep row, then
+    `runs` more of `mode`: "row" (host.tools.sweep.run_one: simulate + metrics + effort, what
+    a sweep row costs), "simulate" (runner.simulate alone) or "metrics" (metrics.compute of
+    one result again)."""
+    from host.tools import sweep as SW
+
+    SW.keep_heap()
+    cfg = C.load()
+    res = R.simulate(cfg, "l-curves", "lqr", "agm", seed=1)
+    M.compute(res)
+    SW.run_one(cfg, "l-curves", "lqr", "agm", 1)
+    for s in range(runs):
+        if mode == "row":
+            SW.run_one(cfg, "l-curves", "lqr", "agm", 100 + s)
+        elif mode == "simulate":
+            R.simulate(cfg, "l-curves", "lqr", "agm", seed=100 + s)
+        else:
+            M.compute(res)
+
+
+def instructions(mode: str, lo: int = 2, hi: int = 42) -> float | None:
+    """Instructions per l-curves `mode` (ROW_MODES) counted by valgrind's callgrind, which the
+    machine's load does not change: (I(hi runs) - I(lo runs)) / (hi - lo), so the interpreter's
+    start-up, the imports, the design and the warm-up cancel. PYTHONHASHSEED=0 and one BLAS
+    thread make the two processes alike. None without valgrind."""
+    import re
+    import subprocess
+
+    if not shutil.which("valgrind"):
+        return None
+    tot = []
+    with tempfile.TemporaryDirectory(prefix="bench-cg-") as tmp:
+        for runs in (lo, hi):
+            env = {**os.environ, "PYTHONHASHSEED": "0", "OPENBLAS_NUM_THREADS": "1"}
+            p = subprocess.run(["valgrind", "--tool=callgrind",
+                                f"--callgrind-out-file={tmp}/cg.out", sys.executable,
+                                str(Path(__file__).resolve()), "--rows-only", mode,
+                                "--runs", str(runs)], capture_output=True, text=True, env=env)
+            m = re.search(r"Collected\s*:\s*(\d+)", p.stderr)
+            if p.returncode != 0 or not m:
+                raise RuntimeError(f"callgrind run failed: {p.stderr[-500:]}")
+            tot.append(int(m.group(1)))
+    return (tot[1] - tot[0]) / (hi - lo)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -142,7 +193,25 @@ def main() -> int:
     ap.add_argument("--blas-pool", action="store_true",
                     help="keep NumPy's default BLAS thread pool (what the tools ran with before "
                          "host/blas.py): its spinning threads' CPU shows in CPU ms/run")
+    ap.add_argument("--instructions", action="store_true",
+                    help="only the instruction counts (callgrind; ~3 min): per l-curves sweep "
+                         "row, simulate and metrics")
+    ap.add_argument("--rows-only", choices=ROW_MODES, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.rows_only:
+        rows_only(args.rows_only, args.runs)
+        return 0
+    if args.instructions:
+        print("instructions per l-curves run (callgrind, (I(42 runs) - I(2 runs)) / 40, "
+              "lqr + agm):")
+        for mode in ROW_MODES:
+            v = instructions(mode)
+            if v is None:
+                print("valgrind not found")
+                return 0
+            print(f"  {mode:9s} {v / 1e6:7.2f} M" + ("   (a sweep row: simulate + metrics + "
+                                                      "control effort)" if mode == "row" else ""))
+        return 0
     cfg = C.load()
     from host.tools import sweep as SW
 
@@ -152,8 +221,10 @@ def main() -> int:
           f"{os.cpu_count()} cores here; heap kept between runs as in the sweep workers: "
           f"{'yes' if kept else 'no (not glibc)'}; BLAS threads: {blas_threads() or '?'}"
           f"{' (--blas-pool)' if args.blas_pool else ''}")
-    print("CPU ms/run = loop + set-up + metrics (CPU time); set-up includes the noise draw; "
-          "effort: what a sweep row adds on top")
+    from host.sim import noise
+
+    print("CPU ms/run = loop + set-up + metrics (CPU time); set-up includes the noise draw "
+          f"(unit normals: {noise.backend()}); effort: what a sweep row adds on top")
     print(f"{'scenario':9s} {'plant':7s} {'sim s':>6s} {'CPU ms/run':>11s} "
           f"{'x real time/core':>17s} {'wall ms/run':>12s} {'x wall':>8s} "
           f"{'loop':>7s} {'set-up':>7s} {'(noise)':>8s} {'metrics':>8s} {'effort':>7s}")
