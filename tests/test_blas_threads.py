@@ -24,14 +24,24 @@ def _run(code: str, **env) -> dict:
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-POOL = os.cpu_count() or 1          # OpenBLAS's default: one thread per core
+def _cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
 
 
-def test_pool_baseline_without_the_fix():
-    """The premise: numpy imported without the variables runs a pool of one thread per core."""
-    r = _run("import json, numpy; from host.blas import blas_threads; "
-             "print(json.dumps({'n': blas_threads()}))")
-    assert r["n"] == POOL
+@pytest.fixture(scope="module")
+def pool() -> int:
+    """OpenBLAS's default in a fresh interpreter: one thread per usable core (capped by its
+    build)."""
+    return _run("import json, numpy; from host.blas import blas_threads; "
+                "print(json.dumps({'n': blas_threads()}))")["n"]
+
+
+def test_pool_baseline_without_the_fix(pool):
+    """The premise: numpy imported without the variables runs a pool of more than one thread
+    (on a machine with more than one core), which the fixes below bring to 1."""
+    if _cores() < 2:
+        pytest.skip("one core: OpenBLAS starts one thread anyway")
+    assert pool > 1
 
 
 def test_cli_simulate_runs_one_blas_thread():
@@ -55,7 +65,7 @@ def test_cli_keeps_a_users_own_setting():
     assert _run(code, **env) == {"OPENBLAS_NUM_THREADS": "2", "OMP_NUM_THREADS": "1"}
 
 
-def test_sweep_worker_limits_numpy_loaded_before():
+def test_sweep_worker_limits_numpy_loaded_before(pool):
     """A worker process (a Dask worker, a pool forked from a library caller) that loaded NumPy
     with its pool: the first chunk limits every loaded BLAS to one thread."""
     code = ("import json, numpy\n"
@@ -65,10 +75,10 @@ def test_sweep_worker_limits_numpy_loaded_before():
             "S._config_for = lambda text, name: None\n"
             "rows = S.run_chunk({'config_text': '', 'config_name': 'x', 'seeds': []})\n"
             "print(json.dumps({'before': before, 'after': blas_threads(), 'rows': rows}))\n")
-    assert _run(code) == {"before": POOL, "after": 1, "rows": []}
+    assert _run(code) == {"before": pool, "after": 1, "rows": []}
 
 
-def test_design_gives_the_pool_back():
+def test_design_gives_the_pool_back(pool):
     """A library caller (a notebook) keeps its pool: the design runs inside one_thread, and
     after it numpy's and scipy's BLAS have their thread counts back."""
     code = ("import json, numpy, scipy.linalg\n"
@@ -86,4 +96,4 @@ def test_design_gives_the_pool_back():
             "print(json.dumps({'inside': seen, 'after': after}))\n")
     r = _run(code)
     assert r["inside"] == [1]
-    assert r["after"] == [POOL, POOL]
+    assert r["after"] == [pool, pool]

@@ -58,7 +58,9 @@ CORE_CFLAGS = CORE_FLAGS_FILE.read_text().split()
 # -ffp-contract=off, no -ffast-math, no -march), so the same bits: tests/test_sim_fast.py, the
 # QEMU bit-identity tests. GCC/Clang spelling; MSVC (os.name "nt") gets none of them.
 HOST_ONLY_CFLAGS = [] if os.name == "nt" else ["-fno-semantic-interposition", "-O3", "-flto"]
-HOST_ONLY_LDFLAGS = [] if os.name == "nt" else ["-O3", "-flto=auto"]
+# (-flto=auto: GCC's parallel link without a warning; Clang, macOS's compiler, spells it -flto)
+HOST_ONLY_LDFLAGS = ([] if os.name == "nt" else
+                     ["-O3", "-flto"] if sys.platform == "darwin" else ["-O3", "-flto=auto"])
 
 
 def sources() -> list[Path]:
