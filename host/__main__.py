@@ -12,7 +12,7 @@ import sys
 
 from codegen.errors import CodegenError
 
-from .blas import env_single_thread
+from .blas import SIMULATOR_COMMANDS, env_single_thread
 from .errors import UserError
 from .link.safety import Terminated
 
@@ -60,9 +60,10 @@ def build_parser(command: str | None = None,
 
 def main(argv: list[str] | None = None, prog: str = "python -m host") -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    # before a command module imports NumPy: its BLAS runs one thread (host/blas.py; the tools
-    # are single-threaded, and an idle OpenBLAS pool spins on the other cores after each call)
-    env_single_thread()
+    # before a command module imports NumPy: the simulator's BLAS runs one thread (host/blas.py;
+    # it is single-threaded, and an idle OpenBLAS pool spins on the other cores after each call)
+    if argv and argv[0] in SIMULATOR_COMMANDS:
+        env_single_thread()
     # prog: the console script `nwmr` passes its own name
     parser = build_parser(argv[0] if argv and not argv[0].startswith("-") else None, prog)
     args = parser.parse_args(argv)

@@ -9,8 +9,9 @@ cores other sweep workers need. Measured (`python -m host sweep`, 400 l-curves r
 thread.
 
 - :func:`env_single_thread` sets the thread-count variables of the BLAS/OpenMP libraries to 1
-  before NumPy is first imported (``python -m host``, ``nwmr``, bench/bench_sweep.py), so
-  OpenBLAS starts no pool at all. A variable the user set is left as it is.
+  before NumPy is first imported (``python -m host`` / ``nwmr`` for SIMULATOR_COMMANDS,
+  bench/bench_sweep.py), so OpenBLAS starts no pool at all. A variable the user set is left
+  as it is.
 - :func:`single_thread` limits an already loaded BLAS to one thread through its own API
   (threadpoolctl), once per process: what a sweep worker does first (a local pool worker or a
   Dask worker, whose process may have imported NumPy before the first chunk came).
@@ -24,6 +25,10 @@ import sys
 #: Accelerate
 ENV_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
             "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")
+
+#: the `python -m host` commands that run the simulator (one process, one thread by design; a
+#: sweep's pool workers inherit the setting); the others keep NumPy's default
+SIMULATOR_COMMANDS = ("simulate", "report", "sweep", "pil", "twin")
 
 _LIMITED: bool | None = None          # single_thread's result, once per process
 

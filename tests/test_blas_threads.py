@@ -97,3 +97,17 @@ def test_design_gives_the_pool_back(pool):
     r = _run(code)
     assert r["inside"] == [1]
     assert r["after"] == [pool, pool]
+
+
+@pytest.mark.parametrize("command,expected", [("sweep", "1"), ("simulate", "1"),
+                                              ("replay", None), ("monitor", None)])
+def test_only_simulator_commands_set_the_variables(command, expected):
+    code = ("import contextlib, io, json, os\n"
+            "from host.__main__ import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    try:\n"
+            f"        main([{command!r}, '--help'])\n"
+            "    except SystemExit:\n"
+            "        pass\n"
+            "print(json.dumps({'v': os.environ.get('OPENBLAS_NUM_THREADS')}))\n")
+    assert _run(code) == {"v": expected}
