@@ -11,6 +11,9 @@ from host.sim import config as C
 from host.sim import metrics as M
 from host.sim import runner as R
 
+# an infinite yaw wraps to NaN (numpy warns, the same on both paths)
+pytestmark = pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
+
 
 @pytest.fixture(scope="module")
 def cfg():
@@ -52,7 +55,6 @@ def test_nonfinite_fields_same_verdict(cfg, field, col, bad):
     assert json.loads(a)["diverged"] is True
 
 
-@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")
 def test_faults_saturation_and_a_nan_yaw_source(cfg):
     res = R.simulate(cfg, "l-curves", "lqr", "gm", seed=3)
     res.rec["faults"][2000] = 0x5
