@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import time
 from pathlib import Path
 
@@ -40,7 +41,7 @@ _DIGESTS: dict[tuple, str] = {}
 
 def _config_digest(path: Path) -> str:
     """sha256 of the config file, re-read only when its size or mtime changed."""
-    st = Path(path).stat()
+    st = os.stat(path)
     key = (str(path), st.st_mtime_ns, st.st_size)
     d = _DIGESTS.get(key)
     if d is None:
@@ -103,8 +104,24 @@ def _pulse_key(p):
 _DIST: dict[tuple, DisturbanceTable] = {}
 
 
+_DIST_OF: dict[tuple, tuple] = {}
+
+
 def disturbances(cfg: C.SimConfig, n: int) -> DisturbanceTable:
-    """The run's DisturbanceTable, shared by every run with the same pulses and length."""
+    """The run's DisturbanceTable, shared by every run with the same pulses and length (found
+    by the config object first: a SimConfig is frozen, and building the pulses' key is most of
+    the cost of a hit)."""
+    hit = _DIST_OF.get((id(cfg), n))
+    if hit is not None and hit[0] is cfg:
+        return hit[1]
+    tb = _disturbances(cfg, n)
+    if len(_DIST_OF) >= 64:
+        _DIST_OF.pop(next(iter(_DIST_OF)))
+    _DIST_OF[(id(cfg), n)] = (cfg, tb)
+    return tb
+
+
+def _disturbances(cfg: C.SimConfig, n: int) -> DisturbanceTable:
     key = (_pulse_key(cfg.turn), tuple(_pulse_key(k) for k in cfg.kicks),
            tuple(_pulse_key(t) for t in cfg.extra_turns), tuple(_pulse_key(s) for s in cfg.slips),
            n, cfg.substeps, cfg.imu_dt_s)
@@ -175,20 +192,70 @@ def _copy(dst, src) -> None:
         dst[i] = float(v)
 
 
+_TEMPLATES: dict[tuple, tuple] = {}
+
+
+def _plant_template(cfg: C.SimConfig, dist: DisturbanceTable, pose0, feedback: str, n: int):
+    """The run's sim_plant_t but for its noise (p.z), and the arrays it points into, cached by
+    (config object, disturbance table, true start pose, feedback, n): what every seed of a
+    sweep setting shares, so a run only copies it (ffi.memmove) and sets z."""
+    from host.core import ffi
+
+    pose0_key = tuple(float(v) for v in pose0)
+    key = (id(cfg), id(dist), pose0_key, feedback, n)
+    hit = _TEMPLATES.get(key)
+    if hit is not None and hit[0] is cfg and hit[1] is dist:
+        return hit[2]
+    const, tables = _constants(cfg, pose0, dist)
+    p = ffi.new("sim_plant_t *")
+    ffi.memmove(p, const, ffi.sizeof("sim_plant_t"))
+    p.n = n
+    p.use_truth = 1 if feedback == "truth" else 0
+    p.any_turn, p.any_kick, p.any_slip = int(dist.any_turn), int(dist.any_kick), int(dist.any_slip)
+    p.pose0 = list(pose0_key)
+    turn_inc, kick_inc, kick_vel, grip_sub, grip_smp = (np.ascontiguousarray(a) for a in (
+        dist.turn_inc, dist.kick_inc, dist.kick_vel, dist.grip, dist.grip_smp))
+    p.mean_fac, p.t_smp, p.e_smp, p.ang_fac = (_dbl(ffi, a) for a in tables)
+    p.turn_inc = _dbl(ffi, turn_inc) if dist.any_turn else ffi.NULL
+    p.kick_inc = _dbl(ffi, kick_inc) if dist.any_kick else ffi.NULL
+    p.kick_vel = _dbl(ffi, kick_vel)
+    p.grip_sub = _dbl(ffi, grip_sub) if dist.any_slip else ffi.NULL     # slip windows
+    p.grip_smp = _dbl(ffi, grip_smp) if dist.any_slip else ffi.NULL
+    p.z = ffi.NULL
+    keep = (p, tables, turn_inc, kick_inc, kick_vel, grip_sub, grip_smp)  # what p points into
+    if len(_TEMPLATES) >= 64:
+        _TEMPLATES.pop(next(iter(_TEMPLATES)))
+    _TEMPLATES[key] = (cfg, dist, keep)
+    return keep
+
+
+_CORE: tuple = ()
+
+
+def _load_core() -> tuple:
+    """host.core's ffi and lib, the record dtype and runner.SimResult, imported once (not at
+    module import: that builds the C core)."""
+    global _CORE
+    from host.core import ffi, lib
+    from host.core.app import OUTPUT_DTYPE
+
+    from .runner import SimResult
+
+    _CORE = (ffi, lib, OUTPUT_DTYPE, SimResult)
+    return _CORE
+
+
 def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: str, *,
                   seed: int, n: int, params, estimator: str | None = None):
     """One closed-loop run through the C core with the C plant. Arguments already checked by
     host.sim.runner.simulate (which calls this); returns a runner.SimResult (engine "core")."""
-    from host.core.app import OUTPUT_DTYPE
-    from host.core import ffi, lib
-
-    from .runner import SimResult
+    ffi, lib, OUTPUT_DTYPE, SimResult = _CORE or _load_core()
 
     dt = cfg.imu_dt_s
     ref0 = np.asarray(cfg.trajectory(scenario).start, float)
     pose0 = ref0 + cfg.start_pose_error
     dist = disturbances(cfg, n)
-    const, tables = _constants(cfg, pose0, dist)
+    tmpl = _plant_template(cfg, dist, pose0, feedback, n)
     # the unit normals of SensorSet(cfg, n, seed): one draw of its four (n, 3) blocks in its
     # order (the same stream, drawn in C: host/sim/noise.py), scaled and summed in the loop
     # with its operations
@@ -204,20 +271,7 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
     if lib.app_load_trajectory(app, start, cseg, nseg) != 0:
         raise ValueError("app_load_trajectory rejected the trajectory")
     p = ffi.new("sim_plant_t *")
-    ffi.memmove(p, const, ffi.sizeof("sim_plant_t"))
-    p.n = n
-    p.use_truth = 1 if feedback == "truth" else 0
-    p.any_turn, p.any_kick, p.any_slip = int(dist.any_turn), int(dist.any_kick), int(dist.any_slip)
-    p.pose0 = [float(v) for v in pose0]
-    turn_inc, kick_inc, kick_vel, grip_sub, grip_smp = (np.ascontiguousarray(a) for a in (
-        dist.turn_inc, dist.kick_inc, dist.kick_vel, dist.grip, dist.grip_smp))
-    keep = (*tables, turn_inc, kick_inc, kick_vel, grip_sub, grip_smp, z)
-    p.mean_fac, p.t_smp, p.e_smp, p.ang_fac = (_dbl(ffi, a) for a in tables)
-    p.turn_inc = _dbl(ffi, turn_inc) if dist.any_turn else ffi.NULL
-    p.kick_inc = _dbl(ffi, kick_inc) if dist.any_kick else ffi.NULL
-    p.kick_vel = _dbl(ffi, kick_vel)
-    p.grip_sub = _dbl(ffi, grip_sub) if dist.any_slip else ffi.NULL     # slip windows
-    p.grip_smp = _dbl(ffi, grip_smp) if dist.any_slip else ffi.NULL
+    ffi.memmove(p, tmpl[0], ffi.sizeof("sim_plant_t"))
     p.z = _dbl(ffi, z)
 
     # every row of these is written by the loop (row 0 as Plant.__init__): one block, no zeroing
@@ -228,16 +282,16 @@ def simulate_fast(cfg: C.SimConfig, scenario: str, controller: str, feedback: st
     enc = np.empty((n, 2), dtype=np.int64)
     rec = np.empty(n, dtype=OUTPUT_DTYPE)          # each record zeroed by the loop (core_step)
     b = ffi.new("sim_buffers_t *")
-    b.pose, b.wheel_angle, b.wheel_rad_s, b.vel_nav, b.imu, b.trig = (
-        ffi.cast("double *", ffi.from_buffer(a))
-        for a in (pose, wheel_angle, wheel_rad_s, vel_nav, imu, trig))
+    base = ffi.cast("double *", ffi.from_buffer(blk))      # the six blocks of blk, by offset
+    b.pose, b.wheel_angle, b.wheel_rad_s = base, base + 3 * n, base + 5 * n
+    b.vel_nav, b.imu, b.trig = base + 7 * n, base + 9 * n, base + 18 * n
     b.enc = ffi.cast("int64_t *", ffi.from_buffer(enc))
     b.out = ffi.cast("app_output_t *", ffi.from_buffer(rec))
     t0, c0 = time.perf_counter(), time.process_time()
     lib.app_start(app)
     lib.sim_closed_loop(app, p, b)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    del keep
+    del tmpl, z
     return SimResult(cfg=cfg, scenario=scenario, controller=controller, feedback=feedback,
                      engine="core", seed=seed, t=np.arange(n) * dt, truth=pose,
                      imu=imu, enc=enc, rec=rec, wheel_rad_s=wheel_rad_s,
