@@ -118,12 +118,14 @@ def _columns_numpy(rec, truth) -> dict:
     ctl = np.flatnonzero(rec["control_ran"] != 0)
     ref = rec["pose_ref"][ctl]
     fb = rec["pose_fb"][ctl]
+    tr = truth[ctl]
     yaw_true = truth[:, 2]
     d = np.empty((len(_SOURCES), len(yaw_true)))     # the three as rows: wrapped in one go
     for row, f in zip(d, _SOURCES.values()):
         np.subtract(rec[f], yaw_true, out=row)
-    return {"ctl": ctl, "ref_x": ref[:, 0], "ref_y": ref[:, 1], "fb_x": fb[:, 0],
-            "fb_y": fb[:, 1], "fb_phi": fb[:, 2], "odo_phi": rec["pose_odo"][ctl, 2],
+    return {"ctl": ctl, "track": np.hypot(tr[:, 0] - ref[:, 0], tr[:, 1] - ref[:, 1]),
+            "est": np.hypot(tr[:, 0] - fb[:, 0], tr[:, 1] - fb[:, 1]),
+            "yaw_e": fb[:, 2] - tr[:, 2], "odo_e": rec["pose_odo"][ctl, 2] - tr[:, 2],
             "running": rec["state"][ctl] == 1, "saturated": rec["saturated"][ctl],
             "faults": int(np.bitwise_or.reduce(rec["faults"].astype(np.int64))),
             "nonfinite": not all(_all_finite(rec[f]) for f in _FIELDS), "yaw_d": d}
@@ -146,7 +148,7 @@ def _columns_c(rec, truth) -> dict | None:
     truth = np.ascontiguousarray(truth)
     d = np.empty((len(_SOURCES), n))
     ctl = np.empty(n, dtype=np.int64)
-    cols = np.empty((8, n))
+    cols = np.empty((6, n))
     faults = ffi.new("uint32_t *")
     bad = ffi.new("uint8_t *")
     m = lib.sim_record_scan(ffi.cast("const app_output_t *", ffi.from_buffer(rec)), n,
@@ -155,8 +157,8 @@ def _columns_c(rec, truth) -> dict | None:
                             ffi.cast("int64_t *", ffi.from_buffer(ctl)),
                             ffi.cast("double *", ffi.from_buffer(cols)), faults, bad)
     c = cols[:, :m]
-    return {"ctl": ctl[:m], "ref_x": c[0], "ref_y": c[1], "fb_x": c[2], "fb_y": c[3],
-            "fb_phi": c[4], "odo_phi": c[5], "running": c[6] == 1, "saturated": c[7],
+    return {"ctl": ctl[:m], "track": c[0], "est": c[1], "yaw_e": c[2], "odo_e": c[3],
+            "running": c[4] == 1, "saturated": c[5],
             "faults": int(faults[0]), "nonfinite": bool(bad[0]), "yaw_d": d}
 
 
@@ -170,10 +172,8 @@ def compute(res, use_c: bool = True) -> dict:
     dt = cfg.imu_dt_s
     col = (_columns_c(rec, truth) if use_c else None) or _columns_numpy(rec, truth)
     ctl = col["ctl"]
-    tr = truth[ctl]
-    track = np.hypot(tr[:, 0] - col["ref_x"], tr[:, 1] - col["ref_y"])
-    est = np.hypot(tr[:, 0] - col["fb_x"], tr[:, 1] - col["fb_y"])
-    yaw_err = wrap(col["fb_phi"] - tr[:, 2])
+    track, est = col["track"], col["est"]
+    yaw_err = wrap(col["yaw_e"])
     running = col["running"]
 
     out: dict = {
@@ -198,7 +198,7 @@ def compute(res, use_c: bool = True) -> dict:
 
     # yaw of every source against the truth, at every sample
     yaw_src = dict(zip(_SOURCES, _rms_wrapped(col["yaw_d"])))
-    yaw_src["odometry"] = _rms_wrapped(col["odo_phi"] - tr[:, 2])
+    yaw_src["odometry"] = _rms_wrapped(col["odo_e"])     # (a fresh array or row: overwritten)
 
     fb_all = rec["pose_fb"]
     odo_all = rec["pose_odo"]

@@ -351,15 +351,14 @@ uint32_t sim_record_scan(const app_output_t *out, uint32_t n, const double *trut
         yaw_err[n + i] = (double)o->gyro_yaw_rad - yt;
         yaw_err[2u * n + i] = (double)o->mag_yaw_rad - yt;
         if (o->control_ran != 0u) {
+            const double *t = &truth[3u * i];
             ctl[m] = (int64_t)i;
-            cols[m] = (double)o->pose_ref[0];
-            cols[n + m] = (double)o->pose_ref[1];
-            cols[2u * n + m] = (double)o->pose_fb[0];
-            cols[3u * n + m] = (double)o->pose_fb[1];
-            cols[4u * n + m] = (double)o->pose_fb[2];
-            cols[5u * n + m] = (double)o->pose_odo[2];
-            cols[6u * n + m] = (double)o->state;
-            cols[7u * n + m] = (double)o->ctrl.saturated;
+            cols[m] = hypot(t[0] - (double)o->pose_ref[0], t[1] - (double)o->pose_ref[1]);
+            cols[n + m] = hypot(t[0] - (double)o->pose_fb[0], t[1] - (double)o->pose_fb[1]);
+            cols[2u * n + m] = (double)o->pose_fb[2] - t[2];
+            cols[3u * n + m] = (double)o->pose_odo[2] - t[2];
+            cols[4u * n + m] = (double)o->state;
+            cols[5u * n + m] = (double)o->ctrl.saturated;
             m++;
         }
     }

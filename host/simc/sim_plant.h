@@ -80,8 +80,10 @@ typedef struct {
 /* One pass over a run's n records (and its n x 3 truth) for host/sim/metrics.compute, the
  * same values NumPy computes from the record fields: yaw_err (3 x n) = fused, gyro-only and
  * magnetometer yaw (as double) minus the true heading; for the m control ticks (returned):
- * ctl[m] their indices and cols (8 x n, first m of each row) pose_ref x, y, pose_fb x, y,
- * phi, pose_odo phi, state, ctrl.saturated as doubles; faults the OR of every record's faults,
+ * ctl[m] their indices and cols (6 x n, first m of each row): the tracking error
+ * hypot(truth - pose_ref) and the estimate error hypot(truth - pose_fb) in x, y, the heading
+ * errors pose_fb phi - truth phi and pose_odo phi - truth phi, state and ctrl.saturated as
+ * doubles; faults the OR of every record's faults,
  * nonfinite 1 when pose_fb, pose_ref, yaw_rad, accel_disp_m or ctrl.wheel_rad_s holds a NaN
  * or an infinity in any record. */
 uint32_t sim_record_scan(const app_output_t *out, uint32_t n, const double *truth,
