@@ -25,6 +25,30 @@ static void sensor_sample(const sim_plant_t *p, const sim_buffers_t *b, double w
     const double *w = &b->wheel_rad_s[2u * i];
     int j;
 
+    if (p->level) {             /* SensorSet.imu, level branch: no matrix, no plane terms */
+        o[0] = 0.0;
+        o[1] = 0.0;
+        o[2] = wz;
+        o[3] = anx * cm + any * sm;
+        o[4] = -anx * sm + any * cm;
+        o[5] = p->g_plane[2];
+        for (j = 0; j < 3; j++) {
+            if (i > 0u) {
+                walk[j] = walk[j] + zw[j] * p->walk_step;
+            }
+            o[j] += (p->gyro_bias[j] + walk[j]) + zg[j] * p->gyro_std;
+            o[3 + j] += p->accel_bias[j] + za[j] * p->accel_std;
+        }
+        o[6] = p->B_plane[0] * c;
+        o[7] = -p->B_plane[0] * s;
+        o[8] = p->B_plane[2];
+        for (j = 0; j < 3; j++) {
+            o[6 + j] += p->hard_iron[j] + zm[j] * p->mag_std;
+        }
+        b->enc[2u * i] = (int64_t)floor(b->wheel_angle[2u * i] * p->cpr_scale);
+        b->enc[2u * i + 1u] = (int64_t)floor(b->wheel_angle[2u * i + 1u] * p->cpr_scale);
+        return;
+    }
     ax = ax + (p->g_plane[0] * cm + p->g_plane[1] * sm);
     ay = ay + (-p->g_plane[0] * sm + p->g_plane[1] * cm);
     lvl[0] = ax;
@@ -167,6 +191,10 @@ static void core_step(app_t *app, const sim_plant_t *p, const sim_buffers_t *b, 
                              (float)b->pose[3u * i + 2u] };
         app_set_truth(app, t);
     }
+    /* the record zeroed first, as the NumPy plant's np.zeros rows are (app_step writes every
+     * field; this keeps the padding bytes 0 too): cheaper here, in cache, than a calloc of
+     * the whole run's records up front */
+    memset(&b->out[i], 0, sizeof(b->out[i]));
     app_step(app, &s, &e, &b->out[i]);
 }
 
@@ -204,4 +232,137 @@ uint32_t sim_closed_loop(app_t *app, const sim_plant_t *p, const sim_buffers_t *
         cmd[1] = (double)b->out[k].ctrl.wheel_rad_s[1];
     }
     return n;
+}
+
+/* ---- unit normals: numpy.random.Generator(PCG64).standard_normal, the same stream ----
+ * PCG64 (XSL-RR 128/64: step, then output of the new state) and NumPy's 256-layer ziggurat
+ * (random_standard_normal: fast path, wedge test against exp, tail from two log1p draws),
+ * operation for operation; the three tables are NumPy's own, read from its extension by
+ * host/sim/noise.py, which checks this stream against NumPy's once per process. */
+static inline uint64_t pcg64_next(sim_pcg64_t *g)
+{
+    uint64_t x;
+    unsigned rot;
+#if defined(__SIZEOF_INT128__)
+    const unsigned __int128 mult =
+        ((unsigned __int128)0x2360ED051FC65DA4ULL << 64) | 0x4385DF649FCCF645ULL;
+    unsigned __int128 s = ((unsigned __int128)g->state_hi << 64) | g->state_lo;
+    s = s * mult + (((unsigned __int128)g->inc_hi << 64) | g->inc_lo);
+    g->state_hi = (uint64_t)(s >> 64);
+    g->state_lo = (uint64_t)s;
+#else   /* the same product modulo 2^128 from 64-bit halves (MSVC) */
+    const uint64_t m_hi = 0x2360ED051FC65DA4ULL, m_lo = 0x4385DF649FCCF645ULL;
+    const uint64_t a = g->state_lo, a0 = a & 0xffffffffu, a1 = a >> 32;
+    const uint64_t b0 = m_lo & 0xffffffffu, b1 = m_lo >> 32;
+    const uint64_t p00 = a0 * b0, p01 = a0 * b1, p10 = a1 * b0, p11 = a1 * b1;
+    const uint64_t mid = (p00 >> 32) + (p01 & 0xffffffffu) + (p10 & 0xffffffffu);
+    const uint64_t lo = (mid << 32) | (p00 & 0xffffffffu);
+    uint64_t hi = p11 + (p01 >> 32) + (p10 >> 32) + (mid >> 32);
+    uint64_t new_lo;
+    hi += g->state_hi * m_lo + a * m_hi;
+    new_lo = lo + g->inc_lo;
+    hi += g->inc_hi + (new_lo < lo ? 1u : 0u);
+    g->state_hi = hi;
+    g->state_lo = new_lo;
+#endif
+    x = g->state_hi ^ g->state_lo;
+    rot = (unsigned)(g->state_hi >> 58);
+    return (x >> rot) | (x << ((64u - rot) & 63u));
+}
+
+static inline double pcg64_double(sim_pcg64_t *g)
+{
+    return (double)(pcg64_next(g) >> 11) * (1.0 / 9007199254740992.0);
+}
+
+void sim_standard_normal(sim_pcg64_t *g, const sim_ziggurat_t *t, double *out, uint64_t count)
+{
+    const double zig_r = 3.6541528853610087963519472518;
+    const double zig_inv_r = 0.27366123732975827203338247596;
+    sim_pcg64_t st = *g;        /* a local copy: kept in registers (out cannot alias it) */
+    uint64_t k;
+    for (k = 0; k < count; k++) {
+        double x;
+        for (;;) {
+            uint64_t r = pcg64_next(&st);
+            const unsigned idx = (unsigned)(r & 0xffu);
+            uint64_t rabs, bits;
+            r >>= 8;
+            rabs = (r >> 1) & 0x000fffffffffffffULL;
+            x = (double)rabs * t->wi[idx];
+            /* x = -x when the sign bit of r is set, as a flip of the sign bit (what IEEE
+             * negation is, -0.0 included) instead of a branch taken half of the time */
+            memcpy(&bits, &x, sizeof bits);
+            bits ^= (r & 0x1u) << 63;
+            memcpy(&x, &bits, sizeof x);
+            if (rabs < t->ki[idx]) {
+                break;
+            }
+            if (idx == 0u) {
+                double xx, yy;
+                for (;;) {
+                    xx = -zig_inv_r * log1p(-pcg64_double(&st));
+                    yy = -log1p(-pcg64_double(&st));
+                    if (yy + yy > xx * xx) {
+                        break;
+                    }
+                }
+                x = ((rabs >> 8) & 0x1u) ? -(zig_r + xx) : zig_r + xx;
+                break;
+            }
+            if (((t->fi[idx - 1u] - t->fi[idx]) * pcg64_double(&st) + t->fi[idx]) <
+                exp(-0.5 * x * x)) {
+                break;
+            }
+        }
+        out[k] = x;
+    }
+    *g = st;
+}
+
+/* ---- one pass over a run's records for host/sim/metrics.compute ---- */
+static int finite_f(const float *v, int k)
+{
+    int j;
+    for (j = 0; j < k; j++) {
+        if (!isfinite(v[j])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+uint32_t sim_record_scan(const app_output_t *out, uint32_t n, const double *truth,
+                         double *yaw_err, int64_t *ctl, double *cols, uint32_t *faults,
+                         uint8_t *nonfinite)
+{
+    uint32_t i, m = 0, f = 0;
+    uint8_t bad = 0;
+    for (i = 0; i < n; i++) {
+        const app_output_t *o = &out[i];
+        const double yt = truth[3u * i + 2u];
+        f |= o->faults;
+        if (!bad && !(finite_f(o->pose_fb, 3) && finite_f(o->pose_ref, 3) &&
+                      finite_f(&o->yaw_rad, 1) && finite_f(o->accel_disp_m, 2) &&
+                      finite_f(o->ctrl.wheel_rad_s, 2))) {
+            bad = 1;
+        }
+        yaw_err[i] = (double)o->yaw_rad - yt;
+        yaw_err[n + i] = (double)o->gyro_yaw_rad - yt;
+        yaw_err[2u * n + i] = (double)o->mag_yaw_rad - yt;
+        if (o->control_ran != 0u) {
+            const double *t = &truth[3u * i];
+            ctl[m] = (int64_t)i;
+            cols[m] = hypot(t[0] - (double)o->pose_ref[0], t[1] - (double)o->pose_ref[1]);
+            cols[n + m] = hypot(t[0] - (double)o->pose_fb[0], t[1] - (double)o->pose_fb[1]);
+            cols[2u * n + m] = (double)o->pose_fb[2] - t[2];
+            cols[3u * n + m] = (double)o->pose_odo[2] - t[2];
+            cols[4u * n + m] = (double)o->state;
+            cols[5u * n + m] = (double)o->ctrl.saturated;
+            m++;
+        }
+    }
+    *faults = f;
+    *nonfinite = bad;
+    return m;
 }
