@@ -185,6 +185,19 @@ static inline void fw_sincosf_inline(float x_rad, float *s, float *c)
     *c = cv;
 }
 
+/* fw_sinf, inline (the trajectory's chord; fw_sinf is this). */
+static inline float fw_sinf_inline(float x_rad)
+{
+    float r;
+    uint32_t q;
+    float v;
+    if (fw_trig_reduce(x_rad, &r, &q)) {
+        return fw_nan();
+    }
+    v = (q & 1u) ? fw_cos_kernel(r) : fw_sin_kernel(r);
+    return (q & 2u) ? -v : v;
+}
+
 /* fw_cosf, inline (the control step's feedforward). */
 static inline float fw_cosf_inline(float x_rad)
 {

@@ -71,14 +71,7 @@ float fw_sqrtf(float x)
 
 float fw_sinf(float x_rad)
 {
-    float r;
-    uint32_t q;
-    float v;
-    if (fw_trig_reduce(x_rad, &r, &q)) {
-        return fw_nan();
-    }
-    v = (q & 1u) ? fw_cos_kernel(r) : fw_sin_kernel(r);
-    return (q & 2u) ? -v : v;
+    return fw_sinf_inline(x_rad);
 }
 
 float fw_cosf(float x_rad)

@@ -16,19 +16,6 @@
 /* bucket_first holds segment indices */
 typedef char traj_lookup_fits_uint8[(TRAJ_MAX_SEGMENTS <= 256) ? 1 : -1];
 
-/* fw_sinf (fw_math.c) written out from the same inline parts, so bit for bit the same. */
-TRAJ_INLINE float sin_inline(float x_rad)
-{
-    float r;
-    uint32_t q;
-    float v;
-    if (fw_trig_reduce(x_rad, &r, &q)) {
-        return fw_nan();
-    }
-    v = (q & 1u) ? fw_cos_kernel(r) : fw_sin_kernel(r);
-    return (q & 2u) ? -v : v;
-}
-
 /* Pose after moving tau seconds at (v, w) from p0: the exact unicycle solution written with
  * sin(a)/a so that w -> 0 is continuous: chord length v tau sinc(w tau / 2) along phi0 + w tau / 2. */
 TRAJ_INLINE void advance(const float p0[3], float v, float w, float tau, float p[3])
@@ -47,7 +34,7 @@ TRAJ_INLINE void advance(const float p0[3], float v, float w, float tau, float p
         const float pz = (FW_SIN_C2 * z + FW_SIN_C1) * z + FW_SIN_C0;
         sinc = (half + (half * z) * pz) / half;
     } else {
-        sinc = sin_inline(half) / half;
+        sinc = fw_sinf_inline(half) / half;
     }
     fw_sincosf_inline(p0[2] + half, &s, &c);
     p[0] = p0[0] + v * tau * sinc * c;
