@@ -15,7 +15,8 @@ section, the encoders x4 quadrature. The disturbances of 6.1 are applied: a 0.5 
 10 s (seen by gyro and magnetometer, not by the wheels) and 0.5 m kicks along nav X at 20 s and
 nav Y at 30 s (seen by the accelerometer only). --json prints one object with
 rms_tracking_error_m, max_tracking_error_m, final_error_m, yaw_rmse_rad,
-position_estimate_rmse_m, kicks [{t, true_m, detected_m, complete}], saturated_fraction and diverged
+position_estimate_rmse_m, kicks [{t, true_m, detected_m, complete}], saturated_fraction,
+rms_control_error_m (reference against the feedback pose: the part the controller acts on) and diverged
 (a diverged run has null metrics). A kick's true_m is the displacement it applied, detected_m
 what the feedback pose registered of it (its change minus what the commanded motion explains),
 both in m; complete is false when the run ends before the push and its settling time do, and

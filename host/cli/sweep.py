@@ -28,8 +28,7 @@ own rules before any run (a bad key or value: one line, exit status 2).
 Output in DIR: runs.parquet (one row per run: setting, a column per swept key, seed, status
 ok | diverged | failed, error, and the keys of `simulate --json`; nested ones, kicks,
 angular_disturbance and yaw_rmse_by_source_rad, as JSON text; control_effort_rad_s, the RMS
-feedback part of the wheel commands; rms_control_error_m, the RMS distance between the
-reference and the feedback pose, the part of the error the controller acts on), summary.csv and summary.md (median, p95 and worst case
+feedback part of the wheel commands), summary.csv and summary.md (median, p95 and worst case
 per setting), fig4_error_vs_effort.png, pareto.png, robustness_map.png, and shards/ (one JSON
 file per finished run). Run the same command again after an interruption: finished runs are
 kept and only the rest is run. Every column but wall_s and realtime_factor is the same for any

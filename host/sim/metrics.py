@@ -18,7 +18,7 @@ import numpy as np
 from . import disturbances as dist
 
 METRIC_KEYS = ("rms_tracking_error_m", "max_tracking_error_m", "final_error_m", "yaw_rmse_rad",
-               "position_estimate_rmse_m", "saturated_fraction")
+               "position_estimate_rmse_m", "saturated_fraction", "rms_control_error_m")
 
 
 def fmt(v) -> str:
@@ -243,6 +243,10 @@ def compute(res, use_c: bool = True) -> dict:
         "yaw_rmse_rad": _rms(yaw_err),
         "position_estimate_rmse_m": _rms(est),
         "saturated_fraction": float(np.mean(sat != 0)) if len(sat) else 0.0,
+        # the reference against the feedback pose: the part of the error the controller acts
+        # on (the rest, feedback against truth, is position_estimate_rmse_m)
+        "rms_control_error_m": _rms(np.hypot(*(rec["pose_ref"][ctl, :2].astype(float)
+                                               - rec["pose_fb"][ctl, :2]).T)),
     }
     for k in METRIC_KEYS:
         out[k] = None if diverged else _finite(vals[k])

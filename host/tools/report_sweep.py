@@ -136,12 +136,6 @@ def verdict_word(result: str) -> str:
             "not shown": "not shown to differ from"}[result]
 
 
-def S_seeds(spec: str) -> list[int]:
-    from host.tools.sweep import parse_seeds
-
-    return parse_seeds(spec)
-
-
 def _evidence(kind: str, p: float) -> str:
     return ("every seed the same run" if kind == "identical" else
             "the same change on every seed: no sensor noise reaches this loop" if
@@ -486,7 +480,9 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
                 goal[name]["fast"].append((case, res, pr["median_pct"]))
     L += ["", "Against the goal \"no worse than fixed LQR anywhere on the sweep and better on "
           "the fast trajectories\" (as judged above):", ""]
-    n_seeds = len(S_seeds(seeds))
+    from host.tools.sweep import parse_seeds
+
+    n_seeds = len(parse_seeds(seeds))
     for name in SCHEDULED:
         g = goal[name]
         fast = g["fast"]
@@ -494,7 +490,7 @@ def section(config, out_dir, level: str = "reduced", workers: int | None = None,
         big = [c for c in better if c[2] < -SAME_PCT]
         open_ = [c for c in fast if c[1] == "not shown"]
         more = (f"{n_seeds} seeds here; `python -m host report --sweep full` runs "
-                f"{len(S_seeds(SCHED_SEEDS['full']))}")
+                f"{len(parse_seeds(SCHED_SEEDS['full']))}")
         if g["worse"]:
             no_worse = "NOT met: " + ", ".join(g["worse"])
         elif g["open"]:

@@ -391,19 +391,6 @@ def control_effort_rad_s(res) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def rms_control_error_m(res) -> float | None:
-    """RMS over the control ticks of the distance between the reference and the feedback pose,
-    m: the part of the tracking error the controller acts on (the rest, feedback pose against
-    the truth, is position_estimate_rmse_m; with truth feedback the two errors are one)."""
-    rec = res.rec
-    ctl = np.flatnonzero(rec["control_ran"] != 0)
-    if not len(ctl):
-        return None
-    d = rec["pose_ref"][ctl, :2].astype(float) - rec["pose_fb"][ctl, :2]
-    v = math.sqrt(float(np.mean(np.sum(d * d, axis=1))))
-    return v if math.isfinite(v) else None
-
-
 def run_one(cfg, scenario: str, controller: str, feedback: str, seed: int,
             estimator: str | None = None) -> dict:
     """simulate + metrics of one run as a row dict (status ok/diverged/failed, never raises)."""
@@ -414,7 +401,6 @@ def run_one(cfg, scenario: str, controller: str, feedback: str, seed: int,
         res = R.simulate(cfg, scenario, controller, feedback, seed=seed, estimator=estimator)
         m = M.compute(res)
         m["control_effort_rad_s"] = None if m["diverged"] else control_effort_rad_s(res)
-        m["rms_control_error_m"] = None if m["diverged"] else rms_control_error_m(res)
         m["status"] = "diverged" if m["diverged"] else "ok"
         m["error"] = None
     except Exception as exc:          # a failed run is a row, not a crash
@@ -642,7 +628,7 @@ def columns(sw: Sweep) -> list[str]:
 
     return (["setting", *sw.keys, "seed", "status", "error", "scenario", "controller",
              "feedback", "engine", "duration_s", "n_samples", "diverged", "diverged_reason",
-             "faults", *M.METRIC_KEYS, "control_effort_rad_s", "rms_control_error_m", *NESTED_KEYS, *TIMING_KEYS])
+             "faults", *M.METRIC_KEYS, "control_effort_rad_s", *NESTED_KEYS, *TIMING_KEYS])
 
 
 def load_rows(sw: Sweep, out: Path) -> list[dict]:
