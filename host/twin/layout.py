@@ -9,29 +9,39 @@ from functools import lru_cache
 import numpy as np
 
 
-@lru_cache(maxsize=4)
 def struct_layout(elf_path: str, typedef: str) -> tuple[int, dict]:
-    """(size, {member: (offset, type DIE name or None)}) of a typedef'd struct."""
+    """(size, {member: offset}) of a typedef'd struct."""
+    import os
+
+    st = os.stat(elf_path)
+    layouts = _layouts(elf_path, st.st_mtime_ns, st.st_size)
+    if typedef not in layouts:
+        raise KeyError(f"{typedef} not in the DWARF of {elf_path}")
+    return layouts[typedef]
+
+
+@lru_cache(maxsize=8)
+def _layouts(elf_path: str, mtime_ns: int, size: int) -> dict:
+    """Every typedef'd struct of the image, from one pass over its DWARF (a boot reads five;
+    keyed by the file's mtime and size, so a rebuilt image is read again)."""
     from elftools.elf.elffile import ELFFile
 
+    out: dict[str, tuple[int, dict]] = {}
     with open(elf_path, "rb") as fh:
         elf = ELFFile(fh)
-        dw = elf.get_dwarf_info()
-        for cu in dw.iter_CUs():
+        for cu in elf.get_dwarf_info().iter_CUs():
             for die in cu.iter_DIEs():
-                if die.tag == "DW_TAG_typedef" and die.attributes.get("DW_AT_name") and \
-                        die.attributes["DW_AT_name"].value.decode() == typedef:
-                    st = die.get_DIE_from_attribute("DW_AT_type")
-                    if st.tag != "DW_TAG_structure_type":
-                        continue
-                    size = st.attributes["DW_AT_byte_size"].value
-                    members = {}
-                    for ch in st.iter_children():
-                        if ch.tag == "DW_TAG_member":
-                            nm = ch.attributes["DW_AT_name"].value.decode()
-                            members[nm] = ch.attributes["DW_AT_data_member_location"].value
-                    return size, members
-    raise KeyError(f"{typedef} not in the DWARF of {elf_path}")
+                name = die.attributes.get("DW_AT_name") if die.tag == "DW_TAG_typedef" else None
+                if name is None or name.value.decode() in out:
+                    continue
+                st = die.get_DIE_from_attribute("DW_AT_type")
+                if st.tag != "DW_TAG_structure_type" or "DW_AT_byte_size" not in st.attributes:
+                    continue
+                members = {ch.attributes["DW_AT_name"].value.decode():
+                           ch.attributes["DW_AT_data_member_location"].value
+                           for ch in st.iter_children() if ch.tag == "DW_TAG_member"}
+                out[name.value.decode()] = (st.attributes["DW_AT_byte_size"].value, members)
+    return out
 
 
 class FwApp:

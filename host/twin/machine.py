@@ -25,6 +25,7 @@ K64 RM 3.2.2.1); PRIMASK (CPSID/CPSIE) masks all configurable interrupts.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import struct
 from dataclasses import dataclass, field
@@ -69,6 +70,84 @@ class McuReset(TwinFault):
     def __init__(self, t_s: float, cause: str, why: str):
         super().__init__(f"MCU reset at {t_s:.3f} s: {cause} ({why})")
         self.t_s, self.cause, self.why = t_s, cause, why
+
+
+def _reg_reader(uc):
+    """uc.reg_read for 32-bit core registers without the binding's per-call register-class
+    dispatch (a twin run reads PC and PRIMASK some 100,000 times a simulated second); the
+    binding's own call where its internals are not the ones this was written against."""
+    try:
+        from unicorn.unicorn_py3.unicorn import uclib
+        handle = uc._uch
+    except (ImportError, AttributeError):
+        return uc.reg_read
+    buf = ctypes.c_uint32()
+    ref = ctypes.byref(buf)
+    fn = uclib.uc_reg_read
+
+    def read(reg_id: int) -> int:
+        if fn(handle, reg_id, ref) != 0:
+            return uc.reg_read(reg_id)              # the binding raises the error
+        return buf.value
+    return read
+
+
+def _batch_access(uc, regs):
+    """(read() -> list, write(values)) of these 32-bit registers in one call each, the buffers
+    made once (exception entry and return move 24 registers); the binding's batch calls where
+    its internals are not the ones this was written against."""
+    try:
+        from unicorn.unicorn_py3.unicorn import uclib
+        handle = uc._uch
+    except (ImportError, AttributeError):
+        return (lambda: list(uc.reg_read_batch(regs)),
+                lambda values: uc.reg_write_batch(list(zip(regs, values))))
+    n = len(regs)
+    ids = (ctypes.c_int * n)(*regs)
+    vals = (ctypes.c_uint32 * n)()
+    ptrs = (ctypes.c_void_p * n)(*[ctypes.addressof(vals) + 4 * i for i in range(n)])
+
+    def read() -> list:
+        status = uclib.uc_reg_read_batch(handle, ids, ptrs, n)
+        if status != 0:
+            raise UcError(status)
+        return list(vals)
+
+    def write(values) -> None:
+        vals[:] = [v & 0xFFFFFFFF for v in values]
+        status = uclib.uc_reg_write_batch(handle, ids, ptrs, n)
+        if status != 0:
+            raise UcError(status)
+    return read, write
+
+
+def _add_block_hook(uc, on_block) -> None:
+    """UC_HOOK_BLOCK calling on_block(address, size) straight from the C callback: the
+    binding's two Python wrapper frames per block were a fifth of a twin run. An exception in
+    the hook stops the emulation and is raised by emu_start, as the binding's own hooks do."""
+    try:
+        from unicorn.unicorn_py3.unicorn import HOOK_CODE_CFUNC, uclib
+        from unicorn.unicorn_py3.arch.types import uc_hook_h
+        handle, callbacks = uc._uch, uc._callbacks
+    except (ImportError, AttributeError):
+        uc.hook_add(UC_HOOK_BLOCK, lambda _uc, address, size, _data: on_block(address, size))
+        return
+
+    def cb(_handle, address, size, _key):
+        try:
+            on_block(address, size)
+        except BaseException as exc:                # noqa: BLE001 - re-raised by emu_start
+            if uc._hook_exception is None:
+                uc._hook_exception = exc
+            uc.emu_stop()
+
+    fptr = HOOK_CODE_CFUNC(cb)
+    h = uc_hook_h()
+    status = uclib.uc_hook_add(handle, ctypes.byref(h), UC_HOOK_BLOCK, fptr, ctypes.c_void_p(0),
+                               ctypes.c_uint64(1), ctypes.c_uint64(0))
+    if status != 0:
+        raise UcError(status)
+    callbacks[h.value] = fptr                       # the binding keeps hooks alive this way
 
 
 @dataclass
@@ -120,7 +199,10 @@ class Machine:
         self.wfi_addrs = self._find_wfi()
         uc.mmio_map(PERIPH[0], PERIPH[1], self._mmio_read, PERIPH[0], self._mmio_write, PERIPH[0])
         uc.mmio_map(SCS[0], SCS[1], self._mmio_read, SCS[0], self._mmio_write, SCS[0])
-        uc.hook_add(UC_HOOK_BLOCK, self._on_block)
+        self._reg = _reg_reader(uc)
+        self._read_frame, _ = _batch_access(uc, _FRAME_REGS)
+        _, self._write_ret = _batch_access(uc, _RET_REGS)
+        _add_block_hook(uc, self._on_block)
         uc.hook_add(UC_HOOK_CODE, self._on_excret, begin=EXC_PAGE, end=EXC_PAGE + 0xFFF)
         for a in self.wfi_addrs:
             uc.hook_add(UC_HOOK_CODE, self._on_wfi, begin=a, end=a)
@@ -239,7 +321,7 @@ class Machine:
             # the same register read again by the same code, re-entered (unicorn's PC in a
             # memory callback is the start of the running translation block): a
             # read-modify-write of C2 in a UART ISR reads one register twice, and is no poll
-            key = (addr, uc.reg_read(arm_const.UC_ARM_REG_PC))
+            key = (addr, self._reg(arm_const.UC_ARM_REG_PC))
             last = self._last_read.get(key)
             if last is not None and self.icount - last[0] < POLL_WINDOW and \
                     self._nblocks != last[1]:       # that block ran again: a loop
@@ -349,12 +431,12 @@ class Machine:
 
     _nblocks = 0                                # translation blocks entered (poll detection)
 
-    def _on_block(self, uc, address, size, data):
+    def _on_block(self, address, size):
         self._nblocks += 1
-        self.icount += self._count(address, size)
-        self.stats.instructions = self.icount
-        if self.now() >= self.stop_at:
-            uc.emu_stop()
+        n = self._ninstr.get((address, size))
+        self.icount += self._count(address, size) if n is None else n
+        if self.icount + self.cycles_skipped >= self.stop_at:
+            self.uc.emu_stop()
 
     def _on_wfi(self, uc, address, size, data):
         self._stop_reason = ("wfi", address)
@@ -375,15 +457,15 @@ class Machine:
         return min(self.nvic.exc_priority(e) for e in self.exc_stack)
 
     def _primask(self) -> int:
-        return self.uc.reg_read(arm_const.UC_ARM_REG_PRIMASK) & 1
+        return self._reg(arm_const.UC_ARM_REG_PRIMASK) & 1
 
     def _enter(self, exc: int) -> None:
         uc = self.uc
-        sp = uc.reg_read(arm_const.UC_ARM_REG_SP)
+        sp = self._reg(arm_const.UC_ARM_REG_SP)
         frame_words = 26
         align = (sp - 4 * frame_words) & 4       # 8-byte stack alignment (CCR.STKALIGN = 1)
         sp_new = (sp - 4 * frame_words) & ~7
-        vals = uc.reg_read_batch(_FRAME_REGS)
+        vals = self._read_frame()
         regs = list(vals[0:6])
         xpsr = vals[6]                            # APSR flags and EPSR.IT (see _IT_MASK)
         if align or (sp & 4):
@@ -420,12 +502,12 @@ class Machine:
         self._last_read.clear()
         sp_old, sp_frame = self._frames.pop()
         w = struct.unpack("<26I", self.read(sp_frame, 104))
-        uc.reg_write_batch(list(zip(_RET_REGS, list(w[0:6]) + list(w[8:24]) + [w[24], sp_old])))
+        self._write_ret(list(w[0:6]) + list(w[8:24]) + [w[24], sp_old])
         xpsr = w[7]
         # flags and the IT state of an interrupted IT block come back (B1.5.8); IPSR keeps
         # the value in unicorn's register (the twin tracks the active exceptions in exc_stack
         # and catches EXC_RETURN itself; it never sets IPSR in unicorn)
-        ipsr = uc.reg_read(arm_const.UC_ARM_REG_XPSR) & 0x1FF
+        ipsr = self._reg(arm_const.UC_ARM_REG_XPSR) & 0x1FF
         uc.reg_write(arm_const.UC_ARM_REG_XPSR, (xpsr & (0xF80F0000 | _IT_MASK)) | (1 << 24) | ipsr)
         self.pc = w[6] | 1
         self.icount += 10
@@ -506,10 +588,11 @@ class Machine:
                                     f"({self._stop_reason})") from None
             finally:
                 self._in_emu = False
+                self.stats.instructions = self.icount
             if self._pending_fault is not None:
                 text, self._pending_fault = self._pending_fault, None
                 raise TwinFault(text)
-            self.pc = uc.reg_read(arm_const.UC_ARM_REG_PC)
+            self.pc = self._reg(arm_const.UC_ARM_REG_PC)
             if self._redirect is not None:
                 self.pc, self._redirect = self._redirect, None
                 continue
