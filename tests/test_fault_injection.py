@@ -340,7 +340,7 @@ def test_measure_on_synthetic_records():
 SENSOR_KINDS = ("imu-frozen", "gyro-stuck", "accel-dead", "whoami", "encoder-frozen",
                 "encoder-jump")
 ELF = Path(os.environ.get("TWIN_ELF") or ROOT / "build" / "k64f" / "firmware.elf")
-T_INJECT = 4.0
+T_INJECT = 2.0     # s after START: the run is under way (wheels turning: asserted below)
 
 
 @pytest.fixture(scope="module")
