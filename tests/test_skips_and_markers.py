@@ -167,14 +167,38 @@ def test_cpu_times_count_a_tests_subprocesses(tmp_path):
     assert text.startswith("2 tests, ") and text.index("test_busy_child") < text.index("test_idle")
 
 
-@pytest.mark.slow      # collects the whole suite
-def test_fast_subset_leaves_out_slow_qemu_and_socket_modules():
+def _collected(args: tuple = ()) -> list[str]:
     r = subprocess.run([sys.executable, "-m", "pytest", "-o", "addopts=", "--collect-only", "-q",
-                        "-m", FAST],
-                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+                        *args], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    ids = [line for line in r.stdout.splitlines() if "::" in line]
+    return [line for line in r.stdout.splitlines() if "::" in line]
+
+
+def _whole_suite(session) -> bool:
+    """This run collected every test module with no -m or -k deselection (make test): its own
+    items are then what a collection in a subprocess would list."""
+    opt = session.config.option
+    if getattr(opt, "markexpr", "") or getattr(opt, "keyword", ""):
+        return False
+    on_disk = {p.name for p in (ROOT / "tests").glob("test_*.py")}
+    return on_disk <= {Path(str(item.fspath)).name for item in session.items}
+
+
+@pytest.mark.slow      # collects the whole suite (or, under make test, reads this run's items)
+def test_fast_subset_leaves_out_slow_qemu_and_socket_modules(request):
+    from _pytest.mark.expression import Expression
+
+    if _whole_suite(request.session):
+        items = request.session.items
+        fast_expr = Expression.compile(FAST)
+        every = {item.nodeid for item in items}
+        ids = [item.nodeid for item in items if fast_expr.evaluate(
+            lambda name, item=item, **_: item.get_closest_marker(name) is not None)]
+    else:
+        ids = _collected(("-m", FAST))
+        every = set(_collected())
     assert len(ids) > 300, len(ids)
+    assert set(ids) < every
     for module in ("test_qemu.py", "test_qemu_link.py", "test_pil.py", "test_link.py",
                    "test_packaging.py", "test_make_targets.py"):
         assert not any(i.startswith(f"tests/{module}::") for i in ids), module
@@ -182,9 +206,6 @@ def test_fast_subset_leaves_out_slow_qemu_and_socket_modules():
     assert not any(i.startswith("tests/test_core_modules.py::test_control_law_matches_reference")
                    for i in ids)
     # every test conftest names exists (a renamed test would silently lose its mark)
-    r = subprocess.run([sys.executable, "-m", "pytest", "-o", "addopts=", "--collect-only", "-q"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=300)
-    every = {line for line in r.stdout.splitlines() if "::" in line}
     bases = {i.partition("[")[0] for i in every}
     import conftest
 
