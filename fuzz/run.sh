@@ -30,7 +30,12 @@
 #                                  proto_frame.c reach FUZZ_MIN_BRANCHES % (default 95) of
 #                                  their branches
 #
-# Environment: FUZZ_OUT (build directory, default build/fuzz), FUZZ_JOBS, FUZZ_SANITIZE (the
+# The builds are kept in FUZZ_BUILD (default OUT) with the hash of everything they are made from
+# (sources, headers, flags, compiler version, this script): a run whose inputs are unchanged
+# reuses them (the tests point FUZZ_BUILD at make fuzz's build/fuzz), under a lock (flock).
+#
+# Environment: FUZZ_OUT (run directory: corpora, logs, coverage, summary; default build/fuzz),
+# FUZZ_BUILD (the builds, default FUZZ_OUT), FUZZ_JOBS, FUZZ_SANITIZE (the
 # fuzzing build's sanitizers, default address,undefined), FUZZ_MAX_LEN (longest input, bytes,
 # default 1024), FUZZ_MIN_BRANCHES, FUZZ_CC, PY.
 # Needs clang with libFuzzer (Debian: apt-get install clang; llvm-profdata and llvm-cov come
@@ -58,7 +63,8 @@ SANITIZE=${FUZZ_SANITIZE:-address,undefined}
 # reach nothing new.
 MAX_LEN=${FUZZ_MAX_LEN:-1024}
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
-OUT=${FUZZ_OUT:-$ROOT/build/fuzz}     # FUZZ_OUT: another build directory (the tests use one)
+OUT=${FUZZ_OUT:-$ROOT/build/fuzz}     # FUZZ_OUT: another run directory (the tests use one)
+BUILD=${FUZZ_BUILD:-$OUT}
 CC=${FUZZ_CC:-clang}
 PY=${PY:-$ROOT/.venv/bin/python}
 [ -x "$PY" ] || PY=python3
@@ -74,20 +80,32 @@ if ! command -v "$PROFDATA" >/dev/null 2>&1 || ! command -v "$LLVMCOV" >/dev/nul
     echo "fuzz/run.sh: $PROFDATA / $LLVMCOV not found: no coverage report" >&2
     COVERAGE=0
 fi
-mkdir -p "$OUT/corpus" "$OUT/corpus_commands" "$OUT/corpus_firmware" "$OUT/fwgen" \
-    "$OUT/cov/obj" "$OUT/fast/obj" "$OUT/prof"
+mkdir -p "$OUT/corpus" "$OUT/corpus_commands" "$OUT/corpus_firmware" "$OUT/prof" \
+    "$BUILD/fwgen" "$BUILD/cov/obj" "$BUILD/fast/obj"
+BUILD=$(cd "$BUILD" && pwd)
 rm -f "$OUT"/*.profraw "$OUT"/prof/*.profraw "$OUT"/fuzz_*.log "$OUT"/fuzz_*.cpu "$OUT"/summary.json \
     "$OUT"/fuzz_*-crash-* "$OUT"/fuzz_*-leak-* "$OUT"/fuzz_*-timeout-* "$OUT"/fuzz_*-oom-* \
     "$OUT"/fuzz_*-slow-unit-*
 
-# The board constants fw_app_default_cfg reads (the firmware build writes the same file).
+# One build at a time in BUILD (a make fuzz-soak beside the tests): locked until it is ready.
+if command -v flock >/dev/null 2>&1; then
+    exec 9>"$BUILD/.lock"
+    flock 9
+fi
+# The board constants fw_app_default_cfg reads (the firmware build writes the same file), and
+# the link signing key the firmware application embeds (the development key unless KEY is set);
+# replaced only when they change, so an unchanged build stays valid.
+GEN=$(mktemp -d "$OUT/fwgen.XXXXXX")
 "$PY" "$ROOT/firmware/board/board_config.py" --config "$ROOT/codegen/robot.toml" \
-    --out "$OUT/fwgen/board_config.h" >/dev/null
-# the link signing key the firmware application embeds (the development key unless KEY is set)
-"$PY" -m codegen.robotkey --out "$OUT/fwgen/robot_key.h" ${KEY:+--key-file "$KEY"} 2>/dev/null
+    --out "$GEN/board_config.h" >/dev/null
+"$PY" -m codegen.robotkey --out "$GEN/robot_key.h" ${KEY:+--key-file "$KEY"} 2>/dev/null
+for h in board_config.h robot_key.h; do
+    cmp -s "$GEN/$h" "$BUILD/fwgen/$h" || mv "$GEN/$h" "$BUILD/fwgen/$h"
+done
+rm -rf "$GEN"
 COMMON="-std=c99 -g -ffp-contract=off -Wall -Wextra -Werror \
  -I$ROOT/firmware/core/include -I$ROOT/firmware/generated -I$ROOT/firmware/app \
- -I$ROOT/firmware/drivers -I$OUT/fwgen"
+ -I$ROOT/firmware/drivers -I$BUILD/fwgen"
 # -fno-sanitize-recover: any undefined behaviour aborts the run instead of printing and going on.
 COV_CFLAGS="$COMMON -O1 -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all \
  -fprofile-instr-generate -fcoverage-mapping"
@@ -98,7 +116,7 @@ FW_SRCS="$ROOT/firmware/app/fw_app.c $ROOT/firmware/drivers/roboteq.c \
 
 # build DIR: the core and the firmware objects, then the three harnesses, into OUT/DIR
 build() {
-    dir=$OUT/$1
+    dir=$BUILD/$1
     core="" fw=""
     for f in "$ROOT"/firmware/core/src/*.c $FW_SRCS; do
         name=$(basename "$f" .c)
@@ -127,11 +145,25 @@ build() {
     # shellcheck disable=SC2086
     "$CC" $flags -fsanitize=fuzzer "$ROOT/fuzz/fuzz_firmware.c" $core $fw -lm -o "$dir/fuzz_firmware"
 }
-echo "fuzz: building the fuzzing build (-O2, -fsanitize=fuzzer,$SANITIZE) and the coverage build"
-build fast &
-FAST_PID=$!
-build cov
-wait "$FAST_PID" || { echo "fuzz/run.sh: the fuzzing build failed" >&2; exit 1; }
+# What the builds are made from: a changed byte anywhere in it builds both again.
+KEY_NOW=$( { "$CC" --version; echo "$COV_CFLAGS|$FAST_CFLAGS|$FAST_FEEDBACK"
+             cat "$0" "$ROOT"/firmware/core/src/*.c "$ROOT"/firmware/core/include/*.h \
+                 "$ROOT"/firmware/generated/*.h "$ROOT"/firmware/app/*.[ch] \
+                 "$ROOT"/firmware/drivers/*.[ch] "$ROOT"/fuzz/*.[ch] "$BUILD"/fwgen/*.h
+           } | cksum)
+if [ "$(cat "$BUILD/build.key" 2>/dev/null)" = "$KEY_NOW" ] && \
+        [ -x "$BUILD/fast/fuzz_firmware" ] && [ -x "$BUILD/cov/fuzz_firmware" ]; then
+    echo "fuzz: the fuzzing and coverage builds in $BUILD are up to date"
+else
+    rm -f "$BUILD/build.key"
+    echo "fuzz: building the fuzzing build (-O2, -fsanitize=fuzzer,$SANITIZE) and the coverage build"
+    build fast &
+    FAST_PID=$!
+    build cov
+    wait "$FAST_PID" || { echo "fuzz/run.sh: the fuzzing build failed" >&2; exit 1; }
+    echo "$KEY_NOW" >"$BUILD/build.key"
+fi
+exec 9>&-
 "$PY" "$ROOT/fuzz/seed_corpus.py" "$OUT/corpus"
 "$PY" "$ROOT/fuzz/seed_corpus.py" --commands "$OUT/corpus_commands"
 "$PY" "$ROOT/fuzz/seed_corpus.py" --firmware "$OUT/corpus_firmware"
@@ -146,7 +178,7 @@ run_one() {     # name corpus: JOBS processes fuzz it for PER seconds
     pids="" i=0
     while [ "$i" -lt "$JOBS" ]; do
         # `times` after it: the CPU time the machine's load left the process (fuzz/summary.py)
-        (cd "$OUT" && "./fast/$name" -max_total_time="$PER" -max_len="$MAX_LEN" -print_final_stats=1 \
+        (cd "$OUT" && "$BUILD/fast/$name" -max_total_time="$PER" -max_len="$MAX_LEN" -print_final_stats=1 \
             -artifact_prefix="$OUT/$name-" "$corpus" >"$OUT/$name-$i.log" 2>&1
          st=$?; times >"$OUT/$name-$i.cpu"; exit "$st") &
         pids="$pids $!"
@@ -181,7 +213,7 @@ FUZZ_S=$(( $(date +%s) - FUZZ_START_S ))
 # The final corpora once through the coverage build (which has ASan and UBSan too).
 replay() {     # name corpus
     (cd "$OUT" && LLVM_PROFILE_FILE="$OUT/prof/$1-%p.profraw" FUZZ_OUTCOMES="$OUT/$1.outcomes" \
-        "./cov/$1" -runs=0 "$2") >"$OUT/$1.replay.log" 2>&1 || {
+        "$BUILD/cov/$1" -runs=0 "$2") >"$OUT/$1.replay.log" 2>&1 || {
         tail -n 30 "$OUT/$1.replay.log" >&2
         echo "fuzz: $1: the corpus replay through the coverage build failed (see $OUT/$1.replay.log)" >&2
         exit 1
@@ -198,7 +230,7 @@ if [ "$COVERAGE" -eq 1 ]; then
     COV_FILES="$ROOT/firmware/core/src/protocol.c $ROOT/firmware/core/src/proto_frame.c \
  $ROOT/firmware/app/fw_app.c $ROOT/firmware/drivers/roboteq.c $ROOT/firmware/drivers/ringbuf.c \
  $ROOT/firmware/drivers/hc06.c"
-    OBJECTS="$OUT/cov/fuzz_commands -object $OUT/cov/fuzz_decoder -object $OUT/cov/fuzz_firmware"
+    OBJECTS="$BUILD/cov/fuzz_commands -object $BUILD/cov/fuzz_decoder -object $BUILD/cov/fuzz_firmware"
     # shellcheck disable=SC2086
     "$LLVMCOV" report $OBJECTS -instr-profile="$OUT/fuzz.profdata" $COV_FILES >"$OUT/coverage.txt"
     # shellcheck disable=SC2086
@@ -210,7 +242,7 @@ fi
 # The differential comparison: the wire bytes of every corpus input, C decoder vs Python.
 rm -rf "$OUT/wire_commands"
 mkdir -p "$OUT/wire_commands"
-(cd "$OUT" && FUZZ_WIRE_OUT="$OUT/wire_commands" ./fast/fuzz_commands -runs=0 corpus_commands) \
+(cd "$OUT" && FUZZ_WIRE_OUT="$OUT/wire_commands" "$BUILD/fast/fuzz_commands" -runs=0 corpus_commands) \
     >"$OUT/wire.log" 2>&1 || { tail -n 20 "$OUT/wire.log" >&2; exit 1; }
 (cd "$ROOT" && "$PY" fuzz/differential.py "$OUT/corpus" "$OUT/wire_commands") || FAILED=1
 

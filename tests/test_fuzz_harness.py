@@ -196,7 +196,9 @@ def test_run_sh_refuses_a_bad_duration():
 @pytest.mark.slow
 @pytest.mark.skipif(not HAVE_CLANG, reason="needs clang, llvm-profdata and llvm-cov")
 def test_make_fuzz_reaches_the_validation_branches_and_reports_coverage(tmp_path):
-    env = dict(os.environ, FUZZ_OUT=str(tmp_path / "fuzz"), PY=sys.executable)
+    # the builds shared with make fuzz (build/fuzz; rebuilt when any input changed)
+    env = dict(os.environ, FUZZ_OUT=str(tmp_path / "fuzz"), FUZZ_BUILD=str(ROOT / "build" / "fuzz"),
+               PY=sys.executable)
     r = subprocess.run(["sh", str(ROOT / "fuzz" / "run.sh"), "6"], capture_output=True,
                        text=True, cwd=ROOT, env=env, timeout=600)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
