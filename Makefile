@@ -145,11 +145,17 @@ core: $(GEN_STAMP)
 # under a file lock (tests/conftest.py once_per_run, the C core's and the images' builds).
 TEST_JOBS ?= auto
 PYTEST_JOBS := -n $(TEST_JOBS)
+# The suite starts several hundred Python processes (every CLI test, every xdist worker). With
+# PYTHONDONTWRITEBYTECODE set (some shells and containers set it), none of them may write the
+# bytecode cache: each compiles the project's modules from source again and each worker
+# rewrites every test module's asserts again (8.6 s instead of 3.3 s to collect the suite).
+# The caches go to __pycache__/ (git-ignored), as without the variable.
+PYTEST := env -u PYTHONDONTWRITEBYTECODE $(PY) -m pytest
 
 # The emulated-target tests (QEMU replay, PIL) run against build/mps2/*.elf: build them first
 # whenever the ARM toolchain is there, so a C change never meets a stale image.
 test: check-generated $(if $(HAVE_ARM_GCC),flash-ready mps2,firmware-skipped)
-	$(PY) -m pytest $(PYTEST_JOBS)
+	$(PYTEST) $(PYTEST_JOBS)
 
 # The board twin: build/k64f/firmware.elf run unchanged on the emulated FRDM-K64F (host/twin;
 # needs unicorn, in the dev extras). `make test` runs the same tests (they skip without unicorn).
@@ -166,7 +172,7 @@ sim-robot: $(STAMP) build/mps2/firmware-sim.elf
 # The quick subset (pytest markers in tests/conftest.py): no slow, QEMU or socket tests, and
 # --quick: property tests with a fifth of their examples (make test runs everything in full).
 test-fast: check-generated
-	$(PY) -m pytest $(PYTEST_JOBS) -m "not slow and not qemu and not socket" --quick
+	$(PYTEST) $(PYTEST_JOBS) -m "not slow and not qemu and not socket" --quick
 
 # CPU seconds per test, its subprocesses included (wall-clock --durations rank tests by how busy
 # a shared machine was): the most expensive tests and files of PROFILE_ARGS (default the quick
@@ -174,7 +180,7 @@ test-fast: check-generated
 PROFILE_ARGS ?= -m "not slow and not qemu and not socket" --quick
 test-profile: check-generated
 	@rm -f build/test-profile/cpu-*.jsonl
-	$(PY) -m pytest $(PYTEST_JOBS) $(PROFILE_ARGS) --cpu-times build/test-profile/cpu; \
+	$(PYTEST) $(PYTEST_JOBS) $(PROFILE_ARGS) --cpu-times build/test-profile/cpu; \
 	  status=$$?; $(PY) tests/profile_helpers.py build/test-profile/cpu 30; exit $$status
 
 # libFuzzer + ASan/UBSan (needs clang): three harnesses (whole streams; fuzzed payloads in valid
