@@ -62,12 +62,12 @@ _NUMBERS = (
     "mag_lowpass_s", "mag_norm_tol", "mag_dip_tol_rad", "mag_sample_tol", "mag_ref_tau_s",
     "mag_new_field_s", "rest_gyro_rad_s", "rest_accel_m_s2", "rest_lowpass_s", "rest_time_s",
     "bias_max_rad_s", "gyro_clip_fraction", "gyro_clip_excess", "mag_hard_iron_tau_s",
-    "mag_hard_iron_turn_rad",
+    "mag_hard_iron_turn_rad", "reference_spread_tau_s", "accel_spread_weight", "mag_spread_corr_s",
 )
 _POSITIVE = {"gyro_noise_density_rad_s_sqrt_hz", "gyro_bias_walk_rad_s_sqrt_s",
              "accel_lowpass_s", "mag_noise_density_uT_sqrt_hz", "mag_horizontal_uT",
              "mag_ref_tau_s", "rest_lowpass_s", "mag_lowpass_s", "gyro_bias_init_rad_s",
-             "accel_noise_density_m_s2_sqrt_hz"}
+             "accel_noise_density_m_s2_sqrt_hz", "reference_spread_tau_s"}
 
 
 @dataclass(frozen=True)
@@ -100,6 +100,9 @@ class FusionCfg:
     gyro_clip_excess: float
     mag_hard_iron_tau_s: float
     mag_hard_iron_turn_rad: float
+    reference_spread_tau_s: float
+    accel_spread_weight: float
+    mag_spread_corr_s: float
 
 
 def fusion_config(cfg: Config) -> FusionCfg:
@@ -162,6 +165,9 @@ class QkfDesign:
     q_clip: float
     k_hard_iron: float
     hard_iron_turn_rad: float
+    ref_var_alpha: float
+    acc_var_gain: float
+    mag_var_gain: float
     # documentation only: steady-state [angle, bias] gains and loop time constants
     K_acc: tuple[float, float]
     K_acc_rest: tuple[float, float]
@@ -239,6 +245,9 @@ def design_qkf(f: FusionCfg, dt_s: float, gravity_m_s2: float,
         **clip_params(f, dt_s, gyro_range_rad_s),
         k_hard_iron=_alpha(dt_s, f.mag_hard_iron_tau_s) if f.mag_hard_iron_tau_s > 0.0 else 0.0,
         hard_iron_turn_rad=f.mag_hard_iron_turn_rad,
+        ref_var_alpha=_alpha(dt_s, f.reference_spread_tau_s),
+        acc_var_gain=f.accel_spread_weight / (2.0 * gravity_m_s2 ** 2),
+        mag_var_gain=f.mag_spread_corr_s / (2.0 * dt_s),
         K_acc=(ka, kab), K_acc_rest=(kar, kar_b), K_mag=(km, kmb),
         tau_acc_s=dt_s / ka, tau_mag_s=dt_s / km,
     )

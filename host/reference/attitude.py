@@ -138,6 +138,10 @@ class Qkf:
         self.hard_iron = [0.0, 0.0, 0.0]   # adopted change of the magnetometer offset, body
         self.hi_cand = [0.0, 0.0, 0.0]     # candidate, learnt while the field is rejected
         self.hi_turn = 0.0                 # rad turned while learning it
+        self.acc_var = 0.0      # low-passed horizontal spread of R(q) a about its low-pass
+        self.mag_lp = [0.0, 0.0]  # low-pass of the horizontal R(q) (m - h)
+        self.mag_var = 0.0      # low-passed product of consecutive deviations from mag_lp
+        self.mag_dev = [0.0, 0.0]
 
     # -- pieces -------------------------------------------------------------------------------
     def _field(self, mn):
@@ -152,7 +156,10 @@ class Qkf:
         yaw = _wrap(math.atan2(-level[1], level[0]) - self.offset)
         self.q = from_euler(roll, pitch, yaw)
         self.lp = list(rotate(self.q, a))
-        self.ref = self._field(rotate(self.q, m))
+        mn = rotate(self.q, m)
+        self.ref = self._field(mn)
+        self.mag_lp = [mn[0], mn[1]]
+        self.mag_lp_a = 1.0
         self.field_lp = self.ref
         self.ref_n = 0
         self.cand = self.ref
@@ -239,6 +246,8 @@ class Qkf:
         if (self.hi_turn >= p["hard_iron_turn_rad"]
                 and math.hypot(*r) <= p["mag_norm_tol"] * n):
             self.hard_iron, self.hi_turn = list(self.hi_cand), 0.0
+            # the field the spread is measured on changed: low-pass and spread restart
+            self.mag_lp_a, self.mag_var, self.mag_dev = 1e9, 0.0, [0.0, 0.0]
 
     def _clip(self, g):
         """A gyro at its range: the propagation is unreliable, both angle variances grow by
@@ -254,6 +263,8 @@ class Qkf:
         self.gyro_clipped = True
         self.kf_acc.P[0][0] += p["q_clip"]
         self.kf_mag.P[0][0] += p["q_clip"]
+        # the references' spread was measured through the propagation: it restarts
+        self.acc_var = self.mag_var = 0.0
 
     # -- one sample ---------------------------------------------------------------------------
     def step(self, gyro, accel, mag):
@@ -272,6 +283,12 @@ class Qkf:
         # inclination: low-pass of the navigation-frame specific force
         an = rotate(self.q, a)
         al = p["acc_lp_alpha"]
+        va = p.get("ref_var_alpha", 0.0)
+        # the spread of each reference about its low-pass: a vector fixed in the world, seen
+        # by an attitude that follows it, stays at the sensor's noise
+        spread = (an[0] - self.lp[0]) ** 2 + (an[1] - self.lp[1]) ** 2
+        if not self.gyro_clipped:       # (measured through a propagation known wrong)
+            self.acc_var += va * (spread - self.acc_var)
         self.lp = [l + al * (x - l) for l, x in zip(self.lp, an)]
         n = math.hypot(*self.lp)
         off = abs(n - p["gravity_m_s2"]) > p["acc_gate_m_s2"]
@@ -286,6 +303,13 @@ class Qkf:
             ex, ey = self.lp[1] / n, -self.lp[0] / n
         mc = [mi - hi for mi, hi in zip(m, self.hard_iron)]
         mn = rotate(self.q, mc)
+        if not self.gyro_clipped:
+            dx, dy = mn[0] - self.mag_lp[0], mn[1] - self.mag_lp[1]
+            self.mag_lp_a = max(va, self.mag_lp_a / (1.0 + self.mag_lp_a))   # the mean, then va
+            self.mag_lp = [self.mag_lp[0] + self.mag_lp_a * dx,
+                           self.mag_lp[1] + self.mag_lp_a * dy]
+            self.mag_var += va * (dx * self.mag_dev[0] + dy * self.mag_dev[1] - self.mag_var)
+            self.mag_dev = [dx, dy]
         ez = self._heading(mn)
         if p.get("k_hard_iron", 0.0) > 0.0:
             if self.mag_disturbed:
@@ -300,9 +324,15 @@ class Qkf:
         wn = rotate(self.q, w)
         qa_z = p["q_angle"] * (1.0 + p["rate_gain"] * abs(wn[2]))
         qa_h = p["q_angle"] * (1.0 + p["rate_gain"] * math.hypot(wn[0], wn[1]))
-        ra = p["r_acc_rest"] if self.rest else p["r_acc"]
+        # each reference's measurement variance grows with its measured spread
+        # (at rest the rest detector has checked the accelerometer's spread: its noise alone)
+        ra = (p["r_acc_rest"] if self.rest
+              else p["r_acc"] + p.get("acc_var_gain", 0.0) * self.acc_var)
+        h2 = self.mag_lp[0] ** 2 + self.mag_lp[1] ** 2
+        x = self.mag_var
+        rm = p["r_mag"] + (p.get("mag_var_gain", 0.0) * x / h2 if x > 0.0 and h2 > 0.0 else 0.0)
         ka = self.kf_acc.gains(qa_h, p["q_bias"], ra, not self.acc_gated, self.still)
-        km = self.kf_mag.gains(qa_z, p["q_bias"], p["r_mag"], not self.mag_disturbed, self.still)
+        km = self.kf_mag.gains(qa_z, p["q_bias"], rm, not self.mag_disturbed, self.still)
         d = (ka[0] * ex, ka[0] * ey, km[0] * ez)
         db = rotate_inv(self.q, (ka[1] * ex, ka[1] * ey, km[1] * ez))
         bmax = p["bias_max_rad_s"]

@@ -39,6 +39,12 @@ typedef struct {
     float q_clip;                      /* angle variance added per clipped sample, rad^2 */
     float k_hard_iron;                 /* hard-iron offset learning per rejected sample (0: off) */
     float hard_iron_turn_rad;          /* ... adopted after the sensor turned this far */
+    float ref_var_alpha;               /* low-pass of the references' measured spread */
+    float acc_var_gain;                /* inclination variance per (m/s^2)^2 of the spread of
+                                        * R(q) a about its low-pass, rad^2 (0: off) */
+    float mag_var_gain;                /* heading variance per unit of the spread of the
+                                        * horizontal R(q) (m - h) about its low-pass over its
+                                        * squared norm, rad^2 (0: off) */
 } qkf_params_t;
 
 typedef struct {
@@ -58,6 +64,12 @@ typedef struct {
     float hard_iron[3];         /* adopted change of the magnetometer's offset, body frame */
     float hi_cand[3];           /* candidate offset, learnt while the field is rejected */
     float hi_turn;              /* rotation angle turned while learning it, rad */
+    float acc_var;              /* low-passed |R(q) a - lp|^2, horizontal part, (m/s^2)^2 */
+    float mag_lp[2];            /* low-pass of the horizontal R(q) (m - h), field unit */
+    float mag_var;              /* low-passed product of consecutive deviations of the
+                                 * horizontal R(q) (m - h) from mag_lp (white noise: ~0) */
+    float mag_dev[2];           /* the last deviation */
+    float mag_lp_a;             /* mag_lp's coefficient: 1 / n (the mean) until ref_var_alpha */
     float known_rate_z;         /* set by the caller with rate_known: the body z rate it measures
                                  * (wheel encoders; body x, y rates zero), rad/s */
     uint32_t acc_rejected;      /* consecutive gated accel samples */
@@ -76,6 +88,7 @@ typedef struct {
                                  * unreliable: the angle variances grew by q_clip) */
     uint8_t clip_off;           /* 1 once a reading exceeded gyro_beyond_rad_s: the configured
                                  * range is not this gyro's, so the clip check is off */
+    uint8_t hi_learning;        /* 1 while hi_cand has been learnt since the field was accepted */
 } qkf_t;
 
 /* Parameters from the generated header (the config's design at RATE_IMU_DT_S). */

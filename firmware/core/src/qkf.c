@@ -89,6 +89,9 @@ void qkf_default_params(qkf_params_t *prm)
     prm->q_clip = QKF_Q_CLIP;
     prm->k_hard_iron = QKF_K_HARD_IRON;
     prm->hard_iron_turn_rad = QKF_HARD_IRON_TURN_RAD;
+    prm->ref_var_alpha = QKF_REF_VAR_ALPHA;
+    prm->acc_var_gain = QKF_ACC_VAR_GAIN;
+    prm->mag_var_gain = QKF_MAG_VAR_GAIN;
 }
 
 void qkf_init(qkf_t *f, const qkf_params_t *prm)
@@ -132,6 +135,16 @@ static inline float sqrt_inline(float x)
     return (x >= 0.0f) ? __builtin_sqrtf(x) : fw_sqrtf(x);
 #else
     return fw_sqrtf(x);
+#endif
+}
+
+/* |x|, the sign bit cleared (fw_fabsf_inline's bits) in one instruction with GCC. */
+static inline float fabs_inline(float x)
+{
+#if defined(__GNUC__)
+    return __builtin_fabsf(x);
+#else
+    return fw_fabsf_inline(x);
 #endif
 }
 
@@ -183,6 +196,9 @@ static void initialise(qkf_t *f, const float a[3], const float m[3])
     rot_vec(R, a, f->acc_lp);
     rot_vec(R, m, mn);
     field_shape(mn, &f->mag_ref_norm, &f->mag_ref_sdip);
+    f->mag_lp[0] = mn[0];
+    f->mag_lp[1] = mn[1];
+    f->mag_lp_a = 1.0f;
     f->mag_norm_lp = f->mag_ref_norm;
     f->mag_sdip_lp = f->mag_ref_sdip;
     f->mag_cand_norm = f->mag_ref_norm;
@@ -398,8 +414,8 @@ static void clip_check(qkf_t *f, const float gyro_rad_s[3])
 {
     const qkf_params_t *p = &f->prm;
     const float lim = p->gyro_clip_rad_s, beyond = p->gyro_beyond_rad_s;
-    const float m0 = fw_fabsf_inline(gyro_rad_s[0]), m1 = fw_fabsf_inline(gyro_rad_s[1]);
-    const float m2 = fw_fabsf_inline(gyro_rad_s[2]);
+    const float m0 = fabs_inline(gyro_rad_s[0]), m1 = fabs_inline(gyro_rad_s[1]);
+    const float m2 = fabs_inline(gyro_rad_s[2]);
     f->gyro_clipped = 0u;
     if ((m0 < lim && m1 < lim && m2 < lim) || !(lim > 0.0f) || f->clip_off) {
         return;
@@ -411,6 +427,8 @@ static void clip_check(qkf_t *f, const float gyro_rad_s[3])
     f->gyro_clipped = 1u;
     f->P_acc[0] += p->q_clip;
     f->P_mag[0] += p->q_clip;
+    f->acc_var = 0.0f;
+    f->mag_var = 0.0f;
 }
 
 /* Step 1: q <- q (x) exp(dt (w - b) / 2); w - b to w; returns |w - b|^2 (rad/s)^2. */
@@ -433,11 +451,18 @@ static void acc_innovation(qkf_t *f, const float R[9], const float accel_m_s2[3]
     const qkf_params_t *p = &f->prm;
     const float alpha = p->acc_lp_alpha;
     float an[3], lp_norm, dev, inv_norm;
+    float dx, dy, dz;
     uint8_t off;
-    int i;
     rot_vec(R, accel_m_s2, an);
-    for (i = 0; i < 3; i++) {
-        f->acc_lp[i] += alpha * (an[i] - f->acc_lp[i]);
+    dx = an[0] - f->acc_lp[0];
+    dy = an[1] - f->acc_lp[1];
+    dz = an[2] - f->acc_lp[2];
+    f->acc_lp[0] += alpha * dx;
+    f->acc_lp[1] += alpha * dy;
+    f->acc_lp[2] += alpha * dz;
+    /* the spread of the horizontal specific force about its low-pass (see qkf_step) */
+    if (!f->gyro_clipped) {
+        f->acc_var += p->ref_var_alpha * (dx * dx + dy * dy - f->acc_var);
     }
     lp_norm = sqrt_inline(f->acc_lp[0] * f->acc_lp[0] + f->acc_lp[1] * f->acc_lp[1] +
                        f->acc_lp[2] * f->acc_lp[2]);
@@ -460,7 +485,8 @@ static void acc_innovation(qkf_t *f, const float R[9], const float accel_m_s2[3]
     }
 }
 
-/* b <- b + R^T bn, clamped to bias_max_rad_s per axis. */
+/* b <- b + R^T bn, clamped to bias_max_rad_s per axis (the clamp tested on |b| first: it
+ * rarely acts). */
 static inline void bias_add(qkf_t *f, const float R[9], const float bn[3])
 {
     const float bmax = f->prm.bias_max_rad_s;
@@ -468,7 +494,10 @@ static inline void bias_add(qkf_t *f, const float R[9], const float bn[3])
     int i;
     for (i = 0; i < 3; i++) {
         b = f->bias[i] + (R[i] * bn[0] + R[3 + i] * bn[1] + R[6 + i] * bn[2]);
-        f->bias[i] = fw_clampf_inline(b, -bmax, bmax);
+        if (fabs_inline(b) > bmax) {
+            b = (b > 0.0f) ? bmax : -bmax;
+        }
+        f->bias[i] = b;
     }
 }
 
@@ -514,20 +543,52 @@ static void hard_iron_learn(qkf_t *f, const float R[9], const float mag[3], floa
     for (i = 0; i < 3; i++) {
         f->hi_cand[i] += k * (R[i] * r[0] + R[3 + i] * r[1] + R[6 + i] * r[2]);
     }
+    f->hi_learning = 1u;
     f->hi_turn += w_norm * f->prm.dt_s;
     r2 = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
     tol = f->prm.mag_norm_tol * n;
     if (f->hi_turn >= f->prm.hard_iron_turn_rad && r2 <= tol * tol) {
         memcpy(f->hard_iron, f->hi_cand, sizeof(f->hard_iron));
         f->hi_turn = 0.0f;
+        /* the field the spread is measured on changed: its low-pass restarts (the mean of
+         * the samples from the next one on) and so does the spread */
+        f->mag_lp_a = 1e9f;
+        f->mag_var = 0.0f;
+        f->mag_dev[0] = 0.0f;
+        f->mag_dev[1] = 0.0f;
     }
 }
 
-/* The field accepted: the candidate offset restarts from the adopted one. */
-static void hard_iron_keep(qkf_t *f)
+/* The field accepted: the candidate offset restarts from the adopted one (once: only
+ * learning changes it). */
+static inline void hard_iron_keep(qkf_t *f)
 {
+    if (!f->hi_learning) {
+        return;
+    }
     memcpy(f->hi_cand, f->hard_iron, sizeof(f->hi_cand));
     f->hi_turn = 0.0f;
+    f->hi_learning = 0u;
+}
+
+/* The spread of the horizontal nav-frame field about its low-pass: a field fixed in the world
+ * and an attitude that follows it keep it at the sensor's noise; a magnet moving with the
+ * sensor, or a field gradient the sensor moves through, widens it. */
+static inline void mag_spread(qkf_t *f, const float mn[3])
+{
+    const float a = f->prm.ref_var_alpha;
+    const float dx = mn[0] - f->mag_lp[0], dy = mn[1] - f->mag_lp[1];
+    float al = f->mag_lp_a;
+    if (al > a) {           /* the mean of the samples so far, until that is slower than a */
+        al = al / (1.0f + al);
+        al = (al > a) ? al : a;
+        f->mag_lp_a = al;
+    }
+    f->mag_lp[0] += al * dx;
+    f->mag_lp[1] += al * dy;
+    f->mag_var += a * (dx * f->mag_dev[0] + dy * f->mag_dev[1] - f->mag_var);
+    f->mag_dev[0] = dx;
+    f->mag_dev[1] = dy;
 }
 
 /* Step 3: the heading innovation of the field less the adopted hard-iron offset (0 while the
@@ -539,6 +600,9 @@ static float heading_step(qkf_t *f, const float R[9], const float mag[3], float 
     mc[1] = mag[1] - f->hard_iron[1];
     mc[2] = mag[2] - f->hard_iron[2];
     rot_vec(R, mc, mn);
+    if (!f->gyro_clipped) {
+        mag_spread(f, mn);
+    }
     ez = mag_innovation(f, mn);
     if (f->prm.k_hard_iron > 0.0f) {
         if (f->mag_disturbed) {
@@ -562,7 +626,7 @@ static inline void rate_noise(const qkf_params_t *p, const float R[9], const flo
     if (wh2 < 0.0f) {
         wh2 = 0.0f;
     }
-    *qa_z = p->q_angle * (1.0f + p->rate_gain * fw_fabsf_inline(wz));
+    *qa_z = p->q_angle * (1.0f + p->rate_gain * fabs_inline(wz));
     *qa_h = p->q_angle * (1.0f + p->rate_gain * sqrt_inline(wh2));
 }
 
@@ -570,6 +634,7 @@ void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], co
 {
     const qkf_params_t *p = &f->prm;
     float R[9], an[3], d[3], bn[3], gk[3], ea[2], ez, ka[2], km[2], w[3], wn2, qa_h, qa_z;
+    float h2, r_mag;
 
     if (!f->initialised) {
         initialise(f, accel_m_s2, mag);
@@ -593,9 +658,11 @@ void qkf_step(qkf_t *f, const float gyro_rad_s[3], const float accel_m_s2[3], co
      * horizontal rate; corrections: angle rows rotate q about the nav axes, bias rows act
      * through R^T */
     rate_noise(p, R, w, wn2, &qa_h, &qa_z);
+    h2 = f->mag_lp[0] * f->mag_lp[0] + f->mag_lp[1] * f->mag_lp[1];
+    r_mag = p->r_mag + (f->mag_var > 0.0f && h2 > 0.0f ? p->mag_var_gain * f->mag_var / h2 : 0.0f);
     axis_kf(f->P_acc, p->dt_s, qa_h, p->q_bias, !f->acc_gated, f->still,
-            f->rest ? p->r_acc_rest : p->r_acc, ka);
-    axis_kf(f->P_mag, p->dt_s, qa_z, p->q_bias, !f->mag_disturbed, f->still, p->r_mag, km);
+            f->rest ? p->r_acc_rest : p->r_acc + p->acc_var_gain * f->acc_var, ka);
+    axis_kf(f->P_mag, p->dt_s, qa_z, p->q_bias, !f->mag_disturbed, f->still, r_mag, km);
     d[0] = ka[0] * ea[0];
     d[1] = ka[0] * ea[1];
     d[2] = km[0] * ez;

@@ -62,17 +62,19 @@ typedef struct {
     float bias_max_rad_s; float mag_lp_alpha; float mag_norm_tol; float mag_dip_tol_rad;
     float mag_sample_tol;    float mag_ref_alpha; uint32_t mag_new_samples; float heading_offset_rad;
     float gyro_clip_rad_s; float gyro_beyond_rad_s; float q_clip; float k_hard_iron;
-    float hard_iron_turn_rad;
+    float hard_iron_turn_rad; float ref_var_alpha; float acc_var_gain; float mag_var_gain;
 } qkf_params_t;
 typedef struct {
     qkf_params_t prm; float q[4]; float bias[3]; float P_acc[3]; float P_mag[3];
     float acc_lp[3]; float rest_gyr_lp[3], rest_acc_lp[3]; float mag_norm_lp, mag_sdip_lp;
     float mag_ref_norm, mag_ref_sdip; float mag_cand_norm, mag_cand_sdip;
     float north[2]; float mag_north[2]; float hard_iron[3]; float hi_cand[3]; float hi_turn;
+    float acc_var; float mag_lp[2]; float mag_var; float mag_dev[2]; float mag_lp_a;
     float known_rate_z;
     uint32_t acc_rejected; uint32_t rest_count; uint32_t mag_cand_count; uint32_t mag_ref_count;
     uint8_t initialised; uint8_t moving; uint8_t rest; uint8_t mag_disturbed; uint8_t acc_gated;
     uint8_t rate_known; uint8_t still; uint8_t gyro_clipped; uint8_t clip_off;
+    uint8_t hi_learning;
 } qkf_t;
 void qkf_default_params(qkf_params_t *prm);
 void qkf_init(qkf_t *f, const qkf_params_t *prm);
