@@ -45,6 +45,14 @@
  *     the bias is the average of every still sample (the first ones count most while the bias
  *     is uncertain, later ones less), and the heading and inclination loops stop spending the
  *     noisy field on the bias. Only at rest (not moving) does the inclination use r_acc_rest.
+ *     Each loop's measurement variance grows with its reference's measured spread about a
+ *     vector fixed in the world (a vector fixed in the nav frame keeps R(q) v still): the
+ *     inclination's with the horizontal spread of R(q) a about its low-pass, as each sample's
+ *     own variance (acc_var_gain; at rest the sensor's noise alone), the heading's with the
+ *     correlated part of the horizontal R(q) (m - h) spread (the low-passed product of
+ *     consecutive deviations; white noise gives none), per axis, as an error lasting
+ *     [fusion] mag_spread_corr_s (mag_var_gain). A clipped sample resets both (they are
+ *     measured through a propagation known wrong).
  *  5. Corrections: q <- exp(d / 2) (x) q with d = [K_a e_x, K_a e_y, K_m e_z] (nav frame),
  *     b <- b + R^T [K_ab e_x, K_ab e_y, K_mb e_z]; lp is rotated with q.
  * Initialisation: roll/pitch from the first accelerometer sample (4.11, 4.13), yaw from the
