@@ -178,7 +178,7 @@ test-fast: check-generated
 # a shared machine was): the most expensive tests and files of PROFILE_ARGS (default the quick
 # subset; PROFILE_ARGS= for every test), from build/test-profile/ (tests/profile_helpers.py).
 PROFILE_ARGS ?= -m "not slow and not qemu and not socket" --quick
-test-profile: check-generated
+test-profile: check-generated $(if $(HAVE_ARM_GCC),flash-ready mps2,firmware-skipped)
 	@rm -f build/test-profile/cpu-*.jsonl
 	$(PYTEST) $(PYTEST_JOBS) $(PROFILE_ARGS) --cpu-times build/test-profile/cpu; \
 	  status=$$?; $(PY) tests/profile_helpers.py build/test-profile/cpu 30; exit $$status
