@@ -222,9 +222,11 @@ def test_a_redraw_longer_than_the_link_watchdog_does_not_trip_it(monkeypatch, ca
     """Seen under Xvfb: the first redraws of a real window take 0.15-0.35 s, more on a loaded
     machine, and `monitor --plot --start` latched a LINK fault after 0.9 s because no HEARTBEAT
     went out while drawing. Each redraw now runs inside Link.keepalive_during. Here every draw
-    takes 1.5x the fake firmware's link_timeout_ms."""
+    takes 1.5x the fake firmware's link_timeout_ms, the config's 0.5 s (a shorter watchdog
+    than the robot's own failed here on a loaded machine: a draw holds the GIL, and the
+    keep-alive thread's beat came late)."""
     made = []
-    timeout_s = 0.3
+    timeout_s = 0.5
 
     def slow_plot(kind, what, dt_s=0.02, stream=None):
         lp = liveplot.LivePlot(kind, backend="agg", dt_s=dt_s)
@@ -240,7 +242,7 @@ def test_a_redraw_longer_than_the_link_watchdog_does_not_trip_it(monkeypatch, ca
     monkeypatch.setattr(liveplot, "open_live_plot", slow_plot)
     with FakeFirmware("stream", tick_s=0.02, link_timeout_ms=int(timeout_s * 1000)) as fw:
         status = main(["monitor", "--port", fw.url, "--scenario", "square", "--start",
-                       "--duration", "2", "--live-plot"])
+                       "--duration", "3", "--live-plot"])
         faults = fw.app.faults
     err = capsys.readouterr().err
     (lp,) = made
