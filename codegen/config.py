@@ -1104,7 +1104,7 @@ KEY_DOCS: dict[str, tuple[str | None, str | None, str]] = {
     # [fusion]
     "control.feedforward": ("", '"lag" | "thesis"', "feed forward the reference's (v_r, w_r) of t + motor.speed_lag_s + control_dt_s / 2 (lag) or of t (the thesis's 2.9/2.10)"),
     "mpc.horizon_steps": ("", "1 .. 40", "MPC stages of rates.control_dt_s (sizes the core's state: regenerate)"),
-    "mpc.q_diag": ("1/m^2, 1/m^2, 1/rad^2", ">= 0", "MPC weights on e_x, e_y, e_phi (e_x = e_y: the squared distance to the reference, what the tracking RMS and the recovery bound score; a small e_phi weight keeps the MPC from driving the path backwards)"),
+    "mpc.q_diag": ("1/m^2, 1/m^2, 1/rad^2", ">= 0", "MPC weights on e_x, e_y, e_phi (e_x = e_y: the squared distance to the reference, what the tracking RMS and the recovery bound score; e_phi: the weight at |e_phi| = pi/2, the core weighs e_phi by q_phi (1 - cos e_phi) at each stage's predicted heading error, which keeps the MPC from driving the path backwards and leaves the forward pose to the position weights; the terminal cost's DARE uses q_phi)"),
     "mpc.r_diag": ("s^2/m^2, s^2/rad^2", "> 0", "MPC weights on the command minus the reference, v and w"),
     "mpc.rho": ("", "> 0", "ADMM penalty (the optimum does not depend on it, the speed does)"),
     "mpc.max_iter": ("", "1 .. 255", "ADMM iterations per control step at most (bounds the M4 cost)"),

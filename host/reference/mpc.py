@@ -60,7 +60,7 @@ def stage_lin(v, w, v1, w1, dt_s, a, beta, eb, db):
 
 
 def problem(d, e, v_ref, w_ref, v_a, w_a, v_max, w_max, wheel_base, n_run=None, z=None):
-    """The stages' (A, B, c), the bounds on u and on M u, x0, P_N, Q, R and M; stages from
+    """The stages' (A, B, c, Q), the bounds on u and on M u, x0, P_N, R and M; stages from
     n_run on (None: none) hold a zero command. z: the warm start's commands (n x 2; None:
     zero), along whose prediction from x0 the stages are linearised (mpc.c build_stages)."""
     n = d.n
@@ -68,8 +68,11 @@ def problem(d, e, v_ref, w_ref, v_a, w_a, v_max, w_max, wheel_base, n_run=None, 
     half = 0.5 * wheel_base
     z = np.zeros((n, NU)) if z is None else np.asarray(z, float)
     x = np.array([e[0], e[1], e[2], v_a - v_ref[0], w_a - w_ref[0]], float)
-    A, B, c, lo, hi, slo, shi = [], [], [], [], [], [], []
+    A, B, c, lo, hi, slo, shi, Q = [], [], [], [], [], [], [], []
     for k in range(n):
+        # the stage's weight on e_phi at its predicted heading error (mpc.c stage_model)
+        Q.append(np.diag([d.q_diag[0], d.q_diag[1], d.q_diag[2] * (1.0 - np.cos(x[2])), 0.0,
+                          0.0]))
         db = d.lag_beta * x[3:] + (1.0 - d.lag_beta) * z[k]
         Ak, Bk, ck = stage_lin(v_ref[k], w_ref[k], v_ref[k + 1], w_ref[k + 1], d.dt_s,
                                d.lag_a, d.lag_beta, x[:3], db)
@@ -83,8 +86,6 @@ def problem(d, e, v_ref, w_ref, v_a, w_a, v_max, w_max, wheel_base, n_run=None, 
         rr, rl = v_ref[k] + half * w_ref[k], v_ref[k] - half * w_ref[k]
         slo.append([-rim - rr, -rim - rl])
         shi.append([rim - rr, rim - rl])
-    Q = np.zeros((NX, NX))
-    Q[:3, :3] = np.diag(d.q_diag)
     M = np.array([[1.0, half], [1.0, -half]])
     x0 = np.array([e[0], e[1], e[2], v_a - v_ref[0], w_a - w_ref[0]], float)
     return dict(A=A, B=B, c=c, lo=np.array(lo), hi=np.array(hi), slo=np.array(slo),
@@ -111,7 +112,7 @@ def solve(d, st: MpcState, e, v_ref, w_ref, v_max, w_max, wheel_base, max_iter=N
         Quu = Rt + B.T @ P @ B
         Qi[k] = np.linalg.inv(Quu)
         K[k] = Qi[k] @ (B.T @ P @ A)
-        P = pb["Q"] + A.T @ P @ A - (B.T @ P @ A).T @ K[k]
+        P = pb["Q"][k] + A.T @ P @ A - (B.T @ P @ A).T @ K[k]
         P = 0.5 * (P + P.T)
     st.converged = False
     u = np.zeros((n, NU))
@@ -165,7 +166,7 @@ def qp(pb):
     f = np.zeros(NU * n)
     x0 = pb["x0"]
     for k in range(1, n + 1):
-        W = pb["PN"] if k == n else pb["Q"]
+        W = pb["PN"] if k == n else pb["Q"][k]
         off = Phi[k] @ x0 + g[k]
         H += 2 * Gam[k].T @ W @ Gam[k] * 0.5
         f += Gam[k].T @ W @ off

@@ -17,8 +17,11 @@
  *        (2.12) at the stage's predicted error and mean lag state and r its remainder there
  *        (mpc.c stage_model); at e = d = 0: A_e = [[0, w, 0], [-w, 0, v], [0, 0, 0]],
  *        B_e = [[-1, 0], [0, 0], [0, -1]], r = 0.
- * Cost sum_k x_k' Q x_k + u_k' R u_k + x_N' P_N x_N (Q on e_x, e_y alike, none on e_phi: the
- * squared distance that rms_tracking_error_m and host/tools/recovery_bound.py score);
+ * Cost sum_k x_k' Q_k x_k + u_k' R u_k + x_N' P_N x_N: Q_k on e_x, e_y alike (q[0] = q[1]:
+ * the squared distance that rms_tracking_error_m and host/tools/recovery_bound.py score) and
+ * on e_phi q[2] (1 - cos eb_phi) at the stage's predicted heading error eb_phi: nothing near
+ * the forward pose (the recovery bound weighs no heading), q[2] at +-pi/2 and 2 q[2] driving
+ * the path backwards, which makes the forward pose the only minimum (P_N: the DARE with q[2]);
  * |v_c| <= v_max, |w_c| <= w_max, |v_c +- w_c L / 2| <= wheel_max_m_s (rim speeds).
  * host/reference/mpc.py is the same in float64; tests/test_mpc.py solves the same QP with
  * SciPy. */
@@ -51,6 +54,7 @@ typedef struct {
     float K[MPC_NU * MPC_NX], Quu_inv[4], h[MPC_NX];   /* h = P_{k+1} c */
     float lo[MPC_NU], hi[MPC_NU], slo[2], shi[2];       /* bounds on u and on M u (rims) */
     float u[MPC_NU], d[MPC_NU];
+    float q_phi;                /* weight on e_phi, q[2] (1 - cos eb_phi) (stage_model) */
 } mpc_stage_t;
 
 typedef struct {

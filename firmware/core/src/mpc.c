@@ -54,7 +54,7 @@ void mpc_advance_lag(const mpc_params_t *prm, mpc_state_t *st, float v_c_m_s, fl
  * [0, -1]] (the Jacobians of (2.12)) and Gm = T (I + M / 2): F = I + M + M^2 / 2, G = Gm B_e,
  * A = [[F, G beta], [0, a I]], B = [[G (1 - beta)], [(1 - a) I]], c = [Gm r, v_k - v_{k+1},
  * w_k - w_{k+1}], r = f(eb, db) - A_e eb - B_e db (r_phi = 0). At eb = db = 0: the model
- * at the reference. */
+ * at the reference. The stage's weight on e_phi, q_phi = q[2] (1 - cos eb_phi) (mpc.h). */
 static void stage_model(const mpc_params_t *prm, float v, float w, float v1, float w1,
                         const float eb[3], const float db[2], mpc_stage_t *s)
 {
@@ -77,6 +77,7 @@ static void stage_model(const mpc_params_t *prm, float v, float w, float v1, flo
         s->A[NX + 1] = 1.0f + 0.5f * m10 * m01;
         s->A[NX + 2] = m12 + 0.5f * m10 * m02;
         s->A[2 * NX + 2] = 1.0f;
+        s->q_phi = prm->q[2] * (1.0f - cs);
         G[0] = -T;
         G[1] = T * eb[1] + ht * m01 * (-eb[0]) - ht * m02;
         G[2] = -ht * m10;
@@ -223,7 +224,7 @@ static void riccati_gain(mpc_stage_t *s, const float q[4], const float Qux[NU * 
 }
 
 /* One backward Riccati step: from P = P_{k+1} the stage's K = Quu^-1 Qux, Quu^-1 and h = P c;
- * then P <- P_k = Q + A' P A - Qux' K (symmetrised). Quu = R~ + B' P B with
+ * then P <- P_k = Q_k + A' P A - Qux' K (symmetrised), Q_k = diag(q[0], q[1], q_phi, 0, 0). Quu = R~ + B' P B with
  * R~ = R + rho (I + M'M), M'M = [[2, 0], [0, L^2 / 2]]; Qux = B' P A. */
 static void riccati_step(const mpc_params_t *prm, float half_l, mpc_stage_t *s, float P[NX * NX])
 {
@@ -249,7 +250,7 @@ static void riccati_step(const mpc_params_t *prm, float half_l, mpc_stage_t *s, 
     }
     for (i = 0; i < NX; i++) {
         for (j = i; j < NX; j++) {
-            const float qd = (i == j && i < 3) ? prm->q[i] : 0.0f;
+            const float qd = (i != j) ? 0.0f : (i < 2) ? prm->q[i] : (i == 2) ? s->q_phi : 0.0f;
             const float a = W[i * NX + j] - (Qux[i] * s->K[j] + Qux[NX + i] * s->K[NX + j]);
             const float b = W[j * NX + i] - (Qux[j] * s->K[i] + Qux[NX + j] * s->K[NX + i]);
             P[i * NX + j] = P[j * NX + i] = qd + 0.5f * (a + b);
