@@ -106,14 +106,14 @@ def test_command_is_the_qp_optimum_within_the_admm_tolerance():
         # the optimum does not depend on rho; 1 converges within the cap on these random,
         # mostly saturated states from a cold start (the shipped rho is tuned for the
         # warm-started closed loop and its iteration budget)
-        cm.max_iter, cm.tol, cm.rho = 3000, 1e-5, 1.0
+        cm.max_iter, cm.tol, cm.rho = 3000, 1e-6, 1.0
         vc, wc, st = _c_solve(cm, e, vr, wr, n_run, va, wa)
         assert st.converged
         # the core's command is its split z_0: inside the box by construction
         assert abs(vc) <= PS.v_max_m_s + 1e-6 and abs(wc) <= PS.w_max_rad_s + 1e-6
         worst = max(worst, abs(vc - (vr[0] + U[0])), abs(wc - (wr[0] + U[1])))
-    # ADMM stops at residual 1e-5; the distance to the optimum is a multiple of that (x 50 for
-    # the conditioning of these QPs: Q 100, R down to 0.03)
+    # ADMM stops at residual 1e-6; the distance to the optimum is a multiple of that (x 100 for
+    # the conditioning of these QPs: Q 100, R down to 0.01; at 1e-5 it was 9.5e-4)
     assert worst < 5e-4, worst
 
 
