@@ -81,7 +81,7 @@ help:
 	@echo "                REPORT_SWEEP=full for the full sweep section (default reduced)"
 	@echo "make evaluate   score every estimator and baseline on EVAL_DATA (default ../shared/data/broad-dev)"
 	@echo "make test       all tests (pytest; first checks firmware/generated/ is what the config renders);"
-	@echo "                on every core (TEST_JOBS=auto; TEST_JOBS=0: one process, TEST_JOBS=N: N)"
+	@echo "                on every core (TEST_JOBS: cores + 1 workers; 0: one process, N: N, auto: one per core)"
 	@echo "make test-fast  the quick subset: no slow, QEMU or socket tests"
 	@echo "make test-profile  CPU seconds per test, subprocesses included: the most expensive"
 	@echo "                tests and files (PROFILE_ARGS=pytest arguments; default the quick subset)"
@@ -140,16 +140,18 @@ core-check: $(GEN_STAMP)
 core: $(GEN_STAMP)
 	$(PY) -m host.core.build
 
-# The suite runs in TEST_JOBS parallel processes (pytest-xdist; default auto: one per CPU core,
-# TEST_JOBS=0: in this process, as plain pytest). Set-up the tests share is made once per run
-# under a file lock (tests/conftest.py once_per_run, the C core's and the images' builds).
-TEST_JOBS ?= auto
+# The suite runs in TEST_JOBS parallel processes (pytest-xdist; TEST_JOBS=0: in this process, as
+# plain pytest; auto: one per core). The default is one more than the cores: some tests wait in
+# real time on an emulated robot or a link time-out, and the extra worker computes meanwhile.
+# Set-up the tests share is made once per run under a file lock (tests/conftest.py
+# once_per_run, the C core's and the images' builds).
+TEST_JOBS ?= $(shell echo $$(( $$(getconf _NPROCESSORS_ONLN 2>/dev/null || echo 1) + 1 )))
 PYTEST_JOBS := -n $(TEST_JOBS)
 # The suite starts several hundred Python processes (every CLI test, every xdist worker). With
 # PYTHONDONTWRITEBYTECODE set (some shells and containers set it), none of them may write the
 # bytecode cache: each compiles the project's modules from source again and each worker
-# rewrites every test module's asserts again (8.6 s instead of 3.3 s to collect the suite).
-# The caches go to __pycache__/ (git-ignored), as without the variable.
+# rewrites every test module's asserts again. The caches go to __pycache__/ (git-ignored), as
+# without the variable.
 PYTEST := env -u PYTHONDONTWRITEBYTECODE $(PY) -m pytest
 
 # The emulated-target tests (QEMU replay, PIL) run against build/mps2/*.elf: build them first
