@@ -82,7 +82,7 @@ help:
 	@echo "make evaluate   score every estimator and baseline on EVAL_DATA (default ../shared/data/broad-dev)"
 	@echo "make test       all tests (pytest; first checks firmware/generated/ is what the config renders);"
 	@echo "                on every core (TEST_JOBS: cores + 1 workers; 0: one process, N: N, auto: one per core)"
-	@echo "make test-fast  the quick subset: no slow, QEMU or socket tests"
+	@echo "make test-fast  the quick subset: no slow, QEMU or socket tests (FAST_JOBS: one worker per core)"
 	@echo "make test-profile  CPU seconds per test, subprocesses included: the most expensive"
 	@echo "                tests and files (PROFILE_ARGS=pytest arguments; default the quick subset)"
 	@echo "make twin-test  the K64F image on the board twin (python -m host twin)"
@@ -145,7 +145,10 @@ core: $(GEN_STAMP)
 # real time on an emulated robot or a link time-out, and the extra worker computes meanwhile.
 # Set-up the tests share is made once per run under a file lock (tests/conftest.py
 # once_per_run, the C core's and the images' builds).
-TEST_JOBS ?= $(shell echo $$(( $$(getconf _NPROCESSORS_ONLN 2>/dev/null || echo 1) + 1 )))
+CORES := $(shell getconf _NPROCESSORS_ONLN 2>/dev/null || echo 1)
+TEST_JOBS ?= $(shell echo $$(( $(CORES) + 1 )))
+# make test-fast: one worker per core (FAST_JOBS; the quick subset has no real-time waits)
+FAST_JOBS ?= $(CORES)
 PYTEST_JOBS := -n $(TEST_JOBS)
 # The suite starts several hundred Python processes (every CLI test, every xdist worker). With
 # PYTHONDONTWRITEBYTECODE set (some shells and containers set it), none of them may write the
@@ -173,8 +176,10 @@ sim-robot: $(STAMP) build/mps2/firmware-sim.elf
 
 # The quick subset (pytest markers in tests/conftest.py): no slow, QEMU or socket tests, and
 # --quick: property tests with a fifth of their examples (make test runs everything in full).
+# --dist loadfile: each test module runs in one worker, so a module's fixtures (designs, booted
+# boards) are made once, not once per worker: the quick subset is mostly such short tests.
 test-fast: check-generated
-	$(PYTEST) $(PYTEST_JOBS) -m "not slow and not qemu and not socket" --quick
+	$(PYTEST) -n $(FAST_JOBS) --dist loadfile -m "not slow and not qemu and not socket" --quick
 
 # CPU seconds per test, its subprocesses included (wall-clock --durations rank tests by how busy
 # a shared machine was): the most expensive tests and files of PROFILE_ARGS (default the quick
