@@ -113,6 +113,24 @@ def test_boot_reaches_the_main_loop_with_fpu_and_watchdog_handled(booted):
     assert b.boot_s < 2.0, f"first tick at {b.boot_s:.3f} s"
 
 
+def test_the_bindings_public_calls_run_the_image_the_same_way(monkeypatch):
+    """host/twin/machine.py reads registers and hooks blocks through the unicorn binding's
+    ctypes library; where its internals differ it falls back to the public calls. Forced onto
+    that path, a board boots to the same instruction count and state, through the same
+    exception entries and returns."""
+    from host.twin import machine
+
+    fast = new_board()
+    fast.boot()
+    monkeypatch.setattr(machine, "_raw", lambda uc: None)
+    b = new_board()
+    b.boot()
+    assert b.m._reg == b.m.uc.reg_read and fast.m._reg != fast.m.uc.reg_read
+    assert b.m.violations == [] and b.m.stats.exceptions > 0
+    assert (b.main_reached_s, b.ticks(), b.m.icount, b.m.stats.exceptions, b.m.now_s()) == \
+        (fast.main_reached_s, fast.ticks(), fast.m.icount, fast.m.stats.exceptions, fast.m.now_s())
+
+
 def test_clock_ends_in_pee_at_120_mhz_with_the_documented_dividers(booted):
     b = booted
     # RM 25.4.1.1: FEI -> FBE -> PBE -> PEE, each step a legal transition

@@ -72,18 +72,25 @@ class McuReset(TwinFault):
         self.t_s, self.cause, self.why = t_s, cause, why
 
 
-def _reg_reader(uc):
-    """uc.reg_read for 32-bit core registers without the binding's per-call register-class
-    dispatch (a twin run reads PC and PRIMASK some 100,000 times a simulated second); the
-    binding's own call where its internals are not the ones this was written against."""
+def _raw(uc):
+    """(the binding's ctypes library, the engine handle), or None where the binding's internals
+    are not the ones the fast paths below were written against (they then use its public calls)."""
     try:
         from unicorn.unicorn_py3.unicorn import uclib
-        handle = uc._uch
+        return uclib, uc._uch
     except (ImportError, AttributeError):
+        return None
+
+
+def _reg_reader(uc):
+    """uc.reg_read for 32-bit core registers without the binding's per-call register-class
+    dispatch (a twin run reads PC and PRIMASK some 100,000 times a simulated second)."""
+    raw = _raw(uc)
+    if raw is None:
         return uc.reg_read
+    fn, handle = raw[0].uc_reg_read, raw[1]
     buf = ctypes.c_uint32()
     ref = ctypes.byref(buf)
-    fn = uclib.uc_reg_read
 
     def read(reg_id: int) -> int:
         if fn(handle, reg_id, ref) != 0:
@@ -94,28 +101,26 @@ def _reg_reader(uc):
 
 def _batch_access(uc, regs):
     """(read() -> list, write(values)) of these 32-bit registers in one call each, the buffers
-    made once (exception entry and return move 24 registers); the binding's batch calls where
-    its internals are not the ones this was written against."""
-    try:
-        from unicorn.unicorn_py3.unicorn import uclib
-        handle = uc._uch
-    except (ImportError, AttributeError):
+    made once (exception entry and return move 24 registers)."""
+    raw = _raw(uc)
+    if raw is None:
         return (lambda: list(uc.reg_read_batch(regs)),
                 lambda values: uc.reg_write_batch(list(zip(regs, values))))
+    lib, handle = raw
     n = len(regs)
     ids = (ctypes.c_int * n)(*regs)
     vals = (ctypes.c_uint32 * n)()
     ptrs = (ctypes.c_void_p * n)(*[ctypes.addressof(vals) + 4 * i for i in range(n)])
 
     def read() -> list:
-        status = uclib.uc_reg_read_batch(handle, ids, ptrs, n)
+        status = lib.uc_reg_read_batch(handle, ids, ptrs, n)
         if status != 0:
             raise UcError(status)
         return list(vals)
 
     def write(values) -> None:
         vals[:] = [v & 0xFFFFFFFF for v in values]
-        status = uclib.uc_reg_write_batch(handle, ids, ptrs, n)
+        status = lib.uc_reg_write_batch(handle, ids, ptrs, n)
         if status != 0:
             raise UcError(status)
     return read, write
@@ -125,13 +130,17 @@ def _add_block_hook(uc, on_block) -> None:
     """UC_HOOK_BLOCK calling on_block(address, size) straight from the C callback: the
     binding's two Python wrapper frames per block were a fifth of a twin run. An exception in
     the hook stops the emulation and is raised by emu_start, as the binding's own hooks do."""
+    raw = _raw(uc)
     try:
-        from unicorn.unicorn_py3.unicorn import HOOK_CODE_CFUNC, uclib
+        from unicorn.unicorn_py3.unicorn import HOOK_CODE_CFUNC
         from unicorn.unicorn_py3.arch.types import uc_hook_h
-        handle, callbacks = uc._uch, uc._callbacks
+        callbacks = uc._callbacks
     except (ImportError, AttributeError):
+        raw = None
+    if raw is None:
         uc.hook_add(UC_HOOK_BLOCK, lambda _uc, address, size, _data: on_block(address, size))
         return
+    lib, handle = raw
 
     def cb(_handle, address, size, _key):
         try:
@@ -143,8 +152,8 @@ def _add_block_hook(uc, on_block) -> None:
 
     fptr = HOOK_CODE_CFUNC(cb)
     h = uc_hook_h()
-    status = uclib.uc_hook_add(handle, ctypes.byref(h), UC_HOOK_BLOCK, fptr, ctypes.c_void_p(0),
-                               ctypes.c_uint64(1), ctypes.c_uint64(0))
+    status = lib.uc_hook_add(handle, ctypes.byref(h), UC_HOOK_BLOCK, fptr, ctypes.c_void_p(0),
+                             ctypes.c_uint64(1), ctypes.c_uint64(0))
     if status != 0:
         raise UcError(status)
     callbacks[h.value] = fptr                       # the binding keeps hooks alive this way
