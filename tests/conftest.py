@@ -196,7 +196,19 @@ def _quick_hypothesis(item) -> None:
     fn._hypothesis_internal_use_settings = settings(s, max_examples=n)
 
 
+#: the longest tests (make test-profile: the wheel in a fresh venv, the fuzz smoke, the shared
+#: report run that other tests wait for), run first: started late, one of them would leave the
+#: other workers idle at the end of a parallel run
+RUN_FIRST = (
+    "tests/test_packaging.py::test_installed_wheel_simulates_replays_and_designs",
+    "tests/test_report.py::test_report_writes_figures_metrics_and_markdown",
+    "tests/test_fuzz_harness.py::test_make_fuzz_reaches_the_validation_branches_and_reports_coverage",
+)
+
+
 def pytest_collection_modifyitems(config, items):
+    first = {nodeid: k for k, nodeid in enumerate(RUN_FIRST)}
+    items.sort(key=lambda item: first.get(item.nodeid, len(first)))     # stable: the rest as collected
     quick = config.getoption("--quick")
     for item in items:
         if quick:

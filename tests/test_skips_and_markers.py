@@ -209,7 +209,7 @@ def test_fast_subset_leaves_out_slow_qemu_and_socket_modules(request):
     bases = {i.partition("[")[0] for i in every}
     import conftest
 
-    for name in list(conftest.TEST_MARKS) + sorted(conftest.KEEP_FAST):
+    for name in list(conftest.TEST_MARKS) + sorted(conftest.KEEP_FAST) + list(conftest.RUN_FIRST):
         assert name in every or name in bases, name
     for name in conftest._TWIN_QUICK:
         assert f"tests/test_twin.py::{name}" in bases, name
