@@ -107,9 +107,13 @@ static inline float fw_nan(void)
     return v.f;
 }
 
-/* fw_fabsf, inline: the sign bit cleared. */
+/* fw_fabsf, inline: the sign bit cleared (one instruction with GCC's builtin, vabs.f32 on the
+ * M4F: the same bits, NaN included). */
 static inline float fw_fabsf_inline(float x)
 {
+#if defined(__GNUC__)
+    return __builtin_fabsf(x);
+#else
     union {
         float f;
         uint32_t u;
@@ -117,6 +121,7 @@ static inline float fw_fabsf_inline(float x)
     v.f = x;
     v.u &= 0x7fffffffu;
     return v.f;
+#endif
 }
 
 /* r = x - k pi/2 with k = nearest integer to x 2/pi; |r| <= 0.796 for |x| <= 1e5.

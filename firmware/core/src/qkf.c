@@ -146,16 +146,6 @@ static inline float sqrt_inline(float x)
 #endif
 }
 
-/* |x|, the sign bit cleared (fw_fabsf_inline's bits) in one instruction with GCC. */
-static inline float fabs_inline(float x)
-{
-#if defined(__GNUC__)
-    return __builtin_fabsf(x);
-#else
-    return fw_fabsf_inline(x);
-#endif
-}
-
 static inline void rot_vec(const float R[9], const float v[3], float o[3])
 {
     o[0] = R[0] * v[0] + R[1] * v[1] + R[2] * v[2];
@@ -422,8 +412,8 @@ static void clip_check(qkf_t *f, const float gyro_rad_s[3])
 {
     const qkf_params_t *p = &f->prm;
     const float lim = p->gyro_clip_rad_s, beyond = p->gyro_beyond_rad_s;
-    const float m0 = fabs_inline(gyro_rad_s[0]), m1 = fabs_inline(gyro_rad_s[1]);
-    const float m2 = fabs_inline(gyro_rad_s[2]);
+    const float m0 = fw_fabsf_inline(gyro_rad_s[0]), m1 = fw_fabsf_inline(gyro_rad_s[1]);
+    const float m2 = fw_fabsf_inline(gyro_rad_s[2]);
     f->gyro_clipped = 0u;
     if ((m0 < lim && m1 < lim && m2 < lim) || !(lim > 0.0f) || f->clip_off) {
         return;
@@ -502,7 +492,7 @@ static inline void bias_add(qkf_t *f, const float R[9], const float bn[3])
     int i;
     for (i = 0; i < 3; i++) {
         b = f->bias[i] + (R[i] * bn[0] + R[3 + i] * bn[1] + R[6 + i] * bn[2]);
-        if (fabs_inline(b) > bmax) {
+        if (fw_fabsf_inline(b) > bmax) {
             b = (b > 0.0f) ? bmax : -bmax;
         }
         f->bias[i] = b;
@@ -634,7 +624,7 @@ static inline void rate_noise(const qkf_params_t *p, const float R[9], const flo
     if (wh2 < 0.0f) {
         wh2 = 0.0f;
     }
-    *qa_z = p->q_angle * (1.0f + p->rate_gain * fabs_inline(wz));
+    *qa_z = p->q_angle * (1.0f + p->rate_gain * fw_fabsf_inline(wz));
     *qa_h = p->q_angle * (1.0f + p->rate_gain * sqrt_inline(wh2));
 }
 
