@@ -20,7 +20,8 @@ SCRIPT = ROOT / ".ci" / "wheel-smoke"
 @pytest.mark.slow
 def test_installed_wheel_simulates_replays_and_designs():
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    r = subprocess.run(["bash", str(SCRIPT), sys.executable], cwd=ROOT, env=env,
+    # --quick: the report without its sweep section (.ci/run runs the whole command)
+    r = subprocess.run(["bash", str(SCRIPT), "--quick", sys.executable], cwd=ROOT, env=env,
                        capture_output=True, text=True, timeout=1800)
     out = r.stdout + r.stderr
     if r.returncode == 75:
@@ -29,7 +30,7 @@ def test_installed_wheel_simulates_replays_and_designs():
     assert "wheel-smoke: ok:" in out
     # issue 23: the working-folder sequence ran, the installed files were left alone, and the
     # robot in a box ran from the install (the wheel carries its image) wherever it can be built
-    assert "in a working folder: init, codegen, simulate, report" in out, out[-2000:]
+    assert "in a working folder: init, codegen, simulate, report --sweep none," in out, out[-2000:]
     assert "site-packages unchanged" in out
     import shutil
     if shutil.which("arm-none-eabi-gcc") and shutil.which("qemu-system-arm"):
