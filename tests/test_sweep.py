@@ -353,3 +353,27 @@ def test_keep_heap_spares_a_runs_page_faults():
         out[mode] = (kept, float(faults))
     assert out["trim"][0] == "True" and out["trim"][1] > 100, out     # the control faults
     assert out["keep"][0] == "True" and out["keep"][1] < 20, out
+
+
+def test_setting_text_is_a_fresh_parse_with_the_values_set_and_leaves_the_base_alone():
+    """setting_text edits one shared tomlkit document and puts the replaced items back: each
+    text equals setting the values on a fresh parse, whatever was asked before it."""
+    import tomlkit
+
+    base = (ROOT / "codegen" / "robot.toml").read_text()
+    cases = [(["lqr.q_diag[1]", "yaw_kf.q"], [7.5, 0.25]), (["yaw_kf.q"], [0.5]),
+             (["lqr.q_diag[1]"], [2.0]), ([], [])]
+    for keys, values in cases * 2:
+        fresh = tomlkit.parse(base)
+        for k, v in zip(keys, values):
+            parts, idx = sweep._split_key(k)
+            t = fresh
+            for p in parts[:-1]:
+                t = t[p]
+            if idx is None:
+                t[parts[-1]] = v
+            else:
+                t[parts[-1]][idx] = v
+        sweep._setting_text.cache_clear()           # not the memo: the shared document
+        assert sweep.setting_text(base, keys, values) == tomlkit.dumps(fresh), keys
+    assert tomlkit.dumps(sweep._base_doc(base)) == base

@@ -172,23 +172,43 @@ def setting_text(base_text: str, keys: list[str], values: list) -> str:
 
 @functools.lru_cache(maxsize=256)
 def _setting_text(base_text: str, keys: tuple, values_json: str) -> str:
-    # cached: tomlkit takes ~50 ms to parse the config, and a sweep's validation, its workers
-    # and the report ask for the same setting's text again and again
+    # cached: a sweep's validation, its workers and the report ask for the same setting's text
+    # again and again
     import tomlkit
 
     values = json.loads(values_json)
-    doc = tomlkit.parse(base_text)
-    for dotted, v in zip(keys, values):
-        parts, idx = _split_key(dotted)
-        t = doc
-        for p in parts[:-1]:
-            t = t[p]
-        if idx is None:
-            t[parts[-1]] = v
-        else:
-            arr = t[parts[-1]]
-            arr[idx] = v
-    return tomlkit.dumps(doc)
+    doc = _base_doc(base_text)
+    saved = []                          # (container, key or index, the item it held)
+    try:
+        for dotted, v in zip(keys, values):
+            parts, idx = _split_key(dotted)
+            t = doc
+            for p in parts[:-1]:
+                t = t[p]
+            where, at = (t, parts[-1]) if idx is None else (t[parts[-1]], idx)
+            saved.append((where, at, where[at]))
+            where[at] = v
+        return tomlkit.dumps(doc)
+    finally:
+        # the shared document back as it was; should tomlkit not restore it to the very text,
+        # the next setting parses afresh
+        for where, at, item in reversed(saved):
+            where[at] = item
+        if saved and tomlkit.dumps(doc) != base_text:
+            _base_doc.cache_clear()
+
+
+@functools.lru_cache(maxsize=4)
+def _base_doc(base_text: str):
+    """The config text parsed with tomlkit (about 80 ms: a report builds some 60 sweeps of the
+    same text), shared by _setting_text, which sets a setting's values, renders the text and
+    puts the items it replaced back."""
+    import tomlkit
+
+    try:
+        return tomlkit.parse(base_text)
+    except Exception as exc:            # tomlkit's errors have no common base class
+        raise UserError(f"config: not valid TOML ({str(exc).splitlines()[0]})") from None
 
 
 @dataclass
@@ -223,8 +243,7 @@ def _check_seeds(seeds: Sequence[int]) -> list[int]:
 
 def build(spec: SweepSpec) -> Sweep:
     """The sweep of spec, every setting validated (UserError, one line)."""
-    import tomlkit
-
+    from codegen.tomlcompat import tomllib
     from host.sim import config
     from host.sim import runner
 
@@ -238,8 +257,8 @@ def build(spec: SweepSpec) -> Sweep:
     except OSError as exc:
         raise UserError(f"cannot read config {path}: {exc.strerror}") from None
     try:
-        doc = tomlkit.parse(text)
-    except Exception as exc:
+        doc = tomllib.loads(text)       # the values only (setting_text keeps the layout)
+    except (tomllib.TOMLDecodeError, ValueError, RecursionError) as exc:
         raise UserError(f"config {path.name}: not valid TOML ({str(exc).splitlines()[0]})") from None
     seed_list = _check_seeds(spec.seeds)
     runner.check_choice(scenario, config.scenario_names(config.load(path)), "scenario")
