@@ -241,7 +241,7 @@ def test_both_encoders_count_a_known_wheel_turn_in_both_directions():
         run_ticks(b, 5, enc=target)
         assert b.fa.enc() == target
     assert b.ports[1].pull_up(18) and b.ports[1].pull_up(19)
-    assert b.global_i32 if True else None
+    assert b.global_i32("g_enc_errors") == 0 and b.m.violations == []
 
 
 
