@@ -4,7 +4,8 @@ twin (host/twin/inject.py, `python -m host twin --inject KIND@SECONDS`).
 Host-core part: each check of health.c on the cffi core, at its threshold and one step past it
 (thresholds from codegen/health.py, i.e. the config and datasheet figures, not from the C
 header), latching only while running. Twin part (marked twin, slow): the unchanged K64F image,
-l-curves, LQR, ekf feedback, each implemented kind injected at 4 s: detected within 0.5 s
+l-curves, LQR, ekf feedback, each implemented kind injected at 2 s (the latching kinds into one
+run forked at the injection, tests/twin_fanout.py): detected within 0.5 s
 (encoder kinds within 1.0 s), both wheel commands zero within 0.1 s of detection and staying
 zero to the end of the run, the true position at most 0.3 m from the reference after the
 injection."""
@@ -359,22 +360,42 @@ def image():
 LATCHING_KINDS = SENSOR_KINDS + ("driver-fault", "driver-reset")
 
 
+def _fanned_out_seconds() -> float:
+    """Enough run after the injection for the longest detection bound and 0.3 s standing still
+    (the run's length draws its sensor noise: the same for every run compared)."""
+    from host.twin.inject import REGISTRY
+
+    return T_INJECT + max(REGISTRY[k].detect_within_s for k in LATCHING_KINDS) + 0.5
+
+
+@pytest.fixture(scope="module")
+def latching_runs(image, tmp_path_factory):
+    """{kind: twin_fanout.Run}: every latching kind injected at T_INJECT into the same run, booted
+    and driven to the injection once (tests/twin_fanout.py), made once per test run."""
+    from conftest import once_per_run
+    from host.tools.twin import TwinOptions
+    from twin_fanout import fan_out
+
+    def make(_folder):
+        return fan_out(TwinOptions(scenario="l-curves", controller="lqr", feedback="ekf",
+                                   elf=str(image), seconds=_fanned_out_seconds()),
+                       LATCHING_KINDS, T_INJECT)
+
+    return once_per_run(tmp_path_factory, "fault-injection-runs", make)[1]
+
+
 @pytest.mark.twin
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", LATCHING_KINDS)
-def test_injected_fault_is_detected_and_the_robot_stops(image, kind):
+def test_injected_fault_is_detected_and_the_robot_stops(latching_runs, kind):
     from host.core.enums import APP_RUNNING
-    from host.tools.twin import TwinOptions, closed_loop
     from host.twin.inject import REGISTRY
 
     bound = REGISTRY[kind].detect_within_s
-    # enough run after the injection for the detection bound and 0.3 s of standing still
-    secs = T_INJECT + bound + 0.5
-    m, res, app = closed_loop(TwinOptions(scenario="l-curves", controller="lqr", feedback="ekf",
-                                          elf=str(image), seconds=secs,
-                                          inject=[f"{kind}@{T_INJECT}"]))
-    k0 = int(round(T_INJECT / res.cfg.imu_dt_s))
-    rec = res.rec
+    run = latching_runs[kind]
+    m = run.metrics
+    k0 = int(round(T_INJECT / run.imu_dt_s))
+    rec = run.rec
     # a healthy run up to the injection, the wheels turning
     assert np.all(rec["faults"][:k0] == 0) and np.all(rec["state"][:k0] == APP_RUNNING)
     assert np.any(rec["wheel_rad_s"][k0 - 5:k0] != 0)
@@ -386,8 +407,31 @@ def test_injected_fault_is_detected_and_the_robot_stops(image, kind):
     assert j["stopped_s"] is not None and j["stopped_s"] - j["detected_s"] <= 0.1 + 1e-9, j
     assert j["max_excursion_m"] <= 0.3, j
     # and stays latched to the end: state FAULT, both commands zero
-    kd = int(round(j["detected_s"] / res.cfg.imu_dt_s))
+    kd = int(round(j["detected_s"] / run.imu_dt_s))
     assert np.all(rec["faults"][kd:] != 0) and np.all(rec["state"][kd:] == 3)
+
+
+@pytest.mark.twin
+@pytest.mark.slow
+def test_the_forked_runs_are_the_same_run_until_the_injection(latching_runs, image):
+    """tests/twin_fanout.py: every kind's run is the first kind's up to the injection, and the
+    first kind's whole run is what an unforked `twin --inject` run gives, bit for bit."""
+    from host.tools.twin import TwinOptions, closed_loop
+
+    first, *rest = LATCHING_KINDS
+    base = latching_runs[first]
+    k0 = int(round(T_INJECT / base.imu_dt_s))
+    for kind in rest:
+        other = latching_runs[kind].rec
+        assert len(other) == len(base.rec)
+        assert other[:k0].tobytes() == base.rec[:k0].tobytes(), kind
+        assert other[k0 + 5:].tobytes() != base.rec[k0 + 5:].tobytes(), kind   # its own fault
+    kind = rest[-1]                 # a child's run against a plain one
+    m, res, _ = closed_loop(TwinOptions(scenario="l-curves", controller="lqr", feedback="ekf",
+                                        elf=str(image), seconds=_fanned_out_seconds(),
+                                        inject=[f"{kind}@{T_INJECT}"]))
+    assert res.rec.tobytes() == latching_runs[kind].rec.tobytes()
+    assert m["injections"] == latching_runs[kind].metrics["injections"]
 
 
 @pytest.mark.twin

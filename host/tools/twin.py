@@ -98,9 +98,15 @@ def _run(args) -> int:
 def closed_loop(args: TwinOptions):
     """The closed-loop run of `twin` (not --serve): (metrics with "injections" when args.inject,
     the host.sim SimResult, the TwinApp)."""
+    cfg, app, injections = prepare_closed_loop(args)
+    return finish_closed_loop(args, cfg, app, injections)
+
+
+def prepare_closed_loop(args: TwinOptions):
+    """closed_loop's set-up, before the run: (SimConfig, booted TwinApp, parsed injections, their
+    Injector hooked into app.pre_tick). A hook put before it at app.pre_tick[0] sees each sample
+    index first (tests/twin_fanout.py forks the run there)."""
     from host.tools.simulate import check_run_args
-    from host.sim import metrics
-    from host.sim import runner
     from host.twin.app import TwinApp
     from host.twin import inject
     from host.core import params
@@ -120,6 +126,15 @@ def closed_loop(args: TwinOptions):
     app = TwinApp(ps, pose0=ref0, board=_board(args), config=args.config)
     if injections:
         inject.Injector(app, injections, dt_s=cfg.imu_dt_s)
+    return cfg, app, injections
+
+
+def finish_closed_loop(args: TwinOptions, cfg, app, injections):
+    """closed_loop's run and measurement, from prepare_closed_loop's set-up."""
+    from host.sim import metrics
+    from host.sim import runner
+    from host.twin import inject
+
     res = runner.simulate(cfg, args.scenario, args.controller, args.feedback, seed=args.seed, app=app,
                      duration_s=args.seconds)
     res.engine = "twin"
