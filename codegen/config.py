@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import pickle
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -246,6 +247,9 @@ def load_toml(path: str | Path) -> tuple[dict, bytes]:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError(str(p), "config is not UTF-8 text") from None
+    hit = _PARSED.get(raw)
+    if hit is not None:
+        return pickle.loads(hit), raw
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -256,7 +260,15 @@ def load_toml(path: str | Path) -> tuple[dict, bytes]:
         why = ("an integer with more than 4300 digits" if "integer string conversion" in str(exc)
                else str(exc))
         raise ConfigError(str(p), f"invalid TOML: {why}") from None
+    if len(_PARSED) >= 16:
+        _PARSED.pop(next(iter(_PARSED)))
+    _PARSED[raw] = pickle.dumps(data)
     return data, raw
+
+
+#: Parsed TOML by the file's bytes, pickled (a fresh copy per caller in 0.1 ms, the parse takes
+#: about 5 ms): a report or a sweep loads the same config some 400 times.
+_PARSED: dict[bytes, bytes] = {}
 
 
 # --------------------------------------------------------------------------------------------
