@@ -224,6 +224,16 @@ static inline float fw_clampf_inline(float x, float lo, float hi)
     return (y < lo) ? lo : y;
 }
 
+/* x within [-m, m] (m >= 0), tested on |x| first: one comparison when x is inside, as a bias or
+ * a correction that rarely reaches its limit is; NaN is returned as it is. */
+static inline float fw_clamp_absf_inline(float x, float m)
+{
+    if (fw_fabsf_inline(x) > m) {
+        return (x > 0.0f) ? m : -m;
+    }
+    return x;
+}
+
 /* fw_wrap_pi's out-of-range part (fw_math.c); fw_wrap_pi_inline is fw_wrap_pi with the in-range
  * test inline: the usual angle (an error, an innovation) is returned without a call. */
 float fw_wrap_pi_reduce(float x_rad);

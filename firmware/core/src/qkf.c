@@ -483,19 +483,14 @@ static void acc_innovation(qkf_t *f, const float R[9], const float accel_m_s2[3]
     }
 }
 
-/* b <- b + R^T bn, clamped to bias_max_rad_s per axis (the clamp tested on |b| first: it
- * rarely acts). */
+/* b <- b + R^T bn, clamped to bias_max_rad_s per axis (it rarely acts). */
 static inline void bias_add(qkf_t *f, const float R[9], const float bn[3])
 {
     const float bmax = f->prm.bias_max_rad_s;
-    float b;
     int i;
     for (i = 0; i < 3; i++) {
-        b = f->bias[i] + (R[i] * bn[0] + R[3 + i] * bn[1] + R[6 + i] * bn[2]);
-        if (fw_fabsf_inline(b) > bmax) {
-            b = (b > 0.0f) ? bmax : -bmax;
-        }
-        f->bias[i] = b;
+        const float b = f->bias[i] + (R[i] * bn[0] + R[3 + i] * bn[1] + R[6 + i] * bn[2]);
+        f->bias[i] = fw_clamp_absf_inline(b, bmax);
     }
 }
 
