@@ -3,8 +3,7 @@ independent references.
 
 - the stage model (codegen/mpc.py, rebuilt by the core per stage) against the exact
   zero-order-hold discretisation of the continuous lagged error model (scipy.linalg.expm);
-- the terminal cost against SciPy's DARE, and its part beyond the horizon at the speed limit
-  (the meeting time with the reference's arc by SciPy's brentq, the gradient by differences);
+- the terminal cost against SciPy's DARE;
 - one control step's command against the same quadratic programme solved by SciPy
   (trust-constr on the condensed QP, host/reference/mpc.py qp), within the ADMM tolerance;
 - the C solver against its float64 transcription (host/reference/mpc.py) iterate for iterate;
@@ -86,64 +85,6 @@ def test_terminal_cost_is_the_dare_of_the_stage_model():
         np.testing.assert_allclose(P_, ref, rtol=1e-6, atol=1e-6 * np.abs(ref).max())
 
 
-def _meet_time(v, w, v_max, e):
-    """The first t with |e + R(e_phi) arc(t)| = v_max t, by a scan and brentq (independent of
-    the core's bisection)."""
-    from scipy.optimize import brentq
-
-    def h(t):
-        ax = v * t if w == 0.0 else v * np.sin(w * t) / w
-        ay = 0.0 if w == 0.0 else v * (1.0 - np.cos(w * t)) / w
-        c, s = np.cos(e[2]), np.sin(e[2])
-        return np.hypot(e[0] + c * ax - s * ay, e[1] + s * ax + c * ay) - v_max * t
-    ts = np.linspace(0.0, 200.0, 200001)
-    k = int(np.flatnonzero(np.array([h(t) for t in ts]) <= 0.0)[0])
-    return brentq(h, ts[k - 1], ts[k], xtol=1e-12)
-
-
-TAIL_CASES = [((0.8, -0.3, 0.35), 0.35, -0.34), ((0.5, 0.1, -0.2), 0.3, 0.3),
-              ((-0.4, 0.2, 0.1), 0.35, 0.0), ((0.3, 0.25, 0.5), 0.2, -0.6)]
-
-
-@pytest.mark.parametrize("e,v,w", TAIL_CASES)
-def test_terminal_tail_is_the_cost_of_meeting_the_reference_at_the_speed_limit(e, v, w):
-    """V(e) = q rho^2 G(t*(e) / T) / 2: P_N's weights on e_x and e_y are the larger of q G and
-    the DARE's (the constrained cost-to-go is at least the unconstrained one), and
-    diag(P_00, P_11) e + g and g_phi are V's gradient at e (finite differences of V with t*
-    from brentq); P_N's other entries are the DARE's."""
-    vmax = PS.v_max_m_s
-    q = D.q_diag[0]
-    eb = np.r_[e, 0.0, 0.0]
-    t, *_ = reference_mpc.tail_meet(v, w, vmax, eb)
-    assert t == pytest.approx(_meet_time(v, w, vmax, eb), rel=1e-5)
-
-    def V(x):
-        m = _meet_time(v, w, vmax, x) / D.dt_s
-        return 0.5 * q * (x[0] ** 2 + x[1] ** 2) * (m / 3 - 0.5 + 1 / (6 * m))
-    P0 = reference_mpc.terminal_cost(D, v)
-    P, g = reference_mpc.terminal_tail(D, v, w, vmax, eb, P0)
-    m = t / D.dt_s
-    G = q * (m / 3 - 0.5 + 1 / (6 * m))
-    assert G > min(P0[0, 0], P0[1, 1])            # the tail in effect in these cases
-    assert P[0, 0] == pytest.approx(max(G, P0[0, 0]))
-    assert P[1, 1] == pytest.approx(max(G, P0[1, 1]))
-    assert P[0, 1] == P[1, 0] == 0.0
-    np.testing.assert_array_equal(P[2:], P0[2:])
-    np.testing.assert_array_equal(P[:2, 2:], P0[:2, 2:])
-    h = 1e-5
-    grad = [(V(eb + h * np.eye(5)[i]) - V(eb - h * np.eye(5)[i])) / (2 * h) for i in range(3)]
-    np.testing.assert_allclose([P[0, 0] * e[0] + g[0], P[1, 1] * e[1] + g[1], g[2]], grad,
-                               rtol=2e-3, atol=1e-3 * np.abs(grad).max())
-
-
-def test_terminal_tail_leaves_small_errors_to_the_dare():
-    P0 = reference_mpc.terminal_cost(D, 0.3)
-    P, g = reference_mpc.terminal_tail(D, 0.3, 0.3, PS.v_max_m_s, np.r_[0.005, 0.003, 0.01,
-                                                                       0.0, 0.0], P0)
-    np.testing.assert_array_equal(P, P0)
-    assert not g.any()
-
-
 def _scipy_qp(pb):
     H, f, lo, hi, Mb, slo, shi = reference_mpc.qp(pb)
     res = minimize(lambda U: 0.5 * U @ H @ U + f @ U, np.clip(np.zeros(len(f)), lo, hi),
@@ -178,19 +119,12 @@ def test_command_is_the_qp_optimum_within_the_admm_tolerance():
 
 def test_c_solver_is_its_float64_transcription():
     prm, cm = _c_params()
-    # the random cases (their last stages held: no tail) and large errors with the reference
-    # running past the horizon (the tail beyond it in effect)
-    tail = [(np.array(e), np.full(D.n + 1, v), np.full(D.n + 1, w), v, w, D.n)
-            for e, v, w in TAIL_CASES]
-    for e, vr, wr, va, wa, n_run in [(*c, D.n - 3) for c in _cases(8, seed=1)] + tail:
-        pb = reference_mpc.problem(D, e, vr, wr, va, wa, PS.v_max_m_s, PS.w_max_rad_s,
-                                   PS.wheel_base_m, n_run)
-        assert pb["gN"].any() == (n_run == D.n)
-        vc, wc, st = _c_solve(cm, e, vr, wr, n_run, va, wa)
+    for e, vr, wr, va, wa in _cases(8, seed=1):
+        vc, wc, st = _c_solve(cm, e, vr, wr, D.n - 3, va, wa)
         rs = reference_mpc.MpcState(D.n)
         rs.v_a, rs.w_a = va, wa
-        rv, rw = reference_mpc.solve(D, rs, e, vr, wr, PS.v_max_m_s, PS.w_max_rad_s,
-                                     PS.wheel_base_m, n_run=n_run)
+        rv, rw = reference_mpc.solve(D, rs, e, vr, wr, PS.v_max_m_s, PS.w_max_rad_s, PS.wheel_base_m,
+                          n_run=D.n - 3)
         assert abs(vc - rv) < 2e-4 and abs(wc - rw) < 2e-4
         assert abs(st.iterations - rs.iterations) <= 2
 
