@@ -3,7 +3,8 @@ independent references.
 
 - the stage model (codegen/mpc.py, rebuilt by the core per stage) against the exact
   zero-order-hold discretisation of the continuous lagged error model (scipy.linalg.expm);
-- the terminal cost against SciPy's DARE;
+- the terminal cost against SciPy's DARE, and its part beyond the horizon at the speed limit
+  (the meeting time with the reference's arc by SciPy's brentq, the gradient by differences);
 - one control step's command against the same quadratic programme solved by SciPy
   (trust-constr on the condensed QP, host/reference/mpc.py qp), within the ADMM tolerance;
 - the C solver against its float64 transcription (host/reference/mpc.py) iterate for iterate;
@@ -11,6 +12,8 @@ independent references.
   zero command for the stages after the trajectory's end;
 - the closed loop: undisturbed and pushed fast trajectories no worse than LQR.
 """
+import dataclasses
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -85,6 +88,64 @@ def test_terminal_cost_is_the_dare_of_the_stage_model():
         np.testing.assert_allclose(P_, ref, rtol=1e-6, atol=1e-6 * np.abs(ref).max())
 
 
+def _meet_time(v, w, v_max, e):
+    """The first t with |e + R(e_phi) arc(t)| = v_max t, by a scan and brentq (independent of
+    the core's bisection)."""
+    from scipy.optimize import brentq
+
+    def h(t):
+        ax = v * t if w == 0.0 else v * np.sin(w * t) / w
+        ay = 0.0 if w == 0.0 else v * (1.0 - np.cos(w * t)) / w
+        c, s = np.cos(e[2]), np.sin(e[2])
+        return np.hypot(e[0] + c * ax - s * ay, e[1] + s * ax + c * ay) - v_max * t
+    ts = np.linspace(0.0, 200.0, 200001)
+    k = int(np.flatnonzero(np.array([h(t) for t in ts]) <= 0.0)[0])
+    return brentq(h, ts[k - 1], ts[k], xtol=1e-12)
+
+
+TAIL_CASES = [((0.8, -0.3, 0.35), 0.35, -0.34), ((0.5, 0.1, -0.2), 0.3, 0.3),
+              ((-0.4, 0.2, 0.1), 0.35, 0.0), ((0.3, 0.25, 0.5), 0.2, -0.6)]
+
+
+@pytest.mark.parametrize("e,v,w", TAIL_CASES)
+def test_terminal_tail_is_the_cost_of_meeting_the_reference_at_the_speed_limit(e, v, w):
+    """V(e) = q rho^2 G(t*(e) / T) / 2: P_N's weights on e_x and e_y are the larger of q G and
+    the DARE's (the constrained cost-to-go is at least the unconstrained one), and
+    diag(P_00, P_11) e + g and g_phi are V's gradient at e (finite differences of V with t*
+    from brentq); P_N's other entries are the DARE's."""
+    vmax = PS.v_max_m_s
+    q = D.q_diag[0]
+    eb = np.r_[e, 0.0, 0.0]
+    t, *_ = reference_mpc.tail_meet(v, w, vmax, eb)
+    assert t == pytest.approx(_meet_time(v, w, vmax, eb), rel=1e-5)
+
+    def V(x):
+        m = _meet_time(v, w, vmax, x) / D.dt_s
+        return 0.5 * q * (x[0] ** 2 + x[1] ** 2) * (m / 3 - 0.5 + 1 / (6 * m))
+    P0 = reference_mpc.terminal_cost(D, v)
+    P, g = reference_mpc.terminal_tail(D, v, w, vmax, eb, P0)
+    m = t / D.dt_s
+    G = q * (m / 3 - 0.5 + 1 / (6 * m))
+    assert G > min(P0[0, 0], P0[1, 1])            # the tail in effect in these cases
+    assert P[0, 0] == pytest.approx(max(G, P0[0, 0]))
+    assert P[1, 1] == pytest.approx(max(G, P0[1, 1]))
+    assert P[0, 1] == P[1, 0] == 0.0
+    np.testing.assert_array_equal(P[2:], P0[2:])
+    np.testing.assert_array_equal(P[:2, 2:], P0[:2, 2:])
+    h = 1e-5
+    grad = [(V(eb + h * np.eye(5)[i]) - V(eb - h * np.eye(5)[i])) / (2 * h) for i in range(3)]
+    np.testing.assert_allclose([P[0, 0] * e[0] + g[0], P[1, 1] * e[1] + g[1], g[2]], grad,
+                               rtol=2e-3, atol=1e-3 * np.abs(grad).max())
+
+
+def test_terminal_tail_leaves_small_errors_to_the_dare():
+    P0 = reference_mpc.terminal_cost(D, 0.3)
+    P, g = reference_mpc.terminal_tail(D, 0.3, 0.3, PS.v_max_m_s, np.r_[0.005, 0.003, 0.01,
+                                                                       0.0, 0.0], P0)
+    np.testing.assert_array_equal(P, P0)
+    assert not g.any()
+
+
 def _scipy_qp(pb):
     H, f, lo, hi, Mb, slo, shi = reference_mpc.qp(pb)
     res = minimize(lambda U: 0.5 * U @ H @ U + f @ U, np.clip(np.zeros(len(f)), lo, hi),
@@ -112,21 +173,77 @@ def test_command_is_the_qp_optimum_within_the_admm_tolerance():
         # the core's command is its split z_0: inside the box by construction
         assert abs(vc) <= PS.v_max_m_s + 1e-6 and abs(wc) <= PS.w_max_rad_s + 1e-6
         worst = max(worst, abs(vc - (vr[0] + U[0])), abs(wc - (wr[0] + U[1])))
+    for case in list(_tail_cases())[:2]:
+        # the tail's cases (the second solve, warm started: the tail in effect): the float64
+        # transcription, run to 1e-7 (the C solver is checked against it below; in float32
+        # these large-error problems stall above 1e-6), against SciPy on its QP
+        e, vr, wr, va, wa, n_run = case
+        conv = dataclasses.replace(D, max_iter=20000, tol=1e-7)
+        pb, rs = _warm_problem(conv, case)
+        assert pb["gN"].any()
+        U = _scipy_qp(pb)
+        rv, rw = reference_mpc.solve(conv, rs, e, vr, wr, PS.v_max_m_s, PS.w_max_rad_s,
+                                     PS.wheel_base_m, n_run=n_run)
+        assert rs.converged
+        worst = max(worst, abs(rv - (vr[0] + U[0])), abs(rw - (wr[0] + U[1])))
     # ADMM stops at residual 1e-6; the distance to the optimum is a multiple of that (x 100 for
     # the conditioning of these QPs: Q 100, R down to 0.01; at 1e-5 it was 9.5e-4)
     assert worst < 5e-4, worst
 
 
+def _tail_cases():
+    """Large errors with the reference running past the horizon: (e, v_ref, w_ref, v_a, w_a,
+    n_run). A cold solve saturates the speed to the horizon's end; the solve after it, warm
+    started from it, has the tail beyond the horizon in effect."""
+    for e, v, w in TAIL_CASES:
+        yield np.array(e), np.full(D.n + 1, v), np.full(D.n + 1, w), v, w, D.n
+
+
+def _warm_problem(d, case):
+    """The reference's first solve of the case and the problem of the one after it (the
+    stages along the shifted warm start); returns (pb, state after the first solve)."""
+    e, vr, wr, va, wa, n_run = case
+    rs = reference_mpc.MpcState(d.n)
+    rs.v_a, rs.w_a = va, wa
+    reference_mpc.solve(d, rs, e, vr, wr, PS.v_max_m_s, PS.w_max_rad_s, PS.wheel_base_m,
+                        n_run=n_run)
+    zs = np.r_[rs.z[1:], rs.z[-1:]]
+    pb = reference_mpc.problem(d, e, vr, wr, va, wa, PS.v_max_m_s, PS.w_max_rad_s,
+                               PS.wheel_base_m, n_run, z=zs)
+    return pb, rs
+
+
+def test_the_tail_holds_only_when_the_warm_start_ends_at_the_speed_limit():
+    held = 0
+    for case in _tail_cases():
+        e, vr, wr, va, wa, n_run = case
+        args = (D, e, vr, wr, va, wa, PS.v_max_m_s, PS.w_max_rad_s, PS.wheel_base_m)
+        pb, rs = _warm_problem(D, case)
+        z = np.r_[rs.z[1:], rs.z[-1:]]
+        at = reference_mpc.at_speed_limit(z[-1, 0], pb["lo"][-1, 0], pb["hi"][-1, 0])
+        assert at or not pb["gN"].any()
+        held += bool(pb["gN"].any())
+        assert not reference_mpc.problem(*args, n_run)["gN"].any()          # cold: z = 0
+        assert not reference_mpc.problem(*args, n_run, z=0.5 * z)["gN"].any()
+        assert not reference_mpc.problem(*args, n_run - 1, z=z)["gN"].any()  # the end inside
+    assert held >= 1            # (the first case: 0.8 m behind at 0.35 m/s)
+
+
 def test_c_solver_is_its_float64_transcription():
     prm, cm = _c_params()
-    for e, vr, wr, va, wa in _cases(8, seed=1):
-        vc, wc, st = _c_solve(cm, e, vr, wr, D.n - 3, va, wa)
+    # the random cases (their last stages held, a cold start: no tail), and the tail's cases
+    # solved twice (the second warm started from the first, the tail in effect)
+    cases = [(*c, D.n - 3, 1) for c in _cases(8, seed=1)] + [(*c, 2) for c in _tail_cases()]
+    for e, vr, wr, va, wa, n_run, times in cases:
+        st = ffi.new("mpc_state_t *")
         rs = reference_mpc.MpcState(D.n)
-        rs.v_a, rs.w_a = va, wa
-        rv, rw = reference_mpc.solve(D, rs, e, vr, wr, PS.v_max_m_s, PS.w_max_rad_s, PS.wheel_base_m,
-                          n_run=D.n - 3)
-        assert abs(vc - rv) < 2e-4 and abs(wc - rw) < 2e-4
-        assert abs(st.iterations - rs.iterations) <= 2
+        for _ in range(times):
+            vc, wc, st = _c_solve(cm, e, vr, wr, n_run, va, wa, st=st)
+            rs.v_a, rs.w_a = va, wa
+            rv, rw = reference_mpc.solve(D, rs, e, vr, wr, PS.v_max_m_s, PS.w_max_rad_s,
+                                         PS.wheel_base_m, n_run=n_run)
+            assert abs(vc - rv) < 2e-4 and abs(wc - rw) < 2e-4
+            assert abs(st.iterations - rs.iterations) <= 2
 
 
 def test_stages_after_the_end_hold_a_zero_command_and_rims_stay_in_their_limit():

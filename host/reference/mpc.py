@@ -37,6 +37,63 @@ def terminal_cost(d, v: float) -> np.ndarray:
     return d.term_P[i] + f * (d.term_P[i + 1] - d.term_P[i])
 
 
+TAIL_MIN_GAP_M_S = 0.01      # mpc.h MPC_TAIL_MIN_GAP_M_S
+TAIL_BISECTIONS = 20         # mpc.h MPC_TAIL_BISECTIONS
+TAIL_AT_LIMIT_M_S = 1e-3     # mpc.h MPC_TAIL_AT_LIMIT_M_S
+
+
+def tail_meet(v_n, w_n, v_max, e):
+    """mpc.c tail_meet: (t*, a(t*), dh/dt, dh/de_phi) where the reference, going on along the
+    arc of (v_n, w_n) from the error e, first is v_max t* away."""
+    sp, cp = np.sin(e[2]), np.cos(e[2])
+    hi = np.hypot(e[0], e[1]) / max(v_max - v_n, TAIL_MIN_GAP_M_S)
+    lo = 0.0
+    for i in range(TAIL_BISECTIONS + 1):
+        t = 0.5 * (lo + hi) if i < TAIL_BISECTIONS else hi
+        sw, cw = np.sin(w_n * t), np.cos(w_n * t)
+        if abs(w_n * t) > 1e-4:
+            ax, ay = v_n * sw / w_n, v_n * (1.0 - cw) / w_n
+        else:
+            ax, ay = v_n * t, 0.5 * v_n * w_n * t * t
+        pa = np.array([e[0] + cp * ax - sp * ay, e[1] + sp * ax + cp * ay])
+        if pa @ pa > v_max * v_max * t * t:
+            lo = t
+        else:
+            hi = t
+    dh_t = 2.0 * (pa[0] * v_n * (cp * cw - sp * sw) + pa[1] * v_n * (sp * cw + cp * sw)) \
+        - 2.0 * v_max * v_max * t
+    dh_phi = 2.0 * (pa[0] * (-sp * ax - cp * ay) + pa[1] * (cp * ax - sp * ay))
+    return t, pa, dh_t, dh_phi
+
+
+def at_speed_limit(z_v, lo_v, hi_v) -> bool:
+    """mpc.c mpc_solve: the warm start's last speed command at a limit of the box (within
+    MPC_TAIL_AT_LIMIT_M_S)."""
+    return bool(z_v >= hi_v - TAIL_AT_LIMIT_M_S or z_v <= lo_v + TAIL_AT_LIMIT_M_S)
+
+
+def terminal_tail(d, v_n, w_n, v_max, e_b, P):
+    """mpc.c terminal_tail: (P_N, g) with the cost beyond the horizon at the speed limit, from
+    the predicted terminal error e_b (P: the DARE's P_N; g: the linear term on e)."""
+    P = P.copy()
+    g = np.zeros(3)
+    q, rho2 = d.q_diag[0], e_b[0] ** 2 + e_b[1] ** 2
+    if not (v_max > 0.0 and rho2 > 0.0 and q > 0.0):
+        return P, g
+    t, pa, dh_t, dh_phi = tail_meet(v_n, w_n, v_max, e_b)
+    m = t / d.dt_s
+    pt = q * (m / 3.0 - 0.5 + 1.0 / (6.0 * m)) if m >= 1.0 else 0.0
+    if not (pt > P[0, 0] or pt > P[1, 1]) or not dh_t < 0.0:
+        return P, g
+    c = -0.5 * q * rho2 * (1.0 / 3.0 - 1.0 / (6.0 * m * m)) / (dh_t * d.dt_s)
+    p00, p11 = max(pt, P[0, 0]), max(pt, P[1, 1])
+    g[:] = [c * 2.0 * pa[0] + (pt - p00) * e_b[0], c * 2.0 * pa[1] + (pt - p11) * e_b[1],
+            c * dh_phi]
+    P[0, 0], P[1, 1] = p00, p11
+    P[0, 1] = P[1, 0] = 0.0
+    return P, g
+
+
 def stage_lin(v, w, v1, w1, dt_s, a, beta, eb, db):
     """(A, B, c) of one stage linearised at the predicted error eb and mean lag state db
     (firmware/core/src/mpc.c stage_model): the Jacobians of (2.12) there, F = I + M + M^2 / 2,
@@ -60,8 +117,10 @@ def stage_lin(v, w, v1, w1, dt_s, a, beta, eb, db):
 
 
 def problem(d, e, v_ref, w_ref, v_a, w_a, v_max, w_max, wheel_base, n_run=None, z=None):
-    """The stages' (A, B, c, Q), the bounds on u and on M u, x0, P_N, R and M; stages from
-    n_run on (None: none) hold a zero command. z: the warm start's commands (n x 2; None:
+    """The stages' (A, B, c, Q), the bounds on u and on M u, x0, P_N and its linear term gN
+    (terminal_tail, at the prediction's terminal state, when the warm start ends at the speed
+    limit), R and M; stages from n_run on (None:
+    none) hold a zero command. z: the warm start's commands (n x 2; None:
     zero), along whose prediction from x0 the stages are linearised (mpc.c build_stages)."""
     n = d.n
     n_run = n if n_run is None else n_run
@@ -87,9 +146,12 @@ def problem(d, e, v_ref, w_ref, v_a, w_a, v_max, w_max, wheel_base, n_run=None, 
         slo.append([-rim - rr, -rim - rl])
         shi.append([rim - rr, rim - rl])
     M = np.array([[1.0, half], [1.0, -half]])
+    PN, g = terminal_cost(d, v_ref[n]), np.zeros(3)
+    if n_run >= n and at_speed_limit(z[n - 1, 0], lo[n - 1][0], hi[n - 1][0]):
+        PN, g = terminal_tail(d, v_ref[n], w_ref[n], v_max, x, PN)
     x0 = np.array([e[0], e[1], e[2], v_a - v_ref[0], w_a - w_ref[0]], float)
     return dict(A=A, B=B, c=c, lo=np.array(lo), hi=np.array(hi), slo=np.array(slo),
-                shi=np.array(shi), x0=x0, PN=terminal_cost(d, v_ref[n]), Q=Q,
+                shi=np.array(shi), x0=x0, PN=PN, gN=np.r_[g, 0.0, 0.0], Q=Q,
                 R=np.diag(d.r_diag), M=M, n=n)
 
 
@@ -119,7 +181,7 @@ def solve(d, st: MpcState, e, v_ref, w_ref, v_max, w_max, wheel_base, max_iter=N
     it = 0
     while it < iters:
         it += 1
-        p = np.zeros(NX)
+        p = pb["gN"].copy()
         dd = [None] * n
         for k in reversed(range(n)):
             t = h[k] + p
@@ -147,7 +209,8 @@ def solve(d, st: MpcState, e, v_ref, w_ref, v_max, w_max, wheel_base, max_iter=N
 
 def qp(pb):
     """The MPC's problem in the inputs U = [u_0, ..., u_{n-1}] alone (x eliminated):
-    minimise 1/2 U' H U + f' U subject to lo <= U <= hi and slo <= (I x M) U <= shi.
+    minimise 1/2 U' H U + f' U (with the terminal cost's linear term gN' x_N) subject to
+    lo <= U <= hi and slo <= (I x M) U <= shi.
     Returns (H, f, lo, hi, Mbig, slo, shi)."""
     n = pb["n"]
     nx = NX
@@ -170,6 +233,8 @@ def qp(pb):
         off = Phi[k] @ x0 + g[k]
         H += 2 * Gam[k].T @ W @ Gam[k] * 0.5
         f += Gam[k].T @ W @ off
+        if k == n:
+            f += Gam[k].T @ pb["gN"]
     H += np.kron(np.eye(n), pb["R"])
     Mbig = np.kron(np.eye(n), pb["M"])
     return (0.5 * (H + H.T), f, pb["lo"].ravel(), pb["hi"].ravel(), Mbig, pb["slo"].ravel(),

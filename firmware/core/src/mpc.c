@@ -259,10 +259,12 @@ static void riccati_step(const mpc_params_t *prm, float half_l, mpc_stage_t *s, 
 }
 
 /* ADMM primal step, backward: the affine terms d_k of u_k = -K_k x_k - d_k for the splitting's
- * linear cost on u, r_k = rho (y_k - z_k) + rho M' (w_k - s_k); value p_k' x (p_N = 0). */
-static void admm_backward(const mpc_params_t *prm, mpc_state_t *st, uint32_t n, float half_l)
+ * linear cost on u, r_k = rho (y_k - z_k) + rho M' (w_k - s_k); value p_k' x (p_N = g of
+ * terminal_tail, zero in the lag states). */
+static void admm_backward(const mpc_params_t *prm, mpc_state_t *st, uint32_t n, float half_l,
+                          const float g[3])
 {
-    float p[NX] = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f}, t[NX];
+    float p[NX] = {g[0], g[1], g[2], 0.0f, 0.0f}, t[NX];
     uint32_t kk;
     for (kk = n; kk-- > 0u;) {
         mpc_stage_t *s = &st->st[kk];
@@ -352,13 +354,15 @@ static void warm_shift(mpc_state_t *st, uint32_t n)
 
 /* The stages' models along the warm start's prediction: from x0 the shifted commands z
  * through each stage's model in turn, each linearised where the previous one leads
- * (stage_model; the real-time iteration of a nonlinear MPC: one linearisation per step). */
+ * (stage_model; the real-time iteration of a nonlinear MPC: one linearisation per step).
+ * x: the predicted terminal state x_N. */
 static void build_stages(const mpc_params_t *prm, mpc_state_t *st, uint32_t n,
-                         const float x0[NX], const float *v_ref, const float *w_ref)
+                         const float x0[NX], const float *v_ref, const float *w_ref,
+                         float x[NX])
 {
-    float x[NX], xn[NX];
+    float xn[NX];
     uint32_t kk;
-    memcpy(x, x0, sizeof(x));
+    memcpy(x, x0, NX * sizeof(float));
     for (kk = 0u; kk < n; kk++) {
         mpc_stage_t *s = &st->st[kk];
         const float *u = st->z[kk];
@@ -370,6 +374,81 @@ static void build_stages(const mpc_params_t *prm, mpc_state_t *st, uint32_t n,
     }
 }
 
+/* The reference beyond the horizon goes on along the arc of (v_n, w_n); seen from the robot at
+ * the horizon's end (error e, mpc.h), it is at a(t) = e + R(e_phi) arc(t) after t. The earliest
+ * t* with |a(t*)| = v_max t* (bisection; |a(t)| <= |e| + v_n t bounds it by |e| / (v_max - v_n))
+ * is when a robot at the speed limit can meet it. Returns t* and writes a(t*) (pa) and the
+ * partial derivative of h = |a|^2 - v_max^2 t^2 in t* and e_phi (dh). */
+static float tail_meet(float v_n, float w_n, float v_max, const float e[NX], float pa[2],
+                       float dh[2])
+{
+    const float gap = v_max - v_n;
+    float sp, cp, sw = 0.0f, cw = 1.0f, lo = 0.0f, hi, t = 0.0f, ax = 0.0f, ay = 0.0f;
+    int i;
+    fw_sincosf_inline(e[2], &sp, &cp);
+    hi = fw_sqrtf(e[0] * e[0] + e[1] * e[1]) / ((gap > MPC_TAIL_MIN_GAP_M_S) ? gap
+                                                 : MPC_TAIL_MIN_GAP_M_S);
+    for (i = 0; i <= MPC_TAIL_BISECTIONS; i++) {
+        t = (i < MPC_TAIL_BISECTIONS) ? 0.5f * (lo + hi) : hi;
+        fw_sincosf_inline(w_n * t, &sw, &cw);
+        if (fw_fabsf_inline(w_n * t) > 1e-4f) {
+            ax = v_n * sw / w_n;
+            ay = v_n * (1.0f - cw) / w_n;
+        } else {
+            ax = v_n * t;
+            ay = 0.5f * v_n * w_n * t * t;
+        }
+        pa[0] = e[0] + cp * ax - sp * ay;
+        pa[1] = e[1] + sp * ax + cp * ay;
+        if (pa[0] * pa[0] + pa[1] * pa[1] > v_max * v_max * t * t) {
+            lo = t;
+        } else {
+            hi = t;
+        }
+    }
+    dh[0] = 2.0f * (pa[0] * v_n * (cp * cw - sp * sw) + pa[1] * v_n * (sp * cw + cp * sw))
+            - 2.0f * v_max * v_max * t;
+    dh[1] = 2.0f * (pa[0] * (-sp * ax - cp * ay) + pa[1] * (cp * ax - sp * ay));
+    return t;
+}
+
+/* The cost beyond the horizon at the speed limit (mpc.h): from the predicted terminal error
+ * e_b, the robot heads for where it meets the reference (tail_meet, m = t* / T stages), its
+ * distance rho falling about linearly to zero: sum_k q rho^2 (1 - k / m)^2 / 2 =
+ * V = q rho^2 G(m) / 2, G = m / 3 - 1 / 2 + 1 / (6 m). Where q G(m) exceeds the DARE's weight
+ * on e_x or e_y, P_N's weights on them are the larger of the two (the cost-to-go under the
+ * limits is at least the unconstrained one), their coupling dropped, and the linear term g
+ * makes diag(P_00, P_11) e_b + g and g_phi V's gradient at e_b (m's by the implicit function
+ * theorem on h = 0); P_N's other entries stay the DARE's. Else P_N is the DARE's, g = 0. */
+static void terminal_tail(const mpc_params_t *prm, float v_n, float w_n, float v_max,
+                          const float e_b[NX], float P[NX * NX], float g[3])
+{
+    const float q = prm->q[0], rho2 = e_b[0] * e_b[0] + e_b[1] * e_b[1];
+    float pa[2], dh[2], m, pt, c;
+    if (!(v_max > 0.0f) || !(rho2 > 0.0f) || !(q > 0.0f)) {
+        return;
+    }
+    m = tail_meet(v_n, w_n, v_max, e_b, pa, dh) / prm->dt_s;
+    pt = (m >= 1.0f) ? q * (m / 3.0f - 0.5f + 1.0f / (6.0f * m)) : 0.0f;
+    if (!(pt > P[0]) && !(pt > P[NX + 1])) {
+        return;
+    }
+    if (!(dh[0] < 0.0f)) {
+        return;                     /* no crossing found (h not falling): keep the DARE */
+    }
+    /* dV/de = q e G + q rho^2 G'(m) dm/de / 2, dm/de = -(dh/de) / (dh/dt) / T */
+    c = -0.5f * q * rho2 * (1.0f / 3.0f - 1.0f / (6.0f * m * m)) / (dh[0] * prm->dt_s);
+    {
+        const float p00 = (pt > P[0]) ? pt : P[0], p11 = (pt > P[NX + 1]) ? pt : P[NX + 1];
+        g[0] = c * 2.0f * pa[0] + (pt - p00) * e_b[0];
+        g[1] = c * 2.0f * pa[1] + (pt - p11) * e_b[1];
+        g[2] = c * dh[1];
+        P[0] = p00;
+        P[NX + 1] = p11;
+        P[1] = P[NX] = 0.0f;
+    }
+}
+
 void mpc_solve(const mpc_params_t *prm, mpc_state_t *st, const float e[3], const float *v_ref,
                const float *w_ref, uint32_t n_run, float v_max_m_s, float w_max_rad_s,
                float wheel_base_m, float *v_c_m_s, float *w_c_rad_s)
@@ -378,22 +457,28 @@ void mpc_solve(const mpc_params_t *prm, mpc_state_t *st, const float e[3], const
     const uint32_t iters = (prm->max_iter < 1u) ? 1u : prm->max_iter;
     const float half_l = 0.5f * wheel_base_m;
     const float x0[NX] = {e[0], e[1], e[2], st->v_a_m_s - v_ref[0], st->w_a_rad_s - w_ref[0]};
-    float P[NX * NX];
+    float P[NX * NX], xN[NX], g[3] = {0.0f, 0.0f, 0.0f};
     uint32_t kk, it;
     warm_shift(st, n);
-    build_stages(prm, st, n, x0, v_ref, w_ref);
+    build_stages(prm, st, n, x0, v_ref, w_ref, xN);
     for (kk = 0u; kk < n; kk++) {
         /* from stage n_run on the app commands zero (the trajectory has ended): v_c = w_c = 0 */
         const float vm = (kk < n_run) ? v_max_m_s : 0.0f, wm = (kk < n_run) ? w_max_rad_s : 0.0f;
         stage_bounds(prm, v_ref[kk], w_ref[kk], vm, wm, half_l, &st->st[kk]);
     }
     terminal_cost(prm, v_ref[n], P);
+    /* the tail where the reference runs past the horizon and the warm start ends at the
+     * speed limit (the case it models: the limit binds beyond the horizon too) */
+    if (n_run >= n && (st->z[n - 1u][0] >= st->st[n - 1u].hi[0] - MPC_TAIL_AT_LIMIT_M_S
+                       || st->z[n - 1u][0] <= st->st[n - 1u].lo[0] + MPC_TAIL_AT_LIMIT_M_S)) {
+        terminal_tail(prm, v_ref[n], w_ref[n], v_max_m_s, xN, P, g);
+    }
     for (kk = n; kk-- > 0u;) {
         riccati_step(prm, half_l, &st->st[kk], P);
     }
     st->converged = 0u;
     for (it = 0u; it < iters; it++) {
-        admm_backward(prm, st, n, half_l);
+        admm_backward(prm, st, n, half_l, g);
         admm_forward(st, n, x0);
         if (admm_project(prm, st, n, half_l) < prm->tol) {
             st->converged = 1u;
