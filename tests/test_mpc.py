@@ -294,11 +294,14 @@ def test_mpc_no_worse_than_lqr_on_a_short_pushed_run():
 
 
 @pytest.mark.slow
-def test_mpc_recovery_of_the_lateral_push_is_within_half_a_percent_of_the_best():
-    """Issue 24: the figure-eight's 14 s push of the pushes set (0.6 m across nav Y, 2 s
-    trapezoid; truth feedback), the MPC's recovery to the 22 s push against the best the
-    optimiser finds from the same state (host/tools/recovery_bound.py): within 0.5 % (it was
-    12.5 % above with the stage models linearised at the reference and the 1 s horizon)."""
+def test_mpc_recoveries_of_the_figure_eight_are_within_half_a_percent_of_the_best():
+    """Issue 24: every push of the pushes set on the figure-eight (truth feedback), the MPC's
+    recovery to the next push against the best the optimiser finds from the same state
+    (host/tools/recovery_bound.py): within 0.5 %. The 14 s push (0.6 m across nav Y) was 12.5 %
+    above with the stage models linearised at the reference and the 1 s horizon; the 22 s and
+    38 s ones (0.9 m and 0.6 m behind, caught up at v_max - v_r = 0.05 m/s for longer than the
+    horizon) +0.81 % and +1.00 % with the DARE alone as the terminal cost (mpc.c
+    terminal_tail)."""
     from host.sim import config
     from host.sim import runner
     from host.sim.disturbances import apply_disturbance_set
@@ -306,10 +309,12 @@ def test_mpc_recovery_of_the_lateral_push_is_within_half_a_percent_of_the_best()
     cfg = apply_disturbance_set(config.load(), "pushes")
     lim = cfg.base.limits
     res = runner.simulate(cfg, "figure-eight", "mpc", "truth", seed=1)
-    w = next(w for w in recovery_bound.windows(res) if w.t_push_s == 14.0)
-    r = recovery_bound.best_recovery(res, w, lim.v_max_m_s, lim.w_max_rad_s)
-    assert r["replay_rms_m"] == pytest.approx(r["controller_rms_m"], rel=1e-3)
-    assert r["controller_rms_m"] <= 1.005 * r["best_rms_m"], r
+    ws = recovery_bound.windows(res)
+    assert {w.t_push_s for w in ws} >= {14.0, 22.0, 38.0}
+    for w in ws:
+        r = recovery_bound.best_recovery(res, w, lim.v_max_m_s, lim.w_max_rad_s)
+        assert r["replay_rms_m"] == pytest.approx(r["controller_rms_m"], rel=1e-3)
+        assert r["controller_rms_m"] <= 1.005 * r["best_rms_m"], (w.t_push_s, r)
 
 
 @pytest.mark.parametrize("scenario", ["l-curves", "square"])
