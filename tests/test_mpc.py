@@ -99,7 +99,7 @@ def _meet_time(v, w, v_max, e):
         c, s = np.cos(e[2]), np.sin(e[2])
         return np.hypot(e[0] + c * ax - s * ay, e[1] + s * ax + c * ay) - v_max * t
     ts = np.linspace(0.0, 200.0, 200001)
-    k = int(np.flatnonzero(np.array([h(t) for t in ts]) <= 0.0)[0])
+    k = int(np.flatnonzero(h(ts) <= 0.0)[0])              # h takes the whole grid at once
     return brentq(h, ts[k - 1], ts[k], xtol=1e-12)
 
 
