@@ -142,6 +142,9 @@ def test_report_section_shows_the_table_or_names_the_missing_folder(tmp_path, mo
     (tmp_path / "data").mkdir()
     monkeypatch.setenv("NWMR_EVAL_DATA", str(tmp_path / "data"))
     assert "make evaluate" in "\n".join(report.evaluation_md(tmp_path / "absent.json"))
+    # published as docs/results.md: a folder of the repository named from its root
+    md = "\n".join(report.evaluation_md(report.ROOT / "build" / "nowhere" / "evaluate.json"))
+    assert "in `build/nowhere`" in md and str(report.ROOT) not in md
     res = {"methods": ["thesis", "vqf"], "settings": {"vqf": "defaults"}, "scoring": "BROAD",
            "frames": "z up", "folders": [str(tmp_path / "data")], "wall_s": 1.0,
            "core_source_hash": "old",

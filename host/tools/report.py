@@ -233,6 +233,15 @@ def eval_data_dir() -> Path:
     return Path(env) if env else ROOT.parent / "shared" / "data" / "broad-dev"
 
 
+def _shown(p: Path) -> str:
+    """A path as the report prints it: from the repository's root when inside it (the report
+    is published in docs/results.md, where a machine's absolute path means nothing)."""
+    try:
+        return str(Path(p).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(p)
+
+
 def evaluation_md(path: Path | None = None) -> list[str]:
     """The report's section on real recordings: the cached `evaluate` table, or why there is
     none (no results yet, and whether the data folder is there)."""
@@ -244,7 +253,7 @@ def evaluation_md(path: Path | None = None) -> list[str]:
     if not path.is_file():
         if data.is_dir():
             why = (f"the recordings are in `{data}` but `make evaluate` has not been run "
-                   f"(no `{path.name}` in `{path.parent}`)")
+                   f"(no `{path.name}` in `{_shown(path.parent)}`)")
         else:
             why = (f"the data folder `{data}` is missing (the recordings are not in the "
                    "repository; set EVAL_DATA / NWMR_EVAL_DATA to their folder)")
@@ -255,7 +264,7 @@ def evaluation_md(path: Path | None = None) -> list[str]:
         res = json.loads(path.read_text())
         table = table_lines(res, markdown=True)
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        L.append(f"The evaluation results `{path}` could not be read ({exc}).\n")
+        L.append(f"The evaluation results `{_shown(path)}` could not be read ({exc}).\n")
         return L
     from host.core.build import source_hash
 
