@@ -210,29 +210,12 @@ def reject_unknown(table: Mapping, allowed: Sequence[str], where: str) -> None:
                               f"{', '.join(allowed)})")
 
 
-_TABLES_CACHE: dict = {}
-
-
 def read_tables(path: str | Path | None = None) -> dict:
     """The config's TOML tables, unvalidated: the one reader of the file for every layer (the
-    link settings, the board twin, the monitor, the design; #12 "one config loader"). Parsed
-    once per file version (path, mtime, size) in a process; a copy is returned. ConfigError
-    (naming the file) for an unreadable file or invalid TOML, as load_config."""
-    import copy
-
-    p = Path(path) if path is not None else DEFAULT_CONFIG
-    try:
-        st = p.stat()
-        key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
-    except OSError:
-        key = None                          # load_toml names the error
-    if key is None or key not in _TABLES_CACHE:
-        data, _raw = load_toml(p)
-        if key is None:
-            return data
-        _TABLES_CACHE.clear()               # one config in use at a time, usually
-        _TABLES_CACHE[key] = data
-    return copy.deepcopy(_TABLES_CACHE[key])
+    link settings, the board twin, the monitor, the design; #12 "one config loader"). A copy
+    of load_toml's (parsed once per file content in a process). ConfigError (naming the file)
+    for an unreadable file or invalid TOML, as load_config."""
+    return load_toml(Path(path) if path is not None else DEFAULT_CONFIG)[0]
 
 
 def load_toml(path: str | Path) -> tuple[dict, bytes]:
@@ -243,13 +226,13 @@ def load_toml(path: str | Path) -> tuple[dict, bytes]:
         raw = p.read_bytes()
     except OSError as exc:
         raise ConfigError(str(p), f"cannot read config: {exc.strerror or exc}") from None
+    hit = _PARSED.get(raw)
+    if hit is not None:
+        return pickle.loads(hit), raw
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise ConfigError(str(p), "config is not UTF-8 text") from None
-    hit = _PARSED.get(raw)
-    if hit is not None:
-        return pickle.loads(hit), raw
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -266,8 +249,8 @@ def load_toml(path: str | Path) -> tuple[dict, bytes]:
     return data, raw
 
 
-#: Parsed TOML by the file's bytes, pickled (a fresh copy per caller in 0.1 ms, the parse takes
-#: about 5 ms): a report or a sweep loads the same config some 400 times.
+#: Parsed TOML by the file's bytes, pickled: each caller gets its own copy, much cheaper than
+#: the parse (a report or a sweep loads the same config hundreds of times; read_tables too).
 _PARSED: dict[bytes, bytes] = {}
 
 

@@ -302,3 +302,18 @@ def test_helpers_report_dotted_keys():
     assert config.require_number_list({"x": [1, 2.5]}, "x", "a", length=2) == (1.0, 2.5)
     assert config.require_string({"s": "b"}, "s", "a", choices=("a", "b")) == "b"
     assert config.dotted("", "robot") == "robot" and config.dotted("a.b", 3) == "a.b[3]"
+
+
+def test_read_tables_gives_a_copy_and_reads_an_edited_file_again(tmp_path):
+    """load_toml keeps the parsed file by its bytes: a caller's changes never reach the next
+    caller, and a file edited in place is parsed again."""
+    p = tmp_path / "robot.toml"
+    shutil.copy(config.DEFAULT_CONFIG, p)
+    first = config.read_tables(p)
+    first["robot"]["wheel_base_m"] = -1.0
+    assert config.read_tables(p)["robot"]["wheel_base_m"] > 0.0
+    doc = tomlkit.parse(p.read_text())
+    doc["robot"]["wheel_base_m"] = 0.123
+    p.write_text(tomlkit.dumps(doc))
+    assert config.read_tables(p)["robot"]["wheel_base_m"] == 0.123
+    assert config.load_config(p).robot.wheel_base_m == 0.123
