@@ -46,8 +46,8 @@ def fan_out(args, kinds, t_inject_s: float, timeout_s: float = 600.0) -> dict:
     forked, child = [], {}                              # child: its kind and pipe, in a child
 
     def fork_here(k: int) -> None:
-        # the Injector's own rule (host/twin/inject.py), one hook earlier: forked before it applies
-        if forked or k * cfg.imu_dt_s < t_inject_s - 1e-9:
+        # the Injector's own rule, one hook earlier: forked before it applies
+        if forked or not inj.due(k, cfg.imu_dt_s):
             return
         forked.append(k)
         for kind in kinds[1:]:
@@ -81,10 +81,7 @@ def fan_out(args, kinds, t_inject_s: float, timeout_s: float = 600.0) -> dict:
     finally:
         for pid, r in children.values():
             _reap(pid, kill=not ok)
-            try:
-                os.close(r)
-            except OSError:
-                pass                                    # closed by _collect
+            os.close(r)
     if not forked:
         raise RuntimeError(f"the run never reached the injection at {t_inject_s} s: no fork")
     return out
@@ -115,8 +112,7 @@ def _collect(children: dict, timeout_s: float) -> dict:
             if chunk:
                 bufs[fds[r]] += chunk
                 continue
-            kind = fds.pop(r)
-            os.close(r)
+            kind = fds.pop(r)                           # closed by fan_out
             if not bufs[kind]:
                 raise RuntimeError(f"the {kind} child died without a result")
             status, value = pickle.loads(bytes(bufs[kind]))

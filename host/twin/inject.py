@@ -65,6 +65,10 @@ class Injection:
     applied_k: int | None = None                # sample index it took effect before
     state: dict = field(default_factory=dict)
 
+    def due(self, k: int, dt_s: float) -> bool:
+        """Whether sample k (run time k * dt_s) is at or past the injection's time."""
+        return k * dt_s >= self.t_s - 1e-9
+
 
 def parse(spec: str) -> Injection:
     """'KIND@SECONDS' -> Injection; UserError with the valid kinds on a mistake."""
@@ -104,9 +108,8 @@ class Injector:
 
     def before_tick(self, k: int) -> None:
         """Called by TwinApp.step before sample k (run time k * dt) reaches the image."""
-        t = k * self.dt_s
         for inj in self.injections:
-            if inj.applied_k is None and t >= inj.t_s - 1e-9:
+            if inj.applied_k is None and inj.due(k, self.dt_s):
                 REGISTRY[inj.kind].apply(self.app, inj)
                 inj.applied_k = k
 
