@@ -119,14 +119,15 @@ def stage_lin(v, w, v1, w1, dt_s, a, beta, eb, db):
 def problem(d, e, v_ref, w_ref, v_a, w_a, v_max, w_max, wheel_base, n_run=None, z=None):
     """The stages' (A, B, c, Q), the bounds on u and on M u, x0, P_N and its linear term gN
     (terminal_tail, at the prediction's terminal state, when the warm start ends at the speed
-    limit), R and M; stages from n_run on (None:
-    none) hold a zero command. z: the warm start's commands (n x 2; None:
-    zero), along whose prediction from x0 the stages are linearised (mpc.c build_stages)."""
+    limit), R and M; stages from n_run on (None: none) hold a zero command. z: the warm start's
+    commands (n x 2; None: zero), along whose prediction from x0 the stages are linearised
+    (mpc.c build_stages)."""
     n = d.n
     n_run = n if n_run is None else n_run
     half = 0.5 * wheel_base
     z = np.zeros((n, NU)) if z is None else np.asarray(z, float)
-    x = np.array([e[0], e[1], e[2], v_a - v_ref[0], w_a - w_ref[0]], float)
+    x0 = np.array([e[0], e[1], e[2], v_a - v_ref[0], w_a - w_ref[0]], float)
+    x = x0.copy()                                       # the prediction, stage by stage
     A, B, c, lo, hi, slo, shi, Q = [], [], [], [], [], [], [], []
     for k in range(n):
         # the stage's weight on e_phi at its predicted heading error (mpc.c stage_model)
@@ -149,7 +150,6 @@ def problem(d, e, v_ref, w_ref, v_a, w_a, v_max, w_max, wheel_base, n_run=None, 
     PN, g = terminal_cost(d, v_ref[n]), np.zeros(3)
     if n_run >= n and at_speed_limit(z[n - 1, 0], lo[n - 1][0], hi[n - 1][0]):
         PN, g = terminal_tail(d, v_ref[n], w_ref[n], v_max, x, PN)
-    x0 = np.array([e[0], e[1], e[2], v_a - v_ref[0], w_a - w_ref[0]], float)
     return dict(A=A, B=B, c=c, lo=np.array(lo), hi=np.array(hi), slo=np.array(slo),
                 shi=np.array(shi), x0=x0, PN=PN, gN=np.r_[g, 0.0, 0.0], Q=Q,
                 R=np.diag(d.r_diag), M=M, n=n)

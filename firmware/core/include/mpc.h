@@ -20,12 +20,12 @@
  * Cost sum_k x_k' Q_k x_k + u_k' R u_k + x_N' P_N x_N + 2 g' x_N: Q_k on e_x, e_y alike
  * (q[0] = q[1]: the squared distance that rms_tracking_error_m and
  * host/tools/recovery_bound.py score) and on e_phi q[2] (1 - cos eb_phi) at the stage's
- * predicted heading error eb_phi: nothing near the forward pose (the recovery bound weighs no heading), q[2] at +-pi/2 and 2 q[2] driving
- * the path backwards, which makes the forward pose the only minimum (P_N: the DARE with q[2]);
- * beyond the horizon, while the reference runs on and the warm start ends at the speed
- * limit, the cost of meeting it at that limit
+ * predicted heading error eb_phi: nothing near the forward pose (the recovery bound weighs
+ * no heading), q[2] at +-pi/2 and 2 q[2] driving the path backwards, which makes the forward
+ * pose the only minimum (P_N: the DARE with q[2]). Beyond the horizon, while the reference
+ * runs on and the warm start ends at the speed limit: the cost of meeting it at that limit
  * (the reference on the arc of (v_N, w_N), the distance falling linearly until the robot at
- * v_max meets it) modelled at the predicted terminal error where it exceeds the DARE's
+ * v_max meets it), modelled at the predicted terminal error where it exceeds the DARE's
  * (mpc.c terminal_tail; a 2 s horizon does not see the end of a recovery that the limits
  * make longer);
  * |v_c| <= v_max, |w_c| <= w_max, |v_c +- w_c L / 2| <= wheel_max_m_s (rim speeds).

@@ -224,8 +224,8 @@ static void riccati_gain(mpc_stage_t *s, const float q[4], const float Qux[NU * 
 }
 
 /* One backward Riccati step: from P = P_{k+1} the stage's K = Quu^-1 Qux, Quu^-1 and h = P c;
- * then P <- P_k = Q_k + A' P A - Qux' K (symmetrised), Q_k = diag(q[0], q[1], q_phi, 0, 0). Quu = R~ + B' P B with
- * R~ = R + rho (I + M'M), M'M = [[2, 0], [0, L^2 / 2]]; Qux = B' P A. */
+ * then P <- P_k = Q_k + A' P A - Qux' K (symmetrised), Q_k = diag(q[0], q[1], q_phi, 0, 0).
+ * Quu = R~ + B' P B with R~ = R + rho (I + M'M), M'M = [[2, 0], [0, L^2 / 2]]; Qux = B' P A. */
 static void riccati_step(const mpc_params_t *prm, float half_l, mpc_stage_t *s, float P[NX * NX])
 {
     float pb[NU][NX], Qux[NU * NX], q[4], W[NX * NX], col[NX], y[NX];
