@@ -200,7 +200,7 @@ def _setting_text(base_text: str, keys: tuple, values_json: str) -> str:
 
 @functools.lru_cache(maxsize=4)
 def _base_doc(base_text: str):
-    """The config text parsed with tomlkit (about 80 ms: a report builds some 60 sweeps of the
+    """The config text parsed with tomlkit (slow, and a report builds dozens of sweeps of the
     same text), shared by _setting_text, which sets a setting's values, renders the text and
     puts the items it replaced back."""
     import tomlkit
